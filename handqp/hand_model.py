@@ -1,0 +1,171 @@
+"""HandModel: the kinematics, dynamics and limits of a fixed-base multi-finger hand.
+
+A hand is a Pinocchio model plus the names of its fingertip frames and four limit
+vectors: joint positions ``q_min`` .. ``q_max`` [rad], joint speed ``v_max`` [rad/s]
+and joint torque ``tau_max`` [N m]. Every limit taken from the URDF can be overridden
+(many URDFs carry placeholders such as effort="1000").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from handqp.errors import InvalidFrame, InvalidInput, InvalidLimits
+from handqp.hand_state import HandState
+
+__all__ = ["HandModel"]
+
+
+def _limit_vector(value: float | Sequence[float] | np.ndarray, n: int, name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise InvalidLimits(f"{name} must be a scalar or have shape ({n},), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidLimits(f"{name} must be finite, got {arr}")
+    return arr.copy()
+
+
+class HandModel:
+    """A fixed-base hand with one fingertip frame per finger.
+
+    Args:
+        model: Pinocchio model of the hand (fixed base, one-DoF joints, nq == nv).
+        tip_frames: names of the fingertip frames, one per finger, in finger order.
+        q_min, q_max: joint position limits [rad]; default: the model's.
+        v_max: joint speed limit [rad/s]; default: the model's.
+        tau_max: joint torque limit [N m]; default: the model's effort limit.
+        tip_radius: radius of the spherical fingertip around each tip frame [m].
+        name: a label for messages and logs.
+        urdf_path: the URDF the model came from, if any (the simulator reuses it).
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        tip_frames: Sequence[str],
+        *,
+        q_min: float | Sequence[float] | np.ndarray | None = None,
+        q_max: float | Sequence[float] | np.ndarray | None = None,
+        v_max: float | Sequence[float] | np.ndarray | None = None,
+        tau_max: float | Sequence[float] | np.ndarray | None = None,
+        tip_radius: float = 0.0,
+        name: str = "hand",
+        urdf_path: str | Path | None = None,
+    ) -> None:
+        if model.nq != model.nv:
+            raise InvalidInput(
+                f"HandModel needs a fixed-base hand with one-DoF joints (nq == nv), "
+                f"got nq={model.nq}, nv={model.nv}"
+            )
+        if isinstance(tip_frames, str) or len(tip_frames) == 0:
+            raise InvalidInput(
+                f"tip_frames must be a non-empty sequence of frame names, got {tip_frames!r}"
+            )
+        self.model = model
+        self.data = model.createData()
+        self.name = name
+        self.urdf_path = Path(urdf_path) if urdf_path is not None else None
+        self.tip_radius = float(tip_radius)
+        frame_names = [f.name for f in model.frames]
+        self.tip_frames = list(tip_frames)
+        self.tip_frame_ids: list[int] = []
+        for frame in self.tip_frames:
+            if frame not in frame_names:
+                raise InvalidFrame(frame, frame_names)
+            self.tip_frame_ids.append(model.getFrameId(frame))
+        nv = model.nv
+        self.q_min = _limit_vector(
+            model.lowerPositionLimit if q_min is None else q_min, nv, "q_min"
+        )
+        self.q_max = _limit_vector(
+            model.upperPositionLimit if q_max is None else q_max, nv, "q_max"
+        )
+        self.v_max = _limit_vector(model.velocityLimit if v_max is None else v_max, nv, "v_max")
+        self.tau_max = _limit_vector(
+            model.effortLimit if tau_max is None else tau_max, nv, "tau_max"
+        )
+        if np.any(self.q_min >= self.q_max):
+            raise InvalidLimits(f"q_min must be below q_max, got {self.q_min} and {self.q_max}")
+        if np.any(self.v_max <= 0) or np.any(self.tau_max <= 0):
+            raise InvalidLimits(
+                f"v_max and tau_max must be positive, got {self.v_max} and {self.tau_max}"
+            )
+        self.joint_names = [model.names[j] for j in range(1, model.njoints)]
+        # Velocity indices of the joints that move each fingertip (its kinematic support).
+        self.finger_joints: list[np.ndarray] = []
+        for fid in self.tip_frame_ids:
+            parent = model.frames[fid].parentJoint
+            support = [j for j in model.supports[parent] if j > 0]
+            self.finger_joints.append(np.array(sorted(model.idx_vs[j] for j in support), dtype=int))
+
+    @classmethod
+    def from_urdf(
+        cls,
+        urdf_path: str | Path,
+        tip_frames: Sequence[str],
+        **kwargs: object,
+    ) -> HandModel:
+        """Build a hand from a URDF file; keyword arguments as for :class:`HandModel`."""
+        path = Path(urdf_path)
+        if not path.is_file():
+            raise InvalidInput(f"URDF file {str(path)!r} does not exist")
+        model = pin.buildModelFromUrdf(str(path))
+        return cls(model, tip_frames, urdf_path=path, **kwargs)  # type: ignore[arg-type]
+
+    @property
+    def nv(self) -> int:
+        """Number of joints."""
+        return int(self.model.nv)
+
+    @property
+    def n_fingers(self) -> int:
+        """Number of fingers (fingertip frames)."""
+        return len(self.tip_frame_ids)
+
+    @property
+    def q_default(self) -> np.ndarray:
+        """Mid-range configuration, or the hand's declared default pose [rad]."""
+        return getattr(self, "_q_default", 0.5 * (self.q_min + self.q_max))
+
+    @q_default.setter
+    def q_default(self, q: Sequence[float] | np.ndarray) -> None:
+        self._q_default = self.check_vector(q, "q_default")
+
+    def check_vector(self, x: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
+        """Return ``x`` as a finite float array of shape (nv,), or raise :class:`InvalidInput`."""
+        try:
+            arr = np.asarray(x, dtype=float)
+        except (TypeError, ValueError) as err:
+            raise InvalidInput(f"{name} must be numeric with shape ({self.nv},)") from err
+        if arr.shape != (self.nv,):
+            raise InvalidInput(f"{name} must have shape ({self.nv},), got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise InvalidInput(f"{name} must be finite, got {arr}")
+        return arr
+
+    def state(
+        self, q: Sequence[float] | np.ndarray, dq: Sequence[float] | np.ndarray | None = None
+    ) -> HandState:
+        """Compute everything a controller needs at (q, dq), once: see :class:`HandState`."""
+        q = self.check_vector(q, "q")
+        dq = np.zeros(self.nv) if dq is None else self.check_vector(dq, "dq")
+        return HandState.compute(self, q, dq)
+
+    def tip_positions(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Fingertip positions in the world frame, shape (n_fingers, 3) [m]."""
+        q = self.check_vector(q, "q")
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return np.array([self.data.oMf[f].translation for f in self.tip_frame_ids])
+
+    def clip_torque(self, tau: np.ndarray) -> np.ndarray:
+        """Clip a torque to the torque limits [N m]."""
+        return np.clip(tau, -self.tau_max, self.tau_max)
+
+    def __repr__(self) -> str:
+        return f"HandModel(name={self.name!r}, nv={self.nv}, tips={self.tip_frames})"

@@ -1,0 +1,38 @@
+"""Observation: what a controller sees at one control step.
+
+It is plain numpy, independent of the simulator: :mod:`handqp.sim` fills it from
+MuJoCo, a robot driver can fill it from the real hand.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Observation"]
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One observation of the hand and the cube.
+
+    Attributes:
+        t: time since the start of the episode [s].
+        step: control step index since the start of the episode.
+        q: joint positions, shape (nv,) [rad].
+        dq: joint velocities, shape (nv,) [rad/s].
+        tau: torque applied at the previous step (after clipping), shape (nv,) [N m].
+        cube_position: cube centre in the world frame, shape (3,) [m].
+        cube_orientation: cube orientation quaternion (x, y, z, w), shape (4,).
+        tip_forces: contact force exerted on each fingertip, world frame, shape (m, 3) [N].
+    """
+
+    t: float
+    step: int
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    cube_position: np.ndarray
+    cube_orientation: np.ndarray
+    tip_forces: np.ndarray
