@@ -1,0 +1,37 @@
+"""CartesianCommand: what the outer loop hands to an inner map (pseudo-inverse or QP)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["CartesianCommand"]
+
+
+@dataclass(frozen=True)
+class CartesianCommand:
+    """The outer loop's output for one step.
+
+    Attributes:
+        forces: Cartesian command F_i per finger, shape (m, 3). The seed maps it to
+            torques with a damped pseudo-inverse, so it acts like a tip displacement
+            command scaled by the PID gains, not a force in newtons.
+        phase: name of the state-machine phase that produced it.
+        grasp_held: True while the state machine holds a grasp (force closure on).
+        contact_points: grasp contact points on the cube faces, world frame,
+            shape (m, 3) [m]; meaningful when ``grasp_held``.
+        contact_normals: inward unit normals of the contacted faces (pointing from
+            the fingertip into the cube), world frame, shape (m, 3).
+        cube_position: cube centre used for the command, shape (3,) [m].
+        object_acceleration: desired cube acceleration for a wrench task, shape (3,)
+            [m/s^2] (zero: hold the cube against gravity).
+    """
+
+    forces: np.ndarray
+    phase: str = "none"
+    grasp_held: bool = False
+    contact_points: np.ndarray | None = None
+    contact_normals: np.ndarray | None = None
+    cube_position: np.ndarray | None = None
+    object_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))

@@ -1,0 +1,57 @@
+"""PseudoInverseController: the seed's damped pseudo-inverse inner map.
+
+.. math::
+
+    u = J^T (J J^T + \\lambda I)^{-1} F, \\qquad
+    \\tau = \\mathrm{clip}(h + u, -\\tau_{max}, \\tau_{max})
+
+with J the stacked fingertip Jacobians, F the stacked Cartesian commands and h the
+nonlinear effects (gravity and Coriolis).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from handqp.control.command import CartesianCommand
+from handqp.control.inner_map import TorqueResult
+from handqp.errors import InvalidInput
+from handqp.hand_model import HandModel
+from handqp.hand_state import HandState
+
+__all__ = ["PseudoInverseController", "damped_pseudo_inverse_torque"]
+
+
+def damped_pseudo_inverse_torque(
+    jacobian: np.ndarray, forces: np.ndarray, damping: float
+) -> np.ndarray:
+    """Return u = J^T (J J^T + damping I)^-1 F for a stacked (3m, nv) Jacobian."""
+    jjt = jacobian @ jacobian.T
+    jjt[np.diag_indices_from(jjt)] += damping
+    return jacobian.T @ np.linalg.solve(jjt, forces.reshape(-1))
+
+
+class PseudoInverseController:
+    """The seed's inner map: damped pseudo-inverse plus nonlinear-effect compensation.
+
+    Args:
+        hand: the hand whose torque limits clip the command.
+        damping: the damping lambda of the pseudo-inverse (1e-6 in the seed code).
+    """
+
+    def __init__(self, hand: HandModel, damping: float = 1e-6) -> None:
+        if not np.isfinite(damping) or damping < 0:
+            raise InvalidInput(f"damping must be finite and >= 0, got {damping}")
+        self.hand = hand
+        self.damping = float(damping)
+
+    def torque(self, state: HandState, command: CartesianCommand) -> TorqueResult:
+        """Map the command to a clipped torque; records whether clipping changed it."""
+        forces = np.asarray(command.forces, dtype=float)
+        if forces.shape != (self.hand.n_fingers, 3) or not np.all(np.isfinite(forces)):
+            tau = self.hand.clip_torque(state.h)
+            return TorqueResult(tau=tau, status="invalid command: holding gravity", fallback=True)
+        raw = state.h + damped_pseudo_inverse_torque(state.jacobian, forces, self.damping)
+        tau = self.hand.clip_torque(raw)
+        clipped = bool(np.any(tau != raw))
+        return TorqueResult(tau=tau, status="clipped" if clipped else "ok", clipped=clipped)
