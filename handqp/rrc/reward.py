@@ -1,0 +1,94 @@
+"""Per-step cost and reward of the RRC 2021 task ``move_cube_on_trajectory``.
+
+The cost of one step compares the goal with the cube centre position [m]::
+
+    cost = (||goal_xy - cube_xy|| / XY_RANGE + |goal_z - cube_z| / Z_RANGE) / 2
+
+with ``XY_RANGE = 0.39`` m (the arena diameter) and ``Z_RANGE = 0.1`` m. The reward
+is ``-cost``; an episode's score is the sum of its step rewards.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from handqp.errors import InvalidInput
+
+__all__ = ["XY_RANGE", "Z_RANGE", "cumulative_reward", "step_cost", "step_reward"]
+
+XY_RANGE: float = 0.39
+"""Normaliser of the horizontal distance [m] (the arena diameter)."""
+
+Z_RANGE: float = 0.1
+"""Normaliser of the vertical distance [m]."""
+
+
+def _as_positions(value: Any, name: str) -> np.ndarray:
+    """Convert ``value`` to a finite float array of shape (3,) or (k, 3) [m]."""
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInput(f"{name} must be a (3,) or (k, 3) array of numbers [m]") from exc
+    if array.dtype.kind not in "iuf":
+        raise InvalidInput(
+            f"{name} must be numbers [m]; got dtype {array.dtype}; "
+            "expected a (3,) or (k, 3) float array"
+        )
+    if not (array.ndim in (1, 2) and array.shape[-1] == 3):
+        raise InvalidInput(f"{name} must have shape (3,) or (k, 3); got shape {array.shape}")
+    array = array.astype(np.float64)
+    if not np.isfinite(array).all():
+        raise InvalidInput(f"{name} has a non-finite entry; positions must be finite [m]")
+    return array
+
+
+def _check_pair(goal: Any, cube_position: Any) -> tuple[np.ndarray, np.ndarray]:
+    goal = _as_positions(goal, "goal")
+    cube = _as_positions(cube_position, "cube_position")
+    if goal.shape != cube.shape:
+        raise InvalidInput(
+            f"goal has shape {goal.shape} but cube_position has shape {cube.shape}; "
+            "they must have the same shape, (3,) or (k, 3)"
+        )
+    return goal, cube
+
+
+def _cost(goal: np.ndarray, cube: np.ndarray) -> np.ndarray:
+    xy = np.hypot(goal[..., 0] - cube[..., 0], goal[..., 1] - cube[..., 1])
+    z = np.abs(goal[..., 2] - cube[..., 2])
+    return (xy / XY_RANGE + z / Z_RANGE) / 2.0
+
+
+def step_cost(goal: np.ndarray, cube_position: np.ndarray) -> float | np.ndarray:
+    """Cost of the cube centre ``cube_position`` [m] relative to ``goal`` [m].
+
+    ``cost = (||goal_xy - cube_xy|| / 0.39 + |goal_z - cube_z| / 0.1) / 2``
+    (dimensionless, >= 0). Both arguments have shape (3,), giving a float, or both
+    (k, 3), giving an array of shape (k,). Mismatched or wrong shapes and non-finite
+    entries raise :class:`~handqp.errors.InvalidInput`.
+    """
+    goal, cube = _check_pair(goal, cube_position)
+    cost = _cost(goal, cube)
+    return float(cost) if cost.ndim == 0 else cost
+
+
+def step_reward(goal: np.ndarray, cube_position: np.ndarray) -> float | np.ndarray:
+    """Reward of one step or of k steps: ``-step_cost(goal, cube_position)``.
+
+    Shapes and errors as for :func:`step_cost`; positions in [m].
+    """
+    cost = step_cost(goal, cube_position)
+    return -cost
+
+
+def cumulative_reward(goals: np.ndarray, cube_positions: np.ndarray) -> float:
+    """Sum of the step rewards of a run, goals and cube positions (k, 3) [m].
+
+    A (3,) pair counts as one step. For a full RRC episode ``k`` is 120 000 steps;
+    the RRC 2021 scores are this sum (e.g. about -6000 to -10 000 for good
+    controllers). Shapes and errors as for :func:`step_cost`.
+    """
+    goals, cubes = _check_pair(goals, cube_positions)
+    return -float(np.sum(_cost(goals, cubes)))
