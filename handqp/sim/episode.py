@@ -1,0 +1,171 @@
+"""Episode runner: drives any controller in the simulator along an RRC trajectory.
+
+Each control step runs, in this order: observe -> controller.step -> check torque ->
+simulator.step (apply, physics) -> log (state after the step, the goal active at
+that step, and the RRC reward of that state).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from handqp.controller import Controller
+from handqp.errors import ControllerError, InvalidInput
+from handqp.rrc.reward import step_reward
+from handqp.rrc.trajectory import EPISODE_LENGTH, Trajectory
+from handqp.sim.simulator import Simulator
+
+__all__ = ["EpisodeLog", "EpisodeResult", "EpisodeSummary", "run_episode"]
+
+
+@dataclass
+class EpisodeLog:
+    """Arrays over the steps of an episode (first axis: step).
+
+    Attributes:
+        t: time after each step [s].
+        q, dq: joint positions [rad] and velocities [rad/s] after each step.
+        tau: torque command returned by the controller [N m].
+        cube_position: cube centre [m]; cube_orientation: quaternion (x, y, z, w).
+        goal: goal active at each step [m].
+        reward: RRC reward of each step.
+        tip_forces: contact force on each fingertip [N], shape (steps, m, 3).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    cube_position: np.ndarray
+    cube_orientation: np.ndarray
+    goal: np.ndarray
+    reward: np.ndarray
+    tip_forces: np.ndarray
+
+    @classmethod
+    def allocate(cls, steps: int, nv: int, n_fingers: int) -> EpisodeLog:
+        """Preallocate a log for ``steps`` steps (NaN until written)."""
+        nan = np.nan
+        return cls(
+            t=np.full(steps, nan),
+            q=np.full((steps, nv), nan),
+            dq=np.full((steps, nv), nan),
+            tau=np.full((steps, nv), nan),
+            cube_position=np.full((steps, 3), nan),
+            cube_orientation=np.full((steps, 4), nan),
+            goal=np.full((steps, 3), nan),
+            reward=np.full(steps, nan),
+            tip_forces=np.full((steps, n_fingers, 3), nan),
+        )
+
+    def truncated(self, steps: int) -> EpisodeLog:
+        """The first ``steps`` entries (a copy-free view)."""
+        return EpisodeLog(**{k: v[:steps] for k, v in self.__dict__.items()})
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def save(self, path: str | Path) -> None:
+        """Save as a compressed ``.npz`` file."""
+        np.savez_compressed(path, **self.__dict__)
+
+    @classmethod
+    def load(cls, path: str | Path) -> EpisodeLog:
+        """Load a log written by :meth:`save`."""
+        with np.load(path) as data:
+            return cls(**{k: data[k] for k in data.files})
+
+
+@dataclass(frozen=True)
+class EpisodeSummary:
+    """Scalar results of an episode.
+
+    Attributes:
+        cumulative_reward: sum of the per-step RRC rewards.
+        steps: control steps run.
+        wall_time: wall-clock time of the loop [s].
+        real_time_factor: simulated time / wall time.
+    """
+
+    cumulative_reward: float
+    steps: int
+    wall_time: float
+    real_time_factor: float
+
+
+@dataclass
+class EpisodeResult:
+    """Log and summary of one episode, and whatever the controller reports."""
+
+    log: EpisodeLog
+    summary: EpisodeSummary
+    info: dict[str, object] = field(default_factory=dict)
+
+
+def run_episode(
+    sim: Simulator,
+    controller: Controller,
+    trajectory: Trajectory,
+    steps: int | None = None,
+    *,
+    cube_position: np.ndarray | None = None,
+    cube_yaw: float = 0.0,
+    q_initial: np.ndarray | None = None,
+) -> EpisodeResult:
+    """Run ``controller`` for ``steps`` control steps (default: a full RRC episode).
+
+    Raises:
+        ControllerError: the controller raised or returned a torque of the wrong shape
+            or with NaN/inf; the error names the step and carries the log so far.
+    """
+    steps = EPISODE_LENGTH if steps is None else int(steps)
+    if steps < 1:
+        raise InvalidInput(f"steps must be >= 1, got {steps}")
+    nv = sim.hand.nv
+    log = EpisodeLog.allocate(steps, nv, sim.hand.n_fingers)
+    goals = trajectory.goals_for_steps(np.arange(steps))
+    obs = sim.reset(q=q_initial, cube_position=cube_position, cube_yaw=cube_yaw)
+    controller.reset(trajectory)
+    start = time.perf_counter()
+    for k in range(steps):
+        sim.set_goal_marker(goals[k])
+        try:
+            tau = controller.step(obs)
+        except Exception as err:
+            raise ControllerError(
+                f"controller raised at step {k}: {type(err).__name__}: {err}",
+                step=k,
+                log=log.truncated(k),
+            ) from err
+        tau = np.asarray(tau, dtype=float) if tau is not None else np.full(nv, np.nan)
+        if tau.shape != (nv,) or not np.all(np.isfinite(tau)):
+            raise ControllerError(
+                f"controller returned an invalid torque at step {k}: expected {nv} finite "
+                f"values, got {tau!r}",
+                step=k,
+                log=log.truncated(k),
+            )
+        obs = sim.step(tau)
+        log.t[k] = obs.t
+        log.q[k] = obs.q
+        log.dq[k] = obs.dq
+        log.tau[k] = tau
+        log.cube_position[k] = obs.cube_position
+        log.cube_orientation[k] = obs.cube_orientation
+        log.tip_forces[k] = obs.tip_forces
+    wall = time.perf_counter() - start
+    log.goal[:] = goals
+    log.reward[:] = step_reward(goals, log.cube_position)
+    sim_time = steps * sim.control_dt
+    summary = EpisodeSummary(
+        cumulative_reward=float(np.sum(log.reward)),
+        steps=steps,
+        wall_time=wall,
+        real_time_factor=sim_time / wall if wall > 0 else float("inf"),
+    )
+    info = controller.episode_info() if hasattr(controller, "episode_info") else {}
+    return EpisodeResult(log=log, summary=summary, info=dict(info))
