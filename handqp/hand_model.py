@@ -8,6 +8,7 @@ and joint torque ``tau_max`` [N m]. Every limit taken from the URDF can be overr
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -96,6 +97,7 @@ class HandModel:
             raise InvalidLimits(
                 f"v_max and tau_max must be positive, got {self.v_max} and {self.tau_max}"
             )
+        self.lower_triangle = np.tril_indices(nv, -1)
         self.joint_names = [model.names[j] for j in range(1, model.njoints)]
         # Velocity indices of the joints that move each fingertip (its kinematic support).
         self.finger_joints: list[np.ndarray] = []
@@ -145,7 +147,9 @@ class HandModel:
             raise InvalidInput(f"{name} must be numeric with shape ({self.nv},)") from err
         if arr.shape != (self.nv,):
             raise InvalidInput(f"{name} must have shape ({self.nv},), got shape {arr.shape}")
-        if not np.all(np.isfinite(arr)):
+        # A sum is non-finite iff some entry is NaN/inf (or the values are so huge
+        # that they overflow, which is equally invalid input): one cheap reduction.
+        if not math.isfinite(float(arr.sum())):
             raise InvalidInput(f"{name} must be finite, got {arr}")
         return arr
 

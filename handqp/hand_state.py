@@ -47,7 +47,8 @@ class HandState:
     def compute(cls, hand: HandModel, q: np.ndarray, dq: np.ndarray) -> HandState:
         """Run Pinocchio once at (q, dq); inputs must already be validated."""
         model, data = hand.model, hand.data
-        pin.computeJointJacobians(model, data, q)
+        # One pass gives M (upper triangle), h = nle, g and the joint Jacobians.
+        pin.computeAllTerms(model, data, q, dq)
         pin.updateFramePlacements(model, data)
         m = hand.n_fingers
         tips = np.empty((m, 3))
@@ -55,8 +56,15 @@ class HandState:
         for i, fid in enumerate(hand.tip_frame_ids):
             tips[i] = data.oMf[fid].translation
             jac[i] = pin.getFrameJacobian(model, data, fid, _LWA)[:3]
-        h = pin.rnea(model, data, q, dq, np.zeros(model.nv)).copy()
-        g = pin.computeGeneralizedGravity(model, data, q).copy()
-        M = pin.crba(model, data, q).copy()
-        M = np.triu(M) + np.triu(M, 1).T
-        return cls(q=q.copy(), dq=dq.copy(), tip_positions=tips, tip_jacobians=jac, h=h, g=g, M=M)
+        M = data.M.copy()
+        lower = hand.lower_triangle
+        M[lower] = M.T[lower]
+        return cls(
+            q=q.copy(),
+            dq=dq.copy(),
+            tip_positions=tips,
+            tip_jacobians=jac,
+            h=data.nle.copy(),
+            g=data.g.copy(),
+            M=M,
+        )
