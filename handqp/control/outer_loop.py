@@ -1,0 +1,192 @@
+"""OuterLoop: state machine + grasp + interpolator + PID -> one CartesianCommand per step.
+
+The outer loop is shared by every controller; only the inner map (pseudo-inverse or
+QP) differs. Per step:
+
+1. the active goal is read from the trajectory at ``observation.step``;
+2. :class:`~handqp.control.state_machine.GraspStateMachine` picks the phase;
+3. approach phases (GoToInit, Align, Lower, Into) use a :class:`~handqp.control.pid.TipPD`
+   toward the phase's tip targets, with the seed's per-phase gains;
+4. MoveToGoal uses the interpolator's sub-goal and the seed's
+   :class:`~handqp.control.pid.CubePID`.
+
+Entering a phase resets that phase's controller; entering MoveToGoal also resets the
+interpolator, so each (re)grasp starts its sub-goals from the cube where it is.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from handqp.control.command import CartesianCommand
+from handqp.control.grasps import Grasp, TriangleGrasp
+from handqp.control.interpolation import Interpolator, MovingSubgoal
+from handqp.control.pid import (
+    SEED_SIM_ALIGN_GAINS,
+    SEED_SIM_GAINS,
+    SEED_SIM_GOTO_INIT_GAINS,
+    SEED_SIM_INTO_GAINS,
+    SEED_SIM_LOWER_GAINS,
+    CubePID,
+    PIDGains,
+    TipGains,
+    TipPD,
+)
+from handqp.control.state_machine import (
+    TRIFINGERPRO_INIT_TIP_POSITIONS,
+    GraspStateMachine,
+    Phase,
+    StateMachineConfig,
+)
+from handqp.errors import InvalidInput
+
+if TYPE_CHECKING:
+    from handqp.hand_state import HandState
+    from handqp.observation import Observation
+    from handqp.rrc.trajectory import Trajectory
+
+__all__ = ["OuterLoop"]
+
+
+class OuterLoop:
+    """The seed's outer loop, with every part swappable.
+
+    Args:
+        n_fingers: number of fingers m of the hand (3 for the TriFinger).
+        grasp: grasp rule; :class:`~handqp.control.grasps.TriangleGrasp` by default
+            (the seed's real-robot grasp).
+        interpolator: sub-goal generator; :class:`~handqp.control.interpolation.MovingSubgoal`
+            (7 cm, the seed code's) by default.
+        gains: MoveToGoal PID gains (:data:`~handqp.control.pid.SEED_SIM_GAINS`).
+        init_tip_positions: GoToInit tip targets, shape (m, 3) [m].
+        config: state-machine exits and timeouts.
+        go_to_init_gains, align_gains, lower_gains, into_gains: TipPD gains of the
+            approach phases (seed simulation values by default).
+    """
+
+    def __init__(
+        self,
+        n_fingers: int = 3,
+        grasp: Grasp | None = None,
+        interpolator: Interpolator | None = None,
+        gains: PIDGains = SEED_SIM_GAINS,
+        init_tip_positions: np.ndarray = TRIFINGERPRO_INIT_TIP_POSITIONS,
+        config: StateMachineConfig | None = None,
+        go_to_init_gains: TipGains = SEED_SIM_GOTO_INIT_GAINS,
+        align_gains: TipGains = SEED_SIM_ALIGN_GAINS,
+        lower_gains: TipGains = SEED_SIM_LOWER_GAINS,
+        into_gains: TipGains = SEED_SIM_INTO_GAINS,
+    ) -> None:
+        grasp = TriangleGrasp() if grasp is None else grasp
+        interpolator = MovingSubgoal() if interpolator is None else interpolator
+        if not isinstance(interpolator, Interpolator):
+            raise InvalidInput(f"interpolator must be an Interpolator, got {interpolator!r}")
+        if isinstance(n_fingers, bool) or not isinstance(n_fingers, int) or n_fingers < 1:
+            raise InvalidInput(f"n_fingers must be an int >= 1, got {n_fingers!r}")
+        if not isinstance(grasp, Grasp):
+            raise InvalidInput(f"grasp must be a Grasp, got {grasp!r}")
+        if grasp.n_fingers != n_fingers:
+            raise InvalidInput(
+                f"{grasp!r} is a {grasp.n_fingers}-finger grasp; the hand has {n_fingers} fingers"
+            )
+        self.n_fingers = n_fingers
+        self.interpolator = interpolator
+        self.state_machine = GraspStateMachine(grasp, init_tip_positions, config)
+        self.pid = CubePID(gains)
+        self.tip_controllers: dict[Phase, TipPD] = {
+            Phase.GO_TO_INIT: TipPD(go_to_init_gains),
+            Phase.ALIGN: TipPD(align_gains),
+            Phase.LOWER: TipPD(lower_gains),
+            Phase.INTO: TipPD(into_gains),
+        }
+        self._trajectory: Trajectory | None = None
+        self.subgoal: np.ndarray | None = None
+        """The sub-goal of the last MoveToGoal step, shape (3,) [m] (None otherwise)."""
+        self.goal: np.ndarray | None = None
+        """The active trajectory goal at the last step, shape (3,) [m]."""
+
+    @property
+    def phase(self) -> Phase:
+        """The current phase of the state machine."""
+        return self.state_machine.phase
+
+    @property
+    def grasp_held(self) -> bool:
+        """True while the cube is held."""
+        return self.state_machine.grasp_held
+
+    @property
+    def drops(self) -> int:
+        """Drops detected since :meth:`reset`."""
+        return self.state_machine.drops
+
+    @property
+    def regrasps(self) -> int:
+        """Completed grasps after the first since :meth:`reset`."""
+        return self.state_machine.regrasps
+
+    def reset(self, trajectory: Trajectory) -> None:
+        """Start an episode that follows ``trajectory`` (anything with ``goal_at(step)``)."""
+        if not callable(getattr(trajectory, "goal_at", None)):
+            raise InvalidInput("trajectory must provide goal_at(step) -> (3,) goal [m]")
+        self._trajectory = trajectory
+        self.state_machine.reset()
+        self.pid.reset()
+        self.interpolator.reset()
+        for controller in self.tip_controllers.values():
+            controller.reset()
+        self.subgoal = None
+        self.goal = None
+
+    def command(self, observation: Observation, state: HandState) -> CartesianCommand:
+        """The Cartesian command for this step.
+
+        Args:
+            observation: the step's observation (time [s], step, cube pose, tip forces).
+            state: the hand state at the observation's (q, dq); its tip positions and
+                Jacobians (for tip velocities) are used.
+        """
+        if self._trajectory is None:
+            raise InvalidInput("call OuterLoop.reset(trajectory) before command()")
+        m = self.n_fingers
+        tips = np.asarray(state.tip_positions, dtype=float)
+        if tips.shape != (m, 3):
+            raise InvalidInput(f"state.tip_positions must have shape ({m}, 3), got {tips.shape}")
+        goal = np.asarray(self._trajectory.goal_at(int(observation.step)), dtype=float)
+        cube = np.asarray(observation.cube_position, dtype=float)
+        self.goal = goal
+        sm = self.state_machine
+        phase = sm.update(
+            float(observation.t),
+            tips,
+            cube,
+            observation.cube_orientation,
+            observation.tip_forces,
+        )
+        if phase is Phase.MOVE_TO_GOAL:
+            if sm.phase_changed:
+                self.pid.reset()
+                self.interpolator.reset()
+            self.subgoal = self.interpolator.subgoal(cube, goal)
+            forces = self.pid.command(tips, cube, self.subgoal, goal=goal, t=float(observation.t))
+        else:
+            self.subgoal = None
+            controller = self.tip_controllers[phase]
+            if sm.phase_changed:
+                controller.reset()
+            velocities = None
+            if controller.gains.k_d > 0:
+                velocities = np.asarray(state.tip_jacobians) @ np.asarray(state.dq)
+            targets = sm.tip_targets
+            assert targets is not None
+            forces = controller.command(tips, targets, velocities)
+        return CartesianCommand(
+            forces=forces,
+            phase=phase.value,
+            grasp_held=sm.grasp_held,
+            contact_points=sm.contact_points,
+            contact_normals=sm.contact_normals,
+            cube_position=cube.copy(),
+        )
