@@ -54,6 +54,10 @@ TRIFINGERPRO_INIT_TIP_POSITIONS = np.array(
 world frame, shape (3, 3) [m] (forward kinematics of the robot-properties-fingers URDF)."""
 
 
+_TIME_EPS = 1e-9
+"""Slack on timeouts [s], so that t = k * dt summed in floats times out at k exactly."""
+
+
 class Phase(str, Enum):
     """The phases of the grasp state machine (their values name them in logs)."""
 
@@ -244,7 +248,8 @@ class GraspStateMachine:
         }
         limit = limits.get(self._phase)
         start = t if self._phase_start is None else self._phase_start
-        return limit is not None and t - start > limit
+        # 1 ns of slack: times summed from float steps land a few ulp off
+        return limit is not None and t - start > limit + _TIME_EPS
 
     def update(
         self,
