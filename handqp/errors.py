@@ -68,3 +68,12 @@ class SolverNotFound(HandQPError):
 
 class TimestepMismatch(HandQPError):
     """Physics and control time steps do not divide each other."""
+
+
+class NoSolutionFound(HandQPError):
+    """A QP backend failed or returned no usable solution; :attr:`problem` keeps the QP."""
+
+    def __init__(self, message: str, problem: object = None, status: str = "") -> None:
+        self.problem = problem
+        self.status = status
+        super().__init__(message)

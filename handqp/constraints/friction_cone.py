@@ -1,0 +1,150 @@
+r"""FrictionCone: keep each grasp contact force in an inscribed friction pyramid."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from handqp.constraints.constraint import Constraint, LinearConstraint
+from handqp.errors import InvalidInput
+
+if TYPE_CHECKING:
+    from handqp.hand_state import HandState
+    from handqp.tasks.contact_map import ContactMap
+
+__all__ = ["FrictionCone", "tangent_basis"]
+
+
+def tangent_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit tangents t1, t2 with (t1, t2, n) right-handed and orthonormal."""
+    n = normal / np.linalg.norm(normal)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t1 = np.cross(helper, n)
+    t1 /= np.linalg.norm(t1)
+    return t1, np.cross(n, t1)
+
+
+class FrictionCone(Constraint):
+    r"""Friction pyramid and normal-force bounds on the tip forces f_i = D_i u_i.
+
+    For each finger in contact with inward unit normal n_i and k face directions
+    :math:`d_j = \cos(2\pi j/k) t_1 + \sin(2\pi j/k) t_2`:
+
+    .. math::
+
+        d_j \cdot f_i \le \mu' \, n_i \cdot f_i, \quad j = 1..k, \qquad
+        f_{min} \le n_i \cdot f_i \le f_{max},
+
+    with :math:`\mu' = \text{margin} \cdot \mu \cos(\pi / k)`, the pyramid inscribed in
+    the cone :math:`\|f_t\| \le \mu f_n` (margin < 1 shrinks it further). f_min > 0
+    keeps the grasp closed (force-closure maintenance). Active only while
+    ``command.grasp_held`` and a contact map with normals is given. The rows are soft
+    (the squeeze can conflict with the torque limits): one slack per finger, in [N].
+
+    Args:
+        friction: Coulomb friction coefficient mu (1.0, the RRC cube).
+        n_faces: number of pyramid faces k >= 3.
+        f_min: minimum normal force [N]; 0.3 N: with mu = 1, three fingers at f_min
+            carry about the 0.92 N weight of the 94 g cube.
+        f_max: maximum normal force [N]; 5 N is above what the TriFingerPro's
+            0.397 N m can push, so it only guards against runaway squeezing.
+        margin: extra factor in (0, 1] on the pyramid's slope.
+        soft: whether the rows get slack (default True).
+        slack_weight: penalty on the slack [1/N^2].
+    """
+
+    def __init__(
+        self,
+        friction: float = 1.0,
+        n_faces: int = 4,
+        f_min: float = 0.3,
+        f_max: float = 5.0,
+        margin: float = 1.0,
+        soft: bool = True,
+        slack_weight: float = 1e5,
+    ) -> None:
+        super().__init__(soft=soft, slack_weight=slack_weight)
+        if not np.isfinite(friction) or friction <= 0:
+            raise InvalidInput(f"friction must be finite and > 0, got {friction}")
+        if int(n_faces) != n_faces or n_faces < 3:
+            raise InvalidInput(f"n_faces must be an integer >= 3, got {n_faces}")
+        if not (np.isfinite(f_min) and np.isfinite(f_max)) or not 0 <= f_min <= f_max:
+            raise InvalidInput(f"need 0 <= f_min <= f_max (finite) [N], got {f_min}, {f_max}")
+        if not 0 < margin <= 1:
+            raise InvalidInput(f"margin must be in (0, 1], got {margin}")
+        self.friction = float(friction)
+        self.n_faces = int(n_faces)
+        self.f_min = float(f_min)
+        self.f_max = float(f_max)
+        self.margin = float(margin)
+        angles = 2.0 * np.pi * np.arange(self.n_faces) / self.n_faces
+        self._cos = np.cos(angles)
+        self._sin = np.sin(angles)
+
+    @property
+    def slope(self) -> float:
+        """mu' = margin * mu * cos(pi / k), the inscribed pyramid's slope."""
+        return self.margin * self.friction * float(np.cos(np.pi / self.n_faces))
+
+    def is_active(self, command: object, contacts: ContactMap | None = None) -> bool:
+        """Active while a grasp is held and the contact map has normals."""
+        return (
+            bool(getattr(command, "grasp_held", False))
+            and contacts is not None
+            and contacts.n_contacts > 0
+            and contacts.normals is not None
+        )
+
+    def force_rows(self, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rows on one f_i per contact: (k, k + 2, 3) matrices C and (k + 2,) offsets b.
+
+        C_i f_i <= b holds the pyramid faces, then -n.f <= -f_min and n.f <= f_max.
+        """
+        k = normals.shape[0]
+        n_rows = self.n_faces + 2
+        C = np.empty((k, n_rows, 3))
+        for i in range(k):
+            n = normals[i] / np.linalg.norm(normals[i])
+            t1, t2 = tangent_basis(n)
+            faces = self._cos[:, None] * t1 + self._sin[:, None] * t2
+            C[i, : self.n_faces] = faces - self.slope * n
+            C[i, self.n_faces] = -n
+            C[i, self.n_faces + 1] = n
+        b = np.zeros(n_rows)
+        b[self.n_faces] = -self.f_min
+        b[self.n_faces + 1] = self.f_max
+        return C, b
+
+    def compute(
+        self, state: HandState, command: object, contacts: ContactMap | None = None
+    ) -> LinearConstraint:
+        """Rows C_i D_i u <= b per finger in contact, one slack per finger."""
+        nv = state.q.shape[0]
+        if not self.is_active(command, contacts):
+            return LinearConstraint.inactive(nv)
+        normals = np.asarray(contacts.normals, dtype=float)  # type: ignore[union-attr]
+        C, b = self.force_rows(normals)
+        k, n_rows = C.shape[0], C.shape[1]
+        D = contacts.matrix.reshape(k, 3, nv)  # type: ignore[union-attr]
+        G = np.einsum("irj,ijn->irn", C, D).reshape(k * n_rows, nv)
+        h = np.tile(b, k)
+        if not self.soft:
+            return LinearConstraint(G, h)
+        slack_index = np.repeat(np.arange(k), n_rows)
+        return LinearConstraint(G, h, slack_index=slack_index, n_slack=k)
+
+    def violation(
+        self,
+        u: np.ndarray,
+        state: HandState,
+        command: object,
+        contacts: ContactMap | None = None,
+    ) -> float:
+        """Largest row violation at u [N], computed on the forces f = D u."""
+        if not self.is_active(command, contacts):
+            return -np.inf
+        forces = contacts.forces(u)  # type: ignore[union-attr]
+        normals = np.asarray(contacts.normals, dtype=float)  # type: ignore[union-attr]
+        C, b = self.force_rows(normals)
+        return float(np.max(np.einsum("irj,ij->ir", C, forces) - b))

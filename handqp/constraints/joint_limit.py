@@ -1,0 +1,109 @@
+r"""JointLimit: joint position and velocity limits at torque level, soft."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from handqp.constraints.constraint import Constraint, LinearConstraint
+from handqp.errors import InvalidInput
+
+if TYPE_CHECKING:
+    from handqp.hand_model import HandModel
+    from handqp.hand_state import HandState
+    from handqp.tasks.contact_map import ContactMap
+
+__all__ = ["JointLimit"]
+
+
+class JointLimit(Constraint):
+    r"""Bound the joint acceleration so position and speed stay in their limits over T.
+
+    Contacts ignored, :math:`\ddot q = M^{-1} u`. Holding :math:`\ddot q` for a horizon T
+    keeps :math:`q(T) \le q_{max}` and :math:`\dot q(T) \le v_{max}` when
+
+    .. math::
+
+        \ddot q \le \bar a = \min\Big(\frac{2 (q_{max} - q - \dot q T)}{T^2},
+                                      \frac{v_{max} - \dot q}{T}\Big),
+        \qquad
+        \ddot q \ge \underline a = \max\Big(\frac{2 (q_{min} - q - \dot q T)}{T^2},
+                                            \frac{-v_{max} - \dot q}{T}\Big).
+
+    The set is never empty: where :math:`\underline a > \bar a` (a state already outside
+    its limits, or moving too fast) the lower bound is replaced by
+    :math:`\min(\underline a, \bar a)`. Row j is scaled by :math:`M_{jj}` so it reads in
+    [N m]: :math:`M_{jj} (M^{-1} u)_j \le M_{jj} \bar a_j`. The rows are soft (they
+    can conflict with the torque limits) with one slack per finger, in [N m].
+
+    Args:
+        hand: the hand (``q_min``, ``q_max`` [rad], ``v_max`` [rad/s], finger joints).
+        horizon: T [s].
+        soft: whether the rows get slack (default True).
+        slack_weight: penalty on the slack [1/(N m)^2].
+    """
+
+    def __init__(
+        self,
+        hand: HandModel,
+        horizon: float = 0.05,
+        soft: bool = True,
+        slack_weight: float = 1e5,
+    ) -> None:
+        super().__init__(soft=soft, slack_weight=slack_weight)
+        horizon = float(horizon)
+        if not np.isfinite(horizon) or horizon <= 0:
+            raise InvalidInput(f"horizon must be finite and > 0 [s], got {horizon}")
+        self.horizon = horizon
+        self.q_min = hand.q_min.copy()
+        self.q_max = hand.q_max.copy()
+        self.v_max = hand.v_max.copy()
+        nv = hand.nv
+        # One slack per finger (a joint belongs to the first finger that moves it).
+        group = np.full(nv, -1, dtype=int)
+        for i, joints in enumerate(hand.finger_joints):
+            free = joints[group[joints] < 0]
+            group[free] = i
+        extra = np.flatnonzero(group < 0)
+        n_groups = hand.n_fingers
+        if extra.size:
+            group[extra] = n_groups
+            n_groups += 1
+        self._group = group
+        self._n_groups = n_groups
+        self._slack_index = np.concatenate([group, group])
+
+    def acceleration_bounds(self, state: HandState) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper joint acceleration bounds [rad/s^2], lower <= upper always."""
+        T = self.horizon
+        q, dq = state.q, state.dq
+        upper = np.minimum(2.0 * (self.q_max - q - dq * T) / (T * T), (self.v_max - dq) / T)
+        lower = np.maximum(2.0 * (self.q_min - q - dq * T) / (T * T), (-self.v_max - dq) / T)
+        return np.minimum(lower, upper), upper
+
+    def compute(
+        self, state: HandState, command: object, contacts: ContactMap | None = None
+    ) -> LinearConstraint:
+        """Rows [S M^-1; -S M^-1] u <= [S a_up; -S a_low] with S = diag(M_jj)."""
+        lower, upper = self.acceleration_bounds(state)
+        scale = np.diag(state.M)
+        rows = scale[:, None] * np.linalg.inv(state.M)
+        G = np.vstack([rows, -rows])
+        h = np.concatenate([scale * upper, -scale * lower])
+        if not self.soft:
+            return LinearConstraint(G, h)
+        return LinearConstraint(G, h, slack_index=self._slack_index, n_slack=self._n_groups)
+
+    def violation(
+        self,
+        u: np.ndarray,
+        state: HandState,
+        command: object,
+        contacts: ContactMap | None = None,
+    ) -> float:
+        """Largest scaled row violation at u [N m]."""
+        lower, upper = self.acceleration_bounds(state)
+        ddq = np.linalg.solve(state.M, u)
+        scale = np.diag(state.M)
+        return float(np.max(scale * np.maximum(ddq - upper, lower - ddq)))

@@ -1,0 +1,285 @@
+r"""QPInnerMap: the inner map F -> tau as a quadratic program.
+
+.. math::
+
+    \min_{u, s \ge 0} \; \sum_i w_i \|J_i u - F_i\|^2 + \lambda \|u\|^2
+        + w_p \|u - u_{posture}\|^2 + w_o \|G D u - w_{des}\|^2 + \rho \|s\|^2
+
+subject to the torque limits (hard bounds), the joint limits at torque level (soft)
+and, while a grasp is held, the friction pyramids and normal-force bounds of the
+contact forces f = D u (soft). The command is tau = h + u.
+
+With no constraint active the minimiser is the seed's damped pseudo-inverse
+(:class:`~handqp.control.pseudo_inverse.PseudoInverseController`), so the map first
+computes that unconstrained minimiser in closed form (per-finger solves when the
+fingers share no joints) and returns it when it satisfies every constraint: it is then
+the QP optimum. Only otherwise is the QP assembled and passed to the backend. A
+failing backend gives the clipped closed form with ``fallback=True``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from handqp.constraints.constraint import Constraint
+from handqp.constraints.friction_cone import FrictionCone
+from handqp.constraints.joint_limit import JointLimit
+from handqp.constraints.torque_limit import TorqueLimit
+from handqp.control.command import CartesianCommand
+from handqp.control.inner_map import TorqueResult
+from handqp.control.pseudo_inverse import damped_pseudo_inverse_torque
+from handqp.errors import InvalidInput
+from handqp.hand_model import HandModel
+from handqp.hand_state import HandState
+from handqp.solvers.backend import QPBackend
+from handqp.solvers.build_qp import QPWorkspace, build_qp
+from handqp.solvers.qp_result import QPResult
+from handqp.solvers.registry import get_backend
+from handqp.tasks.contact_force_task import ContactForceTask
+from handqp.tasks.contact_map import ContactMap
+from handqp.tasks.damping_task import DampingTask
+from handqp.tasks.fingertip_task import FingertipTask
+from handqp.tasks.object_wrench_task import ObjectWrenchTask
+from handqp.tasks.posture_task import PostureTask
+from handqp.tasks.task import Task
+
+__all__ = ["QPInnerMap"]
+
+_FAST_TASKS = (FingertipTask, DampingTask, PostureTask)
+
+
+class QPInnerMap:
+    """The QP inner map; same ``torque(state, command)`` interface as the pseudo-inverse.
+
+    Args:
+        hand: the hand (limits, finger joints).
+        solver: backend name ("daqp", "proxsuite", "osqp" or a qpsolvers name) or a
+            :class:`~handqp.solvers.backend.QPBackend`.
+        damping: lambda of the :class:`~handqp.tasks.DampingTask` (1e-6, the seed's).
+        fingertip_weight: weight w_i of every :class:`~handqp.tasks.FingertipTask`.
+        posture_weight: weight of the :class:`~handqp.tasks.PostureTask` (0: off).
+        posture_reference: its q_ref [rad] (default ``hand.q_default``).
+        wrench_weight: weight of the :class:`~handqp.tasks.ObjectWrenchTask` while a
+            grasp is held (0: off).
+        object_mass: the object's mass for the wrench task [kg].
+        contact_force_weight: weight of the :class:`~handqp.tasks.ContactForceTask`
+            while a grasp is held (0: off).
+        friction: mu of the :class:`~handqp.constraints.FrictionCone`.
+        n_faces: faces of the friction pyramid.
+        f_min, f_max: normal-force bounds [N].
+        horizon: horizon T of the :class:`~handqp.constraints.JointLimit` [s].
+        slack_weight: penalty weight of all slack variables.
+        contact_damping: epsilon [m^2] of the contact map D.
+        closed_form_first: return the unconstrained minimiser when it is feasible
+            (exact; False forces every step through the backend).
+        tasks, constraints: extra tasks and constraints added to the defaults.
+
+    Attributes:
+        last_result: the backend's :class:`~handqp.solvers.qp_result.QPResult` of the
+            last step, or None when the closed form was returned.
+        stats: counters: steps, qp_solves, fallbacks, final_clips.
+    """
+
+    def __init__(
+        self,
+        hand: HandModel,
+        solver: str | QPBackend = "daqp",
+        *,
+        damping: float = 1e-6,
+        fingertip_weight: float = 1.0,
+        posture_weight: float = 0.0,
+        posture_reference: Sequence[float] | np.ndarray | None = None,
+        wrench_weight: float = 0.0,
+        object_mass: float = 0.094,
+        contact_force_weight: float = 0.0,
+        friction: float = 1.0,
+        n_faces: int = 4,
+        f_min: float = 0.3,
+        f_max: float = 5.0,
+        horizon: float = 0.05,
+        slack_weight: float = 1e5,
+        contact_damping: float = 1e-10,
+        closed_form_first: bool = True,
+        tasks: Sequence[Task] = (),
+        constraints: Sequence[Constraint] = (),
+    ) -> None:
+        self.hand = hand
+        self.backend = get_backend(solver) if isinstance(solver, str) else solver
+        self.damping_task = DampingTask(damping)
+        self.fingertip_tasks = [FingertipTask(i, fingertip_weight) for i in range(hand.n_fingers)]
+        q_ref = hand.q_default if posture_reference is None else posture_reference
+        self.posture_task = PostureTask(q_ref, weight=posture_weight)
+        self.wrench_task = ObjectWrenchTask(wrench_weight, object_mass=object_mass)
+        self.contact_force_task = ContactForceTask(contact_force_weight)
+        self.extra_tasks = list(tasks)
+        self.torque_limit = TorqueLimit(hand)
+        self.joint_limit = JointLimit(hand, horizon=horizon, slack_weight=slack_weight)
+        self.friction_cone = FrictionCone(
+            friction=friction, n_faces=n_faces, f_min=f_min, f_max=f_max, slack_weight=slack_weight
+        )
+        self.extra_constraints = list(constraints)
+        if not np.isfinite(contact_damping) or contact_damping < 0:
+            raise InvalidInput(f"contact_damping must be finite and >= 0, got {contact_damping}")
+        self.contact_damping = float(contact_damping)
+        self.closed_form_first = bool(closed_form_first)
+        self.workspace = QPWorkspace()
+        self.last_result: QPResult | None = None
+        self.stats = {"steps": 0, "qp_solves": 0, "fallbacks": 0, "final_clips": 0}
+        self._batch = self._finger_batch(hand)
+        self._eye = np.eye(hand.nv)
+
+    @staticmethod
+    def _finger_batch(hand: HandModel) -> tuple[np.ndarray, np.ndarray] | None:
+        """Index arrays for per-finger batched solves, or None if fingers share joints,
+        leave joints out, or differ in size."""
+        joints = hand.finger_joints
+        sizes = {j.size for j in joints}
+        all_joints = np.concatenate(joints)
+        if (
+            len(sizes) != 1
+            or np.unique(all_joints).size != all_joints.size
+            or all_joints.size != hand.nv
+        ):
+            return None
+        return np.arange(hand.n_fingers)[:, None], np.stack(joints)
+
+    @property
+    def tasks(self) -> list[Task]:
+        """All tasks, in assembly order."""
+        return [
+            *self.fingertip_tasks,
+            self.damping_task,
+            self.posture_task,
+            self.wrench_task,
+            self.contact_force_task,
+            *self.extra_tasks,
+        ]
+
+    @property
+    def constraints(self) -> list[Constraint]:
+        """All constraints, in assembly order."""
+        return [self.torque_limit, self.joint_limit, self.friction_cone, *self.extra_constraints]
+
+    def contact_map(self, state: HandState, command: CartesianCommand) -> ContactMap | None:
+        """The contact map of the fingers in contact while a grasp is held, else None.
+
+        A finger is in contact when its row of ``command.contact_normals`` is finite and
+        non-zero; its point is the row of ``command.contact_points`` (or its tip).
+        """
+        if not command.grasp_held or command.contact_normals is None:
+            return None
+        normals = np.asarray(command.contact_normals, dtype=float)
+        if normals.shape != (self.hand.n_fingers, 3):
+            raise InvalidInput(f"contact_normals must have shape ({self.hand.n_fingers}, 3)")
+        norms = np.linalg.norm(normals, axis=1)
+        fingers = np.flatnonzero(np.isfinite(norms) & (norms > 1e-9))
+        if fingers.size == 0:
+            return None
+        if command.contact_points is not None:
+            points = np.asarray(command.contact_points, dtype=float)[fingers]
+        else:
+            points = state.tip_positions[fingers]
+        return ContactMap.from_state(
+            state,
+            self.hand.finger_joints,
+            fingers,
+            points=points,
+            normals=normals[fingers] / norms[fingers, None],
+            damping=self.contact_damping,
+        )
+
+    def unconstrained(
+        self, state: HandState, command: CartesianCommand, contacts: ContactMap | None
+    ) -> np.ndarray:
+        """The minimiser of the task cost alone, u [N m] (per-finger solves when possible)."""
+        coupled = self.extra_tasks or (
+            contacts is not None
+            and (self.wrench_task.is_active(command, contacts) or self.contact_force_task.weight)
+        )
+        forces = np.asarray(command.forces, dtype=float)
+        wp = self.posture_task.weight
+        if self._batch is not None and not coupled:
+            rows, idx = self._batch
+            weights = np.array([t.weight for t in self.fingertip_tasks])
+            jt = state.tip_jacobians[rows, :, idx]  # (m, n_f, 3) = J_i^T per finger
+            H = weights[:, None, None] * (jt @ jt.transpose(0, 2, 1))
+            H += (self.damping_task.weight + wp) * np.eye(idx.shape[1])
+            rhs = weights[:, None] * (jt @ forces[:, :, None])[:, :, 0]
+            if wp > 0:
+                rhs += wp * self.posture_task.compute_error(state, command)[idx]
+            u = np.empty(self.hand.nv)
+            u[idx] = np.linalg.solve(H, rhs[:, :, None])[:, :, 0]
+            return u
+        nv = self.hand.nv
+        H = np.zeros((nv, nv))
+        c = np.zeros(nv)
+        for task in self.tasks:
+            if task.is_active(command, contacts):
+                objective = task.compute_objective(state, command, contacts)
+                H += objective.H
+                c += objective.c
+        return np.linalg.solve(H, -c)
+
+    def _fallback(self, state: HandState, command: CartesianCommand, reason: str) -> TorqueResult:
+        self.stats["fallbacks"] += 1
+        forces = np.asarray(command.forces, dtype=float)
+        raw = state.h.copy()
+        if forces.shape == (self.hand.n_fingers, 3) and np.all(np.isfinite(forces)):
+            u = damped_pseudo_inverse_torque(state.jacobian, forces, self.damping_task.weight)
+            if np.all(np.isfinite(u)):
+                raw += u
+        tau = self.hand.clip_torque(raw) if np.all(np.isfinite(raw)) else np.zeros(self.hand.nv)
+        return TorqueResult(
+            tau=tau, status=f"fallback: {reason}", clipped=bool(np.any(tau != raw)), fallback=True
+        )
+
+    def torque(self, state: HandState, command: CartesianCommand) -> TorqueResult:
+        """Map the command to a torque; never raises (failures fall back, see the class)."""
+        self.stats["steps"] += 1
+        self.last_result = None
+        try:
+            forces = np.asarray(command.forces, dtype=float)
+            if forces.shape != (self.hand.n_fingers, 3) or not np.all(np.isfinite(forces)):
+                return self._fallback(state, command, "invalid command")
+            contacts = self.contact_map(state, command)
+            u = None
+            if self.closed_form_first:
+                u0 = self.unconstrained(state, command, contacts)
+                if np.all(np.isfinite(u0)) and all(
+                    c.violation(u0, state, command, contacts) <= 0.0 for c in self.constraints
+                ):
+                    u = u0
+            slack = 0.0
+            solve_time = 0.0
+            if u is None:
+                start = time.perf_counter()
+                problem = build_qp(
+                    state, command, self.tasks, self.constraints, contacts, self.workspace
+                )
+                self.stats["qp_solves"] += 1
+                result = self.backend.solve(problem)
+                solve_time = time.perf_counter() - start
+                self.last_result = result
+                if not result.found:
+                    return self._fallback(state, command, f"{self.backend.name}: {result.status}")
+                u = result.u
+                slack = result.max_slack
+            raw = state.h + u
+            tau = self.hand.clip_torque(raw)
+            if not np.all(np.isfinite(tau)):
+                return self._fallback(state, command, "non-finite torque")
+            clipped = bool(np.any(np.abs(tau - raw) > 1e-9))
+            if clipped:
+                self.stats["final_clips"] += 1
+            return TorqueResult(
+                tau=tau,
+                status="clipped" if clipped else "ok",
+                clipped=clipped,
+                slack=slack,
+                solve_time=solve_time,
+            )
+        except Exception as err:  # the control loop must never see an exception
+            return self._fallback(state, command, f"{type(err).__name__}: {err}")

@@ -1,0 +1,43 @@
+"""QpsolversBackend: any solver qpsolvers knows, through ``qpsolvers.solve_problem``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from handqp.solvers.backend import QPBackend, RawSolution
+from handqp.solvers.qp_problem import QPProblem
+
+__all__ = ["QpsolversBackend"]
+
+_BIG = 1e20  # finite stand-in for infinite bounds (some solvers reject inf)
+
+
+class QpsolversBackend(QPBackend):
+    """A qpsolvers backend by name (e.g. "quadprog"); no persistent state.
+
+    Args:
+        solver: the qpsolvers solver name.
+        **settings: passed to ``qpsolvers.solve_problem``.
+    """
+
+    def __init__(self, solver: str, **settings: object) -> None:
+        import qpsolvers
+
+        self._qpsolvers = qpsolvers
+        self.name = solver
+        self.settings = settings
+
+    def _solve(self, problem: QPProblem) -> RawSolution:
+        lb = np.maximum(problem.lb, -_BIG)
+        ub = np.minimum(problem.ub, _BIG)
+        qp = self._qpsolvers.Problem(problem.P, problem.q, problem.G, problem.h, lb=lb, ub=ub)
+        solution = self._qpsolvers.solve_problem(qp, solver=self.name, **self.settings)
+        found = bool(solution.found) and solution.x is not None
+        return RawSolution(
+            solution.x if found else None,
+            solved=found,
+            status="solved" if found else "not found",
+        )
+
+    def __repr__(self) -> str:
+        return f"QpsolversBackend({self.name!r})"

@@ -1,0 +1,103 @@
+r"""ObjectWrenchTask: make the tip forces produce the object's desired wrench."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from handqp.errors import InvalidInput
+from handqp.tasks.task import Task, check_weight
+
+if TYPE_CHECKING:
+    from handqp.hand_state import HandState
+    from handqp.tasks.contact_map import ContactMap
+
+__all__ = ["ObjectWrenchTask", "grasp_matrix"]
+
+GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2]
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def grasp_matrix(points: np.ndarray, center: np.ndarray) -> np.ndarray:
+    r"""Grasp matrix :math:`G = [I \dots I; [p_1 - c]_\times \dots [p_k - c]_\times]`, (6, 3k).
+
+    Args:
+        points: contact points p_i in the world, shape (k, 3) [m].
+        center: object centre c, shape (3,) [m].
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    k = points.shape[0]
+    G = np.zeros((6, 3 * k))
+    for i in range(k):
+        G[:3, 3 * i : 3 * i + 3] = np.eye(3)
+        G[3:, 3 * i : 3 * i + 3] = _skew(points[i] - center)
+    return G
+
+
+class ObjectWrenchTask(Task):
+    r"""Track the object wrench: :math:`w \|G D u - w_{des}\|^2`.
+
+    G is the grasp matrix at the contact points (:func:`grasp_matrix`), D the contact
+    map (f = D u, :class:`~handqp.tasks.contact_map.ContactMap`) and
+
+    .. math:: w_{des} = [m_o (a_{ref} - g); 0]
+
+    the force [N] and torque [N m] about the object centre that give it the reference
+    acceleration a_ref [m/s^2] (``command.object_acceleration``) against gravity g.
+    Active only with a contact map and ``command.cube_position``.
+
+    Args:
+        weight: task weight w.
+        object_mass: m_o [kg] (0.094, the RRC cube).
+        gravity: g, shape (3,) [m/s^2].
+    """
+
+    def __init__(
+        self,
+        weight: float = 1.0,
+        object_mass: float = 0.094,
+        gravity: np.ndarray | None = None,
+    ) -> None:
+        super().__init__(weight)
+        self.object_mass = check_weight(object_mass, "object_mass")
+        self.gravity = GRAVITY.copy() if gravity is None else np.asarray(gravity, dtype=float)
+        if self.gravity.shape != (3,):
+            raise InvalidInput(f"gravity must have shape (3,), got {self.gravity.shape}")
+
+    def is_active(self, command: object, contacts: ContactMap | None = None) -> bool:
+        """Active with a positive weight, contacts and a cube position."""
+        return (
+            self.weight > 0.0
+            and contacts is not None
+            and contacts.n_contacts > 0
+            and getattr(command, "cube_position", None) is not None
+        )
+
+    def desired_wrench(self, command: object) -> np.ndarray:
+        """w_des = [m_o (a_ref - g); 0], shape (6,) [N, N m]."""
+        accel = np.asarray(getattr(command, "object_acceleration", np.zeros(3)), dtype=float)
+        wrench = np.zeros(6)
+        wrench[:3] = self.object_mass * (accel - self.gravity)
+        return wrench
+
+    def compute_error(
+        self, state: HandState, command: object, contacts: ContactMap | None = None
+    ) -> np.ndarray:
+        """The desired wrench w_des, shape (6,)."""
+        return self.desired_wrench(command)
+
+    def compute_jacobian(
+        self, state: HandState, command: object, contacts: ContactMap | None = None
+    ) -> np.ndarray:
+        """G D, shape (6, nv)."""
+        if contacts is None:
+            raise InvalidInput("ObjectWrenchTask needs a ContactMap")
+        points = contacts.points
+        if points is None:
+            points = state.tip_positions[list(contacts.fingers)]
+        center = np.asarray(command.cube_position, dtype=float)  # type: ignore[attr-defined]
+        return grasp_matrix(points, center) @ contacts.matrix
