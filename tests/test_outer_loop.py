@@ -1,0 +1,130 @@
+"""OuterLoop on a toy kinematic hand: phases in order, command fields, cube reaches goal."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from handqp.control import (
+    CartesianCommand,
+    LinearInterpolation,
+    MovingSubgoal,
+    NoInterpolation,
+    OuterLoop,
+    ThreeJawChuckGrasp,
+    TriangleGrasp,
+)
+from handqp.control.state_machine import TRIFINGERPRO_INIT_TIP_POSITIONS
+from handqp.errors import InvalidInput
+from handqp.hand_state import HandState
+from handqp.observation import Observation
+from handqp.rrc.trajectory import Trajectory
+
+START_TIPS = np.array([[0.086, 0.061, 0.079], [0.010, -0.105, 0.079], [-0.096, 0.044, 0.079]])
+CUBE = np.array([0.0, 0.0, 0.0325])
+IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def hand_state(tips: np.ndarray) -> HandState:
+    """A HandState with the given tips; other fields are placeholders (unused)."""
+    return HandState(
+        q=np.zeros(9),
+        dq=np.zeros(9),
+        tip_positions=tips.copy(),
+        tip_jacobians=np.zeros((3, 3, 9)),
+        h=np.zeros(9),
+        g=np.zeros(9),
+        M=np.eye(9),
+    )
+
+
+def run(loop: OuterLoop, goal: np.ndarray, steps: int, gain: float = 0.05):
+    """Toy plant: tips move by gain * F; tips stop at the faces in Into (and push);
+    a held cube moves with the mean tip motion."""
+    trajectory = Trajectory(start_steps=np.array([0]), goals=goal[None, :])
+    loop.reset(trajectory)
+    tips, cube, forces = START_TIPS.copy(), CUBE.copy(), np.zeros((3, 3))
+    phases, commands = [], []
+    for k in range(steps):
+        obs = Observation(
+            t=k * 0.001,
+            step=k,
+            q=np.zeros(9),
+            dq=np.zeros(9),
+            tau=np.zeros(9),
+            cube_position=cube.copy(),
+            cube_orientation=IDENTITY,
+            tip_forces=forces,
+        )
+        cmd = loop.command(obs, hand_state(tips))
+        commands.append(cmd)
+        if not phases or phases[-1] != cmd.phase:
+            phases.append(cmd.phase)
+        motion = gain * cmd.forces
+        if cmd.phase == "into":
+            contact = loop.state_machine.targets.tip_targets
+            tips = tips + motion
+            # a tip that reaches its face stays there and pushes
+            reach = np.linalg.norm(contact - cube, axis=1) + 1e-4
+            at_face = np.linalg.norm(tips - cube, axis=1) <= reach
+            tips[at_face] = contact[at_face]
+            forces = np.where(at_face[:, None], 0.3, 0.0) * np.ones((3, 3))
+        elif cmd.phase == "move_to_goal":
+            shift = motion.mean(axis=0)
+            tips = tips + shift
+            cube = cube + shift
+        else:
+            tips = tips + motion
+            forces = np.zeros((3, 3))
+    return phases, commands, cube
+
+
+@pytest.mark.parametrize(
+    "interpolator", [NoInterpolation(), LinearInterpolation(5), MovingSubgoal()]
+)
+def test_full_sequence_reaches_the_goal(interpolator):
+    goal = np.array([0.05, 0.03, 0.07])
+    loop = OuterLoop(grasp=TriangleGrasp(), interpolator=interpolator)
+    phases, commands, cube = run(loop, goal, 4000)
+    assert phases == ["go_to_init", "align", "lower", "into", "move_to_goal"]
+    assert np.linalg.norm(cube - goal) < 0.005
+    last = commands[-1]
+    assert isinstance(last, CartesianCommand)
+    assert last.grasp_held and last.forces.shape == (3, 3)
+    assert last.contact_points.shape == (3, 3) and last.contact_normals.shape == (3, 3)
+    np.testing.assert_allclose(np.linalg.norm(last.contact_normals, axis=1), 1.0)
+    np.testing.assert_allclose(last.cube_position, cube, atol=0.01)
+    assert commands[0].phase == "go_to_init" and not commands[0].grasp_held
+    assert commands[0].contact_points is None
+    assert loop.drops == 0 and loop.regrasps == 0
+
+
+def test_go_to_init_command_is_the_seed_tip_pd():
+    loop = OuterLoop(grasp=ThreeJawChuckGrasp())
+    loop.reset(Trajectory(start_steps=np.array([0]), goals=CUBE[None, :]))
+    obs = Observation(
+        t=0.0,
+        step=0,
+        q=np.zeros(9),
+        dq=np.zeros(9),
+        tau=np.zeros(9),
+        cube_position=CUBE,
+        cube_orientation=IDENTITY,
+        tip_forces=np.zeros((3, 3)),
+    )
+    cmd = loop.command(obs, hand_state(START_TIPS))
+    np.testing.assert_allclose(cmd.forces, 0.5 * (TRIFINGERPRO_INIT_TIP_POSITIONS - START_TIPS))
+    assert cmd.phase == "go_to_init" and loop.phase.value == "go_to_init"
+
+
+def test_outer_loop_validation():
+    loop = OuterLoop()
+    obs = Observation(0.0, 0, np.zeros(9), np.zeros(9), np.zeros(9), CUBE, IDENTITY, None)
+    with pytest.raises(InvalidInput):
+        loop.command(obs, hand_state(START_TIPS))  # no reset(trajectory) yet
+    with pytest.raises(InvalidInput):
+        loop.reset(object())  # type: ignore[arg-type]
+    with pytest.raises(InvalidInput):
+        OuterLoop(n_fingers=4)
+    with pytest.raises(InvalidInput):
+        OuterLoop(interpolator="linear")  # type: ignore[arg-type]
