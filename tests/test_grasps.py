@@ -67,9 +67,7 @@ def test_triangle_above_lowered_geometry():
 
 def test_triangle_contacts_and_normals():
     t = TriangleGrasp().targets(CUBE, IDENTITY)
-    np.testing.assert_allclose(
-        t.contact_normals, [[0, -1, 0], [-1, 0, 0], [1, 0, 0]], atol=1e-15
-    )
+    np.testing.assert_allclose(t.contact_normals, [[0, -1, 0], [-1, 0, 0], [1, 0, 0]], atol=1e-15)
     offside = -(H + R_TIP) * math.tan(math.radians(30.0))  # -0.024537 m
     np.testing.assert_allclose(
         t.contact_points - CUBE,

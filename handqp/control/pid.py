@@ -179,12 +179,10 @@ class _Schedule:
     """k_p growth: times ``factor`` every ``interval`` calls, at most ``max_increases``."""
 
     def __init__(self, k_p: float, factor: float, interval: int, max_increases: int) -> None:
-        self.k_p0, self.factor, self.interval, self.max_increases = (
-            k_p,
-            factor,
-            interval,
-            max_increases,
-        )
+        self.k_p0 = k_p
+        self.factor = factor
+        self.interval = interval
+        self.max_increases = max_increases
         self.reset()
 
     def reset(self) -> None:
