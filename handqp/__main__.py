@@ -1,0 +1,79 @@
+"""Command line: ``handqp run`` runs one seeded RRC 2021 episode in MuJoCo.
+
+Examples::
+
+    handqp run                       # 120 s, seed 0, pseudo-inverse, triangle grasp
+    handqp run --controller qp --grasp chuck --steps 20000
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from handqp.control.controller import GRASPS, INNER_MAPS, INTERPOLATIONS, make_controller
+from handqp.errors import HandQPError
+from handqp.hands import trifingerpro
+from handqp.rrc.trajectory import EPISODE_LENGTH, Trajectory, sample_trajectory
+
+
+def _run(args: argparse.Namespace) -> int:
+    from handqp.sim import Simulator, run_episode
+
+    hand = trifingerpro()
+    if args.trajectory:
+        trajectory = Trajectory.load_json(args.trajectory)
+    else:
+        trajectory = sample_trajectory(np.random.default_rng(args.seed))
+    controller = make_controller(
+        hand,
+        inner=args.controller,
+        grasp=args.grasp,
+        interpolation=args.interpolation,
+        yaw_aware=args.yaw_aware,
+        **({"solver": args.solver} if args.controller == "qp" else {}),
+    )
+    sim = Simulator(hand)
+    print(
+        f"handqp run: {args.controller} / {args.grasp} grasp / {args.interpolation} "
+        f"interpolation, seed {args.seed}, {args.steps} steps ({args.steps / 1000:.0f} s)"
+    )
+    result = run_episode(sim, controller, trajectory, steps=args.steps)
+    s, info = result.summary, result.info
+    print(f"cumulative reward  {s.cumulative_reward:10.1f}")
+    print(f"drops / regrasps   {info['drops']} / {info['regrasps']}")
+    print(f"clipped steps      {100 * float(info['clipped_fraction']):.1f} %")  # type: ignore[arg-type]
+    print(f"real-time factor   {s.real_time_factor:.2f}")
+    if args.log:
+        result.log.save(args.log)
+        print(f"log written to {args.log}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``handqp`` console script."""
+    parser = argparse.ArgumentParser(prog="handqp", description="QP control of robot hands")
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run one simulated RRC 2021 episode")
+    run.add_argument("--seed", type=int, default=0, help="trajectory seed (default 0)")
+    run.add_argument("--steps", type=int, default=EPISODE_LENGTH, help="control steps")
+    run.add_argument("--controller", choices=INNER_MAPS, default="pinv")
+    run.add_argument("--grasp", choices=GRASPS, default="triangle")
+    run.add_argument("--interpolation", choices=INTERPOLATIONS, default="linear")
+    run.add_argument("--yaw-aware", action="store_true", help="grasp faces from the cube yaw")
+    run.add_argument("--solver", default="daqp", help="QP backend (with --controller qp)")
+    run.add_argument("--trajectory", help="RRC trajectory JSON instead of a sampled one")
+    run.add_argument("--log", help="save the episode log (.npz) here")
+    args = parser.parse_args(argv)
+    try:
+        return _run(args)
+    except HandQPError as err:
+        print(f"handqp: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,199 @@
+"""HandController: an outer loop and an inner map behind ``reset`` / ``step``.
+
+This is the object the episode runner (or a robot driver) calls. Per step it
+computes the :class:`~handqp.hand_state.HandState` once, asks the
+:class:`~handqp.control.outer_loop.OuterLoop` for a Cartesian command and the inner
+map (pseudo-inverse or QP) for the torque, and keeps per-episode statistics.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from handqp.control.command import CartesianCommand
+from handqp.control.grasps import Grasp, PerimeterGrasp, ThreeJawChuckGrasp, TriangleGrasp
+from handqp.control.inner_map import InnerMap, TorqueResult
+from handqp.control.interpolation import (
+    Interpolator,
+    LinearInterpolation,
+    MovingSubgoal,
+    NoInterpolation,
+)
+from handqp.control.outer_loop import OuterLoop
+from handqp.control.pid import SEED_SIM_GAINS, PIDGains
+from handqp.control.pseudo_inverse import PseudoInverseController
+from handqp.errors import HandQPError, InvalidInput
+from handqp.hand_model import HandModel
+from handqp.observation import Observation
+from handqp.rrc.trajectory import Trajectory
+
+__all__ = ["ControllerStats", "HandController", "make_controller"]
+
+GRASPS = ("triangle", "chuck", "chuck-perimeter")
+INTERPOLATIONS = ("none", "linear", "moving")
+INNER_MAPS = ("pinv", "qp")
+
+
+@dataclass
+class ControllerStats:
+    """Counters of one episode.
+
+    Attributes:
+        steps: control steps taken.
+        clipped: steps where clipping to the torque limits changed the torque.
+        fallbacks: steps where the inner map fell back to the clipped closed form.
+        invalid_observations: steps whose observation could not be used (safe torque).
+        max_slack: largest constraint slack a QP needed.
+        step_times: wall time of each step [s].
+    """
+
+    steps: int = 0
+    clipped: int = 0
+    fallbacks: int = 0
+    invalid_observations: int = 0
+    max_slack: float = 0.0
+    step_times: list[float] = field(default_factory=list)
+
+
+class HandController:
+    """Outer loop + inner map, with the ``reset(trajectory)`` / ``step(obs)`` interface.
+
+    Args:
+        hand: the hand model (kinematics, limits).
+        outer: the outer loop (state machine, grasp, interpolation, PID).
+        inner: the inner map, e.g. :class:`PseudoInverseController` or a QP inner map.
+
+    Attributes:
+        last_command: the outer loop's command of the last step.
+        last_result: the inner map's :class:`TorqueResult` of the last step.
+        stats: :class:`ControllerStats` since the last :meth:`reset`.
+    """
+
+    def __init__(self, hand: HandModel, outer: OuterLoop, inner: InnerMap) -> None:
+        if outer.n_fingers != hand.n_fingers:
+            raise InvalidInput(
+                f"outer loop has {outer.n_fingers} fingers, the hand {hand.n_fingers}"
+            )
+        self.hand = hand
+        self.outer = outer
+        self.inner = inner
+        self.last_command: CartesianCommand | None = None
+        self.last_result: TorqueResult | None = None
+        self.stats = ControllerStats()
+
+    def reset(self, trajectory: Trajectory) -> None:
+        """Start a new episode following ``trajectory``."""
+        self.outer.reset(trajectory)
+        self.last_command = None
+        self.last_result = None
+        self.stats = ControllerStats()
+        reset_inner = getattr(self.inner, "reset", None)
+        if callable(reset_inner):
+            reset_inner()
+
+    def step(self, observation: Observation) -> np.ndarray:
+        """Torque command for this observation [N m]: finite and inside the limits.
+
+        An observation whose joint state is unusable (wrong shape, NaN/inf) yields a
+        zero torque and counts in ``stats.invalid_observations``.
+        """
+        start = time.perf_counter()
+        stats = self.stats
+        stats.steps += 1
+        try:
+            state = self.hand.state(observation.q, observation.dq)
+        except HandQPError:
+            stats.invalid_observations += 1
+            self.last_result = TorqueResult(
+                tau=np.zeros(self.hand.nv), status="invalid observation: zero torque"
+            )
+            stats.step_times.append(time.perf_counter() - start)
+            return self.last_result.tau
+        command = self.outer.command(observation, state)
+        result = self.inner.torque(state, command)
+        stats.clipped += bool(result.clipped)
+        stats.fallbacks += bool(result.fallback)
+        stats.max_slack = max(stats.max_slack, float(result.slack))
+        self.last_command = command
+        self.last_result = result
+        stats.step_times.append(time.perf_counter() - start)
+        return result.tau
+
+    def episode_info(self) -> dict[str, object]:
+        """Counters of the episode so far (used by the episode runner's result)."""
+        times = np.asarray(self.stats.step_times) if self.stats.step_times else np.zeros(1)
+        steps = max(self.stats.steps, 1)
+        return {
+            "drops": self.outer.drops,
+            "regrasps": self.outer.regrasps,
+            "phase": self.outer.phase.value,
+            "clipped_fraction": self.stats.clipped / steps,
+            "fallbacks": self.stats.fallbacks,
+            "invalid_observations": self.stats.invalid_observations,
+            "max_slack": self.stats.max_slack,
+            "step_time_median_us": float(np.median(times) * 1e6),
+            "step_time_p99_us": float(np.percentile(times, 99) * 1e6),
+        }
+
+
+def _grasp(name: str, yaw_aware: bool) -> Grasp:
+    if name == "triangle":
+        return TriangleGrasp(yaw_aware=yaw_aware)
+    if name == "chuck":
+        return ThreeJawChuckGrasp(yaw_aware=yaw_aware)
+    if name == "chuck-perimeter":
+        return PerimeterGrasp(ThreeJawChuckGrasp(yaw_aware=yaw_aware), TriangleGrasp(yaw_aware))
+    raise InvalidInput(f"unknown grasp {name!r}; valid: {', '.join(GRASPS)}")
+
+
+def _interpolator(name: str) -> Interpolator:
+    if name == "none":
+        return NoInterpolation()
+    if name == "linear":
+        return LinearInterpolation()
+    if name == "moving":
+        return MovingSubgoal()
+    raise InvalidInput(f"unknown interpolation {name!r}; valid: {', '.join(INTERPOLATIONS)}")
+
+
+def make_controller(
+    hand: HandModel,
+    *,
+    inner: str = "pinv",
+    grasp: str = "triangle",
+    interpolation: str = "linear",
+    yaw_aware: bool = False,
+    gains: PIDGains = SEED_SIM_GAINS,
+    solver: str = "daqp",
+    **inner_options: object,
+) -> HandController:
+    """Build a controller by names: the seed's (``inner="pinv"``) or the QP's.
+
+    Args:
+        hand: the hand.
+        inner: "pinv" (the seed's damped pseudo-inverse) or "qp".
+        grasp: "triangle", "chuck" or "chuck-perimeter" (chuck, triangle beyond 0.12 m).
+        interpolation: "none", "linear" (N equidistant sub-goals) or "moving" (7 cm).
+        yaw_aware: choose the grasped faces from the cube's yaw.
+        gains: MoveToGoal PID gains.
+        solver: QP backend name (only for ``inner="qp"``).
+        inner_options: keyword arguments of the inner map.
+    """
+    outer = OuterLoop(
+        n_fingers=hand.n_fingers,
+        grasp=_grasp(grasp, yaw_aware),
+        interpolator=_interpolator(interpolation),
+        gains=gains,
+    )
+    if inner == "pinv":
+        inner_map: InnerMap = PseudoInverseController(hand, **inner_options)  # type: ignore[arg-type]
+    elif inner == "qp":
+        from handqp.control.qp_controller import QPInnerMap
+
+        inner_map = QPInnerMap(hand, solver, **inner_options)  # type: ignore[arg-type]
+    else:
+        raise InvalidInput(f"unknown inner map {inner!r}; valid: {', '.join(INNER_MAPS)}")
+    return HandController(hand, outer, inner_map)
