@@ -53,6 +53,43 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from handqp.bench import aggregate, run_benchmark, write_report
+
+    configs = args.configs.split(",")
+    variants = args.variant.split(",")
+    total = args.episodes * len(configs) * len(variants)
+    command = "handqp bench " + " ".join(sys.argv[2:] if args.argv is None else args.argv)
+    with tqdm(total=total, unit="episode", desc="benchmark") as bar:
+
+        def done(metrics: dict[str, object]) -> None:
+            bar.set_postfix_str(f"{metrics['config']}: {float(metrics['cumulative_reward']):.0f}")  # type: ignore[arg-type]
+            bar.update()
+
+        episodes = run_benchmark(
+            Path(args.out),
+            configs=configs,
+            variants=variants,
+            episodes=args.episodes,
+            seed=args.seed,
+            steps=args.steps,
+            workers=args.workers,
+            resume=not args.no_resume,
+            on_done=done,
+        )
+    table = aggregate(episodes)
+    written = write_report(
+        Path(args.out), episodes, table, command.strip(), plots=not args.no_plots
+    )
+    print(written["markdown"].read_text())
+    print("written:", ", ".join(str(p) for p in written.values()))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``handqp`` console script."""
     parser = argparse.ArgumentParser(prog="handqp", description="QP control of robot hands")
@@ -67,8 +104,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     run.add_argument("--solver", default="daqp", help="QP backend (with --controller qp)")
     run.add_argument("--trajectory", help="RRC trajectory JSON instead of a sampled one")
     run.add_argument("--log", help="save the episode log (.npz) here")
+    from handqp.bench.configs import CONFIGS
+
+    bench = sub.add_parser("bench", help="pseudo-inverse vs QP benchmark")
+    bench.add_argument("--episodes", type=int, default=10, help="episodes per configuration")
+    bench.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+    bench.add_argument("--steps", type=int, default=EPISODE_LENGTH, help="steps per episode")
+    bench.add_argument("--workers", type=int, default=2, help="worker processes")
+    bench.add_argument("--out", default="bench_out", help="output folder")
+    bench.add_argument("--configs", default=",".join(CONFIGS), help="comma-separated names")
+    bench.add_argument(
+        "--variant",
+        default="nominal",
+        help="comma-separated stress variants: nominal, torque-0.6, mass-2x, mu-0.5, perimeter",
+    )
+    bench.add_argument("--no-resume", action="store_true", help="rerun finished episodes")
+    bench.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     args = parser.parse_args(argv)
+    args.argv = None if argv is None else list(argv)[1:]
     try:
+        if args.command == "bench":
+            return _bench(args)
         return _run(args)
     except HandQPError as err:
         print(f"handqp: error: {err}", file=sys.stderr)

@@ -27,7 +27,7 @@ def damped_pseudo_inverse_torque(
 ) -> np.ndarray:
     """Return u = J^T (J J^T + damping I)^-1 F for a stacked (3m, nv) Jacobian."""
     jjt = jacobian @ jacobian.T
-    jjt[np.diag_indices_from(jjt)] += damping
+    jjt.flat[:: jjt.shape[0] + 1] += damping
     return jacobian.T @ np.linalg.solve(jjt, forces.reshape(-1))
 
 

@@ -62,6 +62,8 @@ class Simulator:
         self._tip_geoms = np.array(
             [self.model.geom(f"tip_geom_{k}").id for k in range(hand.n_fingers)]
         )
+        self._tip_of_geom = np.full(self.model.ngeom, -1, dtype=int)
+        self._tip_of_geom[self._tip_geoms] = np.arange(hand.n_fingers)
         self._has_cube = self.config.cube
         if self._has_cube:
             self._cube_qpos = self.model.jnt_qposadr[self.model.joint("cube").id]
@@ -133,17 +135,17 @@ class Simulator:
         if data.ncon == 0:
             return forces
         pairs = data.contact.geom[: data.ncon]
-        on_tip = np.isin(pairs, self._tip_geoms)
-        for c in np.nonzero(on_tip.any(axis=1))[0]:
+        tip_of = self._tip_of_geom[pairs]  # (ncon, 2): finger index or -1
+        for c in np.flatnonzero((tip_of >= 0).any(axis=1)):
             mujoco.mj_contactForce(self.model, data, c, self._force6)
             # mj_contactForce gives the force geom1 exerts on geom2 in the contact
             # frame, whose rows are the frame axes (normal first).
             world = data.contact.frame[c].reshape(3, 3).T @ self._force6[:3]
-            g1, g2 = pairs[c]
-            if on_tip[c, 1]:
-                forces[np.searchsorted(self._tip_geoms, g2)] += world
-            if on_tip[c, 0]:
-                forces[np.searchsorted(self._tip_geoms, g1)] -= world
+            first, second = tip_of[c]
+            if second >= 0:
+                forces[second] += world
+            if first >= 0:
+                forces[first] -= world
         return forces
 
     def observe(self) -> Observation:

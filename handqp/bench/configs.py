@@ -1,0 +1,104 @@
+"""Benchmark configurations (controllers) and stress variants (the world they face).
+
+Every configuration sees the same trajectories for a given seed; a variant changes
+the hand or the scene for all configurations alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from handqp.errors import InvalidInput
+from handqp.hand_model import HandModel
+from handqp.hands import TRIFINGERPRO_TORQUE_LIMIT, trifingerpro
+from handqp.rrc.trajectory import GOAL_RADIUS, Trajectory, sample_trajectory
+
+__all__ = ["CONFIGS", "VARIANTS", "ControllerConfig", "Variant", "variant_trajectory"]
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """A named controller: keyword arguments of :func:`make_controller`."""
+
+    name: str
+    inner: str
+    grasp: str
+    interpolation: str
+    options: dict[str, object] = field(default_factory=dict)
+
+    def controller_kwargs(self) -> dict[str, object]:
+        """Arguments for :func:`handqp.control.controller.make_controller`."""
+        return {
+            "inner": self.inner,
+            "grasp": self.grasp,
+            "interpolation": self.interpolation,
+            **self.options,
+        }
+
+
+CONFIGS: dict[str, ControllerConfig] = {
+    c.name: c
+    for c in (
+        ControllerConfig("pinv-chuck", "pinv", "chuck", "linear"),
+        ControllerConfig("pinv-triangle", "pinv", "triangle", "linear"),
+        ControllerConfig("pinv-triangle-nointerp", "pinv", "triangle", "none"),
+        ControllerConfig("qp-triangle", "qp", "triangle", "linear"),
+        ControllerConfig("qp-chuck", "qp", "chuck", "linear"),
+    )
+}
+"""The benchmark's default controller configurations."""
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A stress variant.
+
+    Attributes:
+        name: label.
+        torque_scale: factor on the torque limits of the hand (robot and controller).
+        cube_mass: cube mass [kg].
+        cube_friction: cube friction coefficient.
+        perimeter: sample goals in the outer ring 0.75 R .. R of the goal disc.
+    """
+
+    name: str
+    torque_scale: float = 1.0
+    cube_mass: float = 0.094
+    cube_friction: float = 1.0
+    perimeter: bool = False
+
+    def hand(self) -> HandModel:
+        """The TriFingerPro with this variant's torque limit."""
+        return trifingerpro(tau_max=TRIFINGERPRO_TORQUE_LIMIT * self.torque_scale)
+
+
+VARIANTS: dict[str, Variant] = {
+    v.name: v
+    for v in (
+        Variant("nominal"),
+        Variant("torque-0.6", torque_scale=0.6),
+        Variant("mass-2x", cube_mass=0.188),
+        Variant("mu-0.5", cube_friction=0.5),
+        Variant("perimeter", perimeter=True),
+    )
+}
+"""Stress variants selectable with ``--variant``."""
+
+
+def variant_trajectory(variant: Variant, seed: int) -> Trajectory:
+    """The trajectory of episode ``seed`` under ``variant`` (same for every config)."""
+    if not isinstance(seed, int) or seed < 0:
+        raise InvalidInput(f"seed must be a non-negative int, got {seed!r}")
+    rng = np.random.default_rng(seed)
+    trajectory = sample_trajectory(rng)
+    if not variant.perimeter:
+        return trajectory
+    goals = trajectory.goals.copy()
+    n = len(goals)
+    radius = GOAL_RADIUS * np.sqrt(rng.uniform(0.75**2, 1.0, n))
+    angle = rng.uniform(0.0, 2 * np.pi, n)
+    goals[:, 0] = radius * np.cos(angle)
+    goals[:, 1] = radius * np.sin(angle)
+    return Trajectory(trajectory.start_steps.copy(), goals)

@@ -1,0 +1,159 @@
+"""Benchmark report: a markdown table, JSON with every number, and PNG plots."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["SEED_PAPER_ROWS", "markdown_table", "write_plots", "write_report"]
+
+SEED_PAPER_ROWS = (
+    ("seed paper: PyBullet sim, CPC chuck (CG)", -7270.249, -6113.044, 2799.856),
+    ("seed paper: real robot, CPC chuck (CG)", -17071.5, -17299.9, 4106.18),
+    ("seed paper: real robot, CPC triangle (TG)", -9981.3, -9718.5, 1142.9),
+)
+"""The seed's reported cumulative rewards (mean, median, std); not run here."""
+
+
+def _fmt(value: object, digits: int = 1) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+def markdown_table(table: dict[str, dict[str, dict[str, object]]]) -> str:
+    """One markdown table per variant, the seed's rows beside the nominal one."""
+    lines: list[str] = []
+    header = (
+        "| configuration | mean | median | std | n | drops | regrasps | first goal "
+        "reached | t first goal [s] | clipped [%] | QP fallbacks | max slack | "
+        "joint excess [rad] | torque excess [N m] | step median/p99 [us] | RTF |"
+    )
+    for variant, rows in table.items():
+        lines += [f"### Variant: {variant}", "", header, "|" + "---|" * 16]
+        for config, r in rows.items():
+            rew = r["reward"]
+            assert isinstance(rew, dict)
+            lines.append(
+                f"| {config} | {_fmt(rew['mean'])} | {_fmt(rew['median'])} | "
+                f"{_fmt(rew['std'])} | {rew['n']} | {r['drops']} | {r['regrasps']} | "
+                f"{r['first_goal_reached']}/{rew['n']} | "
+                f"{_fmt(r['time_to_first_goal_s_median'], 2)} | "
+                f"{_fmt(100 * float(r['clipped_fraction']))} | {r['fallbacks']} | "  # type: ignore[arg-type]
+                f"{_fmt(r['max_slack'], 3)} | {_fmt(r['joint_limit_excess_rad'], 4)} | "
+                f"{_fmt(r['torque_limit_excess_Nm'], 4)} | "
+                f"{_fmt(r['step_time_median_us'], 0)}/{_fmt(r['step_time_p99_us'], 0)} | "
+                f"{_fmt(r['real_time_factor'], 1)} |"
+            )
+        if variant == "nominal":
+            for name, mean, median, std in SEED_PAPER_ROWS:
+                lines.append(
+                    f"| *{name}* | {mean:.1f} | {median:.1f} | {std:.1f} | "
+                    + ("8" if "real" in name else "-")
+                    + " |"
+                    + " - |" * 11
+                )
+        lines.append("")
+    lines.append(
+        "Reward: cumulative RRC 2021 reward over the episode (mean, median, population "
+        "std over episodes). Seed-paper rows are quoted from the paper (PyBullet or the "
+        "real robot, not MuJoCo) for scale; they were not run here."
+    )
+    return "\n".join(lines) + "\n"
+
+
+def write_plots(
+    out: Path, episodes: Sequence[dict[str, object]], table: dict[str, dict[str, dict[str, object]]]
+) -> list[Path]:
+    """Reward per configuration, cost over time and cube path of one episode (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from handqp.sim.episode import EpisodeLog
+
+    paths: list[Path] = []
+    plots = out / "plots"
+    plots.mkdir(parents=True, exist_ok=True)
+    for variant, rows in table.items():
+        fig, ax = plt.subplots(figsize=(8, 4))
+        names = list(rows)
+        data = [
+            [
+                float(e["cumulative_reward"])
+                for e in episodes  # type: ignore[arg-type]
+                if e["variant"] == variant and e["config"] == name
+            ]
+            for name in names
+        ]
+        ax.boxplot(data)
+        ax.set_xticks(range(1, len(names) + 1), names, rotation=20)
+        ax.set_ylabel("cumulative reward")
+        ax.set_title(f"RRC 2021 cumulative reward per configuration ({variant})")
+        fig.tight_layout()
+        path = plots / f"reward_{variant}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    logs = sorted((out / "logs").glob("*.npz")) if (out / "logs").is_dir() else []
+    by_variant: dict[str, list[Path]] = {}
+    for p in logs:
+        by_variant.setdefault(p.name.split("_")[0], []).append(p)
+    for variant, files in by_variant.items():
+        fig, (ax_cost, ax_path) = plt.subplots(1, 2, figsize=(12, 4.5))
+        for p in files:
+            log = EpisodeLog.load(p)
+            label = p.stem.split("_", 1)[1]
+            ax_cost.plot(log.t, -log.reward, lw=0.8, label=label)
+            ax_path.plot(log.cube_position[:, 0], log.cube_position[:, 1], lw=0.8, label=label)
+        goals = np.unique(log.goal, axis=0)
+        ax_path.scatter(goals[:, 0], goals[:, 1], c="k", marker="x", s=50, label="goals")
+        circle = plt.Circle((0, 0), 0.195, fill=False, color="0.6")
+        ax_path.add_patch(circle)
+        ax_path.set_aspect("equal")
+        ax_path.set_xlabel("x [m]")
+        ax_path.set_ylabel("y [m]")
+        ax_path.set_title("cube path (top view) against goals")
+        ax_cost.set_xlabel("t [s]")
+        ax_cost.set_ylabel("RRC cost per step")
+        ax_cost.set_title("cost over time, first episode")
+        ax_cost.legend(fontsize=7)
+        fig.tight_layout()
+        path = plots / f"episode_{variant}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def write_report(
+    out: Path,
+    episodes: Sequence[dict[str, object]],
+    table: dict[str, dict[str, dict[str, object]]],
+    command: str,
+    plots: bool = True,
+) -> dict[str, Path]:
+    """Write ``results.md``, ``results.json`` and the plots into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    md = out / "results.md"
+    md.write_text(f"Command: `{command}`\n\n" + markdown_table(table))
+    js = out / "results.json"
+    js.write_text(
+        json.dumps(
+            {"command": command, "summary": table, "episodes": list(episodes)},
+            indent=1,
+            default=float,
+        )
+    )
+    written = {"markdown": md, "json": js}
+    if plots:
+        for k, p in enumerate(write_plots(out, episodes, table)):
+            written[f"plot{k}"] = p
+    return written

@@ -1,0 +1,80 @@
+"""The seed inner map and the composed controller, open and closed loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import handqp
+from handqp.control.command import CartesianCommand
+from handqp.control.controller import make_controller
+from handqp.control.pseudo_inverse import PseudoInverseController
+from handqp.errors import InvalidInput
+from handqp.observation import Observation
+from handqp.rrc.trajectory import Trajectory
+from handqp.sim import Simulator, run_episode
+
+
+def test_pseudo_inverse_matches_explicit_formula(pro: handqp.HandModel) -> None:
+    rng = np.random.default_rng(11)
+    inner = PseudoInverseController(pro, damping=1e-6)
+    for _ in range(50):
+        state = pro.state(rng.uniform(pro.q_min, pro.q_max), rng.uniform(-1, 1, 9))
+        forces = rng.normal(scale=0.02, size=(3, 3))
+        J = state.jacobian
+        expected = state.h + J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(9)) @ forces.ravel()
+        result = inner.torque(state, CartesianCommand(forces=forces))
+        np.testing.assert_allclose(
+            result.tau, np.clip(expected, -0.397, 0.397), rtol=1e-9, atol=1e-12
+        )
+        assert result.clipped == bool(np.any(np.abs(expected) > 0.397))
+
+
+def test_pseudo_inverse_records_clipping(pro: handqp.HandModel) -> None:
+    inner = PseudoInverseController(pro)
+    state = pro.state(pro.q_default)
+    small = inner.torque(state, CartesianCommand(forces=np.zeros((3, 3))))
+    assert not small.clipped and small.status == "ok"
+    big = inner.torque(state, CartesianCommand(forces=np.full((3, 3), 5.0)))
+    assert big.clipped and np.all(np.abs(big.tau) <= 0.397)
+    bad = inner.torque(state, CartesianCommand(forces=np.full((3, 3), np.nan)))
+    assert bad.fallback and np.all(np.isfinite(bad.tau))
+
+
+def test_make_controller_rejects_unknown_names(pro: handqp.HandModel) -> None:
+    with pytest.raises(InvalidInput, match="valid: triangle, chuck"):
+        make_controller(pro, grasp="parallel")
+    with pytest.raises(InvalidInput, match="valid: none, linear, moving"):
+        make_controller(pro, interpolation="spline")
+    with pytest.raises(InvalidInput, match="valid: pinv, qp"):
+        make_controller(pro, inner="mpc")
+
+
+def test_invalid_observation_gives_zero_torque(pro: handqp.HandModel) -> None:
+    controller = make_controller(pro)
+    controller.reset(Trajectory(np.array([0]), np.array([[0.0, 0.0, 0.05]])))
+    obs = Observation(
+        t=0.0,
+        step=0,
+        q=np.full(9, np.nan),
+        dq=np.zeros(9),
+        tau=np.zeros(9),
+        cube_position=np.array([0, 0, 0.0325]),
+        cube_orientation=np.array([0, 0, 0, 1.0]),
+        tip_forces=np.zeros((3, 3)),
+    )
+    tau = controller.step(obs)
+    np.testing.assert_array_equal(tau, np.zeros(9))
+    assert controller.stats.invalid_observations == 1
+
+
+@pytest.mark.parametrize("inner", ["pinv", "qp"])
+def test_closed_loop_lifts_the_cube(pro: handqp.HandModel, inner: str) -> None:
+    """Within 6 simulated seconds the cube is grasped and leaves the table."""
+    trajectory = Trajectory(np.array([0]), np.array([[0.0, 0.0, 0.08]]))
+    controller = make_controller(pro, inner=inner, grasp="triangle")
+    result = run_episode(Simulator(pro), controller, trajectory, steps=6000)
+    z = result.log.cube_position[:, 2]
+    assert z.max() > 0.05, f"cube never lifted (max z {z.max():.4f} m)"
+    assert z[-1] > 0.05
+    assert np.all(np.abs(result.log.tau) <= 0.397)
