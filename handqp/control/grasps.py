@@ -49,6 +49,12 @@ FINGERTIP_RADIUS: float = 0.01
 """Radius of the TriFingerPro fingertip sphere [m]."""
 
 
+def _norm(x: np.ndarray) -> float:
+    """``np.linalg.norm(x)`` (2-norm, Frobenius for matrices), bit for bit, without its overhead."""
+    flat = x.ravel(order="K")
+    return math.sqrt(flat.dot(flat))
+
+
 def rotation_from_quaternion(quaternion: np.ndarray) -> np.ndarray:
     """Rotation matrix (cube to world), shape (3, 3), of a quaternion (x, y, z, w).
 
@@ -58,10 +64,15 @@ def rotation_from_quaternion(quaternion: np.ndarray) -> np.ndarray:
     q = np.asarray(quaternion, dtype=float)
     if q.shape != (4,) or not np.all(np.isfinite(q)):
         raise InvalidInput(f"quaternion must be finite (x, y, z, w) of shape (4,), got {q!r}")
-    norm = float(np.linalg.norm(q))
+    return _rotation(q)
+
+
+def _rotation(q: np.ndarray) -> np.ndarray:
+    """:func:`rotation_from_quaternion` of a float array of shape (4,) already checked finite."""
+    norm = _norm(q)
     if norm < 1e-12:
         raise InvalidInput("quaternion has zero norm; expected a unit quaternion (x, y, z, w)")
-    x, y, z, w = q / norm
+    x, y, z, w = (q / norm).tolist()
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
@@ -78,7 +89,11 @@ def cube_yaw(quaternion: np.ndarray) -> float:
     The body axis closest to the world vertical is taken as "up"; the yaw is the
     heading of the next body axis projected on the horizontal plane.
     """
-    rotation = rotation_from_quaternion(quaternion)
+    return _yaw_of_rotation(rotation_from_quaternion(quaternion))
+
+
+def _yaw_of_rotation(rotation: np.ndarray) -> float:
+    """:func:`cube_yaw` from the cube's rotation matrix."""
     up = int(np.argmax(np.abs(rotation[2])))
     side = rotation[:, (up + 1) % 3]
     yaw = math.atan2(side[1], side[0])
@@ -174,7 +189,15 @@ class Grasp(ABC):
     def targets(self, cube_position: np.ndarray, cube_orientation: np.ndarray) -> GraspTargets:
         """Targets for the cube at ``cube_position`` [m] with quaternion (x, y, z, w)."""
         centre = _check_pose(cube_position, cube_orientation)
-        yaw = cube_yaw(cube_orientation) if self.yaw_aware else 0.0
+        return self._targets(centre, rotation_from_quaternion(cube_orientation))
+
+    def _targets(self, centre: np.ndarray, cube_rotation: np.ndarray) -> GraspTargets:
+        """:meth:`targets` for a checked cube centre and the cube's rotation matrix.
+
+        The grasp state machine calls this once per step with the rotation it already
+        computed; subclasses that change :meth:`targets` override this method.
+        """
+        yaw = _yaw_of_rotation(cube_rotation) if self.yaw_aware else 0.0
         rotation = _rotation_z(yaw)
         above, contact, outward = self._pattern()
         lowered = above.copy()
@@ -307,3 +330,7 @@ class PerimeterGrasp(Grasp):
     def targets(self, cube_position: np.ndarray, cube_orientation: np.ndarray) -> GraspTargets:
         """Targets of the grasp :meth:`choose` picks for this pose."""
         return self.choose(cube_position, cube_orientation).targets(cube_position, cube_orientation)
+
+    def _targets(self, centre: np.ndarray, cube_rotation: np.ndarray) -> GraspTargets:
+        chosen = self.outer if math.hypot(centre[0], centre[1]) > self.radius else self.inner
+        return chosen._targets(centre, cube_rotation)

@@ -24,6 +24,12 @@ from handqp.errors import InvalidInput
 __all__ = ["Interpolator", "LinearInterpolation", "MovingSubgoal", "NoInterpolation"]
 
 
+def _norm(x: np.ndarray) -> float:
+    """``np.linalg.norm(x)``, bit for bit, without its overhead on tiny arrays."""
+    flat = x.ravel(order="K")
+    return math.sqrt(flat.dot(flat))
+
+
 def _vector(name: str, value: np.ndarray) -> np.ndarray:
     array = np.asarray(value, dtype=float)
     if array.shape != (3,) or not np.all(np.isfinite(array)):
@@ -63,10 +69,14 @@ class Interpolator(ABC):
         """
         cube = _vector("cube_position", cube_position)
         target = _vector("goal", goal)
-        if self._goal is None or np.linalg.norm(target - self._goal) > self.change_distance:
-            self._goal = target.copy()
-            self._on_new_goal(cube, target)
-        return self._subgoal(cube, target)
+        return self._advance(cube, target)
+
+    def _advance(self, cube_position: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """:meth:`subgoal` for checked float arrays (the outer loop's fast path)."""
+        if self._goal is None or _norm(goal - self._goal) > self.change_distance:
+            self._goal = goal.copy()
+            self._on_new_goal(cube_position, goal)
+        return self._subgoal(cube_position, goal)
 
     def _on_new_goal(self, cube_position: np.ndarray, goal: np.ndarray) -> None:
         """Hook called when a new goal is seen (after reset, or when it moves)."""
@@ -161,8 +171,7 @@ class LinearInterpolation(Interpolator):
     def _subgoal(self, cube_position: np.ndarray, goal: np.ndarray) -> np.ndarray:
         last = self.n_points - 1
         while (
-            self._index < last
-            and np.linalg.norm(cube_position - self._points[self._index]) < self.tolerance
+            self._index < last and _norm(cube_position - self._points[self._index]) < self.tolerance
         ):
             self._index += 1
             self._steps = 0
@@ -200,7 +209,7 @@ class MovingSubgoal(Interpolator):
 
     def _subgoal(self, cube_position: np.ndarray, goal: np.ndarray) -> np.ndarray:
         delta = goal - cube_position
-        distance = float(np.linalg.norm(delta))
+        distance = _norm(delta)
         if distance <= self.max_distance:
             return goal.copy()
         return cube_position + delta * (self.max_distance / distance)

@@ -16,12 +16,13 @@ interpolator, so each (re)grasp starts its sub-goals from the cube where it is.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from handqp.control.command import CartesianCommand
-from handqp.control.grasps import Grasp, TriangleGrasp
+from handqp.control.grasps import Grasp, TriangleGrasp, rotation_from_quaternion
 from handqp.control.interpolation import Interpolator, MovingSubgoal
 from handqp.control.pid import (
     SEED_SIM_ALIGN_GAINS,
@@ -41,13 +42,18 @@ from handqp.control.state_machine import (
     StateMachineConfig,
 )
 from handqp.errors import InvalidInput
+from handqp.rrc.trajectory import Trajectory
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.observation import Observation
-    from handqp.rrc.trajectory import Trajectory
 
 __all__ = ["OuterLoop"]
+
+
+def _all_finite(x: np.ndarray) -> bool:
+    """``np.all(np.isfinite(x))``; a finite sum (one reduction) means finite entries."""
+    return math.isfinite(x.sum()) or bool(np.isfinite(x).all())
 
 
 class OuterLoop:
@@ -102,6 +108,7 @@ class OuterLoop:
             Phase.INTO: TipPD(into_gains),
         }
         self._trajectory: Trajectory | None = None
+        self._goal_window: tuple[float, float, np.ndarray] | None = None
         self.subgoal: np.ndarray | None = None
         """The sub-goal of the last MoveToGoal step, shape (3,) [m] (None otherwise)."""
         self.goal: np.ndarray | None = None
@@ -132,6 +139,7 @@ class OuterLoop:
         if not callable(getattr(trajectory, "goal_at", None)):
             raise InvalidInput("trajectory must provide goal_at(step) -> (3,) goal [m]")
         self._trajectory = trajectory
+        self._goal_window = None
         self.state_machine.reset()
         self.pid.reset()
         self.interpolator.reset()
@@ -150,38 +158,52 @@ class OuterLoop:
         """
         if self._trajectory is None:
             raise InvalidInput("call OuterLoop.reset(trajectory) before command()")
+        # Check the inputs once here; the parts below take the fast paths that skip
+        # their own checks.
         m = self.n_fingers
         tips = np.asarray(state.tip_positions, dtype=float)
         if tips.shape != (m, 3):
             raise InvalidInput(f"state.tip_positions must have shape ({m}, 3), got {tips.shape}")
-        goal = np.asarray(self._trajectory.goal_at(int(observation.step)), dtype=float)
+        goal = self._goal_at(int(observation.step))
+        t = float(observation.t)
+        if not math.isfinite(t):
+            raise InvalidInput(f"t must be a finite time [s], got {observation.t!r}")
+        if not _all_finite(tips):
+            raise InvalidInput("state.tip_positions must be finite")
         cube = np.asarray(observation.cube_position, dtype=float)
+        if cube.shape != (3,) or not _all_finite(cube):
+            raise InvalidInput(f"cube_position must be finite, shape (3,) [m], got {cube!r}")
+        quaternion = np.asarray(observation.cube_orientation, dtype=float)
+        rotation = rotation_from_quaternion(quaternion)
+        if observation.tip_forces is None:
+            tip_forces = np.zeros((m, 3))
+        else:
+            tip_forces = np.asarray(observation.tip_forces, dtype=float)
+            if tip_forces.shape != (m, 3) or not _all_finite(tip_forces):
+                raise InvalidInput(
+                    f"tip_forces must be finite with shape ({m}, 3), got shape {tip_forces.shape}"
+                )
         self.goal = goal
         sm = self.state_machine
-        phase = sm.update(
-            float(observation.t),
-            tips,
-            cube,
-            observation.cube_orientation,
-            observation.tip_forces,
-        )
+        phase = sm._update(t, tips, cube, quaternion, rotation, tip_forces)
         if phase is Phase.MOVE_TO_GOAL:
             if sm.phase_changed:
                 self.pid.reset()
                 self.interpolator.reset()
-            self.subgoal = self.interpolator.subgoal(cube, goal)
-            forces = self.pid.command(tips, cube, self.subgoal, goal=goal, t=float(observation.t))
+            self.subgoal = self.interpolator._advance(cube, goal)
+            forces = self.pid._command(tips, cube, self.subgoal, goal, t)
         else:
             self.subgoal = None
             controller = self.tip_controllers[phase]
             if sm.phase_changed:
                 controller.reset()
-            velocities = None
-            if controller.gains.k_d > 0:
-                velocities = np.asarray(state.tip_jacobians) @ np.asarray(state.dq)
             targets = sm.tip_targets
             assert targets is not None
-            forces = controller.command(tips, targets, velocities)
+            if controller.gains.k_d > 0:
+                velocities = np.asarray(state.tip_jacobians) @ np.asarray(state.dq)
+                forces = controller.command(tips, targets, velocities)  # checks velocities
+            else:
+                forces = controller._command(tips, targets, None)
         return CartesianCommand(
             forces=forces,
             phase=phase.value,
@@ -190,3 +212,23 @@ class OuterLoop:
             contact_normals=sm.contact_normals,
             cube_position=cube.copy(),
         )
+
+    def _goal_at(self, step: int) -> np.ndarray:
+        """The trajectory's goal at ``step``, shape (3,) [m] (a new array).
+
+        A :class:`~handqp.rrc.trajectory.Trajectory` is immutable and holds each goal
+        until the next start step, so its goal is looked up only when that window is
+        left; any other trajectory is asked every step.
+        """
+        window = self._goal_window
+        if window is not None and window[0] <= step < window[1]:
+            return window[2].copy()
+        trajectory = self._trajectory
+        assert trajectory is not None
+        goal = np.asarray(trajectory.goal_at(step), dtype=float)
+        if type(trajectory) is Trajectory:
+            index = trajectory.active_index(step)
+            starts = trajectory.start_steps
+            end = float(starts[index + 1]) if index + 1 < len(starts) else math.inf
+            self._goal_window = (float(starts[index]), end, goal.copy())
+        return goal

@@ -46,6 +46,12 @@ __all__ = [
 ]
 
 
+def _norm(x: np.ndarray) -> float:
+    """``np.linalg.norm(x)``, bit for bit, without its overhead on tiny arrays."""
+    flat = x.ravel(order="K")
+    return math.sqrt(flat.dot(flat))
+
+
 def _check_nonneg(name: str, value: float) -> None:
     if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
         raise InvalidInput(f"{name} must be a finite number >= 0, got {value!r}")
@@ -262,6 +268,17 @@ class CubePID:
         cube = _as_vector("cube_position", cube_position)
         sub = _as_vector("subgoal", subgoal)
         task_goal = sub if goal is None else _as_vector("goal", goal)
+        return self._command(tips, cube, sub, task_goal, t)
+
+    def _command(
+        self,
+        tips: np.ndarray,
+        cube: np.ndarray,
+        sub: np.ndarray,
+        task_goal: np.ndarray,
+        t: float | None,
+    ) -> np.ndarray:
+        """:meth:`command` for checked float arrays (the outer loop's fast path)."""
         g = self.gains
 
         # Seed order: grow the gain, cap it, then reset if the goal moved.
@@ -270,16 +287,16 @@ class CubePID:
         self._schedule.k_p = min(self._schedule.k_p, g.k_p_max)
         if self._goal is None:
             self._goal = task_goal.copy()
-        elif np.linalg.norm(task_goal - self._goal) > g.reset_distance:
+        elif _norm(task_goal - self._goal) > g.reset_distance:
             self._goal = task_goal.copy()
             self._reset_gains()
 
         into = cube[None, :] - tips
-        norm = np.linalg.norm(into)
+        norm = _norm(into)
         into = into / norm if norm > 0 else np.zeros_like(into)
 
         error = sub - cube
-        error_norm = float(np.linalg.norm(error))
+        error_norm = _norm(error)
         if error_norm < g.integral_window:
             self._error_sum += error
         if error_norm < g.settle_tolerance:
@@ -346,16 +363,24 @@ class TipPD:
         """
         tips = _as_points("tip_positions", tip_positions)
         goal = _as_points("targets", targets, tips.shape[0])
+        if tip_velocities is not None and self.gains.k_d > 0:
+            tip_velocities = _as_points("tip_velocities", tip_velocities, tips.shape[0])
+        return self._command(tips, goal, tip_velocities)
+
+    def _command(
+        self, tips: np.ndarray, goal: np.ndarray, tip_velocities: np.ndarray | None
+    ) -> np.ndarray:
+        """:meth:`command` for checked (m, 3) float arrays (the outer loop's fast path)."""
         g = self.gains
         self._schedule.step()
         error = goal - tips
         if self._error_sum is None or self._error_sum.shape != error.shape:
             self._error_sum = np.zeros_like(error)
-        if g.k_i > 0 and np.linalg.norm(error[0]) < g.integral_window:
+        if g.k_i > 0 and _norm(error[0]) < g.integral_window:
             self._error_sum += error
         force = self.k_p * error + g.k_i * self._error_sum
         if g.k_d > 0:
             if tip_velocities is None:
                 raise InvalidInput("tip_velocities [m/s] are required when k_d > 0")
-            force -= g.k_d * _as_points("tip_velocities", tip_velocities, tips.shape[0])
+            force -= g.k_d * tip_velocities
         return force

@@ -33,7 +33,7 @@ from enum import Enum
 
 import numpy as np
 
-from handqp.control.grasps import Grasp, GraspTargets, rotation_from_quaternion
+from handqp.control.grasps import Grasp, GraspTargets, _norm, rotation_from_quaternion
 from handqp.errors import InvalidInput
 
 __all__ = [
@@ -280,26 +280,40 @@ class GraspStateMachine:
             raise InvalidInput(f"cube_position must be finite, shape (3,) [m], got {cube!r}")
         rotation = rotation_from_quaternion(cube_orientation)
         forces = np.zeros((m, 3)) if tip_forces is None else _points("tip_forces", tip_forces, m)
+        return self._update(float(t), tips, cube, cube_orientation, rotation, forces)
+
+    def _update(
+        self,
+        t: float,
+        tips: np.ndarray,
+        cube: np.ndarray,
+        cube_orientation: np.ndarray,
+        rotation: np.ndarray,
+        forces: np.ndarray,
+    ) -> Phase:
+        """:meth:`update` for checked float inputs: ``rotation`` is the cube's (3, 3)
+        rotation matrix (cube to world) of ``cube_orientation``, ``forces`` an (m, 3)
+        array."""
         cfg = self.config
-        t = float(t)
         if self._phase_start is None:
             self._phase_start = t
         self._changed = False
         phase = self._phase
+        # the grasp targets at this cube pose, computed at most once per step
+        targets: GraspTargets | None = None
 
         if phase is Phase.GO_TO_INIT:
-            if np.linalg.norm(self.init_tip_positions - tips) < cfg.init_tolerance:
+            if _norm(self.init_tip_positions - tips) < cfg.init_tolerance:
                 self._active_grasp = self.grasp.choose(cube, cube_orientation)
                 self._enter(Phase.ALIGN, t)
         elif phase is Phase.ALIGN or phase is Phase.LOWER:
-            assert self._active_grasp is not None
-            targets = self._active_grasp.targets(cube, cube_orientation)
+            targets = self._active_grasp_targets(cube, rotation)
             goal, tolerance, nxt = (
                 (targets.above, cfg.align_tolerance, Phase.LOWER)
                 if phase is Phase.ALIGN
                 else (targets.lowered, cfg.lower_tolerance, Phase.INTO)
             )
-            if np.linalg.norm(goal - tips) < tolerance:
+            if _norm(goal - tips) < tolerance:
                 self._enter(nxt, t)
             elif self._timed_out(t):
                 self.timeouts += 1
@@ -308,7 +322,8 @@ class GraspStateMachine:
             if np.all(np.linalg.norm(forces, axis=1) > cfg.into_force_threshold):
                 self._squeeze_steps += 1
             if self._squeeze_steps > cfg.into_confirm_steps:
-                self._close_grasp(tips, cube, rotation, cube_orientation)
+                targets = self._active_grasp_targets(cube, rotation)
+                self._close_grasp(tips, cube, rotation, targets)
                 self._enter(Phase.MOVE_TO_GOAL, t)
             elif self._timed_out(t):
                 self.timeouts += 1
@@ -322,19 +337,22 @@ class GraspStateMachine:
                     self.drops += 1
                     self._enter(Phase.GO_TO_INIT, t)
 
-        self._refresh_targets(tips, cube, rotation, cube_orientation)
+        self._refresh_targets(cube, rotation, targets)
         return self._phase
+
+    def _active_grasp_targets(self, cube: np.ndarray, rotation: np.ndarray) -> GraspTargets:
+        assert self._active_grasp is not None
+        return self._active_grasp._targets(cube, rotation)
 
     def _close_grasp(
         self,
         tips: np.ndarray,
         cube: np.ndarray,
         rotation: np.ndarray,
-        cube_orientation: np.ndarray,
+        targets: GraspTargets,
     ) -> None:
         """Store the grasp-time tips, contacts and normals in the cube frame."""
         assert self._active_grasp is not None
-        targets = self._active_grasp.targets(cube, cube_orientation)
         radius = self._active_grasp.tip_radius
         contacts = tips + radius * targets.contact_normals
         self._grasp_tips_local = (tips - cube) @ rotation
@@ -345,21 +363,21 @@ class GraspStateMachine:
     def _grasp_check(self, tips: np.ndarray, cube: np.ndarray, rotation: np.ndarray) -> bool:
         """True if the grasp-time tips, carried with the cube, match the actual tips."""
         assert self._grasp_tips_local is not None
+        m = self.n_fingers
         expected = cube + self._grasp_tips_local @ rotation.T
-        centroid = np.linalg.norm(expected.mean(axis=0) - tips.mean(axis=0))
-        spread = np.linalg.norm(expected - tips)
+        # sum / m is what ndarray.mean computes, bit for bit
+        centroid = _norm(expected.sum(axis=0) / m - tips.sum(axis=0) / m)
+        spread = _norm(expected - tips)
         return bool(
             centroid < self.config.drop_centroid_tolerance
             and spread < self.config.drop_frobenius_tolerance
         )
 
     def _refresh_targets(
-        self,
-        tips: np.ndarray,
-        cube: np.ndarray,
-        rotation: np.ndarray,
-        cube_orientation: np.ndarray,
+        self, cube: np.ndarray, rotation: np.ndarray, targets: GraspTargets | None
     ) -> None:
+        """Targets of the phase to act in; ``targets`` are this step's grasp targets
+        if :meth:`_update` already computed them (None: compute them if needed)."""
         phase = self._phase
         if phase is Phase.GO_TO_INIT:
             self._targets = None
@@ -373,8 +391,8 @@ class GraspStateMachine:
             self._contact_points = cube + self._grasp_contacts_local @ rotation.T
             self._contact_normals = self._grasp_normals_local @ rotation.T
         else:
-            assert self._active_grasp is not None
-            targets = self._active_grasp.targets(cube, cube_orientation)
+            if targets is None:
+                targets = self._active_grasp_targets(cube, rotation)
             self._targets = targets
             self._contact_points = targets.contact_points
             self._contact_normals = targets.contact_normals
