@@ -7,6 +7,7 @@ simulator), then MuJoCo advances one time step.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import mujoco
@@ -20,6 +21,11 @@ from handqp.sim.scene import SceneConfig, build_scene
 __all__ = ["RRC_JOINT_DAMPING", "Simulator"]
 
 RRC_JOINT_DAMPING = np.tile([0.08, 0.08, 0.04], 3)  # [N m s/rad], TriFingerPro
+
+
+def _all_finite(x: np.ndarray) -> bool:
+    """``np.all(np.isfinite(x))``; a finite sum (one reduction) means finite entries."""
+    return math.isfinite(x.sum()) or bool(np.isfinite(x).all())
 
 
 class Simulator:
@@ -62,8 +68,10 @@ class Simulator:
         self._tip_geoms = np.array(
             [self.model.geom(f"tip_geom_{k}").id for k in range(hand.n_fingers)]
         )
-        self._tip_of_geom = np.full(self.model.ngeom, -1, dtype=int)
-        self._tip_of_geom[self._tip_geoms] = np.arange(hand.n_fingers)
+        # finger index of each geom, -1 for geoms that are not fingertips
+        self._tip_of_geom = [-1] * self.model.ngeom
+        for k, geom in enumerate(self._tip_geoms.tolist()):
+            self._tip_of_geom[geom] = k
         self._has_cube = self.config.cube
         if self._has_cube:
             self._cube_qpos = self.model.jnt_qposadr[self.model.joint("cube").id]
@@ -114,16 +122,19 @@ class Simulator:
         ``tau`` must be finite with shape (nv,); it is clipped to the torque limits.
         """
         tau = np.asarray(tau, dtype=float)
-        if tau.shape != (self.hand.nv,) or not np.all(np.isfinite(tau)):
-            raise InvalidInput(f"torque must be finite with shape ({self.hand.nv},), got {tau!r}")
-        tau_max = self.hand.tau_max
         nv = self.hand.nv
-        np.clip(tau, -tau_max, tau_max, out=self._tau)
+        if tau.shape != (nv,) or not _all_finite(tau):
+            raise InvalidInput(f"torque must be finite with shape ({nv},), got {tau!r}")
+        tau_max = self.hand.tau_max
+        tau_min = -tau_max
+        # np.minimum(np.maximum(...)) is np.clip, bit for bit, with less call overhead
+        np.minimum(np.maximum(tau, tau_min), tau_max, out=self._tau)
         data = self.data
+        qvel = data.qvel[:nv]
+        ctrl = data.ctrl[:nv]
         for _ in range(self.substeps):
-            applied = self._tau - self.joint_damping * data.qvel[:nv]
-            np.clip(applied, -tau_max, tau_max, out=applied)
-            data.ctrl[:nv] = applied
+            applied = self._tau - self.joint_damping * qvel
+            np.minimum(np.maximum(applied, tau_min, out=applied), tau_max, out=ctrl)
             mujoco.mj_step(self.model, data)
         self.step_count += 1
         return self.observe()
@@ -132,16 +143,23 @@ class Simulator:
         """Contact force acting on each fingertip, world frame, shape (m, 3) [N]."""
         forces = np.zeros((self.hand.n_fingers, 3))
         data = self.data
-        if data.ncon == 0:
+        ncon = data.ncon
+        if ncon == 0:
             return forces
-        pairs = data.contact.geom[: data.ncon]
-        tip_of = self._tip_of_geom[pairs]  # (ncon, 2): finger index or -1
-        for c in np.flatnonzero((tip_of >= 0).any(axis=1)):
+        contact = data.contact
+        tip_of = self._tip_of_geom
+        frames = None
+        # a few contacts per step (cube on the floor, tips on the cube): plain Python
+        for c, (geom1, geom2) in enumerate(contact.geom[:ncon].tolist()):
+            first, second = tip_of[geom1], tip_of[geom2]
+            if first < 0 and second < 0:
+                continue
+            if frames is None:
+                frames = contact.frame
             mujoco.mj_contactForce(self.model, data, c, self._force6)
             # mj_contactForce gives the force geom1 exerts on geom2 in the contact
             # frame, whose rows are the frame axes (normal first).
-            world = data.contact.frame[c].reshape(3, 3).T @ self._force6[:3]
-            first, second = tip_of[c]
+            world = frames[c].reshape(3, 3).T @ self._force6[:3]
             if second >= 0:
                 forces[second] += world
             if first >= 0:
@@ -152,10 +170,11 @@ class Simulator:
         """The current observation (see :class:`handqp.observation.Observation`)."""
         data = self.data
         nv = self.hand.nv
+        qpos = data.qpos
         if self._has_cube:
             a = self._cube_qpos
-            pos = data.qpos[a : a + 3].copy()
-            w, x, y, z = data.qpos[a + 3 : a + 7]
+            pos = qpos[a : a + 3].copy()
+            w, x, y, z = qpos[a + 3 : a + 7].tolist()
             quat = np.array([x, y, z, w])
         else:
             pos = np.full(3, np.nan)
@@ -163,7 +182,7 @@ class Simulator:
         return Observation(
             t=float(data.time),
             step=self.step_count,
-            q=data.qpos[:nv].copy(),
+            q=qpos[:nv].copy(),
             dq=data.qvel[:nv].copy(),
             tau=self._tau.copy(),
             cube_position=pos,
