@@ -70,6 +70,7 @@ class HandModel:
             )
         self.model = model
         self.data = model.createData()
+        self._nv = int(model.nv)
         self.name = name
         self.urdf_path = Path(urdf_path) if urdf_path is not None else None
         self.tip_radius = float(tip_radius)
@@ -98,6 +99,8 @@ class HandModel:
                 f"v_max and tau_max must be positive, got {self.v_max} and {self.tau_max}"
             )
         self.lower_triangle = np.tril_indices(nv, -1)
+        self._lower_triangle_mask = np.zeros((nv, nv), dtype=bool)
+        self._lower_triangle_mask[self.lower_triangle] = True
         self.joint_names = [model.names[j] for j in range(1, model.njoints)]
         # Velocity indices of the joints that move each fingertip (its kinematic support).
         self.finger_joints: list[np.ndarray] = []
@@ -123,7 +126,7 @@ class HandModel:
     @property
     def nv(self) -> int:
         """Number of joints."""
-        return int(self.model.nv)
+        return self._nv
 
     @property
     def n_fingers(self) -> int:
@@ -144,9 +147,9 @@ class HandModel:
         try:
             arr = np.asarray(x, dtype=float)
         except (TypeError, ValueError) as err:
-            raise InvalidInput(f"{name} must be numeric with shape ({self.nv},)") from err
-        if arr.shape != (self.nv,):
-            raise InvalidInput(f"{name} must have shape ({self.nv},), got shape {arr.shape}")
+            raise InvalidInput(f"{name} must be numeric with shape ({self._nv},)") from err
+        if arr.shape != (self._nv,):
+            raise InvalidInput(f"{name} must have shape ({self._nv},), got shape {arr.shape}")
         # A sum is non-finite iff some entry is NaN/inf (or the values are so huge
         # that they overflow, which is equally invalid input): one cheap reduction.
         if not math.isfinite(float(arr.sum())):
@@ -158,7 +161,7 @@ class HandModel:
     ) -> HandState:
         """Compute everything a controller needs at (q, dq), once: see :class:`HandState`."""
         q = self.check_vector(q, "q")
-        dq = np.zeros(self.nv) if dq is None else self.check_vector(dq, "dq")
+        dq = np.zeros(self._nv) if dq is None else self.check_vector(dq, "dq")
         return HandState.compute(self, q, dq)
 
     def tip_positions(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
@@ -169,7 +172,8 @@ class HandModel:
 
     def clip_torque(self, tau: np.ndarray) -> np.ndarray:
         """Clip a torque to the torque limits [N m]."""
-        return np.clip(tau, -self.tau_max, self.tau_max)
+        # np.minimum(np.maximum(...)) is np.clip, bit for bit, with less call overhead
+        return np.minimum(np.maximum(tau, -self.tau_max), self.tau_max)
 
     def __repr__(self) -> str:
         return f"HandModel(name={self.name!r}, nv={self.nv}, tips={self.tip_frames})"

@@ -50,16 +50,19 @@ class HandState:
         # One pass gives M (upper triangle), h = nle, g and the joint Jacobians.
         pin.computeAllTerms(model, data, q, dq)
         pin.updateFramePlacements(model, data)
-        m = hand.n_fingers
-        tips = np.empty((m, 3))
-        jac = np.empty((m, 3, model.nv))
-        for i, fid in enumerate(hand.tip_frame_ids):
-            tips[i] = data.oMf[fid].translation
+        frame_ids = hand.tip_frame_ids
+        tips = np.empty((len(frame_ids), 3))
+        jac = np.empty((len(frame_ids), 3, model.nv))
+        placements = data.oMf
+        for i, fid in enumerate(frame_ids):
+            tips[i] = placements[fid].translation
             jac[i] = pin.getFrameJacobian(model, data, fid, _LWA)[:3]
         M = data.M.copy()
-        lower = hand.lower_triangle
-        M[lower] = M.T[lower]
-        return cls(
+        np.copyto(M, M.T, where=hand._lower_triangle_mask)  # mirror the upper triangle
+        # Fill the frozen fields directly: the generated __init__ sets each field through
+        # object.__setattr__, which costs more than the rest of this bookkeeping.
+        state = object.__new__(cls)
+        state.__dict__.update(
             q=q.copy(),
             dq=dq.copy(),
             tip_positions=tips,
@@ -68,3 +71,4 @@ class HandState:
             g=data.g.copy(),
             M=M,
         )
+        return state
