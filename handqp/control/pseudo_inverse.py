@@ -11,6 +11,8 @@ nonlinear effects (gravity and Coriolis).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from handqp.control.command import CartesianCommand
@@ -27,7 +29,7 @@ def damped_pseudo_inverse_torque(
 ) -> np.ndarray:
     """Return u = J^T (J J^T + damping I)^-1 F for a stacked (3m, nv) Jacobian."""
     jjt = jacobian @ jacobian.T
-    jjt.flat[:: jjt.shape[0] + 1] += damping
+    jjt.reshape(-1)[:: jjt.shape[0] + 1] += damping  # the diagonal, as a view
     return jacobian.T @ np.linalg.solve(jjt, forces.reshape(-1))
 
 
@@ -48,10 +50,13 @@ class PseudoInverseController:
     def torque(self, state: HandState, command: CartesianCommand) -> TorqueResult:
         """Map the command to a clipped torque; records whether clipping changed it."""
         forces = np.asarray(command.forces, dtype=float)
-        if forces.shape != (self.hand.n_fingers, 3) or not np.all(np.isfinite(forces)):
+        # a finite sum (one reduction) means finite entries
+        if forces.shape != (self.hand.n_fingers, 3) or not (
+            math.isfinite(forces.sum()) or np.isfinite(forces).all()
+        ):
             tau = self.hand.clip_torque(state.h)
             return TorqueResult(tau=tau, status="invalid command: holding gravity", fallback=True)
         raw = state.h + damped_pseudo_inverse_torque(state.jacobian, forces, self.damping)
         tau = self.hand.clip_torque(raw)
-        clipped = bool(np.any(tau != raw))
+        clipped = bool((tau != raw).any())
         return TorqueResult(tau=tau, status="clipped" if clipped else "ok", clipped=clipped)
