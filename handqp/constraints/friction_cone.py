@@ -16,13 +16,38 @@ if TYPE_CHECKING:
 __all__ = ["FrictionCone", "tangent_basis"]
 
 
-def tangent_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit tangents t1, t2 with (t1, t2, n) right-handed and orthonormal."""
-    n = normal / np.linalg.norm(normal)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    t1 = np.cross(helper, n)
-    t1 /= np.linalg.norm(t1)
-    return t1, np.cross(n, t1)
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (k, 3) arrays (numpy.cross is slow on tiny arrays)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def tangent_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit tangents t1, t2 with (t1, t2, n) orthonormal and right-handed, per row.
+
+    Args:
+        normals: unit normals, shape (3,) or (k, 3).
+
+    Returns:
+        t1, t2 of the same shape.
+    """
+    n = np.asarray(normals, dtype=float)
+    single = n.ndim == 1
+    n = np.atleast_2d(n)
+    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    helper = np.zeros_like(n)
+    use_x = np.abs(n[:, 0]) < 0.9
+    helper[use_x, 0] = 1.0
+    helper[~use_x, 1] = 1.0
+    t1 = _cross(helper, n)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = _cross(n, t1)
+    if single:
+        return t1[0], t2[0]
+    return t1, t2
 
 
 class FrictionCone(Constraint):
@@ -81,6 +106,7 @@ class FrictionCone(Constraint):
         angles = 2.0 * np.pi * np.arange(self.n_faces) / self.n_faces
         self._cos = np.cos(angles)
         self._sin = np.sin(angles)
+        self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None
 
     @property
     def slope(self) -> float:
@@ -97,23 +123,28 @@ class FrictionCone(Constraint):
         )
 
     def force_rows(self, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Rows on one f_i per contact: (k, k + 2, 3) matrices C and (k + 2,) offsets b.
+        """Rows on one f_i per contact: (k, k_faces + 2, 3) matrices C and offsets b.
 
         C_i f_i <= b holds the pyramid faces, then -n.f <= -f_min and n.f <= f_max.
+        The result is cached for the last normals (they are constant during a grasp).
         """
-        k = normals.shape[0]
-        n_rows = self.n_faces + 2
-        C = np.empty((k, n_rows, 3))
-        for i in range(k):
-            n = normals[i] / np.linalg.norm(normals[i])
-            t1, t2 = tangent_basis(n)
-            faces = self._cos[:, None] * t1 + self._sin[:, None] * t2
-            C[i, : self.n_faces] = faces - self.slope * n
-            C[i, self.n_faces] = -n
-            C[i, self.n_faces + 1] = n
-        b = np.zeros(n_rows)
+        normals = np.asarray(normals, dtype=float)
+        key = normals.tobytes()
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1], self._cache[2]
+        n = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+        t1, t2 = tangent_basis(n)
+        faces = (
+            self._cos[None, :, None] * t1[:, None, :] + self._sin[None, :, None] * t2[:, None, :]
+        )
+        C = np.empty((n.shape[0], self.n_faces + 2, 3))
+        C[:, : self.n_faces] = faces - self.slope * n[:, None, :]
+        C[:, self.n_faces] = -n
+        C[:, self.n_faces + 1] = n
+        b = np.zeros(self.n_faces + 2)
         b[self.n_faces] = -self.f_min
         b[self.n_faces + 1] = self.f_max
+        self._cache = (key, C, b)
         return C, b
 
     def compute(
@@ -127,7 +158,7 @@ class FrictionCone(Constraint):
         C, b = self.force_rows(normals)
         k, n_rows = C.shape[0], C.shape[1]
         D = contacts.matrix.reshape(k, 3, nv)  # type: ignore[union-attr]
-        G = np.einsum("irj,ijn->irn", C, D).reshape(k * n_rows, nv)
+        G = (C @ D).reshape(k * n_rows, nv)
         h = np.tile(b, k)
         if not self.soft:
             return LinearConstraint(G, h)
@@ -147,4 +178,4 @@ class FrictionCone(Constraint):
         forces = contacts.forces(u)  # type: ignore[union-attr]
         normals = np.asarray(contacts.normals, dtype=float)  # type: ignore[union-attr]
         C, b = self.force_rows(normals)
-        return float(np.max(np.einsum("irj,ij->ir", C, forces) - b))
+        return float(np.max((C @ forces[:, :, None])[:, :, 0] - b))

@@ -16,16 +16,25 @@ class DaqpBackend(QPBackend):
     """DAQP, dense, exact active set (no warm start needed at this size).
 
     Bounds go in DAQP's simple-bound slots (the first n entries of the bound vectors),
-    rows G x <= h after them.
+    rows G x <= h after them. At a singular finger pose the Hessian's smallest
+    eigenvalue is the damping (2e-6) and DAQP can wrongly report a soft (always
+    feasible) QP infeasible; a failed solve is therefore retried once with proximal
+    regularisation (``eps_prox > 0``, still exact), counted in :attr:`retries`.
+
+    Args:
+        retry_eps_prox: eps_prox of the retry (0 disables it).
+        **settings: DAQP settings (``primal_tol``, ``iter_limit``, ...).
     """
 
     name = "daqp"
 
-    def __init__(self, **settings: float) -> None:
-        import daqp  # noqa: F401 (import error reported by the registry)
+    def __init__(self, retry_eps_prox: float = 1e-6, **settings: float) -> None:
+        import daqp
 
         self._daqp = daqp
+        self.retry_eps_prox = float(retry_eps_prox)
         self.settings = dict(settings)
+        self.retries = 0
         self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
 
     def _solve(self, problem: QPProblem) -> RawSolution:
@@ -43,6 +52,12 @@ class DaqpBackend(QPBackend):
         x, _fval, exitflag, info = self._daqp.solve(
             problem.P, problem.q, G, upper, lower, **self.settings
         )
+        if exitflag not in (1, 2) and self.retry_eps_prox > 0:
+            self.retries += 1
+            settings = {**self.settings, "eps_prox": self.retry_eps_prox}
+            x, _fval, exitflag, info = self._daqp.solve(
+                problem.P, problem.q, G, upper, lower, **settings
+            )
         return RawSolution(
             np.asarray(x),
             solved=exitflag in (1, 2),

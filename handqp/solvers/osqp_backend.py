@@ -65,7 +65,7 @@ class OsqpBackend(QPBackend):
         eps_abs: float = 1e-9,
         eps_rel: float = 1e-9,
         polishing: bool = True,
-        max_iter: int = 20_000,
+        max_iter: int = 10_000,
     ) -> None:
         import osqp
 

@@ -15,16 +15,23 @@ _INF = 1e20
 class ProxsuiteBackend(QPBackend):
     """ProxQP (proxsuite.proxqp.dense.QP), one persistent object per problem shape.
 
-    Each solve updates the data and warm-starts from the previous result. A warm start
-    can carry a bad solution forward (proxsuite 0.8); the result is therefore checked
-    (status solved, rows and bounds within ``check_tolerance``) and, when the check
-    fails, the QP is re-initialised and solved cold.
+    With ``warm_start=True`` each solve calls ``update()`` on the persistent object and
+    warm-starts from the previous result under a small iteration budget. Warm starts
+    can carry a bad solution forward and can stall for 10^5 inner iterations
+    (proxsuite 0.8, measured on the test table), so the result is checked (solved,
+    rows and bounds within ``check_tolerance``, budget not exhausted) and, when the
+    check fails, the QP is re-initialised and solved cold (counted in
+    :attr:`cold_restarts`). With ``warm_start=False`` (default, faster on problems that
+    change much between steps) every solve is a cold ``init()`` of a fresh object.
 
     Args:
-        eps_abs: absolute tolerance (1e-9: the all-backends agreement test needs 1e-6).
+        eps_abs: absolute tolerance. 1e-9 is needed: the all-backends test (1e-6 on u)
+            fails at 1e-8 (errors up to 6e-4 measured).
         eps_rel: relative tolerance.
-        max_iter: iteration limit.
-        check_tolerance: accepted row/bound violation of a warm-started result.
+        max_iter: iteration limit of a cold solve.
+        warm_start: warm-start from the previous result.
+        warm_max_iter: iteration budget of a warm-started attempt.
+        check_tolerance: accepted row/bound violation of a result.
     """
 
     name = "proxsuite"
@@ -33,7 +40,9 @@ class ProxsuiteBackend(QPBackend):
         self,
         eps_abs: float = 1e-9,
         eps_rel: float = 0.0,
-        max_iter: int = 10_000,
+        max_iter: int = 100_000,
+        warm_start: bool = False,
+        warm_max_iter: int = 30,
         check_tolerance: float = 1e-7,
     ) -> None:
         import proxsuite
@@ -42,58 +51,64 @@ class ProxsuiteBackend(QPBackend):
         self.eps_abs = float(eps_abs)
         self.eps_rel = float(eps_rel)
         self.max_iter = int(max_iter)
+        self.warm_start = bool(warm_start)
+        self.warm_max_iter = int(warm_max_iter)
         self.check_tolerance = float(check_tolerance)
         self._qps: dict[tuple[int, int], object] = {}
         self.cold_restarts = 0
 
-    def _new_qp(self, problem: QPProblem, args: tuple) -> object:
+    def _cold(self, problem: QPProblem, args: tuple) -> object:
+        # a fresh object: init() on a used one keeps stale proximal parameters
         qp = self._proxqp.dense.QP(problem.n, 0, problem.n_rows, True)
         qp.settings.eps_abs = self.eps_abs
         qp.settings.eps_rel = self.eps_rel
-        qp.settings.max_iter = self.max_iter
         qp.settings.verbose = False
-        qp.settings.initial_guess = self._proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        qp.settings.max_iter = self.max_iter
+        qp.settings.initial_guess = self._proxqp.InitialGuess.NO_INITIAL_GUESS
         qp.init(*args)
+        qp.solve()
         return qp
 
-    def _check(self, qp: object, problem: QPProblem) -> bool:
-        solved = qp.results.info.status == self._proxqp.QPSolverOutput.PROXQP_SOLVED
+    def _check(self, qp: object, problem: QPProblem, budget: int) -> bool:
+        info = qp.results.info
         x = qp.results.x
         return bool(
-            solved and np.all(np.isfinite(x)) and problem.max_violation(x) <= self.check_tolerance
+            info.status == self._proxqp.QPSolverOutput.PROXQP_SOLVED
+            and info.iter_ext < budget
+            and np.all(np.isfinite(x))
+            and problem.max_violation(x) <= self.check_tolerance
         )
 
     def _solve(self, problem: QPProblem) -> RawSolution:
         key = (problem.n, problem.n_rows)
-        lower = np.full(problem.n_rows, -_INF)
         args = (
             problem.P,
             problem.q,
             None,
             None,
             problem.G,
-            lower,
+            np.full(problem.n_rows, -_INF),
             problem.h,
             np.maximum(problem.lb, -_INF),
             np.minimum(problem.ub, _INF),
         )
         qp = self._qps.get(key)
-        if qp is None:
-            qp = self._new_qp(problem, args)
-            self._qps[key] = qp
-        else:
+        iterations = 0
+        ok = False
+        if qp is not None and self.warm_start:
+            qp.settings.max_iter = self.warm_max_iter
+            qp.settings.initial_guess = self._proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             qp.update(*args)
-        qp.solve()
-        iterations = int(qp.results.info.iter)
-        ok = self._check(qp, problem)
-        if not ok:
-            # bad warm start: rebuild and solve cold
-            self.cold_restarts += 1
-            qp = self._new_qp(problem, args)
-            self._qps[key] = qp
             qp.solve()
+            iterations = int(qp.results.info.iter)
+            ok = self._check(qp, problem, self.warm_max_iter)
+            if not ok:
+                self.cold_restarts += 1  # bad warm start
+        if not ok:
+            qp = self._cold(problem, args)
+            self._qps[key] = qp
             iterations += int(qp.results.info.iter)
-            ok = self._check(qp, problem)
+            ok = self._check(qp, problem, self.max_iter)
         info = qp.results.info
         return RawSolution(
             np.array(qp.results.x),

@@ -11,13 +11,19 @@ __all__ = ["QpsolversBackend"]
 
 _BIG = 1e20  # finite stand-in for infinite bounds (some solvers reject inf)
 
+DEFAULT_SETTINGS: dict[str, dict[str, object]] = {
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 20_000},
+    "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
+}
+"""Tolerances for the iterative solvers: their defaults are off by > 0.01 (DESIGN 4)."""
+
 
 class QpsolversBackend(QPBackend):
     """A qpsolvers backend by name (e.g. "quadprog"); no persistent state.
 
     Args:
         solver: the qpsolvers solver name.
-        **settings: passed to ``qpsolvers.solve_problem``.
+        **settings: passed to ``qpsolvers.solve_problem``, over :data:`DEFAULT_SETTINGS`.
     """
 
     def __init__(self, solver: str, **settings: object) -> None:
@@ -25,7 +31,7 @@ class QpsolversBackend(QPBackend):
 
         self._qpsolvers = qpsolvers
         self.name = solver
-        self.settings = settings
+        self.settings = {**DEFAULT_SETTINGS.get(solver, {}), **settings}
 
     def _solve(self, problem: QPProblem) -> RawSolution:
         lb = np.maximum(problem.lb, -_BIG)

@@ -6,14 +6,24 @@ for the force in the least-squares sense,
 
 .. math::
 
-    f_i = D_i u_i, \qquad D_i = (J_i J_i^T + \epsilon I)^{-1} J_i,
+    f_i = D_i u_i, \qquad D_i = (J_i J_i^T + \epsilon_i I)^{-1} J_i,
 
 with J_i the 3 x n_i tip Jacobian restricted to the finger's joints. When J_i is
-square and regular (the TriFinger case) this is :math:`f_i = J_i^{-T} u_i`
-(up to the tiny damping epsilon, which only keeps D finite at singular poses); for a
-redundant finger it is the force that best explains u_i, the rest of u_i being
-null-space motion. Stacking the fingers in contact gives f = D u with D of shape
-(3k, nv). Tasks and constraints on contact forces share one ContactMap per step.
+square and regular (the TriFinger case) this is :math:`f_i = J_i^{-T} u_i` (up to a
+1e-10 m^2 epsilon); for a redundant finger it is the force that best explains u_i, the
+rest of u_i being null-space motion. Near a singular pose (a stretched finger) the
+exact map blows up, which wrecks the conditioning of the friction rows; there the
+damping grows smoothly (Nakamura and Hanafusa's variable damping):
+
+.. math::
+
+    \epsilon_i = \epsilon_0 + \max\big(0, 1 - \sigma_{min}^2 / \sigma_0^2\big)\,
+        \epsilon_{sing},
+
+with :math:`\sigma_{min}` the smallest singular value of J_i, so the gain of D stays
+below :math:`1 / (2 \sqrt{\epsilon_{sing}})` [N/(N m)]. Stacking the fingers in
+contact gives f = D u with D of shape (3k, nv). Tasks and constraints on contact
+forces share one ContactMap per step.
 """
 
 from __future__ import annotations
@@ -71,6 +81,8 @@ class ContactMap:
         points: np.ndarray | None = None,
         normals: np.ndarray | None = None,
         damping: float = 1e-10,
+        singular_threshold: float = 0.02,
+        singular_damping: float = 1e-4,
     ) -> ContactMap:
         """Build D at ``state`` for ``fingers`` (default: all).
 
@@ -80,7 +92,10 @@ class ContactMap:
             fingers: the fingers in contact.
             points: contact points of those fingers, shape (k, 3) [m].
             normals: inward unit normals of those fingers, shape (k, 3).
-            damping: epsilon [m^2] keeping D finite at singular configurations.
+            damping: epsilon_0 [m^2], the damping everywhere.
+            singular_threshold: sigma_0 [m]: below this smallest singular value of a
+                finger's Jacobian the damping grows.
+            singular_damping: epsilon_sing [m^2], the extra damping at the singularity.
 
         When the fingers in contact share joints, the per-finger formula is replaced by
         the stacked one, :math:`D = (J_c J_c^T + \\epsilon I)^{-1} J_c`.
@@ -98,14 +113,35 @@ class ContactMap:
         joints = [np.asarray(finger_joints[i], dtype=int) for i in fingers]
         matrix = np.zeros((3 * k, nv))
         all_joints = np.concatenate(joints) if joints else np.zeros(0, dtype=int)
-        eye = damping * np.eye(3)
-        if np.unique(all_joints).size == all_joints.size:
+        eye = np.eye(3)
+        sigma0_sq = float(singular_threshold) ** 2
+
+        def extra(jjt: np.ndarray) -> np.ndarray:
+            """Variable damping eps_i for a stack of J_i J_i^T, shape (..., 1, 1)."""
+            smallest = np.linalg.eigvalsh(jjt)[..., :1, None]
+            return damping + np.maximum(0.0, 1.0 - smallest / sigma0_sq) * singular_damping
+
+        disjoint = np.unique(all_joints).size == all_joints.size
+        sizes = {idx.size for idx in joints}
+        if disjoint and len(sizes) == 1 and k > 0:
+            # batched per-finger solves: D_i = (J_i J_i^T + eps I)^-1 J_i
+            idx = np.stack(joints)
+            rows = np.asarray(fingers)[:, None]
+            jac_t = state.tip_jacobians[rows, :, idx]  # (k, n_f, 3) = J_i^T
+            jac = jac_t.transpose(0, 2, 1)
+            jjt = jac @ jac_t
+            blocks = np.linalg.solve(jjt + extra(jjt) * eye, jac)  # (k, 3, n_f)
+            view = matrix.reshape(k, 3, nv)
+            view[np.arange(k)[:, None], :, idx] = blocks.transpose(0, 2, 1)
+        elif disjoint:
             for row, (i, idx) in enumerate(zip(fingers, joints, strict=True)):
                 jac = state.tip_jacobians[i][:, idx]
-                matrix[3 * row : 3 * row + 3, idx] = np.linalg.solve(jac @ jac.T + eye, jac)
+                jjt = jac @ jac.T
+                matrix[3 * row : 3 * row + 3, idx] = np.linalg.solve(jjt + extra(jjt) * eye, jac)
         elif k > 0:
             jac = state.tip_jacobians[fingers].reshape(3 * k, nv)
-            matrix[:] = np.linalg.solve(jac @ jac.T + damping * np.eye(3 * k), jac)
+            jjt = jac @ jac.T
+            matrix[:] = np.linalg.solve(jjt + extra(jjt) * np.eye(3 * k), jac)
         return cls(matrix, fingers, joints, points=points, normals=normals)
 
     def forces(self, u: np.ndarray) -> np.ndarray:

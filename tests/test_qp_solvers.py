@@ -1,0 +1,156 @@
+"""QP assembly and backends: every installed backend agrees on one table of problems."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+from qp_cases import random_case
+
+import handqp
+from handqp.control.qp_controller import QPInnerMap
+from handqp.errors import NoSolutionFound, SolverNotFound
+from handqp.solvers import (
+    QPProblem,
+    QPWorkspace,
+    available_backends,
+    build_qp,
+    get_backend,
+    registry,
+    solve_qp,
+)
+
+BACKENDS = available_backends()
+N_PROBLEMS = 240
+
+
+def _problem_table() -> list[QPProblem]:
+    """Random realistic TriFingerPro QPs, grasp on/off, commands large enough that
+    torque limits, joint limits and friction rows become active."""
+    hand = handqp.trifingerpro()
+    qp = QPInnerMap(hand)
+    rng = np.random.default_rng(2021)
+    problems = []
+    for k in range(N_PROBLEMS):
+        scale = (0.05, 0.3, 1.0, 3.0)[k % 4]
+        state, command = random_case(hand, rng, grasp=k % 2 == 0, scale=scale, speed=1.0)
+        contacts = qp.contact_map(state, command)
+        problems.append(build_qp(state, command, qp.tasks, qp.constraints, contacts).copy())
+    return problems
+
+
+PROBLEMS = _problem_table()
+
+
+def _reference(index: int) -> np.ndarray:
+    return _REFERENCE[index]
+
+
+_REFERENCE = [get_backend("daqp").solve(p).x for p in PROBLEMS]
+
+
+def test_problem_table_has_active_constraints():
+    active_bounds = sum(
+        bool(np.any(np.isclose(x[:9], p.lb[:9], atol=1e-9) | np.isclose(x[:9], p.ub[:9])))
+        for p, x in zip(PROBLEMS, _REFERENCE, strict=True)
+    )
+    with_slack = sum(float(np.max(x[9:], initial=0.0)) > 1e-6 for x in _REFERENCE)
+    active_rows = sum(
+        bool(np.any(p.G @ x - p.h > -1e-9)) for p, x in zip(PROBLEMS, _REFERENCE, strict=True)
+    )
+    assert active_bounds >= N_PROBLEMS // 5
+    assert active_rows >= N_PROBLEMS // 5
+    assert with_slack >= 5
+    assert any(p.n_rows > 2 * 9 for p in PROBLEMS)  # friction rows present
+
+
+@pytest.mark.parametrize("solver", BACKENDS)
+def test_backends_agree_on_the_problem_table(solver):
+    backend = get_backend(solver)  # one object: persistent backends warm-start
+    worst = 0.0
+    for index, problem in enumerate(PROBLEMS):
+        result = backend.solve(problem)
+        assert result.found, f"{solver} problem {index}: {result.status}"
+        reference = _reference(index)
+        worst = max(worst, float(np.max(np.abs(result.u - reference[:9]))))
+        assert result.max_slack == pytest.approx(float(np.max(reference[9:])), abs=1e-6)
+        assert problem.max_violation(result.x) <= 1e-6
+    assert worst <= 1e-6, f"{solver}: max |u - u_daqp| = {worst:.2e}"
+
+
+def test_build_qp_layout_and_preallocation(pro):
+    rng = np.random.default_rng(3)
+    qp = QPInnerMap(pro)
+    workspace = QPWorkspace()
+    state, command = random_case(pro, rng, grasp=True)
+    contacts = qp.contact_map(state, command)
+    first = build_qp(state, command, qp.tasks, qp.constraints, contacts, workspace)
+    assert first.n_u == 9 and first.n == 9 + 3 + 3  # u, joint slack, friction slack
+    assert first.n_rows == 2 * 9 + 3 * 6
+    assert sorted(first.slack_layout) == ["1:JointLimit", "2:FrictionCone"]
+    assert np.all(first.lb[9:] == 0) and np.all(np.isinf(first.ub[9:]))
+    np.testing.assert_allclose(first.P, first.P.T)
+    state2, command2 = random_case(pro, rng, grasp=True)
+    second = build_qp(state2, command2, qp.tasks, qp.constraints, contacts, workspace)
+    assert second.P is first.P and second.G is first.G  # reused buffers
+    off = build_qp(state2, random_case(pro, rng, grasp=False)[1], qp.tasks, qp.constraints)
+    assert off.n == 12 and off.n_rows == 18
+
+
+def test_unknown_solver_lists_valid_names():
+    with pytest.raises(SolverNotFound, match="daqp") as info:
+        get_backend("no_such_solver")
+    assert "no_such_solver" in str(info.value)
+
+
+def test_missing_solver_names_the_pip_command(monkeypatch):
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        registry.importlib.util,
+        "find_spec",
+        lambda name, *a: None if name == "osqp" else real(name, *a),
+    )
+    with pytest.raises(SolverNotFound, match="pip install osqp"):
+        get_backend("osqp")
+    monkeypatch.setattr(registry, "_qpsolvers_installed", lambda: [])
+    with pytest.raises(SolverNotFound, match="pip install highspy"):
+        get_backend("highs")
+
+
+def test_solve_qp_raises_with_the_problem_when_the_backend_fails(monkeypatch):
+    backend = get_backend("daqp")
+    monkeypatch.setattr(backend, "_daqp", None)  # any call now raises
+    with pytest.raises(NoSolutionFound) as info:
+        solve_qp(PROBLEMS[0], backend)
+    assert info.value.problem is PROBLEMS[0]
+    result = solve_qp(PROBLEMS[1], "daqp")
+    assert result.found and result.solve_time >= 0 and result.iterations >= 0
+
+
+def test_nan_solution_is_not_found(monkeypatch):
+    backend = get_backend("daqp")
+    real = backend._solve
+
+    def nan_solve(problem):
+        raw = real(problem)
+        raw.x = np.full(problem.n, np.nan)
+        return raw
+
+    monkeypatch.setattr(backend, "_solve", nan_solve)
+    result = backend.solve(PROBLEMS[0])
+    assert not result.found and np.all(np.isnan(result.x))
+    with pytest.raises(NoSolutionFound):
+        solve_qp(PROBLEMS[0], backend)
+
+
+@pytest.mark.skipif("proxsuite" not in BACKENDS, reason="proxsuite not installed")
+def test_proxsuite_warm_start_detects_bad_warm_starts():
+    from handqp.solvers.proxsuite_backend import ProxsuiteBackend
+
+    backend = ProxsuiteBackend(warm_start=True)
+    for index, problem in enumerate(PROBLEMS[:120]):
+        result = backend.solve(problem)
+        assert result.found
+        np.testing.assert_allclose(result.u, _reference(index)[:9], atol=1e-6)
+    assert backend.cold_restarts > 0  # the table does contain bad warm starts
