@@ -154,3 +154,22 @@ def test_proxsuite_warm_start_detects_bad_warm_starts():
         assert result.found
         np.testing.assert_allclose(result.u, _reference(index)[:9], atol=1e-6)
     assert backend.cold_restarts > 0  # the table does contain bad warm starts
+
+
+def test_block_assembly_equals_the_generic_build(pro):
+    rng = np.random.default_rng(11)
+    qp = QPInnerMap(pro, posture_weight=0.3)
+    for k in range(30):
+        state, command = random_case(pro, rng, grasp=k % 2 == 0, scale=1.0, speed=1.0)
+        contacts = qp.contact_map(state, command)
+        generic = build_qp(state, command, qp.tasks, qp.constraints, contacts)
+        u0 = qp.block.unconstrained(state, command.forces)
+        if contacts is not None:
+            qp.block.set_contacts(state, np.array(contacts.fingers), contacts.normals)
+        qp.block.is_feasible(state, u0)
+        block = qp.block.build(state)
+        assert block.slack_layout == generic.slack_layout
+        for name in ("P", "q", "G", "h", "lb", "ub"):
+            np.testing.assert_allclose(
+                getattr(block, name), getattr(generic, name), rtol=1e-12, atol=1e-12, err_msg=name
+            )

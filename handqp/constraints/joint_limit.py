@@ -78,9 +78,11 @@ class JointLimit(Constraint):
         """Lower and upper joint acceleration bounds [rad/s^2], lower <= upper always."""
         T = self.horizon
         q, dq = state.q, state.dq
-        upper = np.minimum(2.0 * (self.q_max - q - dq * T) / (T * T), (self.v_max - dq) / T)
-        lower = np.maximum(2.0 * (self.q_min - q - dq * T) / (T * T), (-self.v_max - dq) / T)
-        return np.minimum(lower, upper), upper
+        reach = q + dq * T
+        upper = np.minimum((self.q_max - reach) * (2.0 / (T * T)), (self.v_max - dq) / T)
+        lower = np.maximum((self.q_min - reach) * (2.0 / (T * T)), (-self.v_max - dq) / T)
+        np.minimum(lower, upper, out=lower)
+        return lower, upper
 
     def compute(
         self, state: HandState, command: object, contacts: ContactMap | None = None

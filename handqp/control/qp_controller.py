@@ -35,6 +35,7 @@ from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
 from handqp.solvers.backend import QPBackend
+from handqp.solvers.block_qp import BlockQP
 from handqp.solvers.build_qp import QPWorkspace, build_qp
 from handqp.solvers.qp_result import QPResult
 from handqp.solvers.registry import get_backend
@@ -75,6 +76,8 @@ class QPInnerMap:
         contact_damping: epsilon [m^2] of the contact map D.
         closed_form_first: return the unconstrained minimiser when it is feasible
             (exact; False forces every step through the backend).
+        block_structure: use the per-finger :class:`~handqp.solvers.block_qp.BlockQP`
+            path when the hand allows it (False: generic :func:`build_qp` always).
         tasks, constraints: extra tasks and constraints added to the defaults.
 
     Attributes:
@@ -103,6 +106,7 @@ class QPInnerMap:
         slack_weight: float = 1e5,
         contact_damping: float = 1e-10,
         closed_form_first: bool = True,
+        block_structure: bool = True,
         tasks: Sequence[Task] = (),
         constraints: Sequence[Constraint] = (),
     ) -> None:
@@ -128,23 +132,17 @@ class QPInnerMap:
         self.workspace = QPWorkspace()
         self.last_result: QPResult | None = None
         self.stats = {"steps": 0, "qp_solves": 0, "fallbacks": 0, "final_clips": 0}
-        self._batch = self._finger_batch(hand)
-        self._eye = np.eye(hand.nv)
-
-    @staticmethod
-    def _finger_batch(hand: HandModel) -> tuple[np.ndarray, np.ndarray] | None:
-        """Index arrays for per-finger batched solves, or None if fingers share joints,
-        leave joints out, or differ in size."""
-        joints = hand.finger_joints
-        sizes = {j.size for j in joints}
-        all_joints = np.concatenate(joints)
-        if (
-            len(sizes) != 1
-            or np.unique(all_joints).size != all_joints.size
-            or all_joints.size != hand.nv
-        ):
-            return None
-        return np.arange(hand.n_fingers)[:, None], np.stack(joints)
+        self.block: BlockQP | None = None
+        if block_structure and BlockQP.supports(hand):
+            self.block = BlockQP(
+                hand,
+                self.fingertip_tasks,
+                self.damping_task,
+                self.posture_task,
+                self.joint_limit,
+                self.friction_cone,
+                contact_options=(self.contact_damping, 0.02, 1e-4),
+            )
 
     @property
     def tasks(self) -> list[Task]:
@@ -163,18 +161,16 @@ class QPInnerMap:
         """All constraints, in assembly order."""
         return [self.torque_limit, self.joint_limit, self.friction_cone, *self.extra_constraints]
 
-    def contact_map(self, state: HandState, command: CartesianCommand) -> ContactMap | None:
-        """The contact map of the fingers in contact while a grasp is held, else None.
-
-        A finger is in contact when its row of ``command.contact_normals`` is finite and
-        non-zero; its point is the row of ``command.contact_points`` (or its tip).
-        """
+    def _contacts(
+        self, state: HandState, command: CartesianCommand
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(fingers, points, unit normals) in contact while a grasp is held, else None."""
         if not command.grasp_held or command.contact_normals is None:
             return None
         normals = np.asarray(command.contact_normals, dtype=float)
         if normals.shape != (self.hand.n_fingers, 3):
             raise InvalidInput(f"contact_normals must have shape ({self.hand.n_fingers}, 3)")
-        norms = np.linalg.norm(normals, axis=1)
+        norms = np.sqrt(np.einsum("ij,ij->i", normals, normals))
         fingers = np.flatnonzero(np.isfinite(norms) & (norms > 1e-9))
         if fingers.size == 0:
             return None
@@ -182,37 +178,42 @@ class QPInnerMap:
             points = np.asarray(command.contact_points, dtype=float)[fingers]
         else:
             points = state.tip_positions[fingers]
+        return fingers, points, normals[fingers] / norms[fingers, None]
+
+    def contact_map(self, state: HandState, command: CartesianCommand) -> ContactMap | None:
+        """The contact map of the fingers in contact while a grasp is held, else None.
+
+        A finger is in contact when its row of ``command.contact_normals`` is finite and
+        non-zero; its point is the row of ``command.contact_points`` (or its tip).
+        """
+        found = self._contacts(state, command)
+        if found is None:
+            return None
+        fingers, points, normals = found
         return ContactMap.from_state(
             state,
             self.hand.finger_joints,
             fingers,
             points=points,
-            normals=normals[fingers] / norms[fingers, None],
+            normals=normals,
             damping=self.contact_damping,
+        )
+
+    def _coupled(self, command: CartesianCommand, in_contact: bool) -> bool:
+        """Whether a term couples the fingers (or is unknown): then no block path."""
+        if self.extra_tasks or self.extra_constraints:
+            return True
+        if not in_contact:
+            return False
+        return bool(
+            self.contact_force_task.weight > 0
+            or (self.wrench_task.weight > 0 and command.cube_position is not None)
         )
 
     def unconstrained(
         self, state: HandState, command: CartesianCommand, contacts: ContactMap | None
     ) -> np.ndarray:
-        """The minimiser of the task cost alone, u [N m] (per-finger solves when possible)."""
-        coupled = self.extra_tasks or (
-            contacts is not None
-            and (self.wrench_task.is_active(command, contacts) or self.contact_force_task.weight)
-        )
-        forces = np.asarray(command.forces, dtype=float)
-        wp = self.posture_task.weight
-        if self._batch is not None and not coupled:
-            rows, idx = self._batch
-            weights = np.array([t.weight for t in self.fingertip_tasks])
-            jt = state.tip_jacobians[rows, :, idx]  # (m, n_f, 3) = J_i^T per finger
-            H = weights[:, None, None] * (jt @ jt.transpose(0, 2, 1))
-            H += (self.damping_task.weight + wp) * np.eye(idx.shape[1])
-            rhs = weights[:, None] * (jt @ forces[:, :, None])[:, :, 0]
-            if wp > 0:
-                rhs += wp * self.posture_task.compute_error(state, command)[idx]
-            u = np.empty(self.hand.nv)
-            u[idx] = np.linalg.solve(H, rhs[:, :, None])[:, :, 0]
-            return u
+        """The minimiser of the task cost alone, u [N m] (generic: one nv x nv solve)."""
         nv = self.hand.nv
         H = np.zeros((nv, nv))
         c = np.zeros(nv)
@@ -244,21 +245,38 @@ class QPInnerMap:
             forces = np.asarray(command.forces, dtype=float)
             if forces.shape != (self.hand.n_fingers, 3) or not np.all(np.isfinite(forces)):
                 return self._fallback(state, command, "invalid command")
-            contacts = self.contact_map(state, command)
+            found = self._contacts(state, command)
+            block = self.block
             u = None
-            if self.closed_form_first:
-                u0 = self.unconstrained(state, command, contacts)
-                if np.all(np.isfinite(u0)) and all(
-                    c.violation(u0, state, command, contacts) <= 0.0 for c in self.constraints
-                ):
-                    u = u0
             slack = 0.0
             solve_time = 0.0
+            if block is not None and not self._coupled(command, found is not None):
+                u0 = block.unconstrained(state, forces)
+                if found is not None:
+                    block.set_contacts(state, found[0], found[2])
+                if (
+                    self.closed_form_first
+                    and np.all(np.isfinite(u0))
+                    and block.is_feasible(state, u0)
+                ):
+                    u = u0
+                else:
+                    start = time.perf_counter()
+                    problem = block.build(state)
+            else:
+                contacts = self.contact_map(state, command)
+                if self.closed_form_first:
+                    u0 = self.unconstrained(state, command, contacts)
+                    if np.all(np.isfinite(u0)) and all(
+                        c.violation(u0, state, command, contacts) <= 0.0 for c in self.constraints
+                    ):
+                        u = u0
+                if u is None:
+                    start = time.perf_counter()
+                    problem = build_qp(
+                        state, command, self.tasks, self.constraints, contacts, self.workspace
+                    )
             if u is None:
-                start = time.perf_counter()
-                problem = build_qp(
-                    state, command, self.tasks, self.constraints, contacts, self.workspace
-                )
                 self.stats["qp_solves"] += 1
                 result = self.backend.solve(problem)
                 solve_time = time.perf_counter() - start

@@ -17,7 +17,7 @@ __all__ = ["QPBackend", "RawSolution"]
 class RawSolution:
     """What a backend's ``_solve`` returns: x, a solved flag and diagnostics."""
 
-    __slots__ = ("iterations", "setup_time", "solve_time", "solved", "status", "x")
+    __slots__ = ("iterations", "objective", "setup_time", "solve_time", "solved", "status", "x")
 
     def __init__(
         self,
@@ -27,7 +27,9 @@ class RawSolution:
         iterations: int = -1,
         setup_time: float = 0.0,
         solve_time: float = 0.0,
+        objective: float | None = None,
     ) -> None:
+        self.objective = objective
         self.x = x
         self.solved = solved
         self.status = status
@@ -67,7 +69,7 @@ class QPBackend(ABC):
         found = bool(raw.solved and x is not None)
         if found:
             x = np.asarray(x, dtype=float)
-            found = x.shape == (problem.n,) and bool(np.all(np.isfinite(x)))
+            found = x.shape == (problem.n,) and bool(np.isfinite(x).all())
         if not found:
             return QPResult(
                 found=False,
@@ -86,8 +88,8 @@ class QPBackend(ABC):
             n_u=problem.n_u,
             status=raw.status,
             solver=self.name,
-            objective=problem.objective(x),
-            max_slack=float(np.max(slack)) if slack.size else 0.0,
+            objective=problem.objective(x) if raw.objective is None else float(raw.objective),
+            max_slack=float(slack.max()) if slack.size else 0.0,
             iterations=raw.iterations,
             setup_time=raw.setup_time,
             solve_time=raw.solve_time or elapsed,

@@ -49,13 +49,13 @@ class DaqpBackend(QPBackend):
         np.maximum(problem.lb, -_INF, out=lower[:n])
         lower[n:] = -_INF
         G = problem.G if problem.G.flags.c_contiguous else np.ascontiguousarray(problem.G)
-        x, _fval, exitflag, info = self._daqp.solve(
+        x, fval, exitflag, info = self._daqp.solve(
             problem.P, problem.q, G, upper, lower, **self.settings
         )
         if exitflag not in (1, 2) and self.retry_eps_prox > 0:
             self.retries += 1
             settings = {**self.settings, "eps_prox": self.retry_eps_prox}
-            x, _fval, exitflag, info = self._daqp.solve(
+            x, fval, exitflag, info = self._daqp.solve(
                 problem.P, problem.q, G, upper, lower, **settings
             )
         return RawSolution(
@@ -65,4 +65,5 @@ class DaqpBackend(QPBackend):
             iterations=int(info.get("iterations", -1)),
             setup_time=float(info.get("setup_time", 0.0)),
             solve_time=float(info.get("solve_time", 0.0)),
+            objective=float(fval),
         )

@@ -13,7 +13,7 @@ Tasks on contact forces use the quasi-static contact map f = D u
 """
 
 from handqp.tasks.contact_force_task import ContactForceTask
-from handqp.tasks.contact_map import ContactMap
+from handqp.tasks.contact_map import ContactMap, contact_blocks
 from handqp.tasks.damping_task import DampingTask
 from handqp.tasks.fingertip_task import FingertipTask
 from handqp.tasks.object_wrench_task import ObjectWrenchTask, grasp_matrix
@@ -29,5 +29,6 @@ __all__ = [
     "Objective",
     "PostureTask",
     "Task",
+    "contact_blocks",
     "grasp_matrix",
 ]

@@ -38,7 +38,37 @@ from handqp.errors import InvalidInput
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
 
-__all__ = ["ContactMap"]
+__all__ = ["ContactMap", "contact_blocks"]
+
+_EYE3 = np.eye(3)
+
+
+def contact_blocks(
+    jacobians: np.ndarray,
+    damping: float = 1e-10,
+    singular_threshold: float = 0.02,
+    singular_damping: float = 1e-4,
+) -> np.ndarray:
+    """Per-finger blocks D_i = (J_i J_i^T + eps_i I)^-1 J_i for a stack of Jacobians.
+
+    Args:
+        jacobians: J_i restricted to each finger's joints, shape (k, 3, n_f) [m/rad].
+        damping, singular_threshold, singular_damping: eps_0 [m^2], sigma_0 [m] and
+            eps_sing [m^2] of the variable damping (module docstring).
+
+    Returns:
+        D blocks, shape (k, 3, n_f) [1/m].
+    """
+    jjt = jacobians @ jacobians.transpose(0, 2, 1)
+    smallest = np.linalg.eigvalsh(jjt)[:, 0]
+    sigma0_sq = singular_threshold * singular_threshold
+    if smallest.min() < sigma0_sq:  # near a singularity: variable damping
+        extra = np.maximum(0.0, 1.0 - smallest / sigma0_sq) * singular_damping
+        eps = (damping + extra)[:, None, None]
+    else:
+        eps = damping
+    jjt += eps * _EYE3
+    return np.linalg.inv(jjt) @ jacobians  # inv then matmul: cheaper than solve at 3 x 3
 
 
 class ContactMap:
@@ -113,35 +143,45 @@ class ContactMap:
         joints = [np.asarray(finger_joints[i], dtype=int) for i in fingers]
         matrix = np.zeros((3 * k, nv))
         all_joints = np.concatenate(joints) if joints else np.zeros(0, dtype=int)
-        eye = np.eye(3)
-        sigma0_sq = float(singular_threshold) ** 2
-
-        def extra(jjt: np.ndarray) -> np.ndarray:
-            """Variable damping eps_i for a stack of J_i J_i^T, shape (..., 1, 1)."""
-            smallest = np.linalg.eigvalsh(jjt)[..., :1, None]
-            return damping + np.maximum(0.0, 1.0 - smallest / sigma0_sq) * singular_damping
-
         disjoint = np.unique(all_joints).size == all_joints.size
         sizes = {idx.size for idx in joints}
+        options = (damping, singular_threshold, singular_damping)
         if disjoint and len(sizes) == 1 and k > 0:
-            # batched per-finger solves: D_i = (J_i J_i^T + eps I)^-1 J_i
+            # batched per-finger solves: D_i = (J_i J_i^T + eps_i I)^-1 J_i
             idx = np.stack(joints)
-            rows = np.asarray(fingers)[:, None]
-            jac_t = state.tip_jacobians[rows, :, idx]  # (k, n_f, 3) = J_i^T
-            jac = jac_t.transpose(0, 2, 1)
-            jjt = jac @ jac_t
-            blocks = np.linalg.solve(jjt + extra(jjt) * eye, jac)  # (k, 3, n_f)
+            jac = state.tip_jacobians[np.asarray(fingers)[:, None], :, idx].transpose(0, 2, 1)
+            blocks = contact_blocks(jac, *options)
             view = matrix.reshape(k, 3, nv)
             view[np.arange(k)[:, None], :, idx] = blocks.transpose(0, 2, 1)
         elif disjoint:
             for row, (i, idx) in enumerate(zip(fingers, joints, strict=True)):
                 jac = state.tip_jacobians[i][:, idx]
-                jjt = jac @ jac.T
-                matrix[3 * row : 3 * row + 3, idx] = np.linalg.solve(jjt + extra(jjt) * eye, jac)
+                matrix[3 * row : 3 * row + 3, idx] = contact_blocks(jac[None], *options)[0]
         elif k > 0:
             jac = state.tip_jacobians[fingers].reshape(3 * k, nv)
             jjt = jac @ jac.T
-            matrix[:] = np.linalg.solve(jjt + extra(jjt) * np.eye(3 * k), jac)
+            smallest = float(np.linalg.eigvalsh(jjt)[0])
+            eps = damping + max(0.0, 1.0 - smallest / singular_threshold**2) * singular_damping
+            matrix[:] = np.linalg.solve(jjt + eps * np.eye(3 * k), jac)
+        return cls(matrix, fingers, joints, points=points, normals=normals)
+
+    @classmethod
+    def from_blocks(
+        cls,
+        blocks: np.ndarray,
+        fingers: Sequence[int],
+        finger_joints: Sequence[np.ndarray],
+        nv: int,
+        *,
+        points: np.ndarray | None = None,
+        normals: np.ndarray | None = None,
+    ) -> ContactMap:
+        """Assemble D from per-finger blocks (k, 3, n_f) of disjoint fingers."""
+        k = len(fingers)
+        matrix = np.zeros((3 * k, nv))
+        joints = [np.asarray(finger_joints[i], dtype=int) for i in fingers]
+        for row, idx in enumerate(joints):
+            matrix[3 * row : 3 * row + 3, idx] = blocks[row]
         return cls(matrix, fingers, joints, points=points, normals=normals)
 
     def forces(self, u: np.ndarray) -> np.ndarray:
