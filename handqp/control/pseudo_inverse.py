@@ -24,13 +24,31 @@ from handqp.hand_state import HandState
 __all__ = ["PseudoInverseController", "damped_pseudo_inverse_torque"]
 
 
+def _all_finite(x: np.ndarray) -> bool:
+    """``np.all(np.isfinite(x))`` for small arrays: a finite sum means finite entries,
+    and a Python sum of the few values is the cheapest reduction."""
+    return math.isfinite(sum(x.ravel().tolist())) or bool(np.isfinite(x).all())
+
+
+try:  # the LAPACK gesv gufunc behind np.linalg.solve(a, b) for a 1-D b
+    from numpy.linalg._umath_linalg import solve1 as _gesv
+except ImportError:  # pragma: no cover - a numpy without it: use the public path
+    _gesv = None
+
+
 def damped_pseudo_inverse_torque(
     jacobian: np.ndarray, forces: np.ndarray, damping: float
 ) -> np.ndarray:
     """Return u = J^T (J J^T + damping I)^-1 F for a stacked (3m, nv) Jacobian."""
     jjt = jacobian @ jacobian.T
     jjt.reshape(-1)[:: jjt.shape[0] + 1] += damping  # the diagonal, as a view
-    return jacobian.T @ np.linalg.solve(jjt, forces.reshape(-1))
+    rhs = forces.reshape(-1)
+    if damping > 0 and _gesv is not None:
+        # J J^T + damping I is positive definite, so it never is singular and
+        # np.linalg.solve's per-call checks and errstate (most of its ~5 us on a
+        # 9 x 9 system) buy nothing: call its kernel directly, same result bit for bit.
+        return jacobian.T @ _gesv(jjt, rhs, signature="dd->d")
+    return jacobian.T @ np.linalg.solve(jjt, rhs)
 
 
 class PseudoInverseController:
@@ -50,10 +68,7 @@ class PseudoInverseController:
     def torque(self, state: HandState, command: CartesianCommand) -> TorqueResult:
         """Map the command to a clipped torque; records whether clipping changed it."""
         forces = np.asarray(command.forces, dtype=float)
-        # a finite sum (one reduction) means finite entries
-        if forces.shape != (self.hand.n_fingers, 3) or not (
-            math.isfinite(forces.sum()) or np.isfinite(forces).all()
-        ):
+        if forces.shape != (self.hand.n_fingers, 3) or not _all_finite(forces):
             tau = self.hand.clip_torque(state.h)
             return TorqueResult(tau=tau, status="invalid command: holding gravity", fallback=True)
         raw = state.h + damped_pseudo_inverse_torque(state.jacobian, forces, self.damping)
