@@ -291,7 +291,7 @@ class CubePID:
             self._goal = task_goal.copy()
             self._reset_gains()
 
-        into = cube[None, :] - tips
+        into = cube - tips
         norm = _norm(into)
         into = into / norm if norm > 0 else np.zeros_like(into)
 
@@ -304,17 +304,17 @@ class CubePID:
         elif self._settled > g.settle_steps:
             self._settled = 0
 
-        derivative = np.zeros(3)
+        linear = self.k_p * error + g.k_i * self._error_sum
         if g.k_d > 0:
             if t is None or not math.isfinite(t):
                 raise InvalidInput("t [s] is required (finite) when k_d > 0")
+            derivative = np.zeros(3)
             if self._last_error is not None and self._last_t is not None and t > self._last_t:
                 derivative = (error - self._last_error) / (t - self._last_t)
             self._last_t = float(t)
+            linear = linear + g.k_d * derivative
         self._last_error = error
-
-        linear = self.k_p * error + g.k_i * self._error_sum + g.k_d * derivative
-        return g.k_into * into + linear[None, :]
+        return g.k_into * into + linear
 
 
 class TipPD:

@@ -363,7 +363,7 @@ class GraspStateMachine:
     def _grasp_check(self, tips: np.ndarray, cube: np.ndarray, rotation: np.ndarray) -> bool:
         """True if the grasp-time tips, carried with the cube, match the actual tips."""
         assert self._grasp_tips_local is not None
-        m = self.n_fingers
+        m = float(self.n_fingers)  # a float divides faster than an int, same result
         expected = cube + self._grasp_tips_local @ rotation.T
         # sum / m is what ndarray.mean computes, bit for bit
         centroid = _norm(expected.sum(axis=0) / m - tips.sum(axis=0) / m)
