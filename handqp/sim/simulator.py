@@ -24,8 +24,9 @@ RRC_JOINT_DAMPING = np.tile([0.08, 0.08, 0.04], 3)  # [N m s/rad], TriFingerPro
 
 
 def _all_finite(x: np.ndarray) -> bool:
-    """``np.all(np.isfinite(x))``; a finite sum (one reduction) means finite entries."""
-    return math.isfinite(x.sum()) or bool(np.isfinite(x).all())
+    """``np.all(np.isfinite(x))`` for small arrays: a finite sum means finite entries,
+    and a Python sum of the few values is the cheapest reduction."""
+    return math.isfinite(sum(x.ravel().tolist())) or bool(np.isfinite(x).all())
 
 
 class Simulator:
@@ -148,6 +149,7 @@ class Simulator:
             return forces
         contact = data.contact
         tip_of = self._tip_of_geom
+        force = self._force6[:3]  # mj_contactForce writes into self._force6
         frames = None
         # a few contacts per step (cube on the floor, tips on the cube): plain Python
         for c, (geom1, geom2) in enumerate(contact.geom[:ncon].tolist()):
@@ -155,11 +157,11 @@ class Simulator:
             if first < 0 and second < 0:
                 continue
             if frames is None:
-                frames = contact.frame
+                frames = contact.frame.reshape(-1, 3, 3)
             mujoco.mj_contactForce(self.model, data, c, self._force6)
             # mj_contactForce gives the force geom1 exerts on geom2 in the contact
             # frame, whose rows are the frame axes (normal first).
-            world = frames[c].reshape(3, 3).T @ self._force6[:3]
+            world = frames[c].T @ force
             if second >= 0:
                 forces[second] += world
             if first >= 0:
@@ -179,7 +181,7 @@ class Simulator:
         else:
             pos = np.full(3, np.nan)
             quat = np.array([0.0, 0.0, 0.0, 1.0])
-        return Observation(
+        return Observation._from_fields(
             t=float(data.time),
             step=self.step_count,
             q=qpos[:nv].copy(),
