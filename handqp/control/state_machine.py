@@ -171,9 +171,8 @@ class GraspStateMachine:
         self._tip_targets: np.ndarray | None = self.init_tip_positions.copy()
         self._squeeze_steps = 0
         self._drop_failures = 0
-        self._grasp_tips_local: np.ndarray | None = None
-        self._grasp_contacts_local: np.ndarray | None = None
-        self._grasp_normals_local: np.ndarray | None = None
+        # grasp-time tips, contact points and normals in the cube frame, stacked (3 m, 3)
+        self._grasp_local: np.ndarray | None = None
         self._contact_points: np.ndarray | None = None
         self._contact_normals: np.ndarray | None = None
         self.drops = 0
@@ -299,8 +298,10 @@ class GraspStateMachine:
             self._phase_start = t
         self._changed = False
         phase = self._phase
-        # the grasp targets at this cube pose, computed at most once per step
+        # the grasp targets at this cube pose and the grasp carried with the cube,
+        # each computed at most once per step
         targets: GraspTargets | None = None
+        carried: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
         if phase is Phase.GO_TO_INIT:
             if _norm(self.init_tip_positions - tips) < cfg.init_tolerance:
@@ -329,7 +330,8 @@ class GraspStateMachine:
                 self.timeouts += 1
                 self._enter(Phase.GO_TO_INIT, t)
         else:  # MOVE_TO_GOAL
-            if self._grasp_check(tips, cube, rotation):
+            carried = self._carry_grasp(cube, rotation)
+            if self._grasp_check(tips, carried[0]):
                 self._drop_failures = 0
             else:
                 self._drop_failures += 1
@@ -337,7 +339,7 @@ class GraspStateMachine:
                     self.drops += 1
                     self._enter(Phase.GO_TO_INIT, t)
 
-        self._refresh_targets(cube, rotation, targets)
+        self._refresh_targets(cube, rotation, targets, carried)
         return self._phase
 
     def _active_grasp_targets(self, cube: np.ndarray, rotation: np.ndarray) -> GraspTargets:
@@ -355,16 +357,33 @@ class GraspStateMachine:
         assert self._active_grasp is not None
         radius = self._active_grasp.tip_radius
         contacts = tips + radius * targets.contact_normals
-        self._grasp_tips_local = (tips - cube) @ rotation
-        self._grasp_contacts_local = (contacts - cube) @ rotation
-        self._grasp_normals_local = targets.contact_normals @ rotation
+        self._grasp_local = np.concatenate(
+            [
+                (tips - cube) @ rotation,
+                (contacts - cube) @ rotation,
+                targets.contact_normals @ rotation,
+            ]
+        )
         self.grasps += 1
 
-    def _grasp_check(self, tips: np.ndarray, cube: np.ndarray, rotation: np.ndarray) -> bool:
-        """True if the grasp-time tips, carried with the cube, match the actual tips."""
-        assert self._grasp_tips_local is not None
+    def _carry_grasp(
+        self, cube: np.ndarray, rotation: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The grasp-time tips, contact points and normals carried with the cube pose,
+        world frame, each (m, 3).
+
+        One (3 m, 3) product instead of three (m, 3) ones: every entry is the same
+        three-term sum, and episode logs are bitwise identical to three products."""
+        assert self._grasp_local is not None
+        m = self.n_fingers
+        world = self._grasp_local @ rotation.T
+        points = cube + world[: 2 * m]
+        return points[:m], points[m:], world[2 * m :]
+
+    def _grasp_check(self, tips: np.ndarray, expected: np.ndarray) -> bool:
+        """True if the grasp-time tips carried with the cube (``expected``) match the
+        actual tips."""
         m = float(self.n_fingers)  # a float divides faster than an int, same result
-        expected = cube + self._grasp_tips_local @ rotation.T
         # sum / m is what ndarray.mean computes, bit for bit
         centroid = _norm(expected.sum(axis=0) / m - tips.sum(axis=0) / m)
         spread = _norm(expected - tips)
@@ -374,22 +393,25 @@ class GraspStateMachine:
         )
 
     def _refresh_targets(
-        self, cube: np.ndarray, rotation: np.ndarray, targets: GraspTargets | None
+        self,
+        cube: np.ndarray,
+        rotation: np.ndarray,
+        targets: GraspTargets | None,
+        carried: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
     ) -> None:
-        """Targets of the phase to act in; ``targets`` are this step's grasp targets
-        if :meth:`_update` already computed them (None: compute them if needed)."""
+        """Targets of the phase to act in; ``targets`` and ``carried`` are what
+        :meth:`_update` computed this step (None: compute them here if needed)."""
         phase = self._phase
         if phase is Phase.GO_TO_INIT:
             self._targets = None
             self._tip_targets = self.init_tip_positions.copy()
             self._contact_points = self._contact_normals = None
         elif phase is Phase.MOVE_TO_GOAL:
-            assert self._grasp_contacts_local is not None
-            assert self._grasp_normals_local is not None
+            if carried is None:
+                carried = self._carry_grasp(cube, rotation)
             self._targets = None
             self._tip_targets = None
-            self._contact_points = cube + self._grasp_contacts_local @ rotation.T
-            self._contact_normals = self._grasp_normals_local @ rotation.T
+            _, self._contact_points, self._contact_normals = carried
         else:
             if targets is None:
                 targets = self._active_grasp_targets(cube, rotation)
