@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from handqp.control.command import CartesianCommand
-from handqp.control.grasps import Grasp, TriangleGrasp, rotation_from_quaternion
+from handqp.control.grasps import Grasp, TriangleGrasp, _all_finite, rotation_from_quaternion
 from handqp.control.interpolation import Interpolator, MovingSubgoal
 from handqp.control.pid import (
     SEED_SIM_ALIGN_GAINS,
@@ -49,11 +49,6 @@ if TYPE_CHECKING:
     from handqp.observation import Observation
 
 __all__ = ["OuterLoop"]
-
-
-def _all_finite(x: np.ndarray) -> bool:
-    """``np.all(np.isfinite(x))``; a finite sum (one reduction) means finite entries."""
-    return math.isfinite(x.sum()) or bool(np.isfinite(x).all())
 
 
 class OuterLoop:
