@@ -30,25 +30,13 @@ def _all_finite(x: np.ndarray) -> bool:
     return math.isfinite(sum(x.ravel().tolist())) or bool(np.isfinite(x).all())
 
 
-try:  # the LAPACK gesv gufunc behind np.linalg.solve(a, b) for a 1-D b
-    from numpy.linalg._umath_linalg import solve1 as _gesv
-except ImportError:  # pragma: no cover - a numpy without it: use the public path
-    _gesv = None
-
-
 def damped_pseudo_inverse_torque(
     jacobian: np.ndarray, forces: np.ndarray, damping: float
 ) -> np.ndarray:
     """Return u = J^T (J J^T + damping I)^-1 F for a stacked (3m, nv) Jacobian."""
     jjt = jacobian @ jacobian.T
     jjt.reshape(-1)[:: jjt.shape[0] + 1] += damping  # the diagonal, as a view
-    rhs = forces.reshape(-1)
-    if damping > 0 and _gesv is not None:
-        # J J^T + damping I is positive definite, so it never is singular and
-        # np.linalg.solve's per-call checks and errstate (most of its ~5 us on a
-        # 9 x 9 system) buy nothing: call its kernel directly, same result bit for bit.
-        return jacobian.T @ _gesv(jjt, rhs, signature="dd->d")
-    return jacobian.T @ np.linalg.solve(jjt, rhs)
+    return jacobian.T @ np.linalg.solve(jjt, forces.reshape(-1))
 
 
 class PseudoInverseController:
