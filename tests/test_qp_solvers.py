@@ -23,6 +23,8 @@ from handqp.solvers import (
 
 BACKENDS = available_backends()
 N_PROBLEMS = 240
+# proxsuite's real-time iteration cap (1e4) falls back on one problem of the table
+SETTINGS = {"proxsuite": {"max_iter": 100_000}}
 
 
 def _problem_table() -> list[QPProblem]:
@@ -67,7 +69,7 @@ def test_problem_table_has_active_constraints():
 
 @pytest.mark.parametrize("solver", BACKENDS)
 def test_backends_agree_on_the_problem_table(solver):
-    backend = get_backend(solver)  # one object: persistent backends warm-start
+    backend = get_backend(solver, **SETTINGS.get(solver, {}))  # one persistent object
     worst = 0.0
     for index, problem in enumerate(PROBLEMS):
         result = backend.solve(problem)
@@ -148,7 +150,7 @@ def test_nan_solution_is_not_found(monkeypatch):
 def test_proxsuite_warm_start_detects_bad_warm_starts():
     from handqp.solvers.proxsuite_backend import ProxsuiteBackend
 
-    backend = ProxsuiteBackend(warm_start=True)
+    backend = ProxsuiteBackend(warm_start=True, max_iter=100_000)
     for index, problem in enumerate(PROBLEMS[:120]):
         result = backend.solve(problem)
         assert result.found

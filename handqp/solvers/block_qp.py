@@ -73,6 +73,8 @@ class _Shape:
             friction_rows = 2 * nv + np.arange(k * n_rows_friction).reshape(k, n_rows_friction)
             self.f_index = friction_rows[:, :, None] * n + cidx[:, None, :]  # into G.flat
             self.G[friction_rows.ravel(), nv + m + np.repeat(np.arange(k), n_rows_friction)] = -1.0
+        self.slack_weights: tuple[float, float] | None = None
+        self.friction_rhs: np.ndarray | None = None
         self.layout = {"1:JointLimit": slice(nv, nv + m)}
         if k:
             self.layout["2:FrictionCone"] = slice(nv + m, n)
@@ -204,24 +206,31 @@ class BlockQP:
             self._shapes[key] = shape
         P, q, G, h, lb, ub = shape.P, shape.q, shape.G, shape.h, shape.lb, shape.ub
         P.flat[shape.p_index] = 2.0 * self._H
-        slack_weights = np.full(shape.n - nv, 2.0 * self.joint_limit.slack_weight)
-        slack_weights[shape.n_joint_slack :] = 2.0 * self.friction_cone.slack_weight
-        P.flat[shape.slack_diag] = slack_weights
-        q[self.flat] = -2.0 * self._rhs.ravel()
+        weights = (self.joint_limit.slack_weight, self.friction_cone.slack_weight)
+        if shape.slack_weights != weights:
+            diag = np.full(shape.n - nv, 2.0 * weights[0])
+            diag[shape.n_joint_slack :] = 2.0 * weights[1]
+            P.flat[shape.slack_diag] = diag
+            shape.slack_weights = weights
+        q[self.flat] = self._rhs.ravel()
+        q *= -2.0
         # joint rows, scaled by M_jj: [S M^-1; -S M^-1] u - s <= [S a_up; -S a_low]
         if self._bounds is None:
             self._bounds = self.joint_limit.acceleration_bounds(state)
         lower, upper = self._bounds
-        scale = np.diag(state.M)
-        rows = scale[:, None] * np.linalg.inv(state.M)
-        G[:nv, :nv] = rows
-        G[nv : 2 * nv, :nv] = -rows
-        h[:nv] = scale * upper
-        h[nv : 2 * nv] = -scale * lower
+        scale = state.M.diagonal()
+        rows = G[:nv, :nv]
+        np.multiply(np.linalg.inv(state.M), scale[:, None], out=rows)
+        np.negative(rows, out=G[nv : 2 * nv, :nv])
+        np.multiply(scale, upper, out=h[:nv])
+        np.multiply(scale, lower, out=h[nv : 2 * nv])
+        np.negative(h[nv : 2 * nv], out=h[nv : 2 * nv])
         if fingers:
             _, blocks, C, b = self._contact
             G.flat[shape.f_index] = C @ blocks  # (k, rows, n_f)
-            h[2 * nv :] = np.tile(b, len(fingers))
-        lb[:nv] = -self.tau_max - state.h
-        ub[:nv] = self.tau_max - state.h
-        return QPProblem(P, q, G, h, lb, ub, n_u=nv, slack_layout=dict(shape.layout))
+            if shape.friction_rhs is not b:
+                h[2 * nv :] = np.tile(b, len(fingers))
+                shape.friction_rhs = b
+        np.subtract(-self.tau_max, state.h, out=lb[:nv])
+        np.subtract(self.tau_max, state.h, out=ub[:nv])
+        return QPProblem(P, q, G, h, lb, ub, n_u=nv, slack_layout=shape.layout)

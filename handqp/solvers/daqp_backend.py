@@ -9,8 +9,6 @@ from handqp.solvers.qp_problem import QPProblem
 
 __all__ = ["DaqpBackend"]
 
-_INF = 1e30  # DAQP treats |bound| >= 1e30 as infinite
-
 
 class DaqpBackend(QPBackend):
     """DAQP, dense, exact active set (no warm start needed at this size).
@@ -41,13 +39,12 @@ class DaqpBackend(QPBackend):
         n, r = problem.n, problem.n_rows
         buffers = self._buffers.get((n, r))
         if buffers is None:
-            buffers = (np.empty(n + r), np.empty(n + r))
+            buffers = (np.empty(n + r), np.full(n + r, -np.inf))
             self._buffers[(n, r)] = buffers
-        upper, lower = buffers
-        np.minimum(problem.ub, _INF, out=upper[:n])
+        upper, lower = buffers  # DAQP accepts infinite bounds
+        upper[:n] = problem.ub
         upper[n:] = problem.h
-        np.maximum(problem.lb, -_INF, out=lower[:n])
-        lower[n:] = -_INF
+        lower[:n] = problem.lb
         G = problem.G if problem.G.flags.c_contiguous else np.ascontiguousarray(problem.G)
         x, fval, exitflag, info = self._daqp.solve(
             problem.P, problem.q, G, upper, lower, **self.settings

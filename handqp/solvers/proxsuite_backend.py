@@ -28,7 +28,8 @@ class ProxsuiteBackend(QPBackend):
         eps_abs: absolute tolerance. 1e-9 is needed: the all-backends test (1e-6 on u)
             fails at 1e-8 (errors up to 6e-4 measured).
         eps_rel: relative tolerance.
-        max_iter: iteration limit of a cold solve.
+        max_iter: iteration limit of a cold solve (10^4 keeps a control step bounded;
+            one problem of the 240-problem test table needs more and falls back).
         warm_start: warm-start from the previous result.
         warm_max_iter: iteration budget of a warm-started attempt.
         check_tolerance: accepted row/bound violation of a result.
@@ -40,7 +41,7 @@ class ProxsuiteBackend(QPBackend):
         self,
         eps_abs: float = 1e-9,
         eps_rel: float = 0.0,
-        max_iter: int = 100_000,
+        max_iter: int = 10_000,
         warm_start: bool = False,
         warm_max_iter: int = 30,
         check_tolerance: float = 1e-7,

@@ -1,0 +1,135 @@
+"""Time one control step (kinematics + inner map): seed pseudo-inverse vs QP backends.
+
+One step is ``hand.state(q, dq)`` (Pinocchio kinematics and dynamics) followed by the
+inner map's ``torque(state, command)``. All controllers run interleaved on the same
+states in one run (the machine is shared and noisy), in a rotating order, so the
+ratios are side by side. The states follow a smooth closed-loop-like trajectory of the
+TriFingerPro around its default pose, with seed-like Cartesian commands (a squeeze
+``k_into n`` plus a PID-like term); the grasp is held on alternate segments, with
+contact normals fixed per segment as the state machine would.
+
+Usage::
+
+    python benchmarks/step_timing.py [--steps 4000] [--seed 0] [--solvers daqp,osqp]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import handqp
+from handqp.control.command import CartesianCommand
+from handqp.control.pseudo_inverse import PseudoInverseController
+from handqp.control.qp_controller import QPInnerMap
+from handqp.solvers import available_backends
+from handqp.solvers.proxsuite_backend import ProxsuiteBackend
+
+
+def trajectory(hand: handqp.HandModel, steps: int, rng: np.random.Generator) -> list:
+    """(q, dq, command) per step: smooth joint motion, seed-like commands."""
+    dt = 1e-3
+    phase = rng.uniform(0, 2 * np.pi, hand.nv)
+    freq = rng.uniform(0.2, 0.8, hand.nv)  # [Hz]
+    amp = 0.15  # [rad]
+    error = np.zeros(3)
+    segment = 1000
+    cases = []
+    normals = np.zeros((hand.n_fingers, 3))
+    for k in range(steps):
+        t = k * dt
+        q = hand.q_default + amp * np.sin(2 * np.pi * freq * t + phase)
+        dq = amp * 2 * np.pi * freq * np.cos(2 * np.pi * freq * t + phase)
+        q = np.clip(q, hand.q_min, hand.q_max)
+        tips = hand.tip_positions(q)
+        centre = tips.mean(axis=0)
+        grasp = (k // segment) % 2 == 1
+        if k % segment == 0:
+            normals = centre - tips
+            normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        error = np.clip(error + rng.normal(0.0, 0.002, 3), -0.05, 0.05)  # [m]
+        joint_n = (centre - tips) / np.linalg.norm(centre - tips)  # jointly normalised
+        forces = 0.18 * joint_n + 1.5 * error[None, :]
+        command = CartesianCommand(
+            forces=forces,
+            phase="move" if grasp else "align",
+            grasp_held=grasp,
+            contact_points=tips,
+            contact_normals=normals.copy(),
+            cube_position=centre,
+        )
+        cases.append((q, dq, command))
+    return cases
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=4000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--solvers", default=",".join(available_backends()))
+    args = parser.parse_args()
+    hand = handqp.trifingerpro()
+    rng = np.random.default_rng(args.seed)
+    cases = trajectory(hand, args.steps, rng)
+    maps: dict[str, object] = {"pinv": PseudoInverseController(hand)}
+    for name in args.solvers.split(","):
+        maps[f"qp:{name}"] = QPInnerMap(hand, name)
+    if "proxsuite" in args.solvers.split(","):
+        maps["qp:proxsuite-warm"] = QPInnerMap(hand, ProxsuiteBackend(warm_start=True))
+    maps["qp:daqp-no-shortcut"] = QPInnerMap(hand, "daqp", closed_form_first=False)
+    maps["qp:daqp-generic"] = QPInnerMap(hand, "daqp", block_structure=False)
+    names = list(maps)
+    times = {n: np.zeros(len(cases)) for n in names}
+    taus = {n: np.zeros((len(cases), hand.nv)) for n in names}
+    fallbacks = dict.fromkeys(names, 0)
+    for _ in range(200):  # warm-up
+        q, dq, command = cases[0]
+        for n in names:
+            maps[n].torque(hand.state(q, dq), command)
+    for k, (q, dq, command) in enumerate(cases):
+        shift = k % len(names)
+        for n in names[shift:] + names[:shift]:
+            inner = maps[n]
+            start = time.perf_counter()
+            result = inner.torque(hand.state(q, dq), command)
+            times[n][k] = time.perf_counter() - start
+            taus[n][k] = result.tau
+            fallbacks[n] += result.fallback
+    grasp = np.array([c[2].grasp_held for c in cases])
+    print(f"TriFingerPro, {len(cases)} steps, one step = hand.state + inner map [us]")
+    for label, mask in (("grasp off", ~grasp), ("grasp on", grasp), ("all", grasp | ~grasp)):
+        base = np.median(times["pinv"][mask])
+        print(f"\n{label} ({mask.sum()} steps)")
+        print(
+            f"{'map':24s} {'median':>8s} {'p99':>8s} {'ratio':>6s} {'QP%':>6s} {'fallb':>6s}"
+            f" {'|tau-daqp|':>10s}"
+        )
+        for n in names:
+            t = times[n][mask] * 1e6
+            inner = maps[n]
+            qp_share = ""
+            if isinstance(inner, QPInnerMap):
+                qp_share = ""
+            diff = np.max(np.abs(taus[n][mask] - taus["qp:daqp"][mask])) if "qp:daqp" in taus else 0
+            print(
+                f"{n:24s} {np.median(t):8.1f} {np.percentile(t, 99):8.1f} "
+                f"{np.median(t) / (base * 1e6):6.2f} {qp_share:>6s} {fallbacks[n]:6d} {diff:10.1e}"
+            )
+    print()
+    for n in names:
+        inner = maps[n]
+        if isinstance(inner, QPInnerMap):
+            s = inner.stats
+            print(
+                f"{n:24s} steps {s['steps']}, QP solves {s['qp_solves']} "
+                f"({100 * s['qp_solves'] / s['steps']:.0f}%), fallbacks {s['fallbacks']}, "
+                f"final clips {s['final_clips']}"
+            )
+    clipped = np.mean(np.any(np.abs(taus["pinv"]) >= hand.tau_max - 1e-12, axis=1))
+    print(f"pinv steps with a clipped joint: {100 * clipped:.0f}%")
+
+
+if __name__ == "__main__":
+    main()
