@@ -28,8 +28,14 @@ from handqp.solvers import available_backends
 from handqp.solvers.proxsuite_backend import ProxsuiteBackend
 
 
-def trajectory(hand: handqp.HandModel, steps: int, rng: np.random.Generator) -> list:
-    """(q, dq, command) per step: smooth joint motion, seed-like commands."""
+def trajectory(
+    hand: handqp.HandModel, steps: int, rng: np.random.Generator, max_error: float
+) -> list:
+    """(q, dq, command) per step: smooth joint motion, seed-like commands.
+
+    The command is F_i = 0.18 n_i + 1.5 e with n the jointly normalised tip-to-centre
+    vectors and e a random walk clipped at +-max_error [m] (the seed's cube error).
+    """
     dt = 1e-3
     phase = rng.uniform(0, 2 * np.pi, hand.nv)
     freq = rng.uniform(0.2, 0.8, hand.nv)  # [Hz]
@@ -49,7 +55,7 @@ def trajectory(hand: handqp.HandModel, steps: int, rng: np.random.Generator) -> 
         if k % segment == 0:
             normals = centre - tips
             normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        error = np.clip(error + rng.normal(0.0, 0.002, 3), -0.05, 0.05)  # [m]
+        error = np.clip(error + rng.normal(0.0, 0.002, 3), -max_error, max_error)  # [m]
         joint_n = (centre - tips) / np.linalg.norm(centre - tips)  # jointly normalised
         forces = 0.18 * joint_n + 1.5 * error[None, :]
         command = CartesianCommand(
@@ -68,11 +74,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=4000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--error", type=float, default=0.05, help="max cube error in the command [m]"
+    )
     parser.add_argument("--solvers", default=",".join(available_backends()))
     args = parser.parse_args()
     hand = handqp.trifingerpro()
     rng = np.random.default_rng(args.seed)
-    cases = trajectory(hand, args.steps, rng)
+    cases = trajectory(hand, args.steps, rng, args.error)
     maps: dict[str, object] = {"pinv": PseudoInverseController(hand)}
     for name in args.solvers.split(","):
         maps[f"qp:{name}"] = QPInnerMap(hand, name)
@@ -98,7 +107,10 @@ def main() -> None:
             taus[n][k] = result.tau
             fallbacks[n] += result.fallback
     grasp = np.array([c[2].grasp_held for c in cases])
-    print(f"TriFingerPro, {len(cases)} steps, one step = hand.state + inner map [us]")
+    print(
+        f"TriFingerPro, {len(cases)} steps, cube error <= {args.error} m, "
+        "one step = hand.state + inner map [us]"
+    )
     for label, mask in (("grasp off", ~grasp), ("grasp on", grasp), ("all", grasp | ~grasp)):
         base = np.median(times["pinv"][mask])
         print(f"\n{label} ({mask.sum()} steps)")
@@ -108,14 +120,10 @@ def main() -> None:
         )
         for n in names:
             t = times[n][mask] * 1e6
-            inner = maps[n]
-            qp_share = ""
-            if isinstance(inner, QPInnerMap):
-                qp_share = ""
             diff = np.max(np.abs(taus[n][mask] - taus["qp:daqp"][mask])) if "qp:daqp" in taus else 0
             print(
                 f"{n:24s} {np.median(t):8.1f} {np.percentile(t, 99):8.1f} "
-                f"{np.median(t) / (base * 1e6):6.2f} {qp_share:>6s} {fallbacks[n]:6d} {diff:10.1e}"
+                f"{np.median(t) / (base * 1e6):6.2f} {fallbacks[n]:6d} {diff:10.1e}"
             )
     print()
     for n in names:

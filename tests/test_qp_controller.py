@@ -118,7 +118,7 @@ def test_infeasible_combination_gives_in_limit_torque_and_slack(pro):
         qp = QPInnerMap(pro, solver, f_min=20.0, f_max=30.0)
         result = qp.torque(state, command)
         assert np.all(np.isfinite(result.tau)) and np.all(np.abs(result.tau) <= pro.tau_max)
-        if solver in ("daqp", "quadprog", "proxsuite"):  # the exact ones solve it
+        if solver in ("daqp", "quadprog"):  # the active-set ones solve it exactly
             assert not result.fallback, f"{solver}: {result.status}"
             assert result.slack > 0.1
         else:

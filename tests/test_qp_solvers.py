@@ -31,7 +31,7 @@ def _problem_table() -> list[QPProblem]:
     """Random realistic TriFingerPro QPs, grasp on/off, commands large enough that
     torque limits, joint limits and friction rows become active."""
     hand = handqp.trifingerpro()
-    qp = QPInnerMap(hand)
+    qp = QPInnerMap(hand, horizon=0.05)  # a long horizon: more active joint rows and slack
     rng = np.random.default_rng(2021)
     problems = []
     for k in range(N_PROBLEMS):

@@ -185,3 +185,20 @@ def test_contact_force_task_penalises_tip_forces(pro):
     u = rng.normal(0.0, 0.1, pro.nv)
     assert objective.value(u) == pytest.approx(0.3 * np.sum(contacts.forces(u) ** 2), rel=1e-10)
     assert np.all(task.compute_objective(state, command, None).H == 0)
+
+
+def test_contact_blocks_are_exact_when_regular_and_bounded_when_singular(pro):
+    from handqp.tasks import contact_blocks
+
+    rng = np.random.default_rng(10)
+    state, _ = random_case(pro, rng, grasp=True)
+    jac = np.stack([state.tip_jacobians[i][:, idx] for i, idx in enumerate(pro.finger_joints)])
+    exact = np.linalg.solve(jac @ jac.transpose(0, 2, 1) + 1e-10 * np.eye(3), jac)
+    np.testing.assert_allclose(contact_blocks(jac), exact, rtol=1e-12, atol=1e-12)
+    q = pro.q_default.copy()
+    q[0:3] = 0.0  # finger 0 stretched
+    singular = pro.state(q).tip_jacobians[0][:, pro.finger_joints[0]]
+    blocks = contact_blocks(np.stack([singular, jac[1]]), singular_damping=1e-4)
+    gain = np.linalg.svd(blocks[0], compute_uv=False).max()
+    assert np.isfinite(gain) and gain <= 1.0 / (2.0 * np.sqrt(1e-4)) + 1e-9
+    np.testing.assert_allclose(blocks[1], exact[1], rtol=1e-12, atol=1e-12)  # per finger

@@ -39,7 +39,12 @@ class JointLimit(Constraint):
 
     Args:
         hand: the hand (``q_min``, ``q_max`` [rad], ``v_max`` [rad/s], finger joints).
-        horizon: T [s].
+        horizon: T [s]. The default 5 ms (five 1 kHz control steps) makes the rows a
+            safety net: on a seed-like TriFingerPro trajectory (benchmarks/step_timing.py)
+            they are active at the optimum on 0% of steps at T = 5 ms, 55% at 10 ms, 87%
+            at 20 ms and 100% at 50 ms, where they change the torque by 0.4 N m (median)
+            against the seed, because the light distal links reach ~750 rad/s^2 under
+            0.3 N m in the contact-free model ddq = M^-1 u.
         soft: whether the rows get slack (default True).
         slack_weight: penalty on the slack [1/(N m)^2].
     """
@@ -47,7 +52,7 @@ class JointLimit(Constraint):
     def __init__(
         self,
         hand: HandModel,
-        horizon: float = 0.05,
+        horizon: float = 0.005,
         soft: bool = True,
         slack_weight: float = 1e5,
     ) -> None:

@@ -102,7 +102,7 @@ class QPInnerMap:
         n_faces: int = 4,
         f_min: float = 0.3,
         f_max: float = 5.0,
-        horizon: float = 0.05,
+        horizon: float = 0.005,
         slack_weight: float = 1e5,
         contact_damping: float = 1e-10,
         closed_form_first: bool = True,
@@ -132,6 +132,7 @@ class QPInnerMap:
         self.workspace = QPWorkspace()
         self.last_result: QPResult | None = None
         self.stats = {"steps": 0, "qp_solves": 0, "fallbacks": 0, "final_clips": 0}
+        self._contacts_cache: tuple | None = None
         self.block: BlockQP | None = None
         if block_structure and BlockQP.supports(hand):
             self.block = BlockQP(
@@ -167,18 +168,25 @@ class QPInnerMap:
         """(fingers, points, unit normals) in contact while a grasp is held, else None."""
         if not command.grasp_held or command.contact_normals is None:
             return None
-        normals = np.asarray(command.contact_normals, dtype=float)
-        if normals.shape != (self.hand.n_fingers, 3):
-            raise InvalidInput(f"contact_normals must have shape ({self.hand.n_fingers}, 3)")
-        norms = np.sqrt(np.einsum("ij,ij->i", normals, normals))
-        fingers = np.flatnonzero(np.isfinite(norms) & (norms > 1e-9))
+        key = np.asarray(command.contact_normals).tobytes()
+        cached = self._contacts_cache
+        if cached is not None and cached[0] == key:
+            fingers, normals = cached[1], cached[2]
+        else:
+            normals = np.asarray(command.contact_normals, dtype=float)
+            if normals.shape != (self.hand.n_fingers, 3):
+                raise InvalidInput(f"contact_normals must have shape ({self.hand.n_fingers}, 3)")
+            norms = np.sqrt(np.einsum("ij,ij->i", normals, normals))
+            fingers = np.flatnonzero(np.isfinite(norms) & (norms > 1e-9))
+            normals = normals[fingers] / norms[fingers, None]
+            self._contacts_cache = (key, fingers, normals)
         if fingers.size == 0:
             return None
         if command.contact_points is not None:
             points = np.asarray(command.contact_points, dtype=float)[fingers]
         else:
             points = state.tip_positions[fingers]
-        return fingers, points, normals[fingers] / norms[fingers, None]
+        return fingers, points, normals
 
     def contact_map(self, state: HandState, command: CartesianCommand) -> ContactMap | None:
         """The contact map of the fingers in contact while a grasp is held, else None.

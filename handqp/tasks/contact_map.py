@@ -60,14 +60,15 @@ def contact_blocks(
         D blocks, shape (k, 3, n_f) [1/m].
     """
     jjt = jacobians @ jacobians.transpose(0, 2, 1)
-    smallest = np.linalg.eigvalsh(jjt)[:, 0]
     sigma0_sq = singular_threshold * singular_threshold
-    if smallest.min() < sigma0_sq:  # near a singularity: variable damping
-        extra = np.maximum(0.0, 1.0 - smallest / sigma0_sq) * singular_damping
-        eps = (damping + extra)[:, None, None]
-    else:
-        eps = damping
-    jjt += eps * _EYE3
+    inverse = np.linalg.inv(jjt + damping * _EYE3)
+    # lambda_min(J J^T + eps_0 I) >= 1 / ||inverse||_F: when that clears sigma_0^2 (the
+    # usual case) no eigenvalue is needed and the variable damping is zero.
+    if np.einsum("kij,kij->k", inverse, inverse).max() * sigma0_sq * sigma0_sq <= 1.0:
+        return inverse @ jacobians
+    smallest = np.linalg.eigvalsh(jjt)[:, 0]
+    extra = np.maximum(0.0, 1.0 - smallest / sigma0_sq) * singular_damping
+    jjt += (damping + extra)[:, None, None] * _EYE3
     return np.linalg.inv(jjt) @ jacobians  # inv then matmul: cheaper than solve at 3 x 3
 
 
