@@ -115,7 +115,7 @@ def main() -> None:
         base = np.median(times["pinv"][mask])
         print(f"\n{label} ({mask.sum()} steps)")
         print(
-            f"{'map':24s} {'median':>8s} {'p99':>8s} {'ratio':>6s} {'QP%':>6s} {'fallb':>6s}"
+            f"{'map':24s} {'median':>8s} {'p99':>8s} {'ratio':>6s} {'fallb':>6s}"
             f" {'|tau-daqp|':>10s}"
         )
         for n in names:

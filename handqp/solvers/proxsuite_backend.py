@@ -28,8 +28,10 @@ class ProxsuiteBackend(QPBackend):
         eps_abs: absolute tolerance. 1e-9 is needed: the all-backends test (1e-6 on u)
             fails at 1e-8 (errors up to 6e-4 measured).
         eps_rel: relative tolerance.
-        max_iter: iteration limit of a cold solve (10^4 keeps a control step bounded;
-            one problem of the 240-problem test table needs more and falls back).
+        max_iter: iteration limit of a cold solve. 10^3 bounds a control step: with
+            10^4 single solves took up to 80 ms in benchmarks/step_timing.py; at the
+            cap the solve reports failure and the controller falls back. Some problems
+            of the test table need up to ~10^5 at eps_abs 1e-9.
         warm_start: warm-start from the previous result.
         warm_max_iter: iteration budget of a warm-started attempt.
         check_tolerance: accepted row/bound violation of a result.
@@ -41,7 +43,7 @@ class ProxsuiteBackend(QPBackend):
         self,
         eps_abs: float = 1e-9,
         eps_rel: float = 0.0,
-        max_iter: int = 10_000,
+        max_iter: int = 1_000,
         warm_start: bool = False,
         warm_max_iter: int = 30,
         check_tolerance: float = 1e-7,
