@@ -133,6 +133,7 @@ class QPInnerMap:
         self.last_result: QPResult | None = None
         self.stats = {"steps": 0, "qp_solves": 0, "fallbacks": 0, "final_clips": 0}
         self._contacts_cache: tuple | None = None
+        self._neg_tau_max = -hand.tau_max
         self.block: BlockQP | None = None
         if block_structure and BlockQP.supports(hand):
             self.block = BlockQP(
@@ -236,11 +237,11 @@ class QPInnerMap:
         self.stats["fallbacks"] += 1
         forces = np.asarray(command.forces, dtype=float)
         raw = state.h.copy()
-        if forces.shape == (self.hand.n_fingers, 3) and np.all(np.isfinite(forces)):
+        if forces.shape == (self.hand.n_fingers, 3) and np.isfinite(forces).all():
             u = damped_pseudo_inverse_torque(state.jacobian, forces, self.damping_task.weight)
-            if np.all(np.isfinite(u)):
+            if np.isfinite(u).all():
                 raw += u
-        tau = self.hand.clip_torque(raw) if np.all(np.isfinite(raw)) else np.zeros(self.hand.nv)
+        tau = self.hand.clip_torque(raw) if np.isfinite(raw).all() else np.zeros(self.hand.nv)
         return TorqueResult(
             tau=tau, status=f"fallback: {reason}", clipped=bool(np.any(tau != raw)), fallback=True
         )
@@ -251,7 +252,7 @@ class QPInnerMap:
         self.last_result = None
         try:
             forces = np.asarray(command.forces, dtype=float)
-            if forces.shape != (self.hand.n_fingers, 3) or not np.all(np.isfinite(forces)):
+            if forces.shape != (self.hand.n_fingers, 3) or not np.isfinite(forces).all():
                 return self._fallback(state, command, "invalid command")
             found = self._contacts(state, command)
             block = self.block
@@ -264,7 +265,7 @@ class QPInnerMap:
                     block.set_contacts(state, found[0], found[2])
                 if (
                     self.closed_form_first
-                    and np.all(np.isfinite(u0))
+                    and np.isfinite(u0).all()
                     and block.is_feasible(state, u0)
                 ):
                     u = u0
@@ -275,7 +276,7 @@ class QPInnerMap:
                 contacts = self.contact_map(state, command)
                 if self.closed_form_first:
                     u0 = self.unconstrained(state, command, contacts)
-                    if np.all(np.isfinite(u0)) and all(
+                    if np.isfinite(u0).all() and all(
                         c.violation(u0, state, command, contacts) <= 0.0 for c in self.constraints
                     ):
                         u = u0
@@ -294,10 +295,10 @@ class QPInnerMap:
                 u = result.u
                 slack = result.max_slack
             raw = state.h + u
-            tau = self.hand.clip_torque(raw)
-            if not np.all(np.isfinite(tau)):
+            tau = np.clip(raw, self._neg_tau_max, self.hand.tau_max)
+            if not np.isfinite(tau).all():
                 return self._fallback(state, command, "non-finite torque")
-            clipped = bool(np.any(np.abs(tau - raw) > 1e-9))
+            clipped = bool((abs(tau - raw) > 1e-9).any())
             if clipped:
                 self.stats["final_clips"] += 1
             return TorqueResult(
