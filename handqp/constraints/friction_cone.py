@@ -16,17 +16,11 @@ if TYPE_CHECKING:
 __all__ = ["FrictionCone", "tangent_basis"]
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (k, 3) arrays (numpy.cross is slow on tiny arrays)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
 def tangent_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit tangents t1, t2 with (t1, t2, n) orthonormal and right-handed, per row.
+
+    Branch-free construction of Duff et al. (2017, "Building an orthonormal basis,
+    revisited"), vectorised over the rows.
 
     Args:
         normals: unit normals, shape (3,) or (k, 3).
@@ -37,17 +31,27 @@ def tangent_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = np.asarray(normals, dtype=float)
     single = n.ndim == 1
     n = np.atleast_2d(n)
-    n = n / np.linalg.norm(n, axis=1, keepdims=True)
-    helper = np.zeros_like(n)
-    use_x = np.abs(n[:, 0]) < 0.9
-    helper[use_x, 0] = 1.0
-    helper[~use_x, 1] = 1.0
-    t1 = _cross(helper, n)
-    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    t2 = _cross(n, t1)
+    n = n / np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
+    basis = _tangents(n)
     if single:
-        return t1[0], t2[0]
-    return t1, t2
+        return basis[0, 0], basis[1, 0]
+    return basis[0], basis[1]
+
+
+def _tangents(n: np.ndarray) -> np.ndarray:
+    """t1 and t2 of unit normals n (k, 3), stacked as shape (2, k, 3)."""
+    x, y, z = n[:, 0], n[:, 1], n[:, 2]
+    sign = np.copysign(1.0, z)
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    basis = np.empty((2, n.shape[0], 3))
+    basis[0, :, 0] = 1.0 + sign * x * x * a
+    basis[0, :, 1] = sign * b
+    basis[0, :, 2] = -sign * x
+    basis[1, :, 0] = b
+    basis[1, :, 1] = sign + y * y * a
+    basis[1, :, 2] = -y
+    return basis
 
 
 class FrictionCone(Constraint):
@@ -106,6 +110,7 @@ class FrictionCone(Constraint):
         angles = 2.0 * np.pi * np.arange(self.n_faces) / self.n_faces
         self._cos = np.cos(angles)
         self._sin = np.sin(angles)
+        self._face_weights = np.stack([self._cos, self._sin], axis=1)  # (k_faces, 2)
         self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None
 
     @property
@@ -132,13 +137,12 @@ class FrictionCone(Constraint):
         key = normals.tobytes()
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1], self._cache[2]
-        n = normals / np.linalg.norm(normals, axis=1, keepdims=True)
-        t1, t2 = tangent_basis(n)
-        faces = (
-            self._cos[None, :, None] * t1[:, None, :] + self._sin[None, :, None] * t2[:, None, :]
-        )
-        C = np.empty((n.shape[0], self.n_faces + 2, 3))
-        C[:, : self.n_faces] = faces - self.slope * n[:, None, :]
+        n = normals / np.sqrt(np.einsum("ij,ij->i", normals, normals))[:, None]
+        k = n.shape[0]
+        basis = _tangents(n).reshape(2, 3 * k)
+        faces = (self._face_weights @ basis).reshape(self.n_faces, k, 3).transpose(1, 0, 2)
+        C = np.empty((k, self.n_faces + 2, 3))
+        np.subtract(faces, self.slope * n[:, None, :], out=C[:, : self.n_faces])
         C[:, self.n_faces] = -n
         C[:, self.n_faces + 1] = n
         b = np.zeros(self.n_faces + 2)
