@@ -104,7 +104,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     run.add_argument("--solver", default="daqp", help="QP backend (with --controller qp)")
     run.add_argument("--trajectory", help="RRC trajectory JSON instead of a sampled one")
     run.add_argument("--log", help="save the episode log (.npz) here")
-    from handqp.bench.configs import CONFIGS
+    from handqp.bench.configs import CONFIGS, DEFAULT_CONFIGS
 
     bench = sub.add_parser("bench", help="pseudo-inverse vs QP benchmark")
     bench.add_argument("--episodes", type=int, default=10, help="episodes per configuration")
@@ -112,7 +112,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench.add_argument("--steps", type=int, default=EPISODE_LENGTH, help="steps per episode")
     bench.add_argument("--workers", type=int, default=2, help="worker processes")
     bench.add_argument("--out", default="bench_out", help="output folder")
-    bench.add_argument("--configs", default=",".join(CONFIGS), help="comma-separated names")
+    bench.add_argument(
+        "--configs",
+        default=",".join(DEFAULT_CONFIGS),
+        help=f"comma-separated names from: {', '.join(CONFIGS)}",
+    )
     bench.add_argument(
         "--variant",
         default="nominal",

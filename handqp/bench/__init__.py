@@ -6,7 +6,14 @@ every controller configuration (:data:`CONFIGS`) under stress variants
 markdown table, JSON with every number and PNG plots.
 """
 
-from handqp.bench.configs import CONFIGS, VARIANTS, ControllerConfig, Variant, variant_trajectory
+from handqp.bench.configs import (
+    CONFIGS,
+    DEFAULT_CONFIGS,
+    VARIANTS,
+    ControllerConfig,
+    Variant,
+    variant_trajectory,
+)
 from handqp.bench.metrics import (
     joint_limit_excess,
     reward_statistics,
@@ -18,6 +25,7 @@ from handqp.bench.runner import EpisodeJob, aggregate, run_benchmark, run_job
 
 __all__ = [
     "CONFIGS",
+    "DEFAULT_CONFIGS",
     "VARIANTS",
     "ControllerConfig",
     "EpisodeJob",

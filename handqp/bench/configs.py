@@ -15,7 +15,14 @@ from handqp.hand_model import HandModel
 from handqp.hands import TRIFINGERPRO_TORQUE_LIMIT, trifingerpro
 from handqp.rrc.trajectory import GOAL_RADIUS, Trajectory, sample_trajectory
 
-__all__ = ["CONFIGS", "VARIANTS", "ControllerConfig", "Variant", "variant_trajectory"]
+__all__ = [
+    "CONFIGS",
+    "DEFAULT_CONFIGS",
+    "VARIANTS",
+    "ControllerConfig",
+    "Variant",
+    "variant_trajectory",
+]
 
 
 @dataclass(frozen=True)
@@ -44,11 +51,21 @@ CONFIGS: dict[str, ControllerConfig] = {
         ControllerConfig("pinv-chuck", "pinv", "chuck", "linear"),
         ControllerConfig("pinv-triangle", "pinv", "triangle", "linear"),
         ControllerConfig("pinv-triangle-nointerp", "pinv", "triangle", "none"),
+        ControllerConfig("pinv-chuck-nointerp", "pinv", "chuck", "none"),
         ControllerConfig("qp-triangle", "qp", "triangle", "linear"),
         ControllerConfig("qp-chuck", "qp", "chuck", "linear"),
     )
 }
-"""The benchmark's default controller configurations."""
+"""Every named controller configuration."""
+
+DEFAULT_CONFIGS: tuple[str, ...] = (
+    "pinv-chuck",
+    "pinv-triangle",
+    "pinv-triangle-nointerp",
+    "qp-triangle",
+    "qp-chuck",
+)
+"""The configurations ``handqp bench`` runs by default."""
 
 
 @dataclass(frozen=True)

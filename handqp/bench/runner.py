@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from handqp.bench.configs import CONFIGS, VARIANTS, variant_trajectory
+from handqp.bench.configs import CONFIGS, DEFAULT_CONFIGS, VARIANTS, variant_trajectory
 from handqp.bench.metrics import (
     joint_limit_excess,
     reward_statistics,
@@ -123,7 +123,7 @@ def aggregate(episodes: Sequence[dict[str, object]]) -> dict[str, dict[str, dict
 def run_benchmark(
     out: Path,
     *,
-    configs: Sequence[str] = tuple(CONFIGS),
+    configs: Sequence[str] = DEFAULT_CONFIGS,
     variants: Sequence[str] = ("nominal",),
     episodes: int = 10,
     seed: int = 0,
