@@ -30,7 +30,8 @@ class EpisodeLog:
         t: time after each step [s].
         q, dq: joint positions [rad] and velocities [rad/s] after each step.
         tau: torque command returned by the controller [N m].
-        cube_position: cube centre [m]; cube_orientation: quaternion (x, y, z, w).
+        cube_position: cube centre [m]; cube_orientation: quaternion (x, y, z, w); the
+            true pose, also when a perturbed simulator observes a noisy one.
         goal: goal active at each step [m].
         reward: RRC reward of each step.
         tip_forces: contact force on each fingertip [N], shape (steps, m, 3).
@@ -130,6 +131,8 @@ def run_episode(
     goals = trajectory.goals_for_steps(np.arange(steps))
     obs = sim.reset(q=q_initial, cube_position=cube_position, cube_yaw=cube_yaw)
     controller.reset(trajectory)
+    # a perturbed simulator observes a noisy, delayed cube: log and score the true one
+    perturbed = getattr(sim, "perturbation", None) is not None
     start = time.perf_counter()
     for k in range(steps):
         sim.set_goal_marker(goals[k])
@@ -154,8 +157,11 @@ def run_episode(
         log.q[k] = obs.q
         log.dq[k] = obs.dq
         log.tau[k] = tau
-        log.cube_position[k] = obs.cube_position
-        log.cube_orientation[k] = obs.cube_orientation
+        if perturbed:
+            log.cube_position[k], log.cube_orientation[k] = sim.cube_pose()
+        else:
+            log.cube_position[k] = obs.cube_position
+            log.cube_orientation[k] = obs.cube_orientation
         log.tip_forces[k] = obs.tip_forces
     wall = time.perf_counter() - start
     log.goal[:] = goals

@@ -3,11 +3,17 @@
 Per physics step the commanded torque is clipped to the torque limits, the RRC's
 joint damping ``-kd * dq`` is added, and the sum is clipped again (as in the RRC
 simulator), then MuJoCo advances one time step.
+
+An optional :class:`~handqp.sim.perturbation.Perturbation` adds sim-to-real effects
+(cube pose rate, delay and noise; per-episode cube mass and friction; actuator delay
+and torque noise), drawn from the ``numpy.random.Generator`` passed in. Without one
+the simulator is exactly the clean one.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 
 import mujoco
@@ -16,6 +22,11 @@ import numpy as np
 from handqp.errors import InvalidInput, TimestepMismatch
 from handqp.hand_model import HandModel
 from handqp.observation import Observation
+from handqp.sim.perturbation import (
+    Perturbation,
+    quaternion_from_rotation_vector,
+    quaternion_multiply,
+)
 from handqp.sim.scene import SceneConfig, build_scene
 
 __all__ = ["RRC_JOINT_DAMPING", "Simulator"]
@@ -39,12 +50,17 @@ class Simulator:
             values when the hand has 9 joints, else zero.
         control_dt: controller period [s]; must be a whole multiple of the physics
             time step. The torque is held over ``control_dt / timestep`` physics steps.
+        perturbation: sim-to-real perturbations (None: the clean simulator).
+        rng: the generator every perturbation draw comes from; required with a
+            perturbation (seed it for reproducible episodes).
     """
 
     def __init__(
         self,
         hand: HandModel,
         config: SceneConfig | None = None,
+        perturbation: Perturbation | None = None,
+        rng: np.random.Generator | None = None,
         *,
         joint_damping: Sequence[float] | np.ndarray | None = None,
         control_dt: float = 0.001,
@@ -80,6 +96,48 @@ class Simulator:
         self._tau = np.zeros(nv)
         self._force6 = np.zeros(6)
         self.step_count = 0
+        if perturbation is not None and not isinstance(perturbation, Perturbation):
+            raise InvalidInput(f"perturbation must be a Perturbation or None, got {perturbation!r}")
+        if perturbation is not None and not isinstance(rng, np.random.Generator):
+            raise InvalidInput(
+                "a perturbation needs rng=numpy.random.default_rng(seed) "
+                f"(a numpy.random.Generator), got {rng!r}"
+            )
+        self.perturbation = perturbation
+        self.rng = rng
+        if perturbation is not None:
+            self._init_perturbation(perturbation)
+
+    def _init_perturbation(self, p: Perturbation) -> None:
+        model = self.model
+        assert self.rng is not None  # checked in __init__; narrows the type
+        self._perturbation = p
+        self._rng: np.random.Generator = self.rng
+        self._cube_update_interval = p.update_interval_steps(self.control_dt)
+        self._cube_history: deque[tuple[np.ndarray, np.ndarray]] = deque(
+            maxlen=p.cube_delay_steps(self.control_dt) + 1
+        )
+        self._tau_queue: deque[np.ndarray] = deque()
+        self._held_cube: tuple[np.ndarray, np.ndarray] = (
+            np.full(3, np.nan),
+            np.array([0.0, 0.0, 0.0, 1.0]),
+        )
+        if self._has_cube:
+            self._cube_body = model.body("cube").id
+            self._cube_geom = model.geom("cube").id
+            self._nominal_mass = float(model.body_mass[self._cube_body])
+            self._nominal_inertia = model.body_inertia[self._cube_body].copy()
+            self._nominal_friction = float(model.geom_friction[self._cube_geom, 0])
+
+    @property
+    def cube_mass(self) -> float:
+        """The cube's mass in the model now [kg] (per-episode draw when perturbed)."""
+        return float(self.model.body_mass[self.model.body("cube").id])
+
+    @property
+    def cube_friction(self) -> float:
+        """The cube's sliding friction in the model now (per-episode draw when perturbed)."""
+        return float(self.model.geom_friction[self.model.geom("cube").id, 0])
 
     @property
     def time(self) -> float:
@@ -92,7 +150,12 @@ class Simulator:
         cube_position: Sequence[float] | np.ndarray | None = None,
         cube_yaw: float = 0.0,
     ) -> Observation:
-        """Put the hand at ``q`` (default pose if None) at rest and the cube on the table."""
+        """Put the hand at ``q`` (default pose if None) at rest and the cube on the table.
+
+        With a perturbation, this draws the episode's cube mass and friction first.
+        """
+        if self.perturbation is not None and self._has_cube:
+            self._randomise_cube()
         mujoco.mj_resetData(self.model, self.data)
         q = self.hand.q_default if q is None else self.hand.check_vector(q, "q")
         self.data.qpos[: self.hand.nv] = q
@@ -110,7 +173,61 @@ class Simulator:
         self._tau[:] = 0
         self.step_count = 0
         mujoco.mj_forward(self.model, self.data)
+        if self.perturbation is not None:
+            self._tau_queue.clear()
+            self._tau_queue.extend(
+                np.zeros(self.hand.nv) for _ in range(self.perturbation.actuator_delay_steps)
+            )
+            self._cube_history.clear()
+            self._update_cube_observation()
         return self.observe()
+
+    def _randomise_cube(self) -> None:
+        """Draw this episode's cube mass (inertia scaled alike) and friction."""
+        p, rng, model = self._perturbation, self._rng, self.model
+        mass = self._nominal_mass
+        if p.cube_mass_range_kg is not None:
+            mass = float(rng.uniform(*p.cube_mass_range_kg))
+        model.body_mass[self._cube_body] = mass
+        model.body_inertia[self._cube_body] = self._nominal_inertia * (mass / self._nominal_mass)
+        friction = self._nominal_friction
+        if p.cube_friction_range is not None:
+            friction = float(rng.uniform(*p.cube_friction_range))
+        model.geom_friction[self._cube_geom, 0] = friction
+
+    def cube_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The true cube pose: centre [m] and quaternion (x, y, z, w), whatever is observed."""
+        if not self._has_cube:
+            return np.full(3, np.nan), np.array([0.0, 0.0, 0.0, 1.0])
+        a = self._cube_qpos
+        qpos = self.data.qpos
+        w, x, y, z = qpos[a + 3 : a + 7].tolist()
+        return qpos[a : a + 3].copy(), np.array([x, y, z, w])
+
+    def _update_cube_observation(self) -> None:
+        """Record the true pose; at update steps, hold the delayed pose plus noise."""
+        p, rng = self._perturbation, self._rng
+        self._cube_history.append(self.cube_pose())
+        if not self._has_cube or self.step_count % self._cube_update_interval:
+            return
+        position, quaternion = self._cube_history[0]  # the oldest: delay steps ago
+        position = position + rng.normal(0.0, p.cube_position_std_m, 3)
+        rotation = rng.normal(0.0, p.cube_orientation_std_rad, 3)
+        quaternion = quaternion_multiply(quaternion, quaternion_from_rotation_vector(rotation))
+        quaternion /= np.linalg.norm(quaternion)
+        self._held_cube = (position, quaternion)
+
+    def _perturb_torque(self) -> None:
+        """Delay the clipped command, add noise and clip again, in ``self._tau``."""
+        p, rng = self._perturbation, self._rng
+        tau = self._tau.copy()
+        if p.actuator_delay_steps:
+            self._tau_queue.append(tau)
+            tau = self._tau_queue.popleft()
+        if p.torque_noise_std_Nm > 0:
+            tau = tau + rng.normal(0.0, p.torque_noise_std_Nm, self.hand.nv)
+        tau_max = self.hand.tau_max
+        np.minimum(np.maximum(tau, -tau_max), tau_max, out=self._tau)
 
     def set_goal_marker(self, position: np.ndarray) -> None:
         """Move the translucent goal cube (drawn in renders, no collision) [m]."""
@@ -121,6 +238,8 @@ class Simulator:
         """Apply ``tau`` [N m] for one control period and return the new observation.
 
         ``tau`` must be finite with shape (nv,); it is clipped to the torque limits.
+        With a perturbation, the clipped command is delayed, noise is added and the
+        result is clipped again; ``observation.tau`` is that applied torque.
         """
         tau = np.asarray(tau, dtype=float)
         nv = self.hand.nv
@@ -130,6 +249,9 @@ class Simulator:
         tau_min = -tau_max
         # np.minimum(np.maximum(...)) is np.clip, bit for bit, with less call overhead
         np.minimum(np.maximum(tau, tau_min), tau_max, out=self._tau)
+        perturbed = self.perturbation is not None
+        if perturbed:
+            self._perturb_torque()
         data = self.data
         qvel = data.qvel[:nv]
         ctrl = data.ctrl[:nv]
@@ -138,6 +260,8 @@ class Simulator:
             np.minimum(np.maximum(applied, tau_min, out=applied), tau_max, out=ctrl)
             mujoco.mj_step(self.model, data)
         self.step_count += 1
+        if perturbed:
+            self._update_cube_observation()
         return self.observe()
 
     def tip_forces(self) -> np.ndarray:
@@ -169,11 +293,17 @@ class Simulator:
         return forces
 
     def observe(self) -> Observation:
-        """The current observation (see :class:`handqp.observation.Observation`)."""
+        """The current observation (see :class:`handqp.observation.Observation`).
+
+        With a perturbation the cube pose is the held, delayed, noisy one (no random
+        draw happens here, so extra calls do not change an episode).
+        """
         data = self.data
         nv = self.hand.nv
         qpos = data.qpos
-        if self._has_cube:
+        if self.perturbation is not None and self._has_cube:
+            pos, quat = (x.copy() for x in self._held_cube)
+        elif self._has_cube:
             a = self._cube_qpos
             pos = qpos[a : a + 3].copy()
             w, x, y, z = qpos[a + 3 : a + 7].tolist()
