@@ -62,7 +62,7 @@ def _bench(args: argparse.Namespace) -> int:
 
     configs = args.configs.split(",")
     variants = args.variant.split(",")
-    total = args.episodes * len(configs) * len(variants)
+    total = args.episodes * len(configs) * len(variants) * (2 if args.perturb else 1)
     command = "handqp bench " + " ".join(sys.argv[2:] if args.argv is None else args.argv)
     with tqdm(total=total, unit="episode", desc="benchmark") as bar:
 
@@ -79,6 +79,7 @@ def _bench(args: argparse.Namespace) -> int:
             steps=args.steps,
             workers=args.workers,
             resume=not args.no_resume,
+            perturb=args.perturb,
             on_done=done,
         )
     table = aggregate(episodes)
@@ -124,6 +125,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     bench.add_argument("--no-resume", action="store_true", help="rerun finished episodes")
     bench.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    bench.add_argument(
+        "--perturb",
+        action="store_true",
+        help="also run every episode under the default sim-to-real Perturbation (seeded "
+        "from the episode seed), reported as variant '<variant>+perturb'",
+    )
     args = parser.parse_args(argv)
     args.argv = None if argv is None else list(argv)[1:]
     try:

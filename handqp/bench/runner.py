@@ -1,8 +1,9 @@
 """Benchmark runner: episodes of every configuration under every variant.
 
 Each finished episode is written to ``OUT/episodes/<variant>/<config>/seed<N>.json``
-at once, so an interrupted run keeps what it finished and a rerun with the same
-arguments resumes (finished episodes are read back, not rerun).
+at once (``<variant>+perturb`` for episodes under the default
+:class:`~handqp.sim.perturbation.Perturbation`), so an interrupted run keeps what it
+finished and a rerun with the same arguments resumes (finished episodes are read back, not rerun).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from handqp.bench.metrics import (
 from handqp.control.controller import make_controller
 from handqp.errors import InvalidInput
 
-__all__ = ["EpisodeJob", "aggregate", "run_benchmark", "run_job"]
+__all__ = ["EpisodeJob", "aggregate", "perturbation_rng", "run_benchmark", "run_job"]
 
 
 @dataclass(frozen=True)
@@ -38,30 +39,50 @@ class EpisodeJob:
     seed: int
     steps: int
     save_log: bool = False
+    perturb: bool = False
+
+    @property
+    def variant_key(self) -> str:
+        """The variant's name in results: ``<variant>`` or ``<variant>+perturb``."""
+        return f"{self.variant}+perturb" if self.perturb else self.variant
 
     def path(self, out: Path) -> Path:
         """Where this episode's result is written."""
-        return out / "episodes" / self.variant / self.config / f"seed{self.seed}.json"
+        return out / "episodes" / self.variant_key / self.config / f"seed{self.seed}.json"
+
+
+def perturbation_rng(seed: int) -> np.random.Generator:
+    """The perturbation generator of episode ``seed``: a stream apart from the trajectory's."""
+    return np.random.default_rng([seed, PERTURBATION_STREAM])
+
+
+PERTURBATION_STREAM = 1
+"""Second word of the perturbation seed ``[seed, 1]`` (the trajectory uses ``seed``)."""
 
 
 def run_job(job: EpisodeJob, out: Path | None = None) -> dict[str, object]:
     """Run one episode and return its metrics (and save its log if asked)."""
-    from handqp.sim import SceneConfig, Simulator, run_episode
+    from handqp.sim import Perturbation, SceneConfig, Simulator, run_episode
 
     variant = VARIANTS[job.variant]
     config = CONFIGS[job.config]
     hand = variant.hand()
-    sim = Simulator(
-        hand, SceneConfig(cube_mass=variant.cube_mass, cube_friction=variant.cube_friction)
-    )
+    scene = SceneConfig(cube_mass=variant.cube_mass, cube_friction=variant.cube_friction)
+    if job.perturb:
+        # the default perturbation, its mass and friction ranges around the variant's
+        perturbation = Perturbation.around_cube(variant.cube_mass, variant.cube_friction)
+        sim = Simulator(hand, scene, perturbation, perturbation_rng(job.seed))
+    else:
+        sim = Simulator(hand, scene)
     controller = make_controller(hand, **config.controller_kwargs())  # type: ignore[arg-type]
     trajectory = variant_trajectory(variant, job.seed)
     result = run_episode(sim, controller, trajectory, steps=job.steps)
     log, summary, info = result.log, result.summary, result.info
     metrics: dict[str, object] = {
         "config": job.config,
-        "variant": job.variant,
+        "variant": job.variant_key,
         "seed": job.seed,
+        "perturbed": job.perturb,
         "steps": summary.steps,
         "cumulative_reward": summary.cumulative_reward,
         "time_to_first_goal_s": time_to_first_goal(log.t, log.cube_position, log.goal),
@@ -73,7 +94,7 @@ def run_job(job: EpisodeJob, out: Path | None = None) -> dict[str, object]:
     if job.save_log and out is not None:
         log_dir = out / "logs"
         log_dir.mkdir(parents=True, exist_ok=True)
-        log.save(log_dir / f"{job.variant}_{job.config}_seed{job.seed}.npz")
+        log.save(log_dir / f"{job.variant_key}_{job.config}_seed{job.seed}.npz")
     return metrics
 
 
@@ -130,11 +151,16 @@ def run_benchmark(
     steps: int = 120_000,
     workers: int = 1,
     resume: bool = True,
+    perturb: bool = False,
     on_done: Callable[[dict[str, object]], None] | None = None,
 ) -> list[dict[str, object]]:
     """Run (or resume) the benchmark and return every episode's metrics.
 
-    Episode ``i`` uses trajectory seed ``seed + i`` for every configuration.
+    Episode ``i`` uses trajectory seed ``seed + i`` for every configuration. With
+    ``perturb``, every episode is also run under the default
+    :class:`~handqp.sim.perturbation.Perturbation` (generator
+    :func:`perturbation_rng` of the episode seed, so reproducible), stored under the
+    variant ``<variant>+perturb`` beside the unperturbed one.
     """
     for name in configs:
         if name not in CONFIGS:
@@ -148,8 +174,9 @@ def run_benchmark(
         )
     out = Path(out)
     jobs = [
-        EpisodeJob(c, v, seed + i, steps, save_log=(i == 0))
+        EpisodeJob(c, v, seed + i, steps, save_log=(i == 0), perturb=p)
         for v in variants
+        for p in ((False, True) if perturb else (False,))
         for i in range(episodes)
         for c in configs
     ]
@@ -179,6 +206,6 @@ def run_benchmark(
                 results.append(metrics)
                 if on_done:
                     on_done(metrics)
-    order = {(j.variant, j.config, j.seed): k for k, j in enumerate(jobs)}
+    order = {(j.variant_key, j.config, j.seed): k for k, j in enumerate(jobs)}
     results.sort(key=lambda r: order[(str(r["variant"]), str(r["config"]), int(r["seed"]))])  # type: ignore[arg-type]
     return results
