@@ -1,0 +1,174 @@
+"""Plots of one episode log: cost over time, tip forces, torques against limits, cube path.
+
+The figure reads an :class:`~handqp.sim.episode.EpisodeLog` (the ``.npz`` that
+``handqp run --log`` writes) and needs no simulator: the log holds the joint torques,
+fingertip contact forces, cube positions and active goals of every step. Each panel is
+a function that draws into a Matplotlib axis, so other reports can reuse them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from handqp.errors import InvalidInput
+from handqp.rrc.trajectory import ARENA_RADIUS, GOAL_RADIUS
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from handqp.sim.episode import EpisodeLog
+
+__all__ = [
+    "plot_cost",
+    "plot_cube_path",
+    "plot_episode",
+    "plot_tip_forces",
+    "plot_torques",
+    "write_episode_plot",
+]
+
+
+def plot_cost(ax: Axes, log: EpisodeLog, label: str | None = None) -> None:
+    """RRC cost per step (reward = -cost) over time, with the goal changes marked."""
+    ax.plot(log.t, -log.reward, lw=0.8, label=label)
+    changes = np.flatnonzero(np.any(np.diff(log.goal, axis=0) != 0, axis=1)) + 1
+    for k in changes.tolist():
+        ax.axvline(log.t[k], color="0.7", lw=0.6, ls="--")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("RRC cost per step")
+    ax.set_title(f"cost (cumulative reward {np.nansum(log.reward):.1f})")
+
+
+def plot_tip_forces(
+    ax: Axes, log: EpisodeLog, force_bounds: tuple[float, float] | None = None
+) -> None:
+    """Magnitude of the contact force on each fingertip [N] over time.
+
+    Args:
+        ax: the axis.
+        log: the episode log.
+        force_bounds: (f_min, f_max) normal-force bounds to draw dotted [N], e.g. the
+            QP's :class:`~handqp.constraints.FrictionCone` bounds, or None.
+    """
+    magnitude = np.linalg.norm(log.tip_forces, axis=2)
+    for i in range(magnitude.shape[1]):
+        ax.plot(log.t, magnitude[:, i], lw=0.8, label=f"tip {i}")
+    if force_bounds is not None:
+        for bound in force_bounds:
+            ax.axhline(float(bound), color="r", lw=0.8, ls=":")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("|f_i| [N]")
+    ax.set_title("fingertip contact forces")
+    ax.legend(fontsize=7, loc="upper right")
+
+
+def plot_torques(ax: Axes, log: EpisodeLog, tau_max: np.ndarray | float | None = None) -> None:
+    """Torque command of every joint [N m] over time, with the limits +-tau_max dashed."""
+    for j in range(log.tau.shape[1]):
+        ax.plot(log.t, log.tau[:, j], lw=0.5)
+    if tau_max is not None:
+        limits = np.unique(np.broadcast_to(np.asarray(tau_max, dtype=float), log.tau.shape[1:]))
+        for limit in limits.tolist():
+            ax.axhline(limit, color="r", lw=0.8, ls="--")
+            ax.axhline(-limit, color="r", lw=0.8, ls="--")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("tau [N m]")
+    ax.set_title("joint torques (limits dashed)")
+
+
+def plot_cube_path(ax: Axes, log: EpisodeLog, label: str | None = None) -> None:
+    """Top view of the cube path against the goals, the arena and the goal disc."""
+    ax.plot(log.cube_position[:, 0], log.cube_position[:, 1], lw=0.8, label=label)
+    goals = np.unique(log.goal[np.all(np.isfinite(log.goal), axis=1)], axis=0)
+    ax.scatter(goals[:, 0], goals[:, 1], c="k", marker="x", s=40, label="goals")
+    for radius, style in ((ARENA_RADIUS, "-"), (GOAL_RADIUS, ":")):
+        angle = np.linspace(0, 2 * np.pi, 200)
+        ax.plot(radius * np.cos(angle), radius * np.sin(angle), color="0.6", lw=0.8, ls=style)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("cube path (top view)")
+    ax.legend(fontsize=7, loc="upper right")
+
+
+def _plot_heights(ax: Axes, log: EpisodeLog) -> None:
+    ax.plot(log.t, log.cube_position[:, 2], lw=0.8, label="cube z")
+    ax.plot(log.t, log.goal[:, 2], lw=0.8, ls="--", color="k", label="goal z")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("z [m]")
+    ax.set_title("cube height against the goal")
+    ax.legend(fontsize=7, loc="upper right")
+
+
+def plot_episode(
+    log: EpisodeLog,
+    tau_max: np.ndarray | float | None = None,
+    title: str | None = None,
+    force_bounds: tuple[float, float] | None = None,
+) -> Figure:
+    """A 2 x 3 figure of the episode: cost, tip forces, torques, cube path and height.
+
+    Args:
+        log: the episode log.
+        tau_max: torque limits to draw [N m] (scalar or per joint), or None.
+        title: figure title.
+        force_bounds: (f_min, f_max) normal-force bounds to draw [N], or None.
+    """
+    if len(log) == 0:
+        raise InvalidInput("the log is empty")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8))
+    plot_cost(axes[0, 0], log)
+    plot_tip_forces(axes[0, 1], log, force_bounds)
+    plot_torques(axes[0, 2], log, tau_max)
+    plot_cube_path(axes[1, 0], log, label="cube")
+    _plot_heights(axes[1, 1], log)
+    speed = np.linalg.norm(log.dq, axis=1)
+    axes[1, 2].plot(log.t, speed, lw=0.8)
+    axes[1, 2].set_xlabel("t [s]")
+    axes[1, 2].set_ylabel("||dq|| [rad/s]")
+    axes[1, 2].set_title("joint speed")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def write_episode_plot(
+    log_path: str | Path,
+    out: str | Path | None = None,
+    tau_max: np.ndarray | float | None = None,
+    force_bounds: tuple[float, float] | None = None,
+) -> Path:
+    """Load an episode log (``.npz``) and save :func:`plot_episode` as a PNG.
+
+    Args:
+        log_path: the ``.npz`` written by ``handqp run --log``.
+        out: PNG path (default: the log's path with ``.png``).
+        tau_max: torque limits to draw [N m].
+        force_bounds: (f_min, f_max) normal-force bounds to draw [N].
+
+    Returns:
+        The PNG path.
+    """
+    import matplotlib.pyplot as plt
+
+    from handqp.sim.episode import EpisodeLog
+
+    log_path = Path(log_path)
+    if not log_path.is_file():
+        raise InvalidInput(f"episode log {str(log_path)!r} does not exist")
+    log = EpisodeLog.load(log_path)
+    out = log_path.with_suffix(".png") if out is None else Path(out)
+    fig = plot_episode(log, tau_max=tau_max, title=log_path.name, force_bounds=force_bounds)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out
