@@ -111,7 +111,8 @@ class QPInnerMap:
         constraints: Sequence[Constraint] = (),
     ) -> None:
         self.hand = hand
-        self.backend = get_backend(solver) if isinstance(solver, str) else solver
+        # anything but a QPBackend goes through get_backend, which names the valid solvers
+        self.backend = solver if isinstance(solver, QPBackend) else get_backend(solver)
         self.damping_task = DampingTask(damping)
         self.fingertip_tasks = [FingertipTask(i, fingertip_weight) for i in range(hand.n_fingers)]
         q_ref = hand.q_default if posture_reference is None else posture_reference
