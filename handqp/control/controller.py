@@ -8,6 +8,7 @@ map (pseudo-inverse or QP) for the torque, and keeps per-episode statistics.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -31,6 +32,12 @@ from handqp.observation import Observation
 from handqp.rrc.trajectory import Trajectory
 
 __all__ = ["ControllerStats", "HandController", "make_controller"]
+
+
+def _all_finite(x: np.ndarray) -> bool:
+    """All entries finite: a finite Python sum of the few values says so cheaply."""
+    return math.isfinite(sum(np.ravel(x).tolist())) or bool(np.isfinite(x).all())
+
 
 GRASPS = ("triangle", "chuck", "chuck-perimeter")
 INTERPOLATIONS = ("none", "linear", "moving")
@@ -83,6 +90,7 @@ class HandController:
         self.last_command: CartesianCommand | None = None
         self.last_result: TorqueResult | None = None
         self.stats = ControllerStats()
+        self._ready = False
 
     def reset(self, trajectory: Trajectory) -> None:
         """Start a new episode following ``trajectory``."""
@@ -93,27 +101,47 @@ class HandController:
         reset_inner = getattr(self.inner, "reset", None)
         if callable(reset_inner):
             reset_inner()
+        self._ready = True
 
     def step(self, observation: Observation) -> np.ndarray:
         """Torque command for this observation [N m]: finite and inside the limits.
 
-        An observation whose joint state is unusable (wrong shape, NaN/inf) yields a
-        zero torque and counts in ``stats.invalid_observations``.
+        An observation the controller cannot use never raises here, it yields a safe
+        torque and counts in ``stats.invalid_observations`` (the reason is in
+        ``last_result.status``):
+
+        - joint state unusable (wrong shape or dtype, NaN/inf): zero torque;
+        - time, cube pose, quaternion (zero norm included) or tip forces unusable:
+          the clipped gravity compensation ``h(q, dq)`` (zero if that is not finite).
+
+        An inner map whose torque is not finite (e.g. joint speeds so large that
+        ``h`` overflows) also gives zero torque, counted in ``stats.fallbacks``.
+
+        Raises:
+            InvalidInput: :meth:`reset` was not called first.
         """
+        if not self._ready:
+            raise InvalidInput("call HandController.reset(trajectory) before step()")
         start = time.perf_counter()
         stats = self.stats
         stats.steps += 1
         try:
             state = self.hand.state(observation.q, observation.dq)
-        except HandQPError:
-            stats.invalid_observations += 1
-            self.last_result = TorqueResult(
-                tau=np.zeros(self.hand.nv), status="invalid observation: zero torque"
-            )
-            stats.step_times.append(time.perf_counter() - start)
-            return self.last_result.tau
-        command = self.outer.command(observation, state)
+        except HandQPError as err:
+            return self._safe(start, np.zeros(self.hand.nv), f"zero torque ({err})")
+        try:
+            command = self.outer.command(observation, state)
+        except HandQPError as err:
+            h = state.h
+            tau = self.hand.clip_torque(h) if _all_finite(h) else np.zeros(self.hand.nv)
+            return self._safe(start, tau, f"holding gravity ({err})")
         result = self.inner.torque(state, command)
+        if not _all_finite(result.tau):
+            result = TorqueResult(
+                tau=np.zeros(self.hand.nv),
+                status=f"non-finite torque from the inner map ({result.status}): zero torque",
+                fallback=True,
+            )
         stats.clipped += bool(result.clipped)
         stats.fallbacks += bool(result.fallback)
         stats.max_slack = max(stats.max_slack, float(result.slack))
@@ -121,6 +149,14 @@ class HandController:
         self.last_result = result
         stats.step_times.append(time.perf_counter() - start)
         return result.tau
+
+    def _safe(self, start: float, tau: np.ndarray, what: str) -> np.ndarray:
+        """Record an unusable observation and return its safe torque."""
+        self.stats.invalid_observations += 1
+        self.last_command = None
+        self.last_result = TorqueResult(tau=tau, status=f"invalid observation: {what}")
+        self.stats.step_times.append(time.perf_counter() - start)
+        return tau
 
     def episode_info(self) -> dict[str, object]:
         """Counters of the episode so far (used by the episode runner's result)."""
