@@ -1,0 +1,47 @@
+"""Episode-log plots: ``handqp plot LOG`` writes a PNG from a saved log."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import handqp
+from handqp.__main__ import main
+from handqp.plots import plot_episode, write_episode_plot
+from handqp.sim.episode import EpisodeLog
+
+
+def synthetic_log(steps: int = 50) -> EpisodeLog:
+    rng = np.random.default_rng(0)
+    log = EpisodeLog.allocate(steps, 9, 3)
+    log.t[:] = np.arange(1, steps + 1) * 1e-3
+    for name in ("q", "dq", "tau", "cube_position", "tip_forces"):
+        getattr(log, name)[:] = rng.normal(size=getattr(log, name).shape) * 0.1
+    log.cube_orientation[:] = [0, 0, 0, 1]
+    log.goal[:] = [0.05, 0.0, 0.06]
+    log.goal[steps // 2 :] = [-0.05, 0.02, 0.07]
+    log.reward[:] = -rng.uniform(0, 0.2, steps)
+    return log
+
+
+def test_plot_episode_panels():
+    import matplotlib.pyplot as plt
+
+    fig = plot_episode(synthetic_log(), tau_max=0.397, force_bounds=(0.3, 5.0))
+    assert len(fig.axes) == 6
+    plt.close(fig)
+
+
+def test_write_plot_and_cli(tmp_path, capsys):
+    path = tmp_path / "log.npz"
+    synthetic_log().save(path)
+    out = write_episode_plot(path)
+    assert out == tmp_path / "log.png" and out.stat().st_size > 1000
+    assert main(["plot", str(path), "--out", str(tmp_path / "cli.png")]) == 0
+    assert (tmp_path / "cli.png").is_file()
+    assert "plot written" in capsys.readouterr().out
+
+
+def test_missing_log(tmp_path):
+    with pytest.raises(handqp.HandQPError, match="does not exist"):
+        write_episode_plot(tmp_path / "missing.npz")
