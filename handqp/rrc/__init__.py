@@ -6,7 +6,7 @@ trajectory (:class:`Trajectory`) is a list of ``(t, [x, y, z])``: the goal [m]
 active from step ``t``. The first goal lasts 30 000 steps, then a new one starts
 every 10 000 steps (10 goals). Goals are sampled (:func:`sample_trajectory`) with
 x, y area-uniform in the disc of radius ``GOAL_RADIUS = 0.195 - 0.065 * sqrt(3) / 2``
-[m] and z uniform in [0.0325, 0.1] [m].
+[m] and z uniform in ``[0.0325, 0.1]`` [m].
 
 Each step costs (:func:`step_cost`)::
 

@@ -366,8 +366,8 @@ def sample_goal(rng: np.random.Generator) -> np.ndarray:
     """Sample one goal position uniformly from the goal space, shape (3,) [m].
 
     x, y are area-uniform in the disc of radius :data:`GOAL_RADIUS` [m]
-    (``r = GOAL_RADIUS * sqrt(U)``, angle uniform in [0, 2 pi)); z is uniform in
-    [:data:`GOAL_Z_MIN`, :data:`GOAL_Z_MAX`] [m]. ``rng`` must be a
+    (``r = GOAL_RADIUS * sqrt(U)``, angle uniform in [0, 2 pi)); z is uniform
+    between :data:`GOAL_Z_MIN` and :data:`GOAL_Z_MAX` [m]. ``rng`` must be a
     :class:`numpy.random.Generator`, else :class:`~handqp.errors.InvalidInput`.
     """
     _check_rng(rng)

@@ -1,0 +1,75 @@
+site_name: handqp
+site_description: Quadratic-program control of multi-finger robot hands
+repo_name: handqp
+docs_dir: docs
+strict: true
+
+theme:
+  name: material
+  features:
+    - content.code.copy
+    - navigation.sections
+
+nav:
+  - Home: index.md
+  - Install and quick start: install.md
+  - Concepts: concepts.md
+  - Guides:
+      - Bring your own hand: guides/custom_hand.md
+      - Write a task or a constraint: guides/custom_task.md
+      - Drive another simulator or a robot: guides/other_simulator.md
+      - Tune the gains: guides/tuning.md
+      - Render, view and plot: guides/render.md
+  - Benchmark results: benchmarks.md
+  - API reference:
+      - handqp: reference/handqp.md
+      - handqp.control: reference/control.md
+      - handqp.tasks: reference/tasks.md
+      - handqp.constraints: reference/constraints.md
+      - handqp.solvers: reference/solvers.md
+      - handqp.sim: reference/sim.md
+      - handqp.rrc: reference/rrc.md
+      - handqp.bench and handqp.plots: reference/bench.md
+  - Changelog: changelog.md
+
+hooks:
+  - docs/hooks.py
+
+markdown_extensions:
+  - admonition
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+  - pymdownx.snippets:
+      base_path: [".", "docs/examples"]
+      check_paths: true
+
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: ["."]
+          options:
+            docstring_style: google
+            # "q_min, q_max: ..." documents two parameters in one entry; griffe's
+            # Google parser reads it as one unknown name, so do not warn on it.
+            docstring_options:
+              warn_unknown_params: false
+              warn_missing_types: false
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            members_order: source
+            filters: ["!^_"]
+            show_if_no_docstring: true
+            heading_level: 2
+            merge_init_into_class: true
+            separate_signature: true
