@@ -5,8 +5,9 @@ Usage: python benchmarks/sim_speed.py [--steps N]
 The fingers are first driven onto the cube faces (triangle positions) and squeeze it
 with a constant torque; then, from that state, it times (a) bare ``mujoco.mj_step``
 with the torque held and (b) ``Simulator.step`` (clipping, RRC damping, observation
-with contact forces), for the sphere and the mesh fingertip collision, interleaved.
-The real-time factor is at 1 kHz (1 ms per step).
+with contact forces), interleaved, for the default scene (sphere tips, 5 no-slip
+iterations), the same without the no-slip solver, and mesh fingertips. The
+real-time factor is at 1 kHz (1 ms per step).
 """
 
 from __future__ import annotations
@@ -48,7 +49,11 @@ def press_on_cube(sim: Simulator, steps: int = 2500) -> np.ndarray:
 def main(steps: int = 20_000) -> dict[str, float]:
     hand = handqp.trifingerpro()
     results: dict[str, float] = {}
-    sims = {name: Simulator(hand, SceneConfig(tip_collision=name)) for name in ("sphere", "mesh")}
+    sims = {
+        "sphere": Simulator(hand, SceneConfig()),
+        "sphere no-slip off": Simulator(hand, SceneConfig(noslip_iterations=0)),
+        "mesh": Simulator(hand, SceneConfig(tip_collision="mesh")),
+    }
     held = {}
     for name, sim in sims.items():
         held[name] = press_on_cube(sim)
@@ -74,11 +79,11 @@ def main(steps: int = 20_000) -> dict[str, float]:
             for _ in range(chunk):
                 sim.step(held[name])
             timings.setdefault(f"{name} Simulator.step", []).append(time.perf_counter() - start)
-    print(f"{'loop':28s} {'steps/s':>10s} {'x real time':>12s}")
+    print(f"{'loop':36s} {'steps/s':>10s} {'x real time':>12s}")
     for key, chunks in timings.items():
         rate = chunk / float(np.median(chunks))
         results[key] = rate
-        print(f"{key:28s} {rate:10.0f} {rate * 0.001:12.1f}")
+        print(f"{key:36s} {rate:10.0f} {rate * 0.001:12.1f}")
     return results
 
 

@@ -51,6 +51,14 @@ class SceneConfig:
         boundary_segments: number of boxes approximating the wall.
         arena: include table and boundary.
         cube: include the cube.
+        impratio: ratio of frictional to normal constraint impedance (MuJoCo
+            ``opt.impratio``); larger values make friction stiffer, so a fingertip
+            loaded well inside its friction cone does not creep along the face.
+        noslip_iterations: iterations of MuJoCo's no-slip post-solver (0: off). With
+            MuJoCo's soft contacts alone, fingertips holding the cube at a
+            tangential/normal force ratio of ~0.25 (far inside mu = 1) creep along the
+            faces at 3-4 mm/s until they slide off; 5 no-slip iterations stop that
+            (5 seeds x 40 s, triangle grasp: pinv drops 14 -> 1, QP 19 -> 0).
     """
 
     timestep: float = 0.001
@@ -64,6 +72,8 @@ class SceneConfig:
     boundary_segments: int = 32
     arena: bool = True
     cube: bool = True
+    impratio: float = 1.0
+    noslip_iterations: int = 5
 
     def __post_init__(self) -> None:
         if self.tip_collision not in ("sphere", "mesh"):
@@ -196,6 +206,8 @@ def build_scene(hand: HandModel, config: SceneConfig | None = None) -> mujoco.Mj
     spec.option.timestep = config.timestep
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.impratio = config.impratio
+    spec.option.noslip_iterations = config.noslip_iterations
     tip_bodies = _tip_bodies(spec, hand)
     tip_body_names = {body.name for body, _ in tip_bodies}
     for geom in spec.geoms:
