@@ -8,12 +8,12 @@ map (pseudo-inverse or QP) for the torque, and keeps per-episode statistics.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from handqp.checks import all_finite
 from handqp.control.command import CartesianCommand
 from handqp.control.grasps import Grasp, PerimeterGrasp, ThreeJawChuckGrasp, TriangleGrasp
 from handqp.control.inner_map import InnerMap, TorqueResult
@@ -32,11 +32,6 @@ from handqp.observation import Observation
 from handqp.rrc.trajectory import Trajectory
 
 __all__ = ["ControllerStats", "HandController", "make_controller"]
-
-
-def _all_finite(x: np.ndarray) -> bool:
-    """All entries finite: a finite Python sum of the few values says so cheaply."""
-    return math.isfinite(sum(np.ravel(x).tolist())) or bool(np.isfinite(x).all())
 
 
 GRASPS = ("triangle", "chuck", "chuck-perimeter")
@@ -133,10 +128,10 @@ class HandController:
             command = self.outer.command(observation, state)
         except HandQPError as err:
             h = state.h
-            tau = self.hand.clip_torque(h) if _all_finite(h) else np.zeros(self.hand.nv)
+            tau = self.hand.clip_torque(h) if all_finite(h) else np.zeros(self.hand.nv)
             return self._safe(start, tau, f"holding gravity ({err})")
         result = self.inner.torque(state, command)
-        if not _all_finite(result.tau):
+        if not all_finite(result.tau):
             result = TorqueResult(
                 tau=np.zeros(self.hand.nv),
                 status=f"non-finite torque from the inner map ({result.status}): zero torque",

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from handqp.checks import all_finite
 from handqp.errors import InvalidInput
 
 __all__ = [
@@ -55,12 +56,6 @@ def _norm(x: np.ndarray) -> float:
     return math.sqrt(flat.dot(flat))
 
 
-def _all_finite(x: np.ndarray) -> bool:
-    """``np.all(np.isfinite(x))`` for small arrays: a finite sum means finite entries,
-    and a Python sum of the few values is the cheapest reduction."""
-    return math.isfinite(sum(x.ravel().tolist())) or bool(np.isfinite(x).all())
-
-
 def rotation_from_quaternion(quaternion: np.ndarray) -> np.ndarray:
     """Rotation matrix (cube to world), shape (3, 3), of a quaternion (x, y, z, w).
 
@@ -68,7 +63,7 @@ def rotation_from_quaternion(quaternion: np.ndarray) -> np.ndarray:
     :class:`~handqp.errors.InvalidInput`.
     """
     q = np.asarray(quaternion, dtype=float)
-    if q.shape != (4,) or not _all_finite(q):
+    if q.shape != (4,) or not all_finite(q):
         raise InvalidInput(f"quaternion must be finite (x, y, z, w) of shape (4,), got {q!r}")
     return _rotation(q)
 

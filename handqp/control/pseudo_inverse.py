@@ -11,10 +11,9 @@ nonlinear effects (gravity and Coriolis).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from handqp.checks import all_finite
 from handqp.control.command import CartesianCommand
 from handqp.control.inner_map import TorqueResult
 from handqp.errors import InvalidInput
@@ -22,12 +21,6 @@ from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
 
 __all__ = ["PseudoInverseController", "damped_pseudo_inverse_torque"]
-
-
-def _all_finite(x: np.ndarray) -> bool:
-    """``np.all(np.isfinite(x))`` for small arrays: a finite sum means finite entries,
-    and a Python sum of the few values is the cheapest reduction."""
-    return math.isfinite(sum(x.ravel().tolist())) or bool(np.isfinite(x).all())
 
 
 def damped_pseudo_inverse_torque(
@@ -56,7 +49,7 @@ class PseudoInverseController:
     def torque(self, state: HandState, command: CartesianCommand) -> TorqueResult:
         """Map the command to a clipped torque; records whether clipping changed it."""
         forces = np.asarray(command.forces, dtype=float)
-        if forces.shape != (self.hand.n_fingers, 3) or not _all_finite(forces):
+        if forces.shape != (self.hand.n_fingers, 3) or not all_finite(forces):
             tau = self.hand.clip_torque(state.h)
             return TorqueResult(tau=tau, status="invalid command: holding gravity", fallback=True)
         raw = state.h + damped_pseudo_inverse_torque(state.jacobian, forces, self.damping)

@@ -12,13 +12,13 @@ the simulator is exactly the clean one.
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from collections.abc import Sequence
 
 import mujoco
 import numpy as np
 
+from handqp.checks import all_finite
 from handqp.errors import InvalidInput, TimestepMismatch
 from handqp.hand_model import HandModel
 from handqp.observation import Observation
@@ -32,12 +32,6 @@ from handqp.sim.scene import SceneConfig, build_scene
 __all__ = ["RRC_JOINT_DAMPING", "Simulator"]
 
 RRC_JOINT_DAMPING = np.tile([0.08, 0.08, 0.04], 3)  # [N m s/rad], TriFingerPro
-
-
-def _all_finite(x: np.ndarray) -> bool:
-    """``np.all(np.isfinite(x))`` for small arrays: a finite sum means finite entries,
-    and a Python sum of the few values is the cheapest reduction."""
-    return math.isfinite(sum(x.ravel().tolist())) or bool(np.isfinite(x).all())
 
 
 class Simulator:
@@ -243,7 +237,7 @@ class Simulator:
         """
         tau = np.asarray(tau, dtype=float)
         nv = self.hand.nv
-        if tau.shape != (nv,) or not _all_finite(tau):
+        if tau.shape != (nv,) or not all_finite(tau):
             raise InvalidInput(f"torque must be finite with shape ({nv},), got {tau!r}")
         tau_max = self.hand.tau_max
         tau_min = -tau_max

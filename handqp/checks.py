@@ -1,0 +1,19 @@
+"""Cheap checks on the small arrays of the control loop, shared by every module."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["all_finite"]
+
+
+def all_finite(x: np.ndarray) -> bool:
+    """True if every entry of ``x`` is finite: ``np.isfinite(x).all()``, cheaply.
+
+    A Python sum of a few values is the cheapest reduction; it is finite exactly when
+    every entry is finite, unless huge finite values overflow it, in which case the
+    exact elementwise test decides.
+    """
+    return math.isfinite(sum(np.ravel(x).tolist())) or bool(np.isfinite(x).all())
