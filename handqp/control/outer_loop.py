@@ -21,8 +21,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from handqp.checks import all_finite
 from handqp.control.command import CartesianCommand
-from handqp.control.grasps import Grasp, TriangleGrasp, _all_finite, rotation_from_quaternion
+from handqp.control.grasps import Grasp, TriangleGrasp, rotation_from_quaternion
 from handqp.control.interpolation import Interpolator, MovingSubgoal
 from handqp.control.pid import (
     SEED_SIM_ALIGN_GAINS,
@@ -163,10 +164,10 @@ class OuterLoop:
         t = float(observation.t)
         if not math.isfinite(t):
             raise InvalidInput(f"t must be a finite time [s], got {observation.t!r}")
-        if not _all_finite(tips):
+        if not all_finite(tips):
             raise InvalidInput("state.tip_positions must be finite")
         cube = np.asarray(observation.cube_position, dtype=float)
-        if cube.shape != (3,) or not _all_finite(cube):
+        if cube.shape != (3,) or not all_finite(cube):
             raise InvalidInput(f"cube_position must be finite, shape (3,) [m], got {cube!r}")
         quaternion = np.asarray(observation.cube_orientation, dtype=float)
         rotation = rotation_from_quaternion(quaternion)
@@ -174,7 +175,7 @@ class OuterLoop:
             tip_forces = np.zeros((m, 3))
         else:
             tip_forces = np.asarray(observation.tip_forces, dtype=float)
-            if tip_forces.shape != (m, 3) or not _all_finite(tip_forces):
+            if tip_forces.shape != (m, 3) or not all_finite(tip_forces):
                 raise InvalidInput(
                     f"tip_forces must be finite with shape ({m}, 3), got shape {tip_forces.shape}"
                 )
