@@ -19,7 +19,8 @@ def readme_results(readme: Path) -> str:
     except ValueError as err:
         raise ValueError(f"{readme} has no '## Results' section") from err
     end = next((k for k in range(start, len(lines)) if lines[k].startswith("## ")), len(lines))
-    return "\n".join(lines[start:end]).strip() + "\n"
+    # README links are relative to the repository root, docs pages to docs/.
+    return "\n".join(lines[start:end]).replace("](docs/", "](").strip() + "\n"
 
 
 def on_page_markdown(markdown: str, page, config, files) -> str:  # noqa: ARG001
