@@ -13,6 +13,7 @@ not finite, or RSS grows by 10 MB or more after the first episode.
 from __future__ import annotations
 
 import argparse
+import gc
 import resource
 import sys
 import time
@@ -55,9 +56,13 @@ def soak(episodes: int, steps: int, seed: int = 0, out=sys.stdout) -> list[dict[
             "episode": k,
             "reward": result.summary.cumulative_reward,
             "fallbacks": float(result.info["fallbacks"]),  # type: ignore[arg-type]
-            "rss_mb": rss_mb(),
             "wall_s": time.perf_counter() - start,
         }
+        # The episode's own log (~60 MB at full length) is data, not a leak: free it
+        # before measuring, so the RSS column shows what the loop itself keeps.
+        del result
+        gc.collect()
+        row["rss_mb"] = rss_mb()
         rows.append(row)
         print(
             f"episode {k:3d}  reward {row['reward']:10.1f}  fallbacks {row['fallbacks']:4.0f}  "
