@@ -26,19 +26,7 @@ from handqp.rrc.trajectory import EPISODE_LENGTH, Trajectory, sample_trajectory
 def _run(args: argparse.Namespace) -> int:
     from handqp.sim import Simulator, run_episode
 
-    hand = trifingerpro()
-    if args.trajectory:
-        trajectory = Trajectory.load_json(args.trajectory)
-    else:
-        trajectory = sample_trajectory(np.random.default_rng(args.seed))
-    controller = make_controller(
-        hand,
-        inner=args.controller,
-        grasp=args.grasp,
-        interpolation=args.interpolation,
-        yaw_aware=args.yaw_aware,
-        **({"solver": args.solver} if args.controller == "qp" else {}),
-    )
+    hand, trajectory, controller = _episode_setup(args)
     sim = Simulator(hand)
     print(
         f"handqp run: {args.controller} / {args.grasp} grasp / {args.interpolation} "
@@ -68,6 +56,7 @@ def _episode_setup(args: argparse.Namespace) -> tuple:
         inner=args.controller,
         grasp=args.grasp,
         interpolation=args.interpolation,
+        yaw_aware=getattr(args, "yaw_aware", False),
         **({"solver": args.solver} if args.controller == "qp" else {}),
     )
     return hand, trajectory, controller
