@@ -83,11 +83,13 @@ def plot_torques(ax: Axes, log: EpisodeLog, tau_max: np.ndarray | float | None =
 def plot_cube_path(ax: Axes, log: EpisodeLog, label: str | None = None) -> None:
     """Top view of the cube path against the goals, the arena and the goal disc."""
     ax.plot(log.cube_position[:, 0], log.cube_position[:, 1], lw=0.8, label=label)
-    goals = np.unique(log.goal[np.all(np.isfinite(log.goal), axis=1)], axis=0)
-    ax.scatter(goals[:, 0], goals[:, 1], c="k", marker="x", s=40, label="goals")
-    for radius, style in ((ARENA_RADIUS, "-"), (GOAL_RADIUS, ":")):
+    # Several logs may share the axis: draw goals and the arena circles once.
+    if not any(c.get_label() == "goals" for c in ax.collections):
+        goals = np.unique(log.goal[np.all(np.isfinite(log.goal), axis=1)], axis=0)
+        ax.scatter(goals[:, 0], goals[:, 1], c="k", marker="x", s=40, label="goals")
         angle = np.linspace(0, 2 * np.pi, 200)
-        ax.plot(radius * np.cos(angle), radius * np.sin(angle), color="0.6", lw=0.8, ls=style)
+        for radius, style in ((ARENA_RADIUS, "-"), (GOAL_RADIUS, ":")):
+            ax.plot(radius * np.cos(angle), radius * np.sin(angle), color="0.6", lw=0.8, ls=style)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")

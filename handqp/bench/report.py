@@ -7,8 +7,6 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
 __all__ = ["SEED_PAPER_ROWS", "markdown_table", "write_plots", "write_report"]
 
 SEED_PAPER_ROWS = (
@@ -77,6 +75,7 @@ def write_plots(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from handqp.plots import plot_cost, plot_cube_path
     from handqp.sim.episode import EpisodeLog
 
     paths: list[Path] = []
@@ -111,20 +110,11 @@ def write_plots(
         for p in files:
             log = EpisodeLog.load(p)
             label = p.stem.split("_", 1)[1]
-            ax_cost.plot(log.t, -log.reward, lw=0.8, label=label)
-            ax_path.plot(log.cube_position[:, 0], log.cube_position[:, 1], lw=0.8, label=label)
-        goals = np.unique(log.goal, axis=0)
-        ax_path.scatter(goals[:, 0], goals[:, 1], c="k", marker="x", s=50, label="goals")
-        circle = plt.Circle((0, 0), 0.195, fill=False, color="0.6")
-        ax_path.add_patch(circle)
-        ax_path.set_aspect("equal")
-        ax_path.set_xlabel("x [m]")
-        ax_path.set_ylabel("y [m]")
-        ax_path.set_title("cube path (top view) against goals")
-        ax_cost.set_xlabel("t [s]")
-        ax_cost.set_ylabel("RRC cost per step")
+            plot_cost(ax_cost, log, label=label)
+            plot_cube_path(ax_path, log, label=label)
         ax_cost.set_title("cost over time, first episode")
         ax_cost.legend(fontsize=7)
+        ax_path.set_title("cube path (top view) against goals")
         fig.tight_layout()
         path = plots / f"episode_{variant}.png"
         fig.savefig(path, dpi=110)
