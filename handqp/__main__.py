@@ -118,10 +118,12 @@ def _plot(args: argparse.Namespace) -> int:
     return 0
 
 
-def _episode_options(parser: argparse.ArgumentParser, steps: int | None) -> None:
+def _episode_options(
+    parser: argparse.ArgumentParser, steps: int | None, controller: str = "qp"
+) -> None:
     parser.add_argument("--seed", type=int, default=0, help="trajectory seed (default 0)")
     parser.add_argument("--steps", type=int, default=steps, help="control steps")
-    parser.add_argument("--controller", choices=INNER_MAPS, default="qp")
+    parser.add_argument("--controller", choices=INNER_MAPS, default=controller)
     parser.add_argument("--grasp", choices=GRASPS, default="triangle")
     parser.add_argument("--interpolation", choices=INTERPOLATIONS, default="linear")
     parser.add_argument("--solver", default="daqp", help="QP backend (with --controller qp)")
@@ -171,14 +173,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="handqp", description="QP control of robot hands")
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run one simulated RRC 2021 episode")
-    run.add_argument("--seed", type=int, default=0, help="trajectory seed (default 0)")
-    run.add_argument("--steps", type=int, default=EPISODE_LENGTH, help="control steps")
-    run.add_argument("--controller", choices=INNER_MAPS, default="pinv")
-    run.add_argument("--grasp", choices=GRASPS, default="triangle")
-    run.add_argument("--interpolation", choices=INTERPOLATIONS, default="linear")
+    _episode_options(run, EPISODE_LENGTH, controller="pinv")
     run.add_argument("--yaw-aware", action="store_true", help="grasp faces from the cube yaw")
-    run.add_argument("--solver", default="daqp", help="QP backend (with --controller qp)")
-    run.add_argument("--trajectory", help="RRC trajectory JSON instead of a sampled one")
     run.add_argument("--log", help="save the episode log (.npz) here")
     from handqp.bench.configs import CONFIGS, DEFAULT_CONFIGS
 

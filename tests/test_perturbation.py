@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -54,15 +55,7 @@ def test_invalid_parameters_raise(fields):
 
 
 def test_cube_pose_is_held_at_10_hz_and_delayed(pro):
-    delay = Perturbation(
-        cube_delay_s=0.02,
-        cube_position_std_m=0.0,
-        cube_orientation_std_rad=0.0,
-        cube_mass_range_kg=None,
-        cube_friction_range=None,
-        torque_noise_std_Nm=0.0,
-        actuator_delay_steps=0,
-    )
+    delay = dataclasses.replace(CLEAN, cube_delay_s=0.02)
     sim = Simulator(pro, None, delay, np.random.default_rng(0))
     sim.reset(cube_position=[0.0, 0.0, 0.08])  # the cube falls: its pose changes
     true, seen = [], []
