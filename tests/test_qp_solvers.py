@@ -165,10 +165,9 @@ def test_block_assembly_equals_the_generic_build(pro):
         state, command = random_case(pro, rng, grasp=k % 2 == 0, scale=1.0, speed=1.0)
         contacts = qp.contact_map(state, command)
         generic = build_qp(state, command, qp.tasks, qp.constraints, contacts)
-        u0 = qp.block.unconstrained(state, command.forces)
-        if contacts is not None:
-            qp.block.set_contacts(state, np.array(contacts.fingers), contacts.normals)
-        qp.block.is_feasible(state, u0)
+        found = None if contacts is None else (np.array(contacts.fingers), contacts.normals)
+        qp.block.prepare(state, command.forces, found)
+        qp.block.is_feasible(state, qp.block.unconstrained())
         block = qp.block.build(state)
         assert block.slack_layout == generic.slack_layout
         for name in ("P", "q", "G", "h", "lb", "ub"):

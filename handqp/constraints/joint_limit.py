@@ -60,10 +60,18 @@ class JointLimit(Constraint):
         horizon = float(horizon)
         if not np.isfinite(horizon) or horizon <= 0:
             raise InvalidInput(f"horizon must be finite and > 0 [s], got {horizon}")
-        self.horizon = horizon
+        self._horizon = horizon
         self.q_min = hand.q_min.copy()
         self.q_max = hand.q_max.copy()
         self.v_max = hand.v_max.copy()
+        c_pos = 2.0 / (horizon * horizon)
+        self._constants = (
+            c_pos,
+            2.0 / horizon,
+            c_pos * self.q_max,
+            c_pos * self.q_min,
+            self.v_max / horizon,
+        )
         nv = hand.nv
         # One slack per finger (a joint belongs to the first finger that moves it).
         group = np.full(nv, -1, dtype=int)
@@ -79,13 +87,22 @@ class JointLimit(Constraint):
         self._n_groups = n_groups
         self._slack_index = np.concatenate([group, group])
 
+    @property
+    def horizon(self) -> float:
+        """The horizon T [s] (fixed at construction: the bounds' constants depend on it)."""
+        return self._horizon
+
     def acceleration_bounds(self, state: HandState) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper joint acceleration bounds [rad/s^2], lower <= upper always."""
-        T = self.horizon
-        q, dq = state.q, state.dq
-        reach = q + dq * T
-        upper = np.minimum((self.q_max - reach) * (2.0 / (T * T)), (self.v_max - dq) / T)
-        lower = np.maximum((self.q_min - reach) * (2.0 / (T * T)), (-self.v_max - dq) / T)
+        # 2 (q_lim - q - dq T) / T^2 = 2 q_lim / T^2 - (2 q / T^2 + 2 dq / T), and
+        # (+-v_max - dq) / T = +-v_max / T - dq / T, with the constant parts precomputed
+        c_pos, c_vel, upper_pos, lower_pos, v_over_T = self._constants
+        dq = state.dq
+        drift = state.q * c_pos
+        drift += dq * c_vel
+        dq_over_T = dq * (0.5 * c_vel)
+        upper = np.minimum(upper_pos - drift, v_over_T - dq_over_T)
+        lower = np.maximum(lower_pos - drift, -v_over_T - dq_over_T)
         np.minimum(lower, upper, out=lower)
         return lower, upper
 

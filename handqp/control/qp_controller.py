@@ -19,6 +19,7 @@ failing backend gives the clipped closed form with ``fallback=True``.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 
@@ -253,7 +254,8 @@ class QPInnerMap:
         self.last_result = None
         try:
             forces = np.asarray(command.forces, dtype=float)
-            if forces.shape != (self.hand.n_fingers, 3) or not np.isfinite(forces).all():
+            # a sum is finite iff every entry is (or it overflows: equally invalid)
+            if forces.shape != (self.hand.n_fingers, 3) or not math.isfinite(forces.sum()):
                 return self._fallback(state, command, "invalid command")
             found = self._contacts(state, command)
             block = self.block
@@ -261,16 +263,12 @@ class QPInnerMap:
             slack = 0.0
             solve_time = 0.0
             if block is not None and not self._coupled(command, found is not None):
-                u0 = block.unconstrained(state, forces)
-                if found is not None:
-                    block.set_contacts(state, found[0], found[2])
-                if (
-                    self.closed_form_first
-                    and np.isfinite(u0).all()
-                    and block.is_feasible(state, u0)
-                ):
-                    u = u0
-                else:
+                block.prepare(state, forces, None if found is None else (found[0], found[2]))
+                if self.closed_form_first:
+                    u0 = block.unconstrained()
+                    if np.isfinite(u0).all() and block.is_feasible(state, u0):
+                        u = u0
+                if u is None:
                     start = time.perf_counter()
                     problem = block.build(state)
             else:
@@ -296,10 +294,10 @@ class QPInnerMap:
                 u = result.u
                 slack = result.max_slack
             raw = state.h + u
-            tau = np.clip(raw, self._neg_tau_max, self.hand.tau_max)
-            if not np.isfinite(tau).all():
+            if not math.isfinite(raw.sum()):
                 return self._fallback(state, command, "non-finite torque")
-            clipped = bool((abs(tau - raw) > 1e-9).any())
+            tau = np.minimum(np.maximum(raw, self._neg_tau_max), self.hand.tau_max)
+            clipped = bool((abs(raw) - self.hand.tau_max).max() > 1e-9)
             if clipped:
                 self.stats["final_clips"] += 1
             return TorqueResult(

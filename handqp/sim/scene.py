@@ -59,6 +59,10 @@ class SceneConfig:
             tangential/normal force ratio of ~0.25 (far inside mu = 1) creep along the
             faces at 3-4 mm/s until they slide off; 5 no-slip iterations stop that
             (5 seeds x 40 s, triangle grasp: pinv drops 14 -> 1, QP 19 -> 0).
+        joint_limit_timeconst: time constant of MuJoCo's joint-limit constraint
+            (``solreflimit``) [s]; 0.02 is MuJoCo's default, a soft stop that a load
+            beyond the motor's torque pushes a few mrad past the limit; smaller values
+            (down to 2 time steps) make the stop stiffer.
     """
 
     timestep: float = 0.001
@@ -74,13 +78,21 @@ class SceneConfig:
     cube: bool = True
     impratio: float = 1.0
     noslip_iterations: int = 5
+    joint_limit_timeconst: float = 0.02
 
     def __post_init__(self) -> None:
         if self.tip_collision not in ("sphere", "mesh"):
             raise InvalidInput(
                 f"tip_collision must be 'sphere' or 'mesh', got {self.tip_collision!r}"
             )
-        for name in ("timestep", "cube_size", "cube_mass", "arena_radius", "boundary_height"):
+        for name in (
+            "timestep",
+            "cube_size",
+            "cube_mass",
+            "arena_radius",
+            "boundary_height",
+            "joint_limit_timeconst",
+        ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise InvalidInput(f"{name} must be finite and positive, got {value}")
@@ -238,7 +250,9 @@ def build_scene(hand: HandModel, config: SceneConfig | None = None) -> mujoco.Mj
         tip.friction = [config.other_friction, 0.005, 0.0001]
         tip.condim = 4
     for k, name in enumerate(hand.joint_names):
-        spec.joint(name).range = [hand.q_min[k], hand.q_max[k]]
+        joint = spec.joint(name)
+        joint.range = [hand.q_min[k], hand.q_max[k]]
+        joint.solref_limit = [config.joint_limit_timeconst, 1.0]
         act = spec.add_actuator(name=f"motor_{name}", target=name)
         act.trntype = mujoco.mjtTrn.mjTRN_JOINT
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from abc import ABC, abstractmethod
 
@@ -69,7 +70,8 @@ class QPBackend(ABC):
         found = bool(raw.solved and x is not None)
         if found:
             x = np.asarray(x, dtype=float)
-            found = x.shape == (problem.n,) and bool(np.isfinite(x).all())
+            # a sum is finite iff every entry is (or it overflows: equally invalid)
+            found = x.shape == (problem.n,) and math.isfinite(x.sum())
         if not found:
             return QPResult(
                 found=False,

@@ -1,26 +1,31 @@
-r"""BlockQP: the default QP of a hand whose fingers share no joints, assembled per finger.
+r"""BlockQP: the default QP of a hand whose fingers share no joints, assembled fast.
 
 For the default task and constraint set (a :class:`~handqp.tasks.FingertipTask` per
 finger, :class:`~handqp.tasks.DampingTask`, :class:`~handqp.tasks.PostureTask`;
 :class:`~handqp.constraints.TorqueLimit`, :class:`~handqp.constraints.JointLimit`,
-:class:`~handqp.constraints.FrictionCone`) and fingers with disjoint joint sets of
-equal size (the TriFinger), every term is block diagonal per finger:
+:class:`~handqp.constraints.FrictionCone`) and fingers with disjoint joint sets (the
+TriFinger), every term is block diagonal per finger. The stacked products are then
+block diagonal by themselves, so BlockQP works on the stacked nv x nv matrices and
+lets a few BLAS/LAPACK calls do all fingers at once:
 
 .. math::
 
-    P_{uu} = \mathrm{blkdiag}_i\, 2 (w_i J_i^T J_i + (\lambda + w_p) I), \qquad
-    q_u = -2 (w_i J_i^T F_i + w_p e_i)_i,
+    P_{uu} = 2 (J^T W J + (\lambda + w_p) I), \qquad q_u = -2 (J^T W F + w_p e),
 
-the contact map is :math:`D = \mathrm{blkdiag}_i D_i`, and the friction rows of finger
-i only touch its joints. BlockQP exploits that in two ways:
+:math:`M^{-1}` and the contact map :math:`D = (J_c J_c^T + \epsilon_0 I)^{-1} J_c` by
+Cholesky solves, the friction rows as one product :math:`\mathrm{blkdiag}(C_i)\, D`.
+It writes the same :class:`QPProblem` as :func:`~handqp.solvers.build_qp.build_qp`
+(same variables, rows and slack layout) into arrays preallocated per shape, constant
+parts (slack columns, slack Hessian, slack bounds) written once. Per step:
 
-1. :meth:`unconstrained` solves the m small systems for the unconstrained minimiser
-   (batched n_f x n_f solves) and :meth:`is_feasible` checks it against every
-   constraint with cheap vectorised tests; when it is feasible it is the QP optimum.
-2. :meth:`build` writes the same :class:`QPProblem` as
-   :func:`~handqp.solvers.build_qp.build_qp` (same variables, rows and slack layout)
-   block by block into arrays preallocated per shape, constant parts (slack columns,
-   slack Hessian, slack bounds) written once.
+1. :meth:`prepare` (the objective, and the contact map while a grasp is held);
+2. optionally :meth:`unconstrained` and :meth:`is_feasible`: the unconstrained
+   minimiser, which is the QP optimum when it meets every constraint;
+3. :meth:`build`.
+
+Measured (benchmarks/step_timing.py): the generic, task-by-task build costs about 2x
+this path, and a numpy ``solve``/``inv`` costs several times a direct LAPACK call at
+this size, which is why the solves go through ``scipy.linalg.lapack``.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.linalg import lapack
 
 from handqp.errors import InvalidInput
 from handqp.solvers.qp_problem import QPProblem
@@ -42,19 +48,26 @@ if TYPE_CHECKING:
     from handqp.tasks.fingertip_task import FingertipTask
     from handqp.tasks.posture_task import PostureTask
 
-__all__ = ["BlockQP"]
+__all__ = ["BlockQP", "spd_solve"]
+
+
+def spd_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Solve A X = B for a symmetric positive definite A (Cholesky, LAPACK ``posv``).
+
+    Falls back to a general LU solve when A is not numerically positive definite.
+    """
+    _, x, info = lapack.dposv(A, B)
+    if info != 0:
+        return np.linalg.solve(A, B)
+    return x
 
 
 class _Shape:
-    """Preallocated arrays and index maps for one set of fingers in contact."""
+    """Preallocated arrays for one set of fingers in contact."""
 
-    def __init__(self, block: BlockQP, contacts: tuple[int, ...], n_rows_friction: int) -> None:
-        nv, m = block.nv, block.m
-        k = len(contacts)
-        self.n_joint_slack = m
-        self.n_friction_slack = k
+    def __init__(self, nv: int, m: int, joint_group: np.ndarray, k: int, n_rows: int) -> None:
         n = nv + m + k
-        r = 2 * nv + k * n_rows_friction
+        r = 2 * nv + k * n_rows
         self.n, self.r = n, r
         self.P = np.zeros((n, n))
         self.q = np.zeros(n)
@@ -62,33 +75,41 @@ class _Shape:
         self.h = np.zeros(r)
         self.lb = np.zeros(n)
         self.ub = np.full(n, np.inf)
-        idx = block.idx
-        self.p_index = idx[:, :, None] * n + idx[:, None, :]  # (m, n_f, n_f) into P.flat
-        group = block.joint_group
+        # slack columns: one joint slack per finger, one friction slack per contact
         rows = np.arange(2 * nv)
-        self.G[rows, nv + np.concatenate([group, group])] = -1.0
-        self.slack_diag = np.arange(nv, n) * (n + 1)
+        self.G[rows, nv + np.concatenate([joint_group, joint_group])] = -1.0
         if k:
-            cidx = idx[list(contacts)]  # (k, n_f)
-            friction_rows = 2 * nv + np.arange(k * n_rows_friction).reshape(k, n_rows_friction)
-            self.f_index = friction_rows[:, :, None] * n + cidx[:, None, :]  # into G.flat
-            self.G[friction_rows.ravel(), nv + m + np.repeat(np.arange(k), n_rows_friction)] = -1.0
+            friction_rows = 2 * nv + np.arange(k * n_rows)
+            self.G[friction_rows, nv + m + np.repeat(np.arange(k), n_rows)] = -1.0
+        self.slack_diag = np.arange(nv, n) * (n + 1)
         self.slack_weights: tuple[float, float] | None = None
         self.friction_rhs: np.ndarray | None = None
         self.layout = {"1:JointLimit": slice(nv, nv + m)}
         if k:
             self.layout["2:FrictionCone"] = slice(nv + m, n)
+        # views written every step
+        self.P_uu = self.P[:nv, :nv]
+        self.q_u = self.q[:nv]
+        self.G_upper = self.G[:nv, :nv]
+        self.G_lower = self.G[nv : 2 * nv, :nv]
+        # (k, rows, nv) view of the friction rows, one block per contact
+        self.G_friction = self.G[2 * nv :, :nv].reshape(k, n_rows, nv)
+        assert k == 0 or np.shares_memory(self.G_friction, self.G)
+        self.h_upper = self.h[:nv]
+        self.h_lower = self.h[nv : 2 * nv]
+        self.lb_u = self.lb[:nv]
+        self.ub_u = self.ub[:nv]
 
 
 class BlockQP:
-    """Per-finger closed form, feasibility check and QP assembly (see the module).
+    """Fast assembly of the default QP for disjoint fingers (see the module).
 
     Args:
-        hand: the hand; its fingers must have disjoint joint sets of equal size
-            covering every joint (:meth:`supports`).
+        hand: the hand; its fingers must have disjoint joint sets covering every
+            joint (:meth:`supports`).
         fingertip_tasks, damping_task, posture_task: the tasks (their weights are read
             at every step).
-        torque_limit, joint_limit, friction_cone: the constraints.
+        joint_limit, friction_cone: the constraints (the torque limits are the hand's).
         contact_options: (eps_0, sigma_0, eps_sing) of the contact map.
     """
 
@@ -103,134 +124,179 @@ class BlockQP:
         contact_options: tuple[float, float, float] = (1e-10, 0.02, 1e-4),
     ) -> None:
         if not self.supports(hand):
-            raise InvalidInput("BlockQP needs disjoint fingers of equal size covering all joints")
+            raise InvalidInput("BlockQP needs disjoint fingers covering all joints")
         if [t.finger for t in fingertip_tasks] != list(range(hand.n_fingers)):
             raise InvalidInput("BlockQP needs one FingertipTask per finger, in finger order")
         self.nv = hand.nv
         self.m = hand.n_fingers
-        self.idx = np.stack(hand.finger_joints)  # (m, n_f)
-        self.nf = self.idx.shape[1]
-        self.flat = self.idx.ravel()
-        self.rows = np.arange(self.m)[:, None]
+        self.finger_joints = [np.asarray(j) for j in hand.finger_joints]
         self.joint_group = np.empty(self.nv, dtype=int)
         for i, joints in enumerate(hand.finger_joints):
             self.joint_group[joints] = i
         self.tau_max = hand.tau_max.copy()
+        self._neg_tau_max = -self.tau_max
         self.fingertip_tasks = fingertip_tasks
         self.damping_task = damping_task
         self.posture_task = posture_task
         self.joint_limit = joint_limit
         self.friction_cone = friction_cone
         self.contact_options = contact_options
-        self._eye = np.eye(self.nf)
-        self._shapes: dict[tuple, _Shape] = {}
-        # per-step intermediates
+        self._eye = {k: np.eye(3 * k) for k in range(1, self.m + 1)}
+        self._eye_nv = np.eye(self.nv)
+        self._unit_weights = (1.0,) * self.m
+        self._diagonal = (np.nan, self._eye_nv)  # (lambda + w_p, (lambda + w_p) I)
+        self._shapes: dict[tuple[tuple[int, ...], int], _Shape] = {}
+        self._friction_rhs: tuple[np.ndarray, np.ndarray] | None = None
+        # per-step intermediates, reset by prepare()
         self._H: np.ndarray | None = None
         self._rhs: np.ndarray | None = None
-        self._jt: np.ndarray | None = None
-        self._u_blocks: np.ndarray | None = None
+        self._m_inv: np.ndarray | None = None
         self._bounds: tuple[np.ndarray, np.ndarray] | None = None
         self._contact: tuple | None = None
 
     @staticmethod
     def supports(hand: HandModel) -> bool:
-        """True when the fingers have disjoint, equal-size joint sets covering all joints."""
-        joints = hand.finger_joints
-        all_joints = np.concatenate(joints)
-        return (
-            len({j.size for j in joints}) == 1
-            and np.unique(all_joints).size == all_joints.size == hand.nv
-        )
+        """True when the fingers have disjoint joint sets covering all joints."""
+        all_joints = np.concatenate(hand.finger_joints)
+        return np.unique(all_joints).size == all_joints.size == hand.nv
 
-    def unconstrained(self, state: HandState, forces: np.ndarray) -> np.ndarray:
-        """Minimiser of the task cost alone, u [N m], by m batched n_f x n_f solves."""
-        jt = state.tip_jacobians[self.rows, :, self.idx]  # (m, n_f, 3) = J_i^T
-        H = jt @ jt.transpose(0, 2, 1)
-        rhs = jt @ forces[:, :, None]
-        weights = [t.weight for t in self.fingertip_tasks]
-        if any(w != 1.0 for w in weights):
-            w = np.array(weights)[:, None, None]
-            H *= w
-            rhs *= w
-        H += (self.damping_task.weight + self.posture_task.weight) * self._eye
-        if self.posture_task.weight > 0:
-            target = self.posture_task.compute_error(state, None)
-            rhs += self.posture_task.weight * target[self.idx][:, :, None]
-        u_blocks = np.linalg.solve(H, rhs)
-        self._jt, self._H, self._rhs, self._u_blocks = jt, H, rhs, u_blocks
+    def prepare(
+        self,
+        state: HandState,
+        forces: np.ndarray,
+        contacts: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        """Start a step: the objective, and with ``contacts`` = (fingers, unit normals)
+        the contact map and friction rows of those fingers."""
+        J = state.jacobian
+        weights = tuple(t.weight for t in self.fingertip_tasks)
+        JT = J.T
+        if weights == self._unit_weights:
+            H = JT @ J
+            rhs = JT @ forces.ravel()
+        else:
+            WJ = J * np.repeat(weights, 3)[:, None]
+            H = JT @ WJ
+            rhs = WJ.T @ forces.ravel()
+        w_p = self.posture_task.weight
+        diagonal = self.damping_task.weight + w_p
+        if self._diagonal[0] != diagonal:
+            self._diagonal = (diagonal, diagonal * self._eye_nv)
+        H += self._diagonal[1]
+        if w_p > 0:
+            rhs += w_p * self.posture_task.compute_error(state, None)
+        self._H, self._rhs = H, rhs
+        self._m_inv = None
         self._bounds = None
         self._contact = None
-        u = np.empty(self.nv)
-        u[self.flat] = u_blocks.ravel()
-        return u
+        if contacts is not None:
+            self._set_contacts(state, *contacts)
 
-    def set_contacts(
-        self, state: HandState, fingers: np.ndarray, normals: np.ndarray
-    ) -> np.ndarray:
-        """Contact blocks D_i of ``fingers`` (k, 3, n_f), kept for :meth:`build`."""
-        if self._jt is None:
-            raise InvalidInput("call unconstrained() first")
-        jac = self._jt[fingers].transpose(0, 2, 1)
-        blocks = contact_blocks(jac, *self.contact_options)
+    def _set_contacts(self, state: HandState, fingers: np.ndarray, normals: np.ndarray) -> None:
+        """D of ``fingers`` (3k, nv) and their friction rows, kept for :meth:`build`."""
+        k = len(fingers)
+        J = state.jacobian
+        if k == self.m:
+            Jc = J
+        else:
+            Jc = state.tip_jacobians[fingers].reshape(3 * k, self.nv)
+        eps0, sigma0, eps_sing = self.contact_options
+        jjt = Jc @ Jc.T
+        jjt.flat[:: 3 * k + 1] += eps0
+        _, inverse, info = lapack.dposv(jjt, self._eye[k])
+        # lambda_min(J_i J_i^T + eps_0 I) >= 1 / ||inverse_i||_F for every block, and the
+        # stacked norm bounds each block's: when it clears sigma_0^2 (the usual case) no
+        # finger needs the variable damping and D is the stacked product.
+        if info == 0 and np.vdot(inverse, inverse) * sigma0**4 <= 1.0:
+            D = inverse @ Jc
+        else:  # near a singular finger: per-finger variable damping (ContactMap's rule)
+            D = np.zeros((3 * k, self.nv))
+            for row, i in enumerate(fingers.tolist()):
+                idx = self.finger_joints[i]
+                block = contact_blocks(state.tip_jacobians[i][:, idx][None], *self.contact_options)
+                D[3 * row : 3 * row + 3, idx] = block[0]
         C, b = self.friction_cone.force_rows(normals)
-        self._contact = (tuple(int(i) for i in fingers), blocks, C, b)
-        return blocks
+        cached = self._friction_rhs
+        if cached is None or cached[0] is not b or cached[1].size != k * b.size:
+            cached = (b, np.tile(b, k))
+            self._friction_rhs = cached
+        self._contact = (tuple(fingers.tolist()), D.reshape(k, 3, self.nv), C, cached[1])
+
+    def unconstrained(self) -> np.ndarray:
+        """Minimiser of the step's task cost alone, u [N m] (after :meth:`prepare`)."""
+        if self._H is None:
+            raise InvalidInput("call prepare() first")
+        return spd_solve(self._H, self._rhs)
+
+    def _mass_inverse(self, state: HandState) -> np.ndarray:
+        if self._m_inv is None:
+            self._m_inv = spd_solve(state.M, self._eye_nv)
+        return self._m_inv
+
+    def _acceleration_bounds(self, state: HandState) -> tuple[np.ndarray, np.ndarray]:
+        if self._bounds is None:
+            self._bounds = self.joint_limit.acceleration_bounds(state)
+        return self._bounds
 
     def is_feasible(self, state: HandState, u: np.ndarray) -> bool:
-        """Whether u (from :meth:`unconstrained`) meets every constraint with zero slack."""
+        """Whether u meets every constraint of the step with zero slack."""
         if (abs(state.h + u) > self.tau_max).any():
             return False
-        lower, upper = self.joint_limit.acceleration_bounds(state)
-        self._bounds = (lower, upper)
-        ddq = np.linalg.solve(state.M, u)
+        lower, upper = self._acceleration_bounds(state)
+        ddq = self._mass_inverse(state) @ u
         if (ddq > upper).any() or (ddq < lower).any():
             return False
         if self._contact is not None:
-            fingers, blocks, C, b = self._contact
-            forces = blocks @ self._u_blocks[list(fingers)]  # (k, 3, 1)
-            if ((C @ forces)[:, :, 0] > b).any():
+            _, D, C, rhs = self._contact
+            # per contact: C_i (D_i u), with D_i the (3, nv) rows of contact i
+            if ((C @ (D @ u)[:, :, None]).ravel() > rhs).any():
                 return False
         return True
 
     def build(self, state: HandState) -> QPProblem:
         """The step's QP, equal to :func:`~handqp.solvers.build_qp.build_qp` of the set."""
         if self._H is None:
-            raise InvalidInput("call unconstrained() first")
+            raise InvalidInput("call prepare() first")
         nv = self.nv
-        fingers = self._contact[0] if self._contact is not None else ()
+        contact = self._contact
+        fingers = contact[0] if contact is not None else ()
         n_rows_friction = self.friction_cone.n_faces + 2
         key = (fingers, n_rows_friction)
         shape = self._shapes.get(key)
         if shape is None:
-            shape = _Shape(self, fingers, n_rows_friction)
+            shape = _Shape(nv, self.m, self.joint_group, len(fingers), n_rows_friction)
             self._shapes[key] = shape
-        P, q, G, h, lb, ub = shape.P, shape.q, shape.G, shape.h, shape.lb, shape.ub
-        P.flat[shape.p_index] = 2.0 * self._H
+        np.multiply(self._H, 2.0, out=shape.P_uu)
         weights = (self.joint_limit.slack_weight, self.friction_cone.slack_weight)
         if shape.slack_weights != weights:
             diag = np.full(shape.n - nv, 2.0 * weights[0])
-            diag[shape.n_joint_slack :] = 2.0 * weights[1]
-            P.flat[shape.slack_diag] = diag
+            diag[self.m :] = 2.0 * weights[1]
+            shape.P.flat[shape.slack_diag] = diag
             shape.slack_weights = weights
-        q[self.flat] = self._rhs.ravel()
-        q *= -2.0
+        np.multiply(self._rhs, -2.0, out=shape.q_u)
         # joint rows, scaled by M_jj: [S M^-1; -S M^-1] u - s <= [S a_up; -S a_low]
-        if self._bounds is None:
-            self._bounds = self.joint_limit.acceleration_bounds(state)
-        lower, upper = self._bounds
+        lower, upper = self._acceleration_bounds(state)
         scale = state.M.diagonal()
-        rows = G[:nv, :nv]
-        np.multiply(np.linalg.inv(state.M), scale[:, None], out=rows)
-        np.negative(rows, out=G[nv : 2 * nv, :nv])
-        np.multiply(scale, upper, out=h[:nv])
-        np.multiply(scale, lower, out=h[nv : 2 * nv])
-        np.negative(h[nv : 2 * nv], out=h[nv : 2 * nv])
-        if fingers:
-            _, blocks, C, b = self._contact
-            G.flat[shape.f_index] = C @ blocks  # (k, rows, n_f)
-            if shape.friction_rhs is not b:
-                h[2 * nv :] = np.tile(b, len(fingers))
-                shape.friction_rhs = b
-        np.subtract(-self.tau_max, state.h, out=lb[:nv])
-        np.subtract(self.tau_max, state.h, out=ub[:nv])
-        return QPProblem(P, q, G, h, lb, ub, n_u=nv, slack_layout=shape.layout)
+        np.multiply(self._mass_inverse(state), scale[:, None], out=shape.G_upper)
+        np.negative(shape.G_upper, out=shape.G_lower)
+        np.multiply(scale, upper, out=shape.h_upper)
+        np.multiply(scale, lower, out=shape.h_lower)
+        np.negative(shape.h_lower, out=shape.h_lower)
+        if contact is not None:
+            _, D, C, rhs = contact
+            np.matmul(C, D, out=shape.G_friction)  # (k, rows, 3) @ (k, 3, nv)
+            if shape.friction_rhs is not rhs:
+                shape.h[2 * nv :] = rhs
+                shape.friction_rhs = rhs
+        np.subtract(self._neg_tau_max, state.h, out=shape.lb_u)
+        np.subtract(self.tau_max, state.h, out=shape.ub_u)
+        return QPProblem(
+            shape.P,
+            shape.q,
+            shape.G,
+            shape.h,
+            shape.lb,
+            shape.ub,
+            n_u=nv,
+            slack_layout=shape.layout,
+        )
