@@ -87,7 +87,7 @@ def main() -> None:
         maps[f"qp:{name}"] = QPInnerMap(hand, name)
     if "proxsuite" in args.solvers.split(","):
         maps["qp:proxsuite-warm"] = QPInnerMap(hand, ProxsuiteBackend(warm_start=True))
-    maps["qp:daqp-no-shortcut"] = QPInnerMap(hand, "daqp", closed_form_first=False)
+    maps["qp:daqp-shortcut"] = QPInnerMap(hand, "daqp", closed_form_first=True)
     maps["qp:daqp-generic"] = QPInnerMap(hand, "daqp", block_structure=False)
     names = list(maps)
     times = {n: np.zeros(len(cases)) for n in names}

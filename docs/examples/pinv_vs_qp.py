@@ -24,8 +24,8 @@ def compare(scale: float, steps: int = 1) -> tuple[np.ndarray, np.ndarray]:
     state = hand.state(q, np.zeros(hand.nv))
     command = CartesianCommand(forces=scale * rng.normal(size=(hand.n_fingers, 3)))
     pinv = PseudoInverseController(hand)
-    # closed_form_first=False: solve every step with the backend, no shortcut
-    qp = QPInnerMap(hand, "daqp", closed_form_first=False)
+    # the default: every step is solved by the backend (closed_form_first=False)
+    qp = QPInnerMap(hand, "daqp")
     for _ in range(steps):
         tau_pinv = pinv.torque(state, command).tau
         tau_qp = qp.torque(state, command).tau

@@ -10,10 +10,9 @@ and, while a grasp is held, the friction pyramids and normal-force bounds of the
 contact forces f = D u (soft). The command is tau = h + u.
 
 With no constraint active the minimiser is the seed's damped pseudo-inverse
-(:class:`~handqp.control.pseudo_inverse.PseudoInverseController`), so the map first
-computes that unconstrained minimiser in closed form (per-finger solves when the
-fingers share no joints) and returns it when it satisfies every constraint: it is then
-the QP optimum. Only otherwise is the QP assembled and passed to the backend. A
+(:class:`~handqp.control.pseudo_inverse.PseudoInverseController`); the map can first
+compute that unconstrained minimiser in closed form and return it when it
+satisfies every constraint (it is then the QP optimum; ``closed_form_first``). A
 failing backend gives the clipped closed form with ``fallback=True``.
 """
 
@@ -75,8 +74,11 @@ class QPInnerMap:
         horizon: horizon T of the :class:`~handqp.constraints.JointLimit` [s].
         slack_weight: penalty weight of all slack variables.
         contact_damping: epsilon [m^2] of the contact map D.
-        closed_form_first: return the unconstrained minimiser when it is feasible
-            (exact; False forces every step through the backend).
+        closed_form_first: first compute the unconstrained minimiser and return it
+            when it is feasible (exact). Off by default: in closed loop the seed's
+            commands violate a limit on ~98 % of steps, so the check rarely saves the
+            solve, and DAQP returns the same minimiser in zero iterations
+            (benchmarks/step_timing.py, ``qp:daqp`` vs ``qp:daqp-shortcut``).
         block_structure: use the per-finger :class:`~handqp.solvers.block_qp.BlockQP`
             path when the hand allows it (False: generic :func:`build_qp` always).
         tasks, constraints: extra tasks and constraints added to the defaults.
@@ -106,7 +108,7 @@ class QPInnerMap:
         horizon: float = 0.005,
         slack_weight: float = 1e5,
         contact_damping: float = 1e-10,
-        closed_form_first: bool = True,
+        closed_form_first: bool = False,
         block_structure: bool = True,
         tasks: Sequence[Task] = (),
         constraints: Sequence[Constraint] = (),
