@@ -49,7 +49,8 @@ def _reference(index: int) -> np.ndarray:
     return _REFERENCE[index]
 
 
-_REFERENCE = [get_backend("daqp").solve(p).x for p in PROBLEMS]
+# cold DAQP solves: the "daqp" backend under test warm-starts from the previous problem
+_REFERENCE = [get_backend("daqp", warm_start=False).solve(p).x for p in PROBLEMS]
 
 
 def test_problem_table_has_active_constraints():
@@ -174,3 +175,24 @@ def test_block_assembly_equals_the_generic_build(pro):
             np.testing.assert_allclose(
                 getattr(block, name), getattr(generic, name), rtol=1e-12, atol=1e-12, err_msg=name
             )
+
+
+def test_daqp_failed_warm_start_is_repeated_cold():
+    from handqp.solvers.daqp_backend import DaqpBackend
+
+    backend = DaqpBackend()
+    problem = PROBLEMS[1]
+    assert backend.solve(problem).found  # sets up the shape's model
+
+    class Failing:
+        def update(self, **data):
+            pass
+
+        def solve(self):
+            return np.zeros(problem.n), 0.0, -1, {}
+
+    backend._models[(problem.n, problem.n_rows)] = Failing()
+    result = backend.solve(problem)
+    assert result.found and backend.cold_restarts == 1
+    np.testing.assert_allclose(result.x, _reference(1), atol=1e-9)
+    assert (problem.n, problem.n_rows) not in backend._models  # the failed state is dropped

@@ -167,10 +167,8 @@ class QPInnerMap:
         """All constraints, in assembly order."""
         return [self.torque_limit, self.joint_limit, self.friction_cone, *self.extra_constraints]
 
-    def _contacts(
-        self, state: HandState, command: CartesianCommand
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """(fingers, points, unit normals) in contact while a grasp is held, else None."""
+    def _contacts(self, command: CartesianCommand) -> tuple[np.ndarray, np.ndarray] | None:
+        """(fingers, unit normals) in contact while a grasp is held, else None."""
         if not command.grasp_held or command.contact_normals is None:
             return None
         key = np.asarray(command.contact_normals).tobytes()
@@ -187,11 +185,7 @@ class QPInnerMap:
             self._contacts_cache = (key, fingers, normals)
         if fingers.size == 0:
             return None
-        if command.contact_points is not None:
-            points = np.asarray(command.contact_points, dtype=float)[fingers]
-        else:
-            points = state.tip_positions[fingers]
-        return fingers, points, normals
+        return fingers, normals
 
     def contact_map(self, state: HandState, command: CartesianCommand) -> ContactMap | None:
         """The contact map of the fingers in contact while a grasp is held, else None.
@@ -199,10 +193,14 @@ class QPInnerMap:
         A finger is in contact when its row of ``command.contact_normals`` is finite and
         non-zero; its point is the row of ``command.contact_points`` (or its tip).
         """
-        found = self._contacts(state, command)
+        found = self._contacts(command)
         if found is None:
             return None
-        fingers, points, normals = found
+        fingers, normals = found
+        if command.contact_points is not None:
+            points = np.asarray(command.contact_points, dtype=float)[fingers]
+        else:
+            points = state.tip_positions[fingers]
         return ContactMap.from_state(
             state,
             self.hand.finger_joints,
@@ -259,13 +257,13 @@ class QPInnerMap:
             # a sum is finite iff every entry is (or it overflows: equally invalid)
             if forces.shape != (self.hand.n_fingers, 3) or not math.isfinite(forces.sum()):
                 return self._fallback(state, command, "invalid command")
-            found = self._contacts(state, command)
+            found = self._contacts(command)
             block = self.block
             u = None
             slack = 0.0
             solve_time = 0.0
             if block is not None and not self._coupled(command, found is not None):
-                block.prepare(state, forces, None if found is None else (found[0], found[2]))
+                block.prepare(state, forces, found)
                 if self.closed_form_first:
                     u0 = block.unconstrained()
                     if np.isfinite(u0).all() and block.is_feasible(state, u0):

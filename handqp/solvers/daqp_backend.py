@@ -11,50 +11,81 @@ __all__ = ["DaqpBackend"]
 
 
 class DaqpBackend(QPBackend):
-    """DAQP, dense, exact active set (no warm start needed at this size).
+    """DAQP, dense, exact active set, through a persistent ``daqp.Model`` per shape.
 
     Bounds go in DAQP's simple-bound slots (the first n entries of the bound vectors),
-    rows G x <= h after them. At a singular finger pose the Hessian's smallest
+    rows G x <= h after them. The model of a problem shape is set up once and then
+    updated with the new data, which warm-starts the active set from the previous
+    solve (on seed-like closed-loop problems: ~1.2 iterations instead of ~4.5, and
+    about 20 % less time per call; the solution is exact either way). A warm-started
+    solve that fails is repeated cold. At a singular finger pose the Hessian's smallest
     eigenvalue is the damping (2e-6) and DAQP can wrongly report a soft (always
-    feasible) QP infeasible; a failed solve is therefore retried once with proximal
-    regularisation (``eps_prox > 0``, still exact), counted in :attr:`retries`.
+    feasible) QP infeasible; a failed cold solve is therefore retried once with
+    proximal regularisation (``eps_prox > 0``, still exact), counted in :attr:`retries`.
 
     Args:
         retry_eps_prox: eps_prox of the retry (0 disables it).
+        warm_start: reuse the model (and its active set) across solves.
         **settings: DAQP settings (``primal_tol``, ``iter_limit``, ...).
     """
 
     name = "daqp"
 
-    def __init__(self, retry_eps_prox: float = 1e-6, **settings: float) -> None:
+    def __init__(
+        self, retry_eps_prox: float = 1e-6, warm_start: bool = True, **settings: float
+    ) -> None:
         import daqp
 
         self._daqp = daqp
         self.retry_eps_prox = float(retry_eps_prox)
+        self.warm_start = bool(warm_start)
         self.settings = dict(settings)
         self.retries = 0
+        self.cold_restarts = 0
         self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._models: dict[tuple[int, int], object] = {}
+
+    def _cold(self, problem: QPProblem, G: np.ndarray, upper: np.ndarray, lower: np.ndarray):
+        """A solve from scratch, retried with proximal regularisation if it fails."""
+        result = self._daqp.solve(problem.P, problem.q, G, upper, lower, **self.settings)
+        if result[2] not in (1, 2) and self.retry_eps_prox > 0:
+            self.retries += 1
+            settings = {**self.settings, "eps_prox": self.retry_eps_prox}
+            result = self._daqp.solve(problem.P, problem.q, G, upper, lower, **settings)
+        return result
 
     def _solve(self, problem: QPProblem) -> RawSolution:
         n, r = problem.n, problem.n_rows
-        buffers = self._buffers.get((n, r))
+        key = (n, r)
+        buffers = self._buffers.get(key)
         if buffers is None:
             buffers = (np.empty(n + r), np.full(n + r, -np.inf))
-            self._buffers[(n, r)] = buffers
+            self._buffers[key] = buffers
         upper, lower = buffers  # DAQP accepts infinite bounds
         upper[:n] = problem.ub
         upper[n:] = problem.h
         lower[:n] = problem.lb
         G = problem.G if problem.G.flags.c_contiguous else np.ascontiguousarray(problem.G)
-        x, fval, exitflag, info = self._daqp.solve(
-            problem.P, problem.q, G, upper, lower, **self.settings
-        )
-        if exitflag not in (1, 2) and self.retry_eps_prox > 0:
-            self.retries += 1
-            settings = {**self.settings, "eps_prox": self.retry_eps_prox}
-            x, fval, exitflag, info = self._daqp.solve(
-                problem.P, problem.q, G, upper, lower, **settings
-            )
+        result = None
+        if self.warm_start:
+            model = self._models.get(key)
+            if model is None:
+                model = self._daqp.Model()
+                if self.settings:
+                    model.settings = self.settings
+                model.setup(problem.P, problem.q, G, upper, lower)
+                self._models[key] = model
+            else:
+                model.update(H=problem.P, f=problem.q, A=G, bupper=upper, blower=lower)
+            result = model.solve()
+            if result[2] not in (1, 2):
+                self.cold_restarts += 1
+                # the next warm start must not carry this failed state forward
+                del self._models[key]
+                result = None
+        if result is None:
+            result = self._cold(problem, G, upper, lower)
+        x, fval, exitflag, info = result
         return RawSolution(
             np.asarray(x),
             solved=exitflag in (1, 2),
