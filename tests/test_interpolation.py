@@ -110,3 +110,16 @@ def test_interpolator_validation():
         NoInterpolation().subgoal(START, np.array([0.0, np.nan, 0.0]))
     with pytest.raises(InvalidInput):
         MovingSubgoal().subgoal(START[:2], GOAL)
+
+
+def test_goal_change_test_is_the_norm_test():
+    from handqp.control.interpolation import _moved, _norm
+
+    rng = np.random.default_rng(2)
+    a = rng.normal(size=3)
+    assert not _moved(a, a.copy(), 0.0)
+    assert not _moved(np.array([0.0, -0.0, 1.0]), np.array([-0.0, 0.0, 1.0]), 0.0)
+    assert not _moved(np.full(3, np.nan), np.full(3, np.nan), 0.0)  # NaN norm: not "moved"
+    for _ in range(100):
+        b = a + rng.normal(scale=1e-6, size=3)
+        assert _moved(a, b, 1e-6) == (_norm(a - b) > 1e-6)

@@ -128,3 +128,23 @@ def test_outer_loop_validation():
         OuterLoop(n_fingers=4)
     with pytest.raises(InvalidInput):
         OuterLoop(interpolator="linear")  # type: ignore[arg-type]
+
+
+def test_command_from_fields_is_the_dataclass():
+    import dataclasses
+
+    fields = {
+        "forces": np.ones((3, 3)),
+        "phase": "move_to_goal",
+        "grasp_held": True,
+        "contact_points": np.zeros((3, 3)),
+        "contact_normals": np.eye(3),
+        "cube_position": CUBE.copy(),
+    }
+    fast = CartesianCommand._from_fields(**fields)
+    slow = CartesianCommand(**fields)
+    assert [f.name for f in dataclasses.fields(CartesianCommand)] == list(vars(fast))
+    for name in vars(slow):
+        assert np.array_equal(getattr(fast, name), getattr(slow, name))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fast.phase = "none"  # type: ignore[misc]

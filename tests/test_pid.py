@@ -182,3 +182,69 @@ def test_tip_pd_integral_window_and_damping():
     with pytest.raises(InvalidInput):
         pd = TipPD(TipGains())
         pd.command(TIPS, TIPS[:2])
+
+
+def _seed_pid_numpy(gains: PIDGains, steps):
+    """The CubePID law written with numpy arrays throughout (the seed's arithmetic)."""
+    k_p, increases, error_sum, last_error, last_t, settled, goal_seen = (
+        gains.k_p,
+        0,
+        np.zeros(3),
+        None,
+        None,
+        0,
+        None,
+    )
+    calls, out = 0, []
+    for tips, cube, sub, goal, t in steps:
+        calls += 1
+        if not (settled > gains.settle_steps or increases >= gains.max_gain_increases):
+            if calls % gains.gain_interval == 0:
+                k_p *= gains.gain_factor
+                increases += 1
+        k_p = min(k_p, gains.k_p_max)
+        if goal_seen is None:
+            goal_seen = goal.copy()
+        elif np.linalg.norm(goal - goal_seen) > gains.reset_distance:
+            goal_seen = goal.copy()
+            k_p, calls, increases = gains.k_p, 0, 0
+            error_sum, last_error, last_t, settled = np.zeros(3), None, None, 0
+        into = cube - tips
+        into = into / np.linalg.norm(into)
+        error = sub - cube
+        if np.linalg.norm(error) < gains.integral_window:
+            error_sum += error
+        if np.linalg.norm(error) < gains.settle_tolerance:
+            settled += 1
+        elif settled > gains.settle_steps:
+            settled = 0
+        linear = k_p * error + gains.k_i * error_sum
+        if gains.k_d > 0:
+            derivative = np.zeros(3)
+            if last_error is not None and last_t is not None and t > last_t:
+                derivative = (error - last_error) / (t - last_t)
+            last_t = t
+            linear = linear + gains.k_d * derivative
+        last_error = error
+        out.append(gains.k_into * into + linear)
+    return out
+
+
+@pytest.mark.parametrize("k_d", [0.0, 0.03])
+def test_pid_is_the_numpy_law_bit_for_bit(k_d):
+    # the PID keeps its 3-vectors as Python floats; that must not change a single bit
+    rng = np.random.default_rng(5)
+    goal = CUBE + np.array([0.05, 0.0, 0.02])
+    steps = []
+    for k in range(300):
+        if k == 150:
+            goal = goal + np.array([0.0, 0.03, 0.0])  # a goal change resets the PID
+        cube = CUBE + rng.normal(scale=0.01, size=3)
+        tips = cube + rng.normal(scale=0.04, size=(3, 3))
+        sub = goal if k % 3 else cube + rng.normal(scale=0.005, size=3)
+        steps.append((tips, cube, sub, goal, 0.001 * k))
+    gains = PIDGains(k_d=k_d, settle_steps=3)
+    pid = CubePID(gains)
+    forces = [pid.command(tips, cube, sub, goal, t) for tips, cube, sub, goal, t in steps]
+    for got, want in zip(forces, _seed_pid_numpy(gains, steps), strict=True):
+        assert np.array_equal(got, want)

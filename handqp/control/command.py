@@ -35,3 +35,32 @@ class CartesianCommand:
     contact_normals: np.ndarray | None = None
     cube_position: np.ndarray | None = None
     object_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    @classmethod
+    def _from_fields(
+        cls,
+        *,
+        forces: np.ndarray,
+        phase: str,
+        grasp_held: bool,
+        contact_points: np.ndarray | None,
+        contact_normals: np.ndarray | None,
+        cube_position: np.ndarray | None,
+    ) -> CartesianCommand:
+        """Build a command with a zero ``object_acceleration``, skipping ``__init__``.
+
+        A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__``;
+        the outer loop builds one command per control step, so it fills the instance
+        dictionary at once instead (same object, a fraction of the cost).
+        """
+        command = object.__new__(cls)
+        command.__dict__.update(
+            forces=forces,
+            phase=phase,
+            grasp_held=grasp_held,
+            contact_points=contact_points,
+            contact_normals=contact_normals,
+            cube_position=cube_position,
+            object_acceleration=np.zeros(3),
+        )
+        return command

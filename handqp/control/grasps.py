@@ -73,7 +73,9 @@ def _rotation(q: np.ndarray) -> np.ndarray:
     norm = _norm(q)
     if norm < 1e-12:
         raise InvalidInput("quaternion has zero norm; expected a unit quaternion (x, y, z, w)")
-    x, y, z, w = (q / norm).tolist()
+    # Python floats divide as the array division does, without a numpy call
+    x, y, z, w = q.tolist()
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],

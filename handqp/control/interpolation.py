@@ -30,6 +30,16 @@ def _norm(x: np.ndarray) -> float:
     return math.sqrt(flat.dot(flat))
 
 
+def _moved(a: np.ndarray, b: np.ndarray, distance: float) -> bool:
+    """``_norm(a - b) > distance`` for ``distance >= 0``, cheaply when ``a`` equals ``b``.
+
+    Equal entries subtract to exact zeros, whose norm is never above ``distance``; the
+    goal is the same on almost every step, and comparing lists of floats costs a
+    fraction of the array subtraction and norm.
+    """
+    return a.tolist() != b.tolist() and _norm(a - b) > distance
+
+
 def _vector(name: str, value: np.ndarray) -> np.ndarray:
     array = np.asarray(value, dtype=float)
     if array.shape != (3,) or not np.all(np.isfinite(array)):
@@ -73,7 +83,7 @@ class Interpolator(ABC):
 
     def _advance(self, cube_position: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """:meth:`subgoal` for checked float arrays (the outer loop's fast path)."""
-        if self._goal is None or _norm(goal - self._goal) > self.change_distance:
+        if self._goal is None or _moved(goal, self._goal, self.change_distance):
             self._goal = goal.copy()
             self._on_new_goal(cube_position, goal)
         return self._subgoal(cube_position, goal)

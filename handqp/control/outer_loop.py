@@ -21,9 +21,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from handqp.checks import all_finite
 from handqp.control.command import CartesianCommand
-from handqp.control.grasps import Grasp, TriangleGrasp, rotation_from_quaternion
+from handqp.control.grasps import Grasp, TriangleGrasp, _rotation, rotation_from_quaternion
 from handqp.control.interpolation import Interpolator, MovingSubgoal
 from handqp.control.pid import (
     SEED_SIM_ALIGN_GAINS,
@@ -50,6 +49,12 @@ if TYPE_CHECKING:
     from handqp.observation import Observation
 
 __all__ = ["OuterLoop"]
+
+
+def _finite(x: np.ndarray) -> bool:
+    """:func:`~handqp.checks.all_finite` for an ndarray: the ``ravel`` method skips
+    ``np.ravel``'s dispatch, a large part of the check's cost on a few entries."""
+    return math.isfinite(sum(x.ravel().tolist())) or bool(np.isfinite(x).all())
 
 
 class OuterLoop:
@@ -164,18 +169,20 @@ class OuterLoop:
         t = float(observation.t)
         if not math.isfinite(t):
             raise InvalidInput(f"t must be a finite time [s], got {observation.t!r}")
-        if not all_finite(tips):
+        if not _finite(tips):
             raise InvalidInput("state.tip_positions must be finite")
         cube = np.asarray(observation.cube_position, dtype=float)
-        if cube.shape != (3,) or not all_finite(cube):
+        if cube.shape != (3,) or not _finite(cube):
             raise InvalidInput(f"cube_position must be finite, shape (3,) [m], got {cube!r}")
         quaternion = np.asarray(observation.cube_orientation, dtype=float)
-        rotation = rotation_from_quaternion(quaternion)
+        if quaternion.shape != (4,) or not _finite(quaternion):
+            rotation_from_quaternion(quaternion)  # raises its error for this quaternion
+        rotation = _rotation(quaternion)
         if observation.tip_forces is None:
             tip_forces = np.zeros((m, 3))
         else:
             tip_forces = np.asarray(observation.tip_forces, dtype=float)
-            if tip_forces.shape != (m, 3) or not all_finite(tip_forces):
+            if tip_forces.shape != (m, 3) or not _finite(tip_forces):
                 raise InvalidInput(
                     f"tip_forces must be finite with shape ({m}, 3), got shape {tip_forces.shape}"
                 )
@@ -200,7 +207,7 @@ class OuterLoop:
                 forces = controller.command(tips, targets, velocities)  # checks velocities
             else:
                 forces = controller._command(tips, targets, None)
-        return CartesianCommand(
+        return CartesianCommand._from_fields(
             forces=forces,
             phase=phase.value,
             grasp_held=sm.grasp_held,

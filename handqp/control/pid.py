@@ -52,6 +52,16 @@ def _norm(x: np.ndarray) -> float:
     return math.sqrt(flat.dot(flat))
 
 
+def _moved(a: np.ndarray, b: np.ndarray, distance: float) -> bool:
+    """``_norm(a - b) > distance`` for ``distance >= 0``, cheaply when ``a`` equals ``b``.
+
+    Equal entries subtract to exact zeros, whose norm is never above ``distance``; the
+    goal is the same on almost every step, and comparing lists of floats costs a
+    fraction of the array subtraction and norm.
+    """
+    return a.tolist() != b.tolist() and _norm(a - b) > distance
+
+
 def _check_nonneg(name: str, value: float) -> None:
     if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
         raise InvalidInput(f"{name} must be a finite number >= 0, got {value!r}")
@@ -231,7 +241,7 @@ class CubePID:
     @property
     def error_sum(self) -> np.ndarray:
         """The accumulated position error sum(e), shape (3,) [m]."""
-        return self._error_sum.copy()
+        return np.array(self._error_sum)
 
     def reset(self) -> None:
         """Forget the goal, the integral, the derivative memory and the gain schedule."""
@@ -240,8 +250,11 @@ class CubePID:
 
     def _reset_gains(self) -> None:
         self._schedule.reset()
-        self._error_sum = np.zeros(3)
-        self._last_error: np.ndarray | None = None
+        # the 3-vectors of the integral and derivative terms are lists of floats: the
+        # per-step arithmetic on them is elementwise, so Python floats give the numpy
+        # results bit for bit, at a fraction of the cost of numpy calls on 3 entries
+        self._error_sum = [0.0, 0.0, 0.0]
+        self._last_error: list[float] | None = None
         self._last_t: float | None = None
         self._settled = 0
 
@@ -280,14 +293,14 @@ class CubePID:
     ) -> np.ndarray:
         """:meth:`command` for checked float arrays (the outer loop's fast path)."""
         g = self.gains
+        schedule = self._schedule
 
         # Seed order: grow the gain, cap it, then reset if the goal moved.
-        frozen = self._settled > g.settle_steps
-        self._schedule.step(frozen=frozen)
-        self._schedule.k_p = min(self._schedule.k_p, g.k_p_max)
+        schedule.step(frozen=self._settled > g.settle_steps)
+        schedule.k_p = min(schedule.k_p, g.k_p_max)
         if self._goal is None:
             self._goal = task_goal.copy()
-        elif _norm(task_goal - self._goal) > g.reset_distance:
+        elif _moved(task_goal, self._goal, g.reset_distance):
             self._goal = task_goal.copy()
             self._reset_gains()
 
@@ -297,24 +310,30 @@ class CubePID:
 
         error = sub - cube
         error_norm = _norm(error)
+        e = error.tolist()
         if error_norm < g.integral_window:
-            self._error_sum += error
+            s = self._error_sum
+            self._error_sum = [s[0] + e[0], s[1] + e[1], s[2] + e[2]]
         if error_norm < g.settle_tolerance:
             self._settled += 1
         elif self._settled > g.settle_steps:
             self._settled = 0
 
-        linear = self.k_p * error + g.k_i * self._error_sum
+        k_p, k_i, s = schedule.k_p, g.k_i, self._error_sum
+        linear = [k_p * e[0] + k_i * s[0], k_p * e[1] + k_i * s[1], k_p * e[2] + k_i * s[2]]
         if g.k_d > 0:
             if t is None or not math.isfinite(t):
                 raise InvalidInput("t [s] is required (finite) when k_d > 0")
-            derivative = np.zeros(3)
-            if self._last_error is not None and self._last_t is not None and t > self._last_t:
-                derivative = (error - self._last_error) / (t - self._last_t)
+            d = [0.0, 0.0, 0.0]
+            last = self._last_error
+            if last is not None and self._last_t is not None and t > self._last_t:
+                dt = t - self._last_t
+                d = [(e[0] - last[0]) / dt, (e[1] - last[1]) / dt, (e[2] - last[2]) / dt]
             self._last_t = float(t)
-            linear = linear + g.k_d * derivative
-        self._last_error = error
-        return g.k_into * into + linear
+            k_d = g.k_d
+            linear = [linear[0] + k_d * d[0], linear[1] + k_d * d[1], linear[2] + k_d * d[2]]
+        self._last_error = e
+        return g.k_into * into + np.array(linear)
 
 
 class TipPD:

@@ -132,6 +132,16 @@ def _points(name: str, value: np.ndarray, m: int) -> np.ndarray:
     return array
 
 
+def _column_sums(rows: list[list[float]]) -> tuple[float, float, float]:
+    """Column sums of an (m, 3) list of rows, added row after row (as numpy sums axis 0)."""
+    x, y, z = rows[0]
+    for row in rows[1:]:
+        x += row[0]
+        y += row[1]
+        z += row[2]
+    return x, y, z
+
+
 class GraspStateMachine:
     """Decides the phase of each control step from simulated time, tips and cube.
 
@@ -384,13 +394,16 @@ class GraspStateMachine:
         """True if the grasp-time tips carried with the cube (``expected``) match the
         actual tips."""
         m = float(self.n_fingers)  # a float divides faster than an int, same result
-        # sum / m is what ndarray.mean computes, bit for bit
-        centroid = _norm(expected.sum(axis=0) / m - tips.sum(axis=0) / m)
-        spread = _norm(expected - tips)
-        return bool(
-            centroid < self.config.drop_centroid_tolerance
-            and spread < self.config.drop_frobenius_tolerance
-        )
+        # The centroids are column means, ``sum(axis=0) / m``: numpy sums the rows of a
+        # C-ordered (m, 3) array one after the other, so the same sums of Python floats
+        # give them bit for bit without a numpy reduction per centroid. The norms stay
+        # numpy dot products (their rounding is BLAS's).
+        ex, ey, ez = _column_sums(expected.tolist())
+        tx, ty, tz = _column_sums(tips.tolist())
+        centroid = _norm(np.array([ex / m - tx / m, ey / m - ty / m, ez / m - tz / m]))
+        if not centroid < self.config.drop_centroid_tolerance:
+            return False
+        return _norm(expected - tips) < self.config.drop_frobenius_tolerance
 
     def _refresh_targets(
         self,
