@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
 import handqp
 from handqp.control.command import CartesianCommand
 from handqp.control.controller import make_controller
-from handqp.control.pseudo_inverse import PseudoInverseController
+from handqp.control.pseudo_inverse import PseudoInverseController, damped_pseudo_inverse_torque
 from handqp.errors import InvalidInput
 from handqp.observation import Observation
 from handqp.rrc.trajectory import Trajectory
@@ -28,6 +30,25 @@ def test_pseudo_inverse_matches_explicit_formula(pro: handqp.HandModel) -> None:
             result.tau, np.clip(expected, -0.397, 0.397), rtol=1e-9, atol=1e-12
         )
         assert result.clipped == bool(np.any(np.abs(expected) > 0.397))
+
+
+def test_pseudo_inverse_is_the_seed_formula_bit_for_bit(pro: handqp.HandModel) -> None:
+    # the damped solve calls numpy's gesv gufunc directly: same bits as np.linalg.solve
+    rng = np.random.default_rng(12)
+    for _ in range(50):
+        state = pro.state(rng.uniform(pro.q_min, pro.q_max), rng.uniform(-1, 1, 9))
+        forces = rng.normal(scale=0.02, size=(3, 3))
+        J = state.jacobian
+        want = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(9), forces.reshape(-1))
+        assert np.array_equal(damped_pseudo_inverse_torque(J, forces, 1e-6), want)
+    singular = np.full((9, 9), 0.1)  # rank 1; a damping of 1e-300 is lost in rounding
+    for damping in (0.0, 1e-300):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # the singular system raises, and only that
+            with pytest.raises(np.linalg.LinAlgError):
+                damped_pseudo_inverse_torque(singular, forces, damping)
+    with pytest.raises(ValueError):
+        damped_pseudo_inverse_torque(J, forces[:2], 1e-6)  # np.linalg.solve's own error
 
 
 def test_pseudo_inverse_records_clipping(pro: handqp.HandModel) -> None:

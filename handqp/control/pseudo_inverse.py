@@ -22,6 +22,28 @@ from handqp.hand_state import HandState
 
 __all__ = ["PseudoInverseController", "damped_pseudo_inverse_torque"]
 
+try:  # the LAPACK gesv gufunc that np.linalg.solve calls for an (n,) right-hand side
+    from numpy.linalg._umath_linalg import solve1 as _gesv
+except ImportError:  # pragma: no cover - numpy moved its private module
+    _gesv = None
+
+
+def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.linalg.solve(a, b)`` bit for bit, for a float64 (n, n) ``a`` and (n,) ``b``.
+
+    The wrapper of np.linalg.solve (shape and type checks, type promotion) costs more
+    than the 9 x 9 solve itself, so the gufunc it wraps is called directly: the same
+    LAPACK routine on the same arrays, the same solution. The gufunc flags a singular
+    matrix as an invalid value and returns NaNs; that case (and any other non-finite
+    solution) is answered by np.linalg.solve itself, which raises its LinAlgError.
+    """
+    if _gesv is not None and a.dtype == np.float64 and b.dtype == np.float64:
+        with np.errstate(invalid="ignore"):  # no RuntimeWarning before the LinAlgError
+            x = _gesv(a, b, signature="dd->d")
+        if all_finite(x):
+            return x
+    return np.linalg.solve(a, b)
+
 
 def damped_pseudo_inverse_torque(
     jacobian: np.ndarray, forces: np.ndarray, damping: float
@@ -29,7 +51,10 @@ def damped_pseudo_inverse_torque(
     """Return u = J^T (J J^T + damping I)^-1 F for a stacked (3m, nv) Jacobian."""
     jjt = jacobian @ jacobian.T
     jjt.reshape(-1)[:: jjt.shape[0] + 1] += damping  # the diagonal, as a view
-    return jacobian.T @ np.linalg.solve(jjt, forces.reshape(-1))
+    rhs = forces.reshape(-1)
+    if jjt.shape == (rhs.size, rhs.size):  # else np.linalg.solve raises its error
+        return jacobian.T @ _solve(jjt, rhs)
+    return jacobian.T @ np.linalg.solve(jjt, rhs)
 
 
 class PseudoInverseController:
@@ -54,5 +79,7 @@ class PseudoInverseController:
             return TorqueResult(tau=tau, status="invalid command: holding gravity", fallback=True)
         raw = state.h + damped_pseudo_inverse_torque(state.jacobian, forces, self.damping)
         tau = self.hand.clip_torque(raw)
-        clipped = bool((tau != raw).any())
+        # lists of floats compare as the arrays do elementwise (NaN differs from
+        # itself), without numpy's comparison and reduction calls
+        clipped = tau.tolist() != raw.tolist()
         return TorqueResult(tau=tau, status="clipped" if clipped else "ok", clipped=clipped)
