@@ -99,8 +99,10 @@ class HandModel:
                 f"v_max and tau_max must be positive, got {self.v_max} and {self.tau_max}"
             )
         self.lower_triangle = np.tril_indices(nv, -1)
-        self._lower_triangle_mask = np.zeros((nv, nv), dtype=bool)
-        self._lower_triangle_mask[self.lower_triangle] = True
+        # flat index into an (nv, nv) matrix of its upper-triangle entry (i, j), i <= j,
+        # for every (i, j): ``U.take(index)`` is the symmetric matrix U's upper half gives
+        rows, cols = np.indices((nv, nv))
+        self._symmetric_index = np.minimum(rows, cols) * nv + np.maximum(rows, cols)
         self.joint_names = [model.names[j] for j in range(1, model.njoints)]
         # Velocity indices of the joints that move each fingertip (its kinematic support).
         self.finger_joints: list[np.ndarray] = []
@@ -151,8 +153,9 @@ class HandModel:
         if arr.shape != (self._nv,):
             raise InvalidInput(f"{name} must have shape ({self._nv},), got shape {arr.shape}")
         # A sum is non-finite iff some entry is NaN/inf (or the values are so huge
-        # that they overflow, which is equally invalid input): one cheap reduction.
-        if not math.isfinite(float(arr.sum())):
+        # that they overflow, which is equally invalid input): one cheap reduction,
+        # and a Python sum of the few values is cheaper than numpy's.
+        if not math.isfinite(sum(arr.tolist())):
             raise InvalidInput(f"{name} must be finite, got {arr}")
         return arr
 

@@ -14,6 +14,8 @@ if TYPE_CHECKING:
 __all__ = ["HandState"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_frame_placement = pin.updateFramePlacement
+_frame_jacobian = pin.getFrameJacobian
 
 
 @dataclass(frozen=True)
@@ -49,26 +51,25 @@ class HandState:
         model, data = hand.model, hand.data
         # One pass gives M (upper triangle), h = nle, g and the joint Jacobians.
         pin.computeAllTerms(model, data, q, dq)
-        pin.updateFramePlacements(model, data)
-        frame_ids = hand.tip_frame_ids
-        tips = np.empty((len(frame_ids), 3))
-        jac = np.empty((len(frame_ids), 3, model.nv))
-        placements = data.oMf
-        for i, fid in enumerate(frame_ids):
-            tips[i] = placements[fid].translation
-            jac[i] = pin.getFrameJacobian(model, data, fid, _LWA)[:3]
-        M = data.M.copy()
-        np.copyto(M, M.T, where=hand._lower_triangle_mask)  # mirror the upper triangle
+        # Only the tip frames are needed, not every frame's placement:
+        # updateFramePlacement computes one frame's placement and returns it (cheaper
+        # than indexing data.oMf), and getFrameJacobian works from the same product.
+        tips = []
+        jacobians = []
+        for fid in hand.tip_frame_ids:
+            tips.append(_frame_placement(model, data, fid).translation)
+            jacobians.append(_frame_jacobian(model, data, fid, _LWA)[:3])
         # Fill the frozen fields directly: the generated __init__ sets each field through
         # object.__setattr__, which costs more than the rest of this bookkeeping.
         state = object.__new__(cls)
         state.__dict__.update(
             q=q.copy(),
             dq=dq.copy(),
-            tip_positions=tips,
-            tip_jacobians=jac,
+            tip_positions=np.array(tips),
+            tip_jacobians=np.array(jacobians),
             h=data.nle.copy(),
             g=data.g.copy(),
-            M=M,
+            # one gather copies the upper triangle into both halves
+            M=data.M.take(hand._symmetric_index),
         )
         return state
