@@ -89,6 +89,19 @@ class Simulator:
             self._goal_mocap = self.model.body_mocapid[self.model.body("goal").id]
         self._tau = np.zeros(nv)
         self._force6 = np.zeros(6)
+        # The per-step hot path works on these, not on fresh lookups each step: the
+        # torque limits as the hand has them now, and views of MjData's joint arrays
+        # (MuJoCo allocates them once with the MjData; they never move).
+        self._tau_max = hand.tau_max.copy()
+        self._tau_min = -self._tau_max
+        self._q_view = self.data.qpos[:nv]
+        self._dq_view = self.data.qvel[:nv]
+        self._ctrl_view = self.data.ctrl[:nv]
+        if self._has_cube:
+            a = self._cube_qpos
+            self._cube_position_view = self.data.qpos[a : a + 3]
+            # MuJoCo's (w, x, y, z) read as (x, y, z, w) in one gather
+            self._cube_xyzw_index = np.array([a + 4, a + 5, a + 6, a + 3])
         self.step_count = 0
         if perturbation is not None and not isinstance(perturbation, Perturbation):
             raise InvalidInput(f"perturbation must be a Perturbation or None, got {perturbation!r}")
@@ -220,8 +233,7 @@ class Simulator:
             tau = self._tau_queue.popleft()
         if p.torque_noise_std_Nm > 0:
             tau = tau + rng.normal(0.0, p.torque_noise_std_Nm, self.hand.nv)
-        tau_max = self.hand.tau_max
-        np.minimum(np.maximum(tau, -tau_max), tau_max, out=self._tau)
+        np.minimum(np.maximum(tau, self._tau_min), self._tau_max, out=self._tau)
 
     def set_goal_marker(self, position: np.ndarray) -> None:
         """Move the translucent goal cube (drawn in renders, no collision) [m]."""
@@ -236,23 +248,22 @@ class Simulator:
         result is clipped again; ``observation.tau`` is that applied torque.
         """
         tau = np.asarray(tau, dtype=float)
-        nv = self.hand.nv
-        if tau.shape != (nv,) or not all_finite(tau):
+        applied = self._tau
+        if tau.shape != applied.shape or not all_finite(tau):
+            nv = self.hand.nv
             raise InvalidInput(f"torque must be finite with shape ({nv},), got {tau!r}")
-        tau_max = self.hand.tau_max
-        tau_min = -tau_max
+        tau_max, tau_min = self._tau_max, self._tau_min
         # np.minimum(np.maximum(...)) is np.clip, bit for bit, with less call overhead
-        np.minimum(np.maximum(tau, tau_min), tau_max, out=self._tau)
+        np.minimum(np.maximum(tau, tau_min), tau_max, out=applied)
         perturbed = self.perturbation is not None
         if perturbed:
             self._perturb_torque()
-        data = self.data
-        qvel = data.qvel[:nv]
-        ctrl = data.ctrl[:nv]
+        model, data = self.model, self.data
+        qvel, ctrl, damping = self._dq_view, self._ctrl_view, self.joint_damping
         for _ in range(self.substeps):
-            applied = self._tau - self.joint_damping * qvel
-            np.minimum(np.maximum(applied, tau_min, out=applied), tau_max, out=ctrl)
-            mujoco.mj_step(self.model, data)
+            command = applied - damping * qvel
+            np.minimum(np.maximum(command, tau_min, out=command), tau_max, out=ctrl)
+            mujoco.mj_step(model, data)
         self.step_count += 1
         if perturbed:
             self._update_cube_observation()
@@ -293,23 +304,19 @@ class Simulator:
         draw happens here, so extra calls do not change an episode).
         """
         data = self.data
-        nv = self.hand.nv
-        qpos = data.qpos
         if self.perturbation is not None and self._has_cube:
             pos, quat = (x.copy() for x in self._held_cube)
         elif self._has_cube:
-            a = self._cube_qpos
-            pos = qpos[a : a + 3].copy()
-            w, x, y, z = qpos[a + 3 : a + 7].tolist()
-            quat = np.array([x, y, z, w])
+            pos = self._cube_position_view.copy()
+            quat = data.qpos.take(self._cube_xyzw_index)
         else:
             pos = np.full(3, np.nan)
             quat = np.array([0.0, 0.0, 0.0, 1.0])
         return Observation._from_fields(
             t=float(data.time),
             step=self.step_count,
-            q=qpos[:nv].copy(),
-            dq=data.qvel[:nv].copy(),
+            q=self._q_view.copy(),
+            dq=self._dq_view.copy(),
             tau=self._tau.copy(),
             cube_position=pos,
             cube_orientation=quat,
