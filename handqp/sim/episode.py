@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from handqp.checks import all_finite
 from handqp.controller import Controller
 from handqp.errors import ControllerError, InvalidInput
 from handqp.rrc.reward import step_reward
@@ -133,11 +134,20 @@ def run_episode(
     controller.reset(trajectory)
     # a perturbed simulator observes a noisy, delayed cube: log and score the true one
     perturbed = getattr(sim, "perturbation", None) is not None
+    # The loop runs millions of times per benchmark: look the log arrays and the
+    # bound methods up once.
+    set_goal_marker, sim_step, controller_step = sim.set_goal_marker, sim.step, controller.step
+    log_t, log_q, log_dq, log_tau = log.t, log.q, log.dq, log.tau
+    log_cube_position, log_cube_orientation, log_tip_forces = (
+        log.cube_position,
+        log.cube_orientation,
+        log.tip_forces,
+    )
     start = time.perf_counter()
     for k in range(steps):
-        sim.set_goal_marker(goals[k])
+        set_goal_marker(goals[k])
         try:
-            tau = controller.step(obs)
+            tau = controller_step(obs)
         except Exception as err:
             raise ControllerError(
                 f"controller raised at step {k}: {type(err).__name__}: {err}",
@@ -145,24 +155,24 @@ def run_episode(
                 log=log.truncated(k),
             ) from err
         tau = np.asarray(tau, dtype=float) if tau is not None else np.full(nv, np.nan)
-        if tau.shape != (nv,) or not np.all(np.isfinite(tau)):
+        if tau.shape != (nv,) or not all_finite(tau):
             raise ControllerError(
                 f"controller returned an invalid torque at step {k}: expected {nv} finite "
                 f"values, got {tau!r}",
                 step=k,
                 log=log.truncated(k),
             )
-        obs = sim.step(tau)
-        log.t[k] = obs.t
-        log.q[k] = obs.q
-        log.dq[k] = obs.dq
-        log.tau[k] = tau
+        obs = sim_step(tau)
+        log_t[k] = obs.t
+        log_q[k] = obs.q
+        log_dq[k] = obs.dq
+        log_tau[k] = tau
         if perturbed:
-            log.cube_position[k], log.cube_orientation[k] = sim.cube_pose()
+            log_cube_position[k], log_cube_orientation[k] = sim.cube_pose()
         else:
-            log.cube_position[k] = obs.cube_position
-            log.cube_orientation[k] = obs.cube_orientation
-        log.tip_forces[k] = obs.tip_forces
+            log_cube_position[k] = obs.cube_position
+            log_cube_orientation[k] = obs.cube_orientation
+        log_tip_forces[k] = obs.tip_forces
     wall = time.perf_counter() - start
     log.goal[:] = goals
     log.reward[:] = step_reward(goals, log.cube_position)
