@@ -143,9 +143,13 @@ def run_episode(
         log.cube_orientation,
         log.tip_forces,
     )
+    # the goal changes a few times an episode: move the marker only then (reset put
+    # it back to the model's default, so step 0 always sets it)
+    goal_moves = [True, *np.any(goals[1:] != goals[:-1], axis=1).tolist()]
     start = time.perf_counter()
     for k in range(steps):
-        set_goal_marker(goals[k])
+        if goal_moves[k]:
+            set_goal_marker(goals[k])
         try:
             tau = controller_step(obs)
         except Exception as err:

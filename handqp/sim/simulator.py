@@ -88,7 +88,8 @@ class Simulator:
             self._cube_qpos = self.model.jnt_qposadr[self.model.joint("cube").id]
             self._goal_mocap = self.model.body_mocapid[self.model.body("goal").id]
         self._tau = np.zeros(nv)
-        self._force6 = np.zeros(6)
+        self._force6 = np.zeros(6)  # mj_contactForce's output
+        self._contact_force = self._force6[:3]  # its force part (the rest is torque)
         # The per-step hot path works on these, not on fresh lookups each step: the
         # torque limits as the hand has them now, and views of MjData's joint arrays
         # (MuJoCo allocates them once with the MjData; they never move).
@@ -271,23 +272,22 @@ class Simulator:
 
     def tip_forces(self) -> np.ndarray:
         """Contact force acting on each fingertip, world frame, shape (m, 3) [N]."""
-        forces = np.zeros((self.hand.n_fingers, 3))
+        forces = np.zeros((len(self._tip_geoms), 3))
         data = self.data
-        ncon = data.ncon
-        if ncon == 0:
+        if data.ncon == 0:
             return forces
-        contact = data.contact
+        contact = data.contact  # its arrays hold the ncon active contacts
         tip_of = self._tip_of_geom
-        force = self._force6[:3]  # mj_contactForce writes into self._force6
+        model, force6, force = self.model, self._force6, self._contact_force
         frames = None
         # a few contacts per step (cube on the floor, tips on the cube): plain Python
-        for c, (geom1, geom2) in enumerate(contact.geom[:ncon].tolist()):
+        for c, (geom1, geom2) in enumerate(contact.geom.tolist()):
             first, second = tip_of[geom1], tip_of[geom2]
             if first < 0 and second < 0:
                 continue
             if frames is None:
                 frames = contact.frame.reshape(-1, 3, 3)
-            mujoco.mj_contactForce(self.model, data, c, self._force6)
+            mujoco.mj_contactForce(model, data, c, force6)
             # mj_contactForce gives the force geom1 exerts on geom2 in the contact
             # frame, whose rows are the frame axes (normal first).
             world = frames[c].T @ force
