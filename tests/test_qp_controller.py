@@ -20,10 +20,11 @@ def _quiet_cases(hand, n, seed):
     return [random_case(hand, rng, grasp=False, scale=0.01, speed=0.0) for _ in range(n)]
 
 
+@pytest.mark.parametrize("metric", ["cartesian", "joint"])
 @pytest.mark.parametrize("closed_form_first", [True, False], ids=["shortcut", "backend"])
 @pytest.mark.parametrize("solver", BACKENDS)
-def test_unconstrained_qp_equals_the_seed_pseudo_inverse(pro, solver, closed_form_first):
-    qp = QPInnerMap(pro, solver, closed_form_first=closed_form_first)
+def test_unconstrained_qp_equals_the_seed_pseudo_inverse(pro, solver, closed_form_first, metric):
+    qp = QPInnerMap(pro, solver, closed_form_first=closed_form_first, metric=metric)
     seed = PseudoInverseController(pro)
     for state, command in _quiet_cases(pro, 15, seed=1):
         expected = seed.torque(state, command)
@@ -35,13 +36,14 @@ def test_unconstrained_qp_equals_the_seed_pseudo_inverse(pro, solver, closed_for
     assert qp.stats["qp_solves"] == (0 if closed_form_first else 15)
 
 
+@pytest.mark.parametrize("metric", ["cartesian", "joint"])
 @pytest.mark.parametrize("hand_name", ["edu", "four"])
-def test_other_hands(hand_name, edu):
+def test_other_hands(hand_name, metric, edu):
     hand = edu if hand_name == "edu" else four_finger_hand()
     rng = np.random.default_rng(2)
     horizon = 0.05 if hand_name == "edu" else 0.01  # the synthetic fingers are light
-    qp = QPInnerMap(hand, "daqp", horizon=horizon)
-    forced = QPInnerMap(hand, "daqp", horizon=horizon, closed_form_first=False)
+    qp = QPInnerMap(hand, "daqp", horizon=horizon, metric=metric, closed_form_first=True)
+    forced = QPInnerMap(hand, "daqp", horizon=horizon, metric=metric)
     seed = PseudoInverseController(hand)
     for state, command in _quiet_cases(hand, 5, seed=3):
         expected = seed.torque(state, command).tau
@@ -192,3 +194,31 @@ def test_posture_task_moves_the_unconstrained_solution(pro):
     ).torque(state, command)
     assert np.max(np.abs(moved - base)) > 1e-4
     np.testing.assert_allclose(moved, forced.tau, rtol=1e-8)
+
+
+@pytest.mark.parametrize("solver", BACKENDS)
+def test_joint_metric_with_only_torque_limits_active_is_the_seed_clip(pro, solver):
+    """The Euclidean projection onto the torque box is the per-joint clip."""
+    rng = np.random.default_rng(9)
+    # a long horizon keeps the joint-limit rows far from active at rest (speed 0)
+    qp = QPInnerMap(pro, solver, metric="joint", horizon=1e-4)
+    seed = PseudoInverseController(pro)
+    clipped = 0
+    for _ in range(20):
+        state, command = random_case(pro, rng, grasp=False, scale=1.0, speed=0.0)
+        expected = seed.torque(state, command)
+        clipped += expected.clipped
+        result = qp.torque(state, command)
+        assert not result.fallback and qp.last_result.max_slack <= 1e-9
+        np.testing.assert_allclose(result.tau, expected.tau, rtol=0, atol=1e-7)
+    assert clipped >= 10  # the case that matters: the seed does clip
+
+
+def test_joint_metric_needs_the_finger_joints():
+    from handqp.errors import InvalidInput
+    from handqp.tasks import FingertipTask
+
+    with pytest.raises(InvalidInput, match="joints"):
+        FingertipTask(0, metric="joint")
+    with pytest.raises(InvalidInput, match="cartesian, joint"):
+        FingertipTask(0, metric="torque")

@@ -159,9 +159,10 @@ def test_proxsuite_warm_start_detects_bad_warm_starts():
     assert backend.cold_restarts > 0  # the table does contain bad warm starts
 
 
-def test_block_assembly_equals_the_generic_build(pro):
+@pytest.mark.parametrize("metric", ["cartesian", "joint"])
+def test_block_assembly_equals_the_generic_build(pro, metric):
     rng = np.random.default_rng(11)
-    qp = QPInnerMap(pro, posture_weight=0.3)
+    qp = QPInnerMap(pro, posture_weight=0.3, metric=metric)
     for k in range(30):
         state, command = random_case(pro, rng, grasp=k % 2 == 0, scale=1.0, speed=1.0)
         contacts = qp.contact_map(state, command)

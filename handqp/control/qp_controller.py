@@ -45,7 +45,7 @@ from handqp.tasks.damping_task import DampingTask
 from handqp.tasks.fingertip_task import FingertipTask
 from handqp.tasks.object_wrench_task import ObjectWrenchTask
 from handqp.tasks.posture_task import PostureTask
-from handqp.tasks.task import Task
+from handqp.tasks.task import Task, check_weight
 
 __all__ = ["QPInnerMap"]
 
@@ -59,7 +59,12 @@ class QPInnerMap:
         hand: the hand (limits, finger joints).
         solver: backend name ("daqp", "proxsuite", "osqp" or a qpsolvers name) or a
             :class:`~handqp.solvers.backend.QPBackend`.
-        damping: lambda of the :class:`~handqp.tasks.DampingTask` (1e-6, the seed's).
+        damping: the seed's lambda (1e-6): in the pseudo-inverse of the joint-metric
+            fingertip tasks, or the weight of the :class:`~handqp.tasks.DampingTask`
+            with the Cartesian metric.
+        metric: metric of the :class:`~handqp.tasks.FingertipTask`: "cartesian"
+            (``||J_i u - F_i||^2``, DESIGN.md 3.2) or "joint" (the torque-space
+            distance to the seed's torque). Same minimiser; see the task.
         fingertip_weight: weight w_i of every :class:`~handqp.tasks.FingertipTask`.
         posture_weight: weight of the :class:`~handqp.tasks.PostureTask` (0: off).
         posture_reference: its q_ref [rad] (default ``hand.q_default``).
@@ -95,6 +100,7 @@ class QPInnerMap:
         solver: str | QPBackend = "daqp",
         *,
         damping: float = 1e-6,
+        metric: str = "cartesian",
         fingertip_weight: float = 1.0,
         posture_weight: float = 0.0,
         posture_reference: Sequence[float] | np.ndarray | None = None,
@@ -116,8 +122,18 @@ class QPInnerMap:
         self.hand = hand
         # anything but a QPBackend goes through get_backend, which names the valid solvers
         self.backend = solver if isinstance(solver, QPBackend) else get_backend(solver)
-        self.damping_task = DampingTask(damping)
-        self.fingertip_tasks = [FingertipTask(i, fingertip_weight) for i in range(hand.n_fingers)]
+        self.damping = check_weight(damping, "damping")
+        self.metric = metric
+        self.fingertip_tasks = [
+            FingertipTask(
+                i, fingertip_weight, metric=metric, joints=hand.finger_joints[i], damping=damping
+            )
+            for i in range(hand.n_fingers)
+        ]
+        # The joint metric carries lambda inside the tasks; a joint that moves no tip
+        # would leave the Hessian singular there, so it then keeps the damping task.
+        covered = np.unique(np.concatenate(hand.finger_joints)).size == hand.nv
+        self.damping_task = DampingTask(0.0 if metric == "joint" and covered else damping)
         q_ref = hand.q_default if posture_reference is None else posture_reference
         self.posture_task = PostureTask(q_ref, weight=posture_weight)
         self.wrench_task = ObjectWrenchTask(wrench_weight, object_mass=object_mass)
@@ -240,7 +256,7 @@ class QPInnerMap:
         forces = np.asarray(command.forces, dtype=float)
         raw = state.h.copy()
         if forces.shape == (self.hand.n_fingers, 3) and np.isfinite(forces).all():
-            u = damped_pseudo_inverse_torque(state.jacobian, forces, self.damping_task.weight)
+            u = damped_pseudo_inverse_torque(state.jacobian, forces, self.damping)
             if np.isfinite(u).all():
                 raw += u
         tau = self.hand.clip_torque(raw) if np.isfinite(raw).all() else np.zeros(self.hand.nv)

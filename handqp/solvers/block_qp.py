@@ -127,6 +127,8 @@ class BlockQP:
             raise InvalidInput("BlockQP needs disjoint fingers covering all joints")
         if [t.finger for t in fingertip_tasks] != list(range(hand.n_fingers)):
             raise InvalidInput("BlockQP needs one FingertipTask per finger, in finger order")
+        if len({t.metric for t in fingertip_tasks}) != 1:
+            raise InvalidInput("BlockQP needs the same metric for every FingertipTask")
         self.nv = hand.nv
         self.m = hand.n_fingers
         self.finger_joints = [np.asarray(j) for j in hand.finger_joints]
@@ -145,6 +147,7 @@ class BlockQP:
         self._eye_nv = np.eye(self.nv)
         self._unit_weights = (1.0,) * self.m
         self._diagonal = (np.nan, self._eye_nv)  # (lambda + w_p, (lambda + w_p) I)
+        self._joint_hessian: tuple = (None, None, None)  # joint metric: key, H, weights
         self._shapes: dict[tuple[tuple[int, ...], int], _Shape] = {}
         self._friction_rhs: tuple[np.ndarray, np.ndarray] | None = None
         # per-step intermediates, reset by prepare()
@@ -170,19 +173,35 @@ class BlockQP:
         the contact map and friction rows of those fingers."""
         J = state.jacobian
         weights = tuple(t.weight for t in self.fingertip_tasks)
-        JT = J.T
-        if weights == self._unit_weights:
-            H = JT @ J
-            rhs = JT @ forces.ravel()
-        else:
-            WJ = J * np.repeat(weights, 3)[:, None]
-            H = JT @ WJ
-            rhs = WJ.T @ forces.ravel()
         w_p = self.posture_task.weight
         diagonal = self.damping_task.weight + w_p
-        if self._diagonal[0] != diagonal:
-            self._diagonal = (diagonal, diagonal * self._eye_nv)
-        H += self._diagonal[1]
+        if self.fingertip_tasks[0].metric == "joint":
+            # sum_i w_i ||S_i u - u*_i||^2: H = diag(w per joint), rhs = w u*, where the
+            # stacked pseudo-inverse is the per-finger one (J J^T is block diagonal)
+            jjt = J @ J.T
+            jjt.flat[:: jjt.shape[0] + 1] += self.fingertip_tasks[0].damping
+            rhs = J.T @ spd_solve(jjt, forces.ravel())
+            key = (weights, diagonal)
+            if self._joint_hessian[0] != key:
+                per_joint = np.empty(self.nv)
+                for w, joints in zip(weights, self.finger_joints, strict=True):
+                    per_joint[joints] = w
+                self._joint_hessian = (key, np.diag(per_joint + diagonal), per_joint)
+            H = self._joint_hessian[1]
+            if weights != self._unit_weights:
+                rhs *= self._joint_hessian[2]
+        else:
+            JT = J.T
+            if weights == self._unit_weights:
+                H = JT @ J
+                rhs = JT @ forces.ravel()
+            else:
+                WJ = J * np.repeat(weights, 3)[:, None]
+                H = JT @ WJ
+                rhs = WJ.T @ forces.ravel()
+            if self._diagonal[0] != diagonal:
+                self._diagonal = (diagonal, diagonal * self._eye_nv)
+            H += self._diagonal[1]
         if w_p > 0:
             rhs += w_p * self.posture_task.compute_error(state, None)
         self._H, self._rhs = H, rhs
