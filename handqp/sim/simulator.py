@@ -207,10 +207,7 @@ class Simulator:
         """The true cube pose: centre [m] and quaternion (x, y, z, w), whatever is observed."""
         if not self._has_cube:
             return np.full(3, np.nan), np.array([0.0, 0.0, 0.0, 1.0])
-        a = self._cube_qpos
-        qpos = self.data.qpos
-        w, x, y, z = qpos[a + 3 : a + 7].tolist()
-        return qpos[a : a + 3].copy(), np.array([x, y, z, w])
+        return self._cube_position_view.copy(), self.data.qpos.take(self._cube_xyzw_index)
 
     def _update_cube_observation(self) -> None:
         """Record the true pose; at update steps, hold the delayed pose plus noise."""
