@@ -148,3 +148,32 @@ def test_command_from_fields_is_the_dataclass():
         assert np.array_equal(getattr(fast, name), getattr(slow, name))
     with pytest.raises(dataclasses.FrozenInstanceError):
         fast.phase = "none"  # type: ignore[misc]
+
+
+def test_bad_inputs_are_named_in_order():
+    # the inputs are checked at once when they are fine; when not, the first bad one
+    # (t, tips, cube, quaternion, tip forces, in this order) is the one reported
+    nan3, forces = np.full(3, np.nan), np.zeros((3, 3))
+    trajectory = Trajectory(start_steps=np.array([0]), goals=CUBE[None, :])
+
+    def command(t=0.0, tips=START_TIPS, cube=CUBE, quaternion=IDENTITY, tip_forces=forces):
+        loop = OuterLoop()
+        loop.reset(trajectory)
+        obs = Observation(t, 0, np.zeros(9), np.zeros(9), np.zeros(9), cube, quaternion, tip_forces)
+        return loop.command(obs, hand_state(tips))
+
+    cases = [
+        ({"t": np.nan, "tips": np.full((3, 3), np.nan)}, "t must be"),
+        ({"tips": np.full((3, 3), np.nan), "cube": np.zeros(2)}, "tip_positions must be finite"),
+        ({"cube": nan3, "quaternion": np.zeros(4)}, "cube_position"),
+        ({"quaternion": np.zeros(4), "tip_forces": np.full((3, 3), np.inf)}, "zero norm"),
+        ({"quaternion": np.array([0.0, np.nan, 0.0, 1.0])}, "quaternion must be finite"),
+        ({"tip_forces": np.zeros((2, 3))}, "tip_forces"),
+    ]
+    for bad, message in cases:
+        with pytest.raises(InvalidInput, match=message):
+            command(**bad)
+    # fine inputs the one-sum test cannot pass: overflowing sums, lists, no tip forces
+    huge = np.full((3, 3), 1e308)
+    assert np.isfinite(command(tip_forces=huge).forces).all()
+    assert command(cube=CUBE.tolist(), quaternion=IDENTITY.tolist(), tip_forces=None).phase

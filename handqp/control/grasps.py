@@ -200,20 +200,42 @@ class Grasp(ABC):
         The grasp state machine calls this once per step with the rotation it already
         computed; subclasses that change :meth:`targets` override this method.
         """
-        yaw = _yaw_of_rotation(cube_rotation) if self.yaw_aware else 0.0
-        rotation = _rotation_z(yaw)
+        if self.yaw_aware:
+            offsets = self._offsets(_rotation_z(_yaw_of_rotation(cube_rotation)))
+        else:
+            # fixed world directions: the rotated pattern is the same at every step
+            # (a grasp's geometry is fixed at construction), so it is computed once
+            cached = self.__dict__.get("_fixed_offsets")
+            if cached is None:
+                cached = self.__dict__["_fixed_offsets"] = self._offsets(_rotation_z(0.0))
+            offsets = cached
+        above, lowered, contact, normals, tip_offsets = offsets
+        contact_world = centre + contact
+        return GraspTargets(
+            above=centre + above,
+            lowered=centre + lowered,
+            contact_points=contact_world,
+            contact_normals=normals.copy(),
+            tip_targets=contact_world - tip_offsets,
+            name=self.name,
+        )
+
+    def _offsets(
+        self, rotation: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The pattern turned by ``rotation`` (about the vertical): above, lowered and
+        contact offsets from the cube centre [m], inward face normals, and the tip
+        offsets ``tip_radius * normals`` [m], each (m, 3)."""
         above, contact, outward = self._pattern()
         lowered = above.copy()
         lowered[:, 2] = 0.0
         normals = 0.0 - outward @ rotation.T  # 0.0 - avoids signed zeros
-        contact_world = centre + contact @ rotation.T
-        return GraspTargets(
-            above=centre + above @ rotation.T,
-            lowered=centre + lowered @ rotation.T,
-            contact_points=contact_world,
-            contact_normals=normals,
-            tip_targets=contact_world - self.tip_radius * normals,
-            name=self.name,
+        return (
+            above @ rotation.T,
+            lowered @ rotation.T,
+            contact @ rotation.T,
+            normals,
+            self.tip_radius * normals,
         )
 
 

@@ -17,10 +17,11 @@ interpolator, so each (re)grasp starts its sub-goals from the cube where it is.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeGuard
 
 import numpy as np
 
+from handqp.checks import all_finite
 from handqp.control.command import CartesianCommand
 from handqp.control.grasps import Grasp, TriangleGrasp, _rotation, rotation_from_quaternion
 from handqp.control.interpolation import Interpolator, MovingSubgoal
@@ -51,10 +52,13 @@ if TYPE_CHECKING:
 __all__ = ["OuterLoop"]
 
 
-def _finite(x: np.ndarray) -> bool:
-    """:func:`~handqp.checks.all_finite` for an ndarray: the ``ravel`` method skips
-    ``np.ravel``'s dispatch, a large part of the check's cost on a few entries."""
-    return math.isfinite(sum(x.ravel().tolist())) or bool(np.isfinite(x).all())
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _is_float_array(x: object, shape: tuple[int, ...]) -> TypeGuard[np.ndarray]:
+    """True if ``x`` is a native float64 ndarray of this shape (what
+    ``np.asarray(x, dtype=float)`` returns unchanged)."""
+    return type(x) is np.ndarray and x.dtype == _FLOAT64 and x.shape == shape
 
 
 class OuterLoop:
@@ -167,25 +171,27 @@ class OuterLoop:
             raise InvalidInput(f"state.tip_positions must have shape ({m}, 3), got {tips.shape}")
         goal = self._goal_at(int(observation.step))
         t = float(observation.t)
-        if not math.isfinite(t):
-            raise InvalidInput(f"t must be a finite time [s], got {observation.t!r}")
-        if not _finite(tips):
-            raise InvalidInput("state.tip_positions must be finite")
-        cube = np.asarray(observation.cube_position, dtype=float)
-        if cube.shape != (3,) or not _finite(cube):
-            raise InvalidInput(f"cube_position must be finite, shape (3,) [m], got {cube!r}")
-        quaternion = np.asarray(observation.cube_orientation, dtype=float)
-        if quaternion.shape != (4,) or not _finite(quaternion):
-            rotation_from_quaternion(quaternion)  # raises its error for this quaternion
+        cube = observation.cube_position
+        quaternion = observation.cube_orientation
+        tip_forces = observation.tip_forces
+        # The usual observation (float arrays of the right shapes, all finite) passes
+        # with one sum over every entry: a sum of floats is finite exactly when its
+        # terms are, unless huge finite terms overflow it. Anything else goes through
+        # the checks one by one, which name the bad input (or convert and pass it).
+        if not (
+            _is_float_array(cube, (3,))
+            and _is_float_array(quaternion, (4,))
+            and _is_float_array(tip_forces, (m, 3))
+            and math.isfinite(
+                t
+                + sum(tips.ravel().tolist())
+                + sum(cube.tolist())
+                + sum(quaternion.tolist())
+                + sum(tip_forces.ravel().tolist())
+            )
+        ):
+            cube, quaternion, tip_forces = self._checked_inputs(observation, t, tips)
         rotation = _rotation(quaternion)
-        if observation.tip_forces is None:
-            tip_forces = np.zeros((m, 3))
-        else:
-            tip_forces = np.asarray(observation.tip_forces, dtype=float)
-            if tip_forces.shape != (m, 3) or not _finite(tip_forces):
-                raise InvalidInput(
-                    f"tip_forces must be finite with shape ({m}, 3), got shape {tip_forces.shape}"
-                )
         self.goal = goal
         sm = self.state_machine
         phase = sm._update(t, tips, cube, quaternion, rotation, tip_forces)
@@ -215,6 +221,31 @@ class OuterLoop:
             contact_normals=sm.contact_normals,
             cube_position=cube.copy(),
         )
+
+    def _checked_inputs(
+        self, observation: Observation, t: float, tips: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The cube position, quaternion and (m, 3) tip forces as float arrays, with
+        ``t`` and ``tips`` checked first: the first bad input raises its InvalidInput."""
+        m = self.n_fingers
+        if not math.isfinite(t):
+            raise InvalidInput(f"t must be a finite time [s], got {observation.t!r}")
+        if not all_finite(tips):
+            raise InvalidInput("state.tip_positions must be finite")
+        cube = np.asarray(observation.cube_position, dtype=float)
+        if cube.shape != (3,) or not all_finite(cube):
+            raise InvalidInput(f"cube_position must be finite, shape (3,) [m], got {cube!r}")
+        quaternion = np.asarray(observation.cube_orientation, dtype=float)
+        rotation_from_quaternion(quaternion)  # raises for a bad quaternion
+        if observation.tip_forces is None:
+            tip_forces = np.zeros((m, 3))
+        else:
+            tip_forces = np.asarray(observation.tip_forces, dtype=float)
+            if tip_forces.shape != (m, 3) or not all_finite(tip_forces):
+                raise InvalidInput(
+                    f"tip_forces must be finite with shape ({m}, 3), got shape {tip_forces.shape}"
+                )
+        return cube, quaternion, tip_forces
 
     def _goal_at(self, step: int) -> np.ndarray:
         """The trajectory's goal at ``step``, shape (3,) [m] (a new array).

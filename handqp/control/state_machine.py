@@ -250,15 +250,18 @@ class GraspStateMachine:
         self._drop_failures = 0
 
     def _timed_out(self, t: float) -> bool:
-        limits = {
-            Phase.ALIGN: self.config.align_timeout,
-            Phase.LOWER: self.config.lower_timeout,
-            Phase.INTO: self.config.into_timeout,
-        }
-        limit = limits.get(self._phase)
+        phase, cfg = self._phase, self.config
+        if phase is Phase.ALIGN:
+            limit = cfg.align_timeout
+        elif phase is Phase.LOWER:
+            limit = cfg.lower_timeout
+        elif phase is Phase.INTO:
+            limit = cfg.into_timeout
+        else:
+            return False
         start = t if self._phase_start is None else self._phase_start
         # 1 ns of slack: times summed from float steps land a few ulp off
-        return limit is not None and t - start > limit + _TIME_EPS
+        return t - start > limit + _TIME_EPS
 
     def update(
         self,
