@@ -179,3 +179,17 @@ def test_grasp_validation():
         PerimeterGrasp("chuck")  # type: ignore[arg-type]
     with pytest.raises(InvalidInput):
         TriangleGrasp().targets(np.array([0.0, np.nan, 0.0]), IDENTITY)
+
+
+def test_fixed_pattern_is_computed_once_and_not_shared():
+    # non-yaw-aware targets reuse the rotated pattern: same values as a fresh grasp,
+    # and a caller editing the returned arrays does not change the next targets
+    grasp = TriangleGrasp()
+    quaternion = np.array([0.0, 0.0, 0.0, 1.0])
+    first = grasp.targets(CUBE, quaternion)
+    for field in ("above", "lowered", "contact_points", "contact_normals", "tip_targets"):
+        getattr(first, field)[:] = np.nan
+    again = grasp.targets(CUBE, quaternion)
+    fresh = TriangleGrasp().targets(CUBE, quaternion)
+    for field in ("above", "lowered", "contact_points", "contact_normals", "tip_targets"):
+        assert np.array_equal(getattr(again, field), getattr(fresh, field))
