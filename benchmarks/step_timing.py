@@ -88,6 +88,7 @@ def main() -> None:
     if "proxsuite" in args.solvers.split(","):
         maps["qp:proxsuite-warm"] = QPInnerMap(hand, ProxsuiteBackend(warm_start=True))
     maps["qp:daqp-shortcut"] = QPInnerMap(hand, "daqp", closed_form_first=True)
+    maps["qp:daqp-joint-metric"] = QPInnerMap(hand, "daqp", metric="joint")
     maps["qp:daqp-generic"] = QPInnerMap(hand, "daqp", block_structure=False)
     names = list(maps)
     times = {n: np.zeros(len(cases)) for n in names}

@@ -159,10 +159,13 @@ def test_proxsuite_warm_start_detects_bad_warm_starts():
     assert backend.cold_restarts > 0  # the table does contain bad warm starts
 
 
+@pytest.mark.parametrize("friction_slack_weight", [None, 10.0])
 @pytest.mark.parametrize("metric", ["cartesian", "joint"])
-def test_block_assembly_equals_the_generic_build(pro, metric):
+def test_block_assembly_equals_the_generic_build(pro, metric, friction_slack_weight):
     rng = np.random.default_rng(11)
-    qp = QPInnerMap(pro, posture_weight=0.3, metric=metric)
+    qp = QPInnerMap(
+        pro, posture_weight=0.3, metric=metric, friction_slack_weight=friction_slack_weight
+    )
     for k in range(30):
         state, command = random_case(pro, rng, grasp=k % 2 == 0, scale=1.0, speed=1.0)
         contacts = qp.contact_map(state, command)

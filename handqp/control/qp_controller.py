@@ -77,7 +77,10 @@ class QPInnerMap:
         n_faces: faces of the friction pyramid.
         f_min, f_max: normal-force bounds [N].
         horizon: horizon T of the :class:`~handqp.constraints.JointLimit` [s].
-        slack_weight: penalty weight of all slack variables.
+        slack_weight: penalty weight of the slack variables of the joint limits (and of
+            the friction rows unless ``friction_slack_weight`` is given).
+        friction_slack_weight: penalty weight of the friction and normal-force rows'
+            slack [1/N^2] (default: ``slack_weight``).
         contact_damping: epsilon [m^2] of the contact map D.
         closed_form_first: first compute the unconstrained minimiser and return it
             when it is feasible (exact). Off by default: in closed loop the seed's
@@ -113,6 +116,7 @@ class QPInnerMap:
         f_max: float = 5.0,
         horizon: float = 0.005,
         slack_weight: float = 1e5,
+        friction_slack_weight: float | None = None,
         contact_damping: float = 1e-10,
         closed_form_first: bool = False,
         block_structure: bool = True,
@@ -142,7 +146,11 @@ class QPInnerMap:
         self.torque_limit = TorqueLimit(hand)
         self.joint_limit = JointLimit(hand, horizon=horizon, slack_weight=slack_weight)
         self.friction_cone = FrictionCone(
-            friction=friction, n_faces=n_faces, f_min=f_min, f_max=f_max, slack_weight=slack_weight
+            friction=friction,
+            n_faces=n_faces,
+            f_min=f_min,
+            f_max=f_max,
+            slack_weight=slack_weight if friction_slack_weight is None else friction_slack_weight,
         )
         self.extra_constraints = list(constraints)
         if not np.isfinite(contact_damping) or contact_damping < 0:

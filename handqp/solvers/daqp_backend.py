@@ -26,7 +26,7 @@ class DaqpBackend(QPBackend):
     Args:
         retry_eps_prox: eps_prox of the retry (0 disables it).
         warm_start: reuse the model (and its active set) across solves.
-        **settings: DAQP settings (``primal_tol``, ``iter_limit``, ...).
+        **settings: DAQP settings (``primal_tol``, default here 1e-10; ``iter_limit``, ...).
     """
 
     name = "daqp"
@@ -39,7 +39,9 @@ class DaqpBackend(QPBackend):
         self._daqp = daqp
         self.retry_eps_prox = float(retry_eps_prox)
         self.warm_start = bool(warm_start)
-        self.settings = dict(settings)
+        # DAQP leaves an inactive row violated by up to primal_tol (default 1e-6): the
+        # torque bounds must hold to 1e-9 so the command never needs the final clip
+        self.settings = {"primal_tol": 1e-10, **settings}
         self.retries = 0
         self.cold_restarts = 0
         self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
