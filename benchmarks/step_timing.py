@@ -1,7 +1,8 @@
 """Time one control step (kinematics + inner map): seed pseudo-inverse vs QP backends.
 
 One step is ``hand.state(q, dq)`` (Pinocchio kinematics and dynamics) followed by the
-inner map's ``torque(state, command)``. All controllers run interleaved on the same
+inner map's ``torque(state, command)``; the garbage collector is off while timing (as
+in ``timeit``). All controllers run interleaved on the same
 states in one run (the machine is shared and noisy), in a rotating order, so the
 ratios are side by side. The states follow a smooth closed-loop-like trajectory of the
 TriFingerPro around its default pose, with seed-like Cartesian commands (a squeeze
@@ -16,6 +17,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import gc
 import time
 
 import numpy as np
@@ -88,7 +90,7 @@ def main() -> None:
     if "proxsuite" in args.solvers.split(","):
         maps["qp:proxsuite-warm"] = QPInnerMap(hand, ProxsuiteBackend(warm_start=True))
     maps["qp:daqp-shortcut"] = QPInnerMap(hand, "daqp", closed_form_first=True)
-    maps["qp:daqp-joint-metric"] = QPInnerMap(hand, "daqp", metric="joint")
+    maps["qp:daqp-cartesian"] = QPInnerMap(hand, "daqp", metric="cartesian", n_faces=4)
     maps["qp:daqp-generic"] = QPInnerMap(hand, "daqp", block_structure=False)
     names = list(maps)
     times = {n: np.zeros(len(cases)) for n in names}
@@ -98,6 +100,9 @@ def main() -> None:
         q, dq, command = cases[0]
         for n in names:
             maps[n].torque(hand.state(q, dq), command)
+    # like timeit: no garbage-collector pauses inside the timed calls
+    gc.collect()
+    gc.disable()
     for k, (q, dq, command) in enumerate(cases):
         shift = k % len(names)
         for n in names[shift:] + names[:shift]:
@@ -107,6 +112,7 @@ def main() -> None:
             times[n][k] = time.perf_counter() - start
             taus[n][k] = result.tau
             fallbacks[n] += result.fallback
+    gc.enable()
     grasp = np.array([c[2].grasp_held for c in cases])
     print(
         f"TriFingerPro, {len(cases)} steps, cube error <= {args.error} m, "

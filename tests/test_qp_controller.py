@@ -68,13 +68,13 @@ def test_large_commands_stay_in_limits_without_final_clipping(pro):
     assert qp.stats["final_clips"] == 0 and qp.stats["qp_solves"] > 30
 
 
-def test_qp_keeps_the_command_direction_better_than_clipping(pro):
-    """Where the closed form clips, the QP's tip motion J u stays closer to F.
+def test_cartesian_qp_keeps_the_command_direction_better_than_clipping(pro):
+    """Where the closed form clips, the Cartesian-metric QP's J u stays closer to F.
 
     The clipped torque is feasible for the QP, so the QP's tracking error can only be
     smaller (joint limits are switched off by a tiny horizon, at rest)."""
     rng = np.random.default_rng(5)
-    qp = QPInnerMap(pro, "daqp", horizon=1e-3)
+    qp = QPInnerMap(pro, "daqp", horizon=1e-3, metric="cartesian")
     seed = PseudoInverseController(pro)
     better = 0
     for _ in range(30):
@@ -222,3 +222,17 @@ def test_joint_metric_needs_the_finger_joints():
         FingertipTask(0, metric="joint")
     with pytest.raises(InvalidInput, match="cartesian, joint"):
         FingertipTask(0, metric="torque")
+
+
+def test_grasp_term_off_leaves_only_the_limits(pro):
+    rng = np.random.default_rng(12)
+    on = QPInnerMap(pro)
+    off = QPInnerMap(pro, grasp_term=False)
+    rows = []
+    for _ in range(10):
+        state, command = random_case(pro, rng, grasp=True, scale=1.0, speed=0.5)
+        on.torque(state, command)
+        off.torque(state, command)
+        rows.append((on.last_result.x.size, off.last_result.x.size))
+    # the grasp term adds one slack per contact; without it the QP has none of those
+    assert all(n_on == n_off + 3 for n_on, n_off in rows)

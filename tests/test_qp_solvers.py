@@ -90,7 +90,7 @@ def test_build_qp_layout_and_preallocation(pro):
     contacts = qp.contact_map(state, command)
     first = build_qp(state, command, qp.tasks, qp.constraints, contacts, workspace)
     assert first.n_u == 9 and first.n == 9 + 3 + 3  # u, joint slack, friction slack
-    assert first.n_rows == 2 * 9 + 3 * 6
+    assert first.n_rows == 2 * 9 + 3 * (qp.friction_cone.n_faces + 2)
     assert sorted(first.slack_layout) == ["1:JointLimit", "2:FrictionCone"]
     assert np.all(first.lb[9:] == 0) and np.all(np.isinf(first.ub[9:]))
     np.testing.assert_allclose(first.P, first.P.T)

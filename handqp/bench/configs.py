@@ -54,6 +54,16 @@ CONFIGS: dict[str, ControllerConfig] = {
         ControllerConfig("pinv-chuck-nointerp", "pinv", "chuck", "none"),
         ControllerConfig("qp-triangle", "qp", "triangle", "linear"),
         ControllerConfig("qp-chuck", "qp", "chuck", "linear"),
+        # ablations of the QP: DESIGN.md 3.2's Cartesian metric with a 4-face pyramid
+        # (the first QP shipped), and the QP without its grasp term
+        ControllerConfig(
+            "qp-triangle-cartesian",
+            "qp",
+            "triangle",
+            "linear",
+            {"metric": "cartesian", "n_faces": 4},
+        ),
+        ControllerConfig("qp-triangle-nograsp", "qp", "triangle", "linear", {"grasp_term": False}),
     )
 }
 """Every named controller configuration."""

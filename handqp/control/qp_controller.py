@@ -62,9 +62,10 @@ class QPInnerMap:
         damping: the seed's lambda (1e-6): in the pseudo-inverse of the joint-metric
             fingertip tasks, or the weight of the :class:`~handqp.tasks.DampingTask`
             with the Cartesian metric.
-        metric: metric of the :class:`~handqp.tasks.FingertipTask`: "cartesian"
-            (``||J_i u - F_i||^2``, DESIGN.md 3.2) or "joint" (the torque-space
-            distance to the seed's torque). Same minimiser; see the task.
+        metric: metric of the :class:`~handqp.tasks.FingertipTask`: "joint" (the
+            torque-space distance to the seed's torque; the default, by the benchmark)
+            or "cartesian" (``||J_i u - F_i||^2``, DESIGN.md 3.2). Same minimiser; see
+            the task.
         fingertip_weight: weight w_i of every :class:`~handqp.tasks.FingertipTask`.
         posture_weight: weight of the :class:`~handqp.tasks.PostureTask` (0: off).
         posture_reference: its q_ref [rad] (default ``hand.q_default``).
@@ -74,7 +75,10 @@ class QPInnerMap:
         contact_force_weight: weight of the :class:`~handqp.tasks.ContactForceTask`
             while a grasp is held (0: off).
         friction: mu of the :class:`~handqp.constraints.FrictionCone`.
-        n_faces: faces of the friction pyramid.
+        n_faces: faces of the friction pyramid (8: the inscribed pyramid keeps
+            cos(pi/8) = 92 % of the cone's slope, 4 faces only 71 %).
+        grasp_term: switch the grasp term (friction and normal-force rows, and the
+            contact tasks) on while a grasp is held; False only for ablations.
         f_min, f_max: normal-force bounds [N].
         horizon: horizon T of the :class:`~handqp.constraints.JointLimit` [s].
         slack_weight: penalty weight of the slack variables of the joint limits (and of
@@ -103,7 +107,7 @@ class QPInnerMap:
         solver: str | QPBackend = "daqp",
         *,
         damping: float = 1e-6,
-        metric: str = "cartesian",
+        metric: str = "joint",
         fingertip_weight: float = 1.0,
         posture_weight: float = 0.0,
         posture_reference: Sequence[float] | np.ndarray | None = None,
@@ -111,13 +115,14 @@ class QPInnerMap:
         object_mass: float = 0.094,
         contact_force_weight: float = 0.0,
         friction: float = 1.0,
-        n_faces: int = 4,
+        n_faces: int = 8,
         f_min: float = 0.3,
         f_max: float = 5.0,
         horizon: float = 0.005,
         slack_weight: float = 1e5,
         friction_slack_weight: float | None = None,
         contact_damping: float = 1e-10,
+        grasp_term: bool = True,
         closed_form_first: bool = False,
         block_structure: bool = True,
         tasks: Sequence[Task] = (),
@@ -157,6 +162,7 @@ class QPInnerMap:
             raise InvalidInput(f"contact_damping must be finite and >= 0, got {contact_damping}")
         self.contact_damping = float(contact_damping)
         self.closed_form_first = bool(closed_form_first)
+        self.grasp_term = bool(grasp_term)
         self.workspace = QPWorkspace()
         self.last_result: QPResult | None = None
         self.stats = {"steps": 0, "qp_solves": 0, "fallbacks": 0, "final_clips": 0}
@@ -281,7 +287,7 @@ class QPInnerMap:
             # a sum is finite iff every entry is (or it overflows: equally invalid)
             if forces.shape != (self.hand.n_fingers, 3) or not math.isfinite(forces.sum()):
                 return self._fallback(state, command, "invalid command")
-            found = self._contacts(command)
+            found = self._contacts(command) if self.grasp_term else None
             block = self.block
             u = None
             slack = 0.0
@@ -296,7 +302,7 @@ class QPInnerMap:
                     start = time.perf_counter()
                     problem = block.build(state)
             else:
-                contacts = self.contact_map(state, command)
+                contacts = self.contact_map(state, command) if self.grasp_term else None
                 if self.closed_form_first:
                     u0 = self.unconstrained(state, command, contacts)
                     if np.isfinite(u0).all() and all(

@@ -13,7 +13,7 @@ _BIG = 1e20  # finite stand-in for infinite bounds (some solvers reject inf)
 
 DEFAULT_SETTINGS: dict[str, dict[str, object]] = {
     "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 20_000},
-    "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
+    "proxqp": {"eps_abs": 1e-11, "eps_rel": 0.0},
 }
 """Tolerances for the iterative solvers: their defaults are off by > 0.01 (DESIGN 4)."""
 
