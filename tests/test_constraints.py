@@ -133,7 +133,8 @@ def _grasp_forces(qp, state, command):
 
 def test_qp_keeps_feasible_grasps_in_the_pyramid_and_above_f_min(pro):
     rng = np.random.default_rng(15)
-    qp = QPInnerMap(pro, "daqp", friction=1.0, f_min=0.3)
+    # a heavy friction slack weight: the rows hold wherever the torque limits allow
+    qp = QPInnerMap(pro, "daqp", friction=1.0, f_min=0.3, friction_slack_weight=1e5)
     slope = qp.friction_cone.slope
     checked = 0
     for _ in range(40):
@@ -148,6 +149,27 @@ def test_qp_keeps_feasible_grasps_in_the_pyramid_and_above_f_min(pro):
         assert np.all(f_n >= 0.3 - 1e-6)
         assert np.all(f_t <= slope * np.sqrt(2) * f_n + 1e-6)  # inside the circumscribing cone
     assert checked >= 20
+
+
+def test_default_weights_report_the_friction_violation_as_slack(pro):
+    """With the default (lighter) friction slack weight the rows may give a little;
+    the largest row violation of the implied forces is then the reported slack."""
+    rng = np.random.default_rng(15)
+    qp = QPInnerMap(pro, "daqp")
+    worst_gap = 0.0
+    violated = 0
+    for _ in range(40):
+        state, command = random_case(pro, rng, grasp=True, scale=0.3, speed=0.0)
+        result, forces, normals = _grasp_forces(qp, state, command)
+        C, b = qp.friction_cone.force_rows(normals)
+        C_rows = (C @ forces[:, :, None])[:, :, 0] - b  # (k, rows) violation per row
+        friction_slack = qp.last_result.x[qp.last_result.n_u + pro.n_fingers :]
+        violation = C_rows.max(axis=1)  # per contact
+        violated += bool(violation.max() > 1e-6)
+        np.testing.assert_array_less(violation, friction_slack + 1e-7)
+        worst_gap = max(worst_gap, float(np.max(friction_slack - np.maximum(violation, 0))))
+    assert violated > 0  # the case the test is about does occur
+    assert worst_gap <= 1e-6  # the slack is exactly the violation, not more
 
 
 def test_unreachable_f_min_gives_in_limit_torque_and_slack(pro):

@@ -159,7 +159,7 @@ def test_proxsuite_warm_start_detects_bad_warm_starts():
     assert backend.cold_restarts > 0  # the table does contain bad warm starts
 
 
-@pytest.mark.parametrize("friction_slack_weight", [None, 10.0])
+@pytest.mark.parametrize("friction_slack_weight", [1e5, 10.0])
 @pytest.mark.parametrize("metric", ["cartesian", "joint"])
 def test_block_assembly_equals_the_generic_build(pro, metric, friction_slack_weight):
     rng = np.random.default_rng(11)

@@ -61,7 +61,7 @@ CONFIGS: dict[str, ControllerConfig] = {
             "qp",
             "triangle",
             "linear",
-            {"metric": "cartesian", "n_faces": 4},
+            {"metric": "cartesian", "n_faces": 4, "friction_slack_weight": 1e5},
         ),
         ControllerConfig("qp-triangle-nograsp", "qp", "triangle", "linear", {"grasp_term": False}),
     )
