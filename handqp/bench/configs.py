@@ -55,13 +55,17 @@ CONFIGS: dict[str, ControllerConfig] = {
         ControllerConfig("qp-triangle", "qp", "triangle", "linear"),
         ControllerConfig("qp-chuck", "qp", "chuck", "linear"),
         # ablations of the QP: DESIGN.md 3.2's Cartesian metric with a 4-face pyramid
-        # (the first QP shipped), and the QP without its grasp term
+        # and equal slack weights (the first QP shipped), the Cartesian metric with the
+        # default pyramid and weights, and the QP without its grasp term
         ControllerConfig(
             "qp-triangle-cartesian",
             "qp",
             "triangle",
             "linear",
             {"metric": "cartesian", "n_faces": 4, "friction_slack_weight": 1e5},
+        ),
+        ControllerConfig(
+            "qp-triangle-cartesian8", "qp", "triangle", "linear", {"metric": "cartesian"}
         ),
         ControllerConfig("qp-triangle-nograsp", "qp", "triangle", "linear", {"grasp_term": False}),
     )

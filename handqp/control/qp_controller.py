@@ -2,9 +2,13 @@ r"""QPInnerMap: the inner map F -> tau as a quadratic program.
 
 .. math::
 
-    \min_{u, s \ge 0} \; \sum_i w_i \|J_i u - F_i\|^2 + \lambda \|u\|^2
+    \min_{u, s \ge 0} \; \sum_i w_i \, T_i(u) + \lambda_c \|u\|^2
         + w_p \|u - u_{posture}\|^2 + w_o \|G D u - w_{des}\|^2 + \rho \|s\|^2
 
+with the seed's fingertip term :math:`T_i` in the joint metric (default,
+:math:`\|S_i u - u^*_i\|^2`, u*_i the seed's torque of finger i) or the Cartesian one
+(:math:`\|J_i u - F_i\|^2` with the damping :math:`\lambda_c = \lambda`), see
+:class:`~handqp.tasks.FingertipTask`,
 subject to the torque limits (hard bounds), the joint limits at torque level (soft)
 and, while a grasp is held, the friction pyramids and normal-force bounds of the
 contact forces f = D u (soft). The command is tau = h + u.
@@ -86,13 +90,13 @@ class QPInnerMap:
             slack [1/N^2]. The joint limits weigh far more (1e5 against 1e2): where the
             two conflict the QP gives up squeeze, not joint range (on benchmark seed 5
             equal weights of 1e5 let the QP push a joint 7.4 mrad past its limit at
-            full torque to hold a normal force; these weights: 0.5 mrad).
+            full torque to hold a normal force; these weights: 0.5 mrad over the same
+            first 4000 steps).
         contact_damping: epsilon [m^2] of the contact map D.
         closed_form_first: first compute the unconstrained minimiser and return it
             when it is feasible (exact). Off by default: in closed loop the seed's
             commands violate a limit on ~98 % of steps, so the check rarely saves the
-            solve, and DAQP returns the same minimiser in zero iterations
-            (benchmarks/step_timing.py, ``qp:daqp`` vs ``qp:daqp-shortcut``).
+            solve (benchmarks/step_timing.py, ``qp:daqp`` vs ``qp:daqp-shortcut``).
         block_structure: use the per-finger :class:`~handqp.solvers.block_qp.BlockQP`
             path when the hand allows it (False: generic :func:`build_qp` always).
         tasks, constraints: extra tasks and constraints added to the defaults.
@@ -141,10 +145,12 @@ class QPInnerMap:
             )
             for i in range(hand.n_fingers)
         ]
-        # The joint metric carries lambda inside the tasks; a joint that moves no tip
-        # would leave the Hessian singular there, so it then keeps the damping task.
+        # The joint metric carries lambda inside the tasks; a joint that moves no tip (or
+        # zero fingertip weights) would leave the Hessian singular, so it then keeps the
+        # damping task.
         covered = np.unique(np.concatenate(hand.finger_joints)).size == hand.nv
-        self.damping_task = DampingTask(0.0 if metric == "joint" and covered else damping)
+        regular = metric == "joint" and covered and fingertip_weight > 0
+        self.damping_task = DampingTask(0.0 if regular else damping)
         q_ref = hand.q_default if posture_reference is None else posture_reference
         self.posture_task = PostureTask(q_ref, weight=posture_weight)
         self.wrench_task = ObjectWrenchTask(wrench_weight, object_mass=object_mass)

@@ -10,7 +10,10 @@ lets a few BLAS/LAPACK calls do all fingers at once:
 
 .. math::
 
-    P_{uu} = 2 (J^T W J + (\lambda + w_p) I), \qquad q_u = -2 (J^T W F + w_p e),
+    P_{uu} = 2 (J^T W J + (\lambda + w_p) I), \qquad q_u = -2 (J^T W F + w_p e)
+
+in the Cartesian metric (in the joint metric :math:`P_{uu} = 2 (W + w_p I)` and
+:math:`q_u = -2 (W u^* + w_p e)` with u* the stacked pseudo-inverse torque),
 
 :math:`M^{-1}` and the contact map :math:`D = (J_c J_c^T + \epsilon_0 I)^{-1} J_c` by
 Cholesky solves, the friction rows as one product :math:`\mathrm{blkdiag}(C_i)\, D`.
@@ -127,8 +130,8 @@ class BlockQP:
             raise InvalidInput("BlockQP needs disjoint fingers covering all joints")
         if [t.finger for t in fingertip_tasks] != list(range(hand.n_fingers)):
             raise InvalidInput("BlockQP needs one FingertipTask per finger, in finger order")
-        if len({t.metric for t in fingertip_tasks}) != 1:
-            raise InvalidInput("BlockQP needs the same metric for every FingertipTask")
+        if len({(t.metric, t.damping) for t in fingertip_tasks}) != 1:
+            raise InvalidInput("BlockQP needs the same metric and damping for every FingertipTask")
         self.nv = hand.nv
         self.m = hand.n_fingers
         self.finger_joints = [np.asarray(j) for j in hand.finger_joints]
