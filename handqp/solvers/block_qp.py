@@ -28,7 +28,8 @@ parts (slack columns, slack Hessian, slack bounds) written once. Per step:
 
 Measured (benchmarks/step_timing.py): the generic, task-by-task build costs about 2x
 this path, and a numpy ``solve``/``inv`` costs several times a direct LAPACK call at
-this size, which is why the solves go through ``scipy.linalg.lapack``.
+this size, which is why the solves go through ``scipy.linalg.lapack``
+(:mod:`handqp.linalg`).
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from handqp.errors import InvalidInput
+from handqp.linalg import damped_least_squares, spd_solve
 from handqp.solvers.qp_problem import QPProblem
 from handqp.tasks.contact_map import contact_blocks
 
@@ -51,18 +53,7 @@ if TYPE_CHECKING:
     from handqp.tasks.fingertip_task import FingertipTask
     from handqp.tasks.posture_task import PostureTask
 
-__all__ = ["BlockQP", "spd_solve"]
-
-
-def spd_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Solve A X = B for a symmetric positive definite A (Cholesky, LAPACK ``posv``).
-
-    Falls back to a general LU solve when A is not numerically positive definite.
-    """
-    _, x, info = lapack.dposv(A, B)
-    if info != 0:
-        return np.linalg.solve(A, B)
-    return x
+__all__ = ["BlockQP"]
 
 
 class _Shape:
@@ -181,9 +172,7 @@ class BlockQP:
         if self.fingertip_tasks[0].metric == "joint":
             # sum_i w_i ||S_i u - u*_i||^2: H = diag(w per joint), rhs = w u*, where the
             # stacked pseudo-inverse is the per-finger one (J J^T is block diagonal)
-            jjt = J @ J.T
-            jjt.flat[:: jjt.shape[0] + 1] += self.fingertip_tasks[0].damping
-            rhs = J.T @ spd_solve(jjt, forces.ravel())
+            rhs = damped_least_squares(J, forces.ravel(), self.fingertip_tasks[0].damping)
             key = (weights, diagonal)
             if self._joint_hessian[0] != key:
                 per_joint = np.empty(self.nv)

@@ -8,32 +8,17 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from handqp.errors import InvalidInput
+from handqp.linalg import damped_least_squares
 from handqp.tasks.task import Task, check_weight
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["METRICS", "FingertipTask", "finger_torque"]
+__all__ = ["METRICS", "FingertipTask"]
 
 METRICS = ("cartesian", "joint")
 """The two metrics of :class:`FingertipTask`."""
-
-
-def finger_torque(
-    jacobian: np.ndarray, force: np.ndarray, damping: float, joints: np.ndarray
-) -> np.ndarray:
-    """The seed's torque of one finger on its joints: J^T (J J^T + damping I)^-1 F.
-
-    Args:
-        jacobian: the tip Jacobian J_i, shape (3, nv).
-        force: the command F_i, shape (3,).
-        damping: lambda.
-        joints: the finger's joint indices; the result has one entry per joint.
-    """
-    jjt = jacobian @ jacobian.T
-    jjt.flat[::4] += damping
-    return jacobian[:, joints].T @ np.linalg.solve(jjt, force)
 
 
 class FingertipTask(Task):
@@ -95,7 +80,7 @@ class FingertipTask(Task):
         if self.metric == "cartesian":
             return forces[self.finger]
         jacobian = state.tip_jacobians[self.finger]
-        return finger_torque(jacobian, forces[self.finger], self.damping, self.joints)
+        return damped_least_squares(jacobian, forces[self.finger], self.damping)[self.joints]
 
     def compute_jacobian(
         self, state: HandState, command: object, contacts: ContactMap | None = None
