@@ -121,3 +121,12 @@ def test_observation_contents(sim: Simulator) -> None:
     obs = sim.step(np.zeros(9))
     assert obs.step == 1 and obs.t == pytest.approx(0.001)
     assert obs.tip_forces.shape == (3, 3)
+
+
+def test_joint_limit_timeconst_sets_the_joint_stops(pro):
+    stiff = Simulator(pro, SceneConfig(joint_limit_timeconst=0.004))
+    np.testing.assert_array_equal(stiff.model.jnt_solref[: pro.nv, 0], 0.004)
+    default = Simulator(pro)
+    np.testing.assert_array_equal(default.model.jnt_solref[: pro.nv, 0], 0.02)  # MuJoCo's
+    with pytest.raises(InvalidInput, match="joint_limit_timeconst"):
+        SceneConfig(joint_limit_timeconst=0.0)

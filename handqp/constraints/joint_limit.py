@@ -38,7 +38,8 @@ class JointLimit(Constraint):
     can conflict with the torque limits) with one slack per finger, in [N m].
 
     Args:
-        hand: the hand (``q_min``, ``q_max`` [rad], ``v_max`` [rad/s], finger joints).
+        hand: the hand (``q_min``, ``q_max`` [rad], ``v_max`` [rad/s], finger joints);
+            its limits are copied at construction (the bounds' constants use them).
         horizon: T [s]. The default 5 ms (five 1 kHz control steps) makes the rows a
             safety net: on a seed-like TriFingerPro trajectory (benchmarks/step_timing.py)
             they are active at the optimum on 0% of steps at T = 5 ms, 55% at 10 ms, 87%
