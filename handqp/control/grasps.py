@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from handqp.checks import all_finite
+from handqp.control.vectors import norm as _norm
 from handqp.errors import InvalidInput
 
 __all__ = [
@@ -48,12 +49,6 @@ CUBE_HALF_SIZE: float = 0.0325
 
 FINGERTIP_RADIUS: float = 0.01
 """Radius of the TriFingerPro fingertip sphere [m]."""
-
-
-def _norm(x: np.ndarray) -> float:
-    """``np.linalg.norm(x)`` (2-norm, Frobenius for matrices), bit for bit, without its overhead."""
-    flat = x.ravel(order="K")
-    return math.sqrt(flat.dot(flat))
 
 
 def rotation_from_quaternion(quaternion: np.ndarray) -> np.ndarray:

@@ -19,25 +19,11 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from handqp.control.vectors import moved as _moved
+from handqp.control.vectors import norm as _norm
 from handqp.errors import InvalidInput
 
 __all__ = ["Interpolator", "LinearInterpolation", "MovingSubgoal", "NoInterpolation"]
-
-
-def _norm(x: np.ndarray) -> float:
-    """``np.linalg.norm(x)``, bit for bit, without its overhead on tiny arrays."""
-    flat = x.ravel(order="K")
-    return math.sqrt(flat.dot(flat))
-
-
-def _moved(a: np.ndarray, b: np.ndarray, distance: float) -> bool:
-    """``_norm(a - b) > distance`` for ``distance >= 0``, cheaply when ``a`` equals ``b``.
-
-    Equal entries subtract to exact zeros, whose norm is never above ``distance``; the
-    goal is the same on almost every step, and comparing lists of floats costs a
-    fraction of the array subtraction and norm.
-    """
-    return a.tolist() != b.tolist() and _norm(a - b) > distance
 
 
 def _vector(name: str, value: np.ndarray) -> np.ndarray:
