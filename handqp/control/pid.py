@@ -178,13 +178,17 @@ def _as_vector(name: str, value: np.ndarray) -> np.ndarray:
 
 
 class _Schedule:
-    """k_p growth: times ``factor`` every ``interval`` calls, at most ``max_increases``."""
+    """k_p growth: times ``factor`` every ``interval`` calls, at most ``max_increases``.
 
-    def __init__(self, k_p: float, factor: float, interval: int, max_increases: int) -> None:
-        self.k_p0 = k_p
-        self.factor = factor
-        self.interval = interval
-        self.max_increases = max_increases
+    Built from a :class:`PIDGains` or :class:`TipGains` (their k_p, gain_factor,
+    gain_interval and max_gain_increases).
+    """
+
+    def __init__(self, gains: PIDGains | TipGains) -> None:
+        self.k_p0 = gains.k_p
+        self.factor = gains.gain_factor
+        self.interval = gains.gain_interval
+        self.max_increases = gains.max_gain_increases
         self.reset()
 
     def reset(self) -> None:
@@ -214,9 +218,7 @@ class CubePID:
         if not isinstance(gains, PIDGains):
             raise InvalidInput(f"gains must be a PIDGains, got {type(gains).__name__}")
         self.gains = gains
-        self._schedule = _Schedule(
-            gains.k_p, gains.gain_factor, gains.gain_interval, gains.max_gain_increases
-        )
+        self._schedule = _Schedule(gains)
         self.reset()
 
     @property
@@ -337,9 +339,7 @@ class TipPD:
         if not isinstance(gains, TipGains):
             raise InvalidInput(f"gains must be a TipGains, got {type(gains).__name__}")
         self.gains = gains
-        self._schedule = _Schedule(
-            gains.k_p, gains.gain_factor, gains.gain_interval, gains.max_gain_increases
-        )
+        self._schedule = _Schedule(gains)
         self.reset()
 
     @property
