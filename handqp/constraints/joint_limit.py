@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 
 from handqp.constraints.constraint import Constraint, LinearConstraint
 from handqp.errors import InvalidInput
@@ -14,7 +15,38 @@ if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["JointLimit"]
+__all__ = ["JointLimit", "acceleration_bounds"]
+
+
+@njit(cache=True)
+def acceleration_bounds(
+    q: np.ndarray,
+    dq: np.ndarray,
+    constants: np.ndarray,
+    upper_pos: np.ndarray,
+    lower_pos: np.ndarray,
+    v_over_T: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """JointLimit's (lower, upper) acceleration bounds [rad/s^2] from its constants.
+
+    ``constants`` = (2 / T^2, 2 / T), ``upper_pos`` = 2 q_max / T^2, ``lower_pos`` =
+    2 q_min / T^2, ``v_over_T`` = v_max / T (see :class:`JointLimit`); compiled, so the
+    QP assembly (:mod:`handqp.solvers.block_kernel`) shares it.
+    """
+    c_pos = constants[0]
+    c_vel = constants[1]
+    n = q.shape[0]
+    lower = np.empty(n)
+    upper = np.empty(n)
+    for j in range(n):
+        # 2 (q_lim - q - dq T) / T^2 = 2 q_lim / T^2 - (2 q / T^2 + 2 dq / T)
+        drift = q[j] * c_pos + dq[j] * c_vel
+        dq_over_T = dq[j] * (0.5 * c_vel)
+        up = min(upper_pos[j] - drift, v_over_T[j] - dq_over_T)
+        low = max(lower_pos[j] - drift, -v_over_T[j] - dq_over_T)
+        upper[j] = up
+        lower[j] = min(low, up)  # never an empty set
+    return lower, upper
 
 
 class JointLimit(Constraint):
@@ -67,8 +99,7 @@ class JointLimit(Constraint):
         self.v_max = hand.v_max.copy()
         c_pos = 2.0 / (horizon * horizon)
         self._constants = (
-            c_pos,
-            2.0 / horizon,
+            np.array([c_pos, 2.0 / horizon]),
             c_pos * self.q_max,
             c_pos * self.q_min,
             self.v_max / horizon,
@@ -95,17 +126,12 @@ class JointLimit(Constraint):
 
     def acceleration_bounds(self, state: HandState) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper joint acceleration bounds [rad/s^2], lower <= upper always."""
-        # 2 (q_lim - q - dq T) / T^2 = 2 q_lim / T^2 - (2 q / T^2 + 2 dq / T), and
-        # (+-v_max - dq) / T = +-v_max / T - dq / T, with the constant parts precomputed
-        c_pos, c_vel, upper_pos, lower_pos, v_over_T = self._constants
-        dq = state.dq
-        drift = state.q * c_pos
-        drift += dq * c_vel
-        dq_over_T = dq * (0.5 * c_vel)
-        upper = np.minimum(upper_pos - drift, v_over_T - dq_over_T)
-        lower = np.maximum(lower_pos - drift, -v_over_T - dq_over_T)
-        np.minimum(lower, upper, out=lower)
-        return lower, upper
+        return acceleration_bounds(state.q, state.dq, *self._constants)
+
+    @property
+    def constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The bounds' precomputed constants, as :func:`acceleration_bounds` takes them."""
+        return self._constants
 
     def compute(
         self, state: HandState, command: object, contacts: ContactMap | None = None

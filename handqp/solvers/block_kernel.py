@@ -1,0 +1,242 @@
+r"""The compiled per-step assembly of :class:`~handqp.solvers.block_qp.BlockQP`.
+
+One call writes the whole step's QP (objective, joint-limit rows, friction rows,
+torque bounds) into BlockQP's preallocated arrays. At the size of a hand every numpy
+call costs about as much as its arithmetic (0.5-1 us each, some 40 per step), so the
+assembly is one function compiled by numba (``cache=True``: compiled once per
+installation, then loaded). The math is that of the task and constraint classes, term
+by term (see BlockQP and :func:`~handqp.solvers.build_qp.build_qp`, which the tests
+compare it with to 1e-12):
+
+* fingertip tasks, joint metric: :math:`P_{uu} = 2\,\mathrm{diag}(w_j + d)`,
+  :math:`q_u = -2 (w \odot u^* + r)` with :math:`u^*_i = J_i^T (J_i J_i^T +
+  \lambda I)^{-1} F_i` per finger; Cartesian metric: :math:`P_{uu} = 2 (\sum_i w_i
+  J_i^T J_i + d I)`, :math:`q_u = -2 (\sum_i w_i J_i^T F_i + r)`; d is the damping
+  and posture weight, r the posture term;
+* joint limits: rows :math:`\pm S M^{-1}` with :math:`S = \mathrm{diag}(M_{jj})`,
+  right-hand sides from :func:`~handqp.constraints.joint_limit.acceleration_bounds`;
+* friction rows :math:`C_c D_c` with the contact map :math:`D_c = (J_c J_c^T +
+  \epsilon_c I)^{-1} J_c` and ContactMap's variable damping :math:`\epsilon_c =
+  \epsilon_0 + \max(0, 1 - \lambda_{min}(J_c J_c^T) / \sigma_0^2)\,\epsilon_{sing}`;
+* torque bounds :math:`-\tau_{max} - h \le u \le \tau_{max} - h`.
+
+Every finger's tip block of J is its 3 rows over all nv columns (exact zeros outside
+its joints), so nothing here assumes where a finger's joints are.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from handqp.constraints.joint_limit import acceleration_bounds
+
+__all__ = ["OK", "NOT_POSITIVE_DEFINITE", "assemble"]
+
+OK = 0
+NOT_POSITIVE_DEFINITE = 1
+
+
+@njit(cache=True)
+def _cholesky(A: np.ndarray, L: np.ndarray) -> bool:
+    """Lower Cholesky factor of the SPD matrix A into L; False if A is not PD."""
+    n = A.shape[0]
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return False
+        d = np.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            t = A[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@njit(cache=True)
+def _cholesky_solve(L: np.ndarray, B: np.ndarray) -> None:
+    """Overwrite B (n x p) with A^-1 B given A = L L^T."""
+    n, p = B.shape
+    for c in range(p):
+        for i in range(n):
+            t = B[i, c]
+            for k in range(i):
+                t -= L[i, k] * B[k, c]
+            B[i, c] = t / L[i, i]
+        for i in range(n - 1, -1, -1):
+            t = B[i, c]
+            for k in range(i + 1, n):
+                t -= L[k, i] * B[k, c]
+            B[i, c] = t / L[i, i]
+
+
+@njit(cache=True)
+def _tip_gram(J: np.ndarray, row: int, eps: float, out: np.ndarray) -> None:
+    """out = J_r J_r^T + eps I for the 3 rows of J starting at ``row``."""
+    nv = J.shape[1]
+    for a in range(3):
+        for b in range(a, 3):
+            s = 0.0
+            for j in range(nv):
+                s += J[row + a, j] * J[row + b, j]
+            out[a, b] = s
+            out[b, a] = s
+        out[a, a] += eps
+
+
+@njit(cache=True)
+def assemble(
+    J: np.ndarray,
+    M: np.ndarray,
+    bias: np.ndarray,
+    q: np.ndarray,
+    dq: np.ndarray,
+    forces: np.ndarray,
+    tip_weights: np.ndarray,
+    joint_weights: np.ndarray,
+    diagonal: float,
+    damping: float,
+    joint_metric: bool,
+    extra_rhs: np.ndarray,
+    limit_constants: np.ndarray,
+    upper_pos: np.ndarray,
+    lower_pos: np.ndarray,
+    v_over_T: np.ndarray,
+    tau_max: np.ndarray,
+    contact_fingers: np.ndarray,
+    friction_rows: np.ndarray,
+    contact_options: np.ndarray,
+    P: np.ndarray,
+    qvec: np.ndarray,
+    G: np.ndarray,
+    h: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+) -> int:
+    """Write the step's QP into P, qvec, G, h, lb, ub (their u parts); a status code.
+
+    Args:
+        J: stacked tip Jacobians (3 m, nv); M: joint-space inertia (nv, nv), SPD;
+        bias: h = nle (nv,); q, dq: joint positions and velocities (nv,);
+        forces: stacked tip forces F (3 m,);
+        tip_weights: w_i per finger (m,); joint_weights: w of each joint's finger (nv,);
+        diagonal: damping task plus posture weight d; damping: lambda of the joint
+        metric; joint_metric: the fingertip tasks' metric; extra_rhs: r (nv,);
+        limit_constants, upper_pos, lower_pos, v_over_T: JointLimit's constants;
+        tau_max: torque limits (nv,);
+        contact_fingers: fingers in contact (k,), friction_rows: their C (k, rows, 3);
+        contact_options: (eps_0, sigma_0, eps_sing) of the contact map.
+
+    Returns:
+        OK, or NOT_POSITIVE_DEFINITE when M or a 3 x 3 solve is not numerically SPD
+        (then the arrays are partly written and must not be used).
+    """
+    nv = J.shape[1]
+    m = tip_weights.shape[0]
+    gram = np.empty((3, 3))
+    factor = np.empty((3, 3))
+    rhs3 = np.empty((3, 1))
+    # objective
+    for a in range(nv):
+        for b in range(nv):
+            P[a, b] = 0.0
+        qvec[a] = -2.0 * extra_rhs[a]
+    if joint_metric:
+        for a in range(nv):
+            P[a, a] = 2.0 * (joint_weights[a] + diagonal)
+        for i in range(m):
+            row = 3 * i
+            _tip_gram(J, row, damping, gram)
+            if not _cholesky(gram, factor):
+                return NOT_POSITIVE_DEFINITE
+            for a in range(3):
+                rhs3[a, 0] = forces[row + a]
+            _cholesky_solve(factor, rhs3)
+            w2 = 2.0 * tip_weights[i]
+            for j in range(nv):
+                s = J[row, j] * rhs3[0, 0] + J[row + 1, j] * rhs3[1, 0] + J[row + 2, j] * rhs3[2, 0]
+                qvec[j] -= w2 * s
+    else:
+        for a in range(nv):
+            P[a, a] = 2.0 * diagonal
+        for i in range(m):
+            row = 3 * i
+            w2 = 2.0 * tip_weights[i]
+            for a in range(nv):
+                ja0 = J[row, a]
+                ja1 = J[row + 1, a]
+                ja2 = J[row + 2, a]
+                if ja0 == 0.0 and ja1 == 0.0 and ja2 == 0.0:
+                    continue  # a joint of another finger
+                qvec[a] -= w2 * (ja0 * forces[row] + ja1 * forces[row + 1] + ja2 * forces[row + 2])
+                for b in range(nv):
+                    P[a, b] += w2 * (ja0 * J[row, b] + ja1 * J[row + 1, b] + ja2 * J[row + 2, b])
+    # joint limits: [S M^-1; -S M^-1] u <= [S a_up; -S a_low]
+    L = np.empty((nv, nv))
+    if not _cholesky(M, L):
+        return NOT_POSITIVE_DEFINITE
+    m_inv = np.zeros((nv, nv))
+    for a in range(nv):
+        m_inv[a, a] = 1.0
+    _cholesky_solve(L, m_inv)
+    lower, upper = acceleration_bounds(q, dq, limit_constants, upper_pos, lower_pos, v_over_T)
+    for a in range(nv):
+        scale = M[a, a]
+        for b in range(nv):
+            value = scale * m_inv[a, b]
+            G[a, b] = value
+            G[nv + a, b] = -value
+        h[a] = scale * upper[a]
+        h[nv + a] = -scale * lower[a]
+        lb[a] = -tau_max[a] - bias[a]
+        ub[a] = tau_max[a] - bias[a]
+    # friction rows of the fingers in contact: C_c D_c
+    eps0 = contact_options[0]
+    sigma0_sq = contact_options[1] * contact_options[1]
+    eps_sing = contact_options[2]
+    n_rows = friction_rows.shape[1]
+    D = np.empty((3, nv))
+    for c in range(contact_fingers.shape[0]):
+        row = 3 * contact_fingers[c]
+        _tip_gram(J, row, eps0, gram)
+        if not _cholesky(gram, factor):
+            return NOT_POSITIVE_DEFINITE
+        inverse = np.zeros((3, 3))
+        for a in range(3):
+            inverse[a, a] = 1.0
+        _cholesky_solve(factor, inverse)
+        # lambda_min(J J^T + eps_0 I) >= 1 / ||inverse||_F: when that clears sigma_0^2
+        # (the usual case) the variable damping is zero without an eigenvalue
+        if np.sum(inverse * inverse) * sigma0_sq * sigma0_sq > 1.0:
+            _tip_gram(J, row, 0.0, gram)
+            smallest = np.linalg.eigvalsh(gram)[0]
+            extra = max(0.0, 1.0 - smallest / sigma0_sq) * eps_sing
+            for a in range(3):
+                gram[a, a] += eps0 + extra
+            if not _cholesky(gram, factor):
+                return NOT_POSITIVE_DEFINITE
+            inverse[:, :] = 0.0
+            for a in range(3):
+                inverse[a, a] = 1.0
+            _cholesky_solve(factor, inverse)
+        for a in range(3):
+            for j in range(nv):
+                D[a, j] = (
+                    inverse[a, 0] * J[row, j]
+                    + inverse[a, 1] * J[row + 1, j]
+                    + inverse[a, 2] * J[row + 2, j]
+                )
+        base = 2 * nv + c * n_rows
+        for r in range(n_rows):
+            c0 = friction_rows[c, r, 0]
+            c1 = friction_rows[c, r, 1]
+            c2 = friction_rows[c, r, 2]
+            for j in range(nv):
+                G[base + r, j] = c0 * D[0, j] + c1 * D[1, j] + c2 * D[2, j]
+    return OK
