@@ -27,6 +27,7 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 
 from handqp.constraints.constraint import Constraint
 from handqp.constraints.friction_cone import FrictionCone
@@ -54,6 +55,23 @@ from handqp.tasks.task import Task, check_weight
 __all__ = ["QPInnerMap"]
 
 _FAST_TASKS = (FingertipTask, DampingTask, PostureTask)
+
+
+@njit(cache=True)
+def _clipped_command(bias: np.ndarray, u: np.ndarray, tau_max: np.ndarray):
+    """(tau, excess): tau = clip(bias + u) to +-tau_max, excess = max(|bias + u| - tau_max)
+    [N m] (NaN when bias + u is not finite; tau is then meaningless)."""
+    n = bias.shape[0]
+    tau = np.empty(n)
+    excess = -np.inf
+    for j in range(n):
+        raw = bias[j] + u[j]
+        if not np.isfinite(raw):
+            return tau, np.nan
+        limit = tau_max[j]
+        excess = max(excess, abs(raw) - limit)
+        tau[j] = min(max(raw, -limit), limit)
+    return tau, excess
 
 
 class QPInnerMap:
@@ -175,7 +193,6 @@ class QPInnerMap:
         self.last_result: QPResult | None = None
         self.stats = {"steps": 0, "qp_solves": 0, "fallbacks": 0, "final_clips": 0}
         self._contacts_cache: tuple | None = None
-        self._neg_tau_max = -hand.tau_max
         self.block: BlockQP | None = None
         if block_structure and BlockQP.supports(hand):
             self.block = BlockQP(
@@ -331,11 +348,10 @@ class QPInnerMap:
                     return self._fallback(state, command, f"{self.backend.name}: {result.status}")
                 u = result.u
                 slack = result.max_slack
-            raw = state.h + u
-            if not math.isfinite(raw.sum()):
+            tau, excess = _clipped_command(state.h, u, self.hand.tau_max)
+            if not math.isfinite(excess):
                 return self._fallback(state, command, "non-finite torque")
-            tau = np.minimum(np.maximum(raw, self._neg_tau_max), self.hand.tau_max)
-            clipped = bool((abs(raw) - self.hand.tau_max).max() > 1e-9)
+            clipped = excess > 1e-9
             if clipped:
                 self.stats["final_clips"] += 1
             return TorqueResult(

@@ -67,15 +67,19 @@ class QPBackend(ABC):
             ) from err
         elapsed = time.perf_counter() - start
         x = raw.x
+        n = problem.q.shape[0]
         found = bool(raw.solved and x is not None)
         if found:
-            x = np.asarray(x, dtype=float)
-            # a sum is finite iff every entry is (or it overflows: equally invalid)
-            found = x.shape == (problem.n,) and math.isfinite(x.sum())
+            if type(x) is not np.ndarray or x.dtype != np.float64:
+                x = np.asarray(x, dtype=float)
+            # a sum is finite iff every entry is (or it overflows: equally invalid); at
+            # this size Python's sum of the list costs less than numpy's reduction
+            values = x.tolist() if x.shape == (n,) else None
+            found = values is not None and math.isfinite(sum(values))
         if not found:
             return QPResult(
                 found=False,
-                x=np.full(problem.n, np.nan),
+                x=np.full(n, np.nan),
                 n_u=problem.n_u,
                 status=raw.status if raw.solved is False else f"invalid solution ({raw.status})",
                 solver=self.name,
@@ -83,7 +87,7 @@ class QPBackend(ABC):
                 setup_time=raw.setup_time,
                 solve_time=raw.solve_time or elapsed,
             )
-        slack = x[problem.n_u :]
+        slack = values[problem.n_u :]
         return QPResult(
             found=True,
             x=x,
@@ -91,7 +95,7 @@ class QPBackend(ABC):
             status=raw.status,
             solver=self.name,
             objective=problem.objective(x) if raw.objective is None else float(raw.objective),
-            max_slack=float(slack.max()) if slack.size else 0.0,
+            max_slack=max(slack) if slack else 0.0,
             iterations=raw.iterations,
             setup_time=raw.setup_time,
             solve_time=raw.solve_time or elapsed,
