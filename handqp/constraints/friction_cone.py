@@ -2,9 +2,11 @@ r"""FrictionCone: keep each grasp contact force in an inscribed friction pyramid
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 
 from handqp.constraints.constraint import Constraint, LinearConstraint
 from handqp.errors import InvalidInput
@@ -13,7 +15,7 @@ if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["FrictionCone", "tangent_basis"]
+__all__ = ["FrictionCone", "pyramid_rows", "tangent_basis"]
 
 
 def tangent_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -52,6 +54,38 @@ def _tangents(n: np.ndarray) -> np.ndarray:
     basis[1, :, 1] = sign + y * y * a
     basis[1, :, 2] = -y
     return basis
+
+
+@njit(cache=True, error_model="numpy")
+def pyramid_rows(
+    normals: np.ndarray, cos: np.ndarray, sin: np.ndarray, slope: float, out: np.ndarray
+) -> None:
+    """FrictionCone's rows on the tip force of each contact, written into ``out``.
+
+    Args:
+        normals: contact normals (k, 3), any non-zero length (normalised here).
+        cos, sin: cos and sin of the face angles 2 pi j / n_faces (n_faces,).
+        slope: the pyramid's slope mu'.
+        out: (k, n_faces + 2, 3): per contact the faces d_j - mu' n, then -n and n.
+    """
+    n_faces = cos.shape[0]
+    for i in range(normals.shape[0]):
+        x, y, z = normals[i, 0], normals[i, 1], normals[i, 2]
+        length = math.sqrt(x * x + y * y + z * z)
+        x, y, z = x / length, y / length, z / length
+        # tangents of Duff et al. (2017), as _tangents
+        sign = math.copysign(1.0, z)
+        a = -1.0 / (sign + z)
+        b = x * y * a
+        t1x, t1y, t1z = 1.0 + sign * x * x * a, sign * b, -sign * x
+        t2x, t2y, t2z = b, sign + y * y * a, -y
+        for j in range(n_faces):
+            c, s = cos[j], sin[j]
+            out[i, j, 0] = (c * t1x + s * t2x) - slope * x
+            out[i, j, 1] = (c * t1y + s * t2y) - slope * y
+            out[i, j, 2] = (c * t1z + s * t2z) - slope * z
+        out[i, n_faces, 0], out[i, n_faces, 1], out[i, n_faces, 2] = -x, -y, -z
+        out[i, n_faces + 1, 0], out[i, n_faces + 1, 1], out[i, n_faces + 1, 2] = x, y, z
 
 
 class FrictionCone(Constraint):
@@ -110,13 +144,24 @@ class FrictionCone(Constraint):
         angles = 2.0 * np.pi * np.arange(self.n_faces) / self.n_faces
         self._cos = np.cos(angles)
         self._sin = np.sin(angles)
-        self._face_weights = np.stack([self._cos, self._sin], axis=1)  # (k_faces, 2)
         self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None
 
     @property
     def slope(self) -> float:
         """mu' = margin * mu * cos(pi / k), the inscribed pyramid's slope."""
         return self.margin * self.friction * float(np.cos(np.pi / self.n_faces))
+
+    @property
+    def face_angles(self) -> tuple[np.ndarray, np.ndarray]:
+        """cos and sin of the face angles 2 pi j / n_faces, as :func:`pyramid_rows` takes."""
+        return self._cos, self._sin
+
+    def bounds(self) -> np.ndarray:
+        """The rows' right-hand side b per contact: zeros, then -f_min and f_max."""
+        b = np.zeros(self.n_faces + 2)
+        b[self.n_faces] = -self.f_min
+        b[self.n_faces + 1] = self.f_max
+        return b
 
     def is_active(self, command: object, contacts: ContactMap | None = None) -> bool:
         """Active while a grasp is held and the contact map has normals."""
@@ -137,17 +182,9 @@ class FrictionCone(Constraint):
         key = normals.tobytes()
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1], self._cache[2]
-        n = normals / np.sqrt(np.einsum("ij,ij->i", normals, normals))[:, None]
-        k = n.shape[0]
-        basis = _tangents(n).reshape(2, 3 * k)
-        faces = (self._face_weights @ basis).reshape(self.n_faces, k, 3).transpose(1, 0, 2)
-        C = np.empty((k, self.n_faces + 2, 3))
-        np.subtract(faces, self.slope * n[:, None, :], out=C[:, : self.n_faces])
-        C[:, self.n_faces] = -n
-        C[:, self.n_faces + 1] = n
-        b = np.zeros(self.n_faces + 2)
-        b[self.n_faces] = -self.f_min
-        b[self.n_faces + 1] = self.f_max
+        C = np.empty((normals.shape[0], self.n_faces + 2, 3))
+        pyramid_rows(np.ascontiguousarray(normals), self._cos, self._sin, self.slope, C)
+        b = self.bounds()
         self._cache = (key, C, b)
         return C, b
 

@@ -192,7 +192,7 @@ class QPInnerMap:
         self.workspace = QPWorkspace()
         self.last_result: QPResult | None = None
         self.stats = {"steps": 0, "qp_solves": 0, "fallbacks": 0, "final_clips": 0}
-        self._contacts_cache: tuple | None = None
+        self._finger_sets: dict[tuple[int, ...], np.ndarray] = {}
         self.block: BlockQP | None = None
         if block_structure and BlockQP.supports(hand):
             self.block = BlockQP(
@@ -222,25 +222,40 @@ class QPInnerMap:
         """All constraints, in assembly order."""
         return [self.torque_limit, self.joint_limit, self.friction_cone, *self.extra_constraints]
 
-    def _contacts(self, command: CartesianCommand) -> tuple[np.ndarray, np.ndarray] | None:
-        """(fingers, unit normals) in contact while a grasp is held, else None."""
+    def _contact_rows(self, command: CartesianCommand) -> tuple[np.ndarray, np.ndarray] | None:
+        """(fingers, their rows of ``command.contact_normals``, not normalised) while a
+        grasp is held, else None. A finger is in contact when its row is finite and
+        longer than 1e-9."""
         if not command.grasp_held or command.contact_normals is None:
             return None
-        key = np.asarray(command.contact_normals).tobytes()
-        cached = self._contacts_cache
-        if cached is not None and cached[0] == key:
-            fingers, normals = cached[1], cached[2]
-        else:
-            normals = np.asarray(command.contact_normals, dtype=float)
-            if normals.shape != (self.hand.n_fingers, 3):
-                raise InvalidInput(f"contact_normals must have shape ({self.hand.n_fingers}, 3)")
-            norms = np.sqrt(np.einsum("ij,ij->i", normals, normals))
-            fingers = np.flatnonzero(np.isfinite(norms) & (norms > 1e-9))
-            normals = normals[fingers] / norms[fingers, None]
-            self._contacts_cache = (key, fingers, normals)
-        if fingers.size == 0:
+        normals = command.contact_normals
+        if type(normals) is not np.ndarray or normals.dtype != np.float64:
+            normals = np.asarray(normals, dtype=float)
+        if normals.shape != (self.hand.n_fingers, 3):
+            raise InvalidInput(f"contact_normals must have shape ({self.hand.n_fingers}, 3)")
+        # plain floats: the normals change every step in closed loop, and at this size
+        # numpy's norm and mask calls cost more than the loop
+        valid = tuple(
+            i
+            for i, (x, y, z) in enumerate(normals.tolist())
+            if (length_sq := x * x + y * y + z * z) > 1e-18 and math.isfinite(length_sq)
+        )
+        if not valid:
             return None
-        return fingers, normals
+        fingers = self._finger_sets.get(valid)
+        if fingers is None:
+            fingers = self._finger_sets.setdefault(valid, np.array(valid, dtype=np.int64))
+        if len(valid) == self.hand.n_fingers:
+            return fingers, normals
+        return fingers, normals[fingers]
+
+    def _contacts(self, command: CartesianCommand) -> tuple[np.ndarray, np.ndarray] | None:
+        """(fingers, unit normals) in contact while a grasp is held, else None."""
+        found = self._contact_rows(command)
+        if found is None:
+            return None
+        fingers, normals = found
+        return fingers, normals / np.sqrt(np.einsum("ij,ij->i", normals, normals))[:, None]
 
     def contact_map(self, state: HandState, command: CartesianCommand) -> ContactMap | None:
         """The contact map of the fingers in contact while a grasp is held, else None.
@@ -312,7 +327,7 @@ class QPInnerMap:
             # a sum is finite iff every entry is (or it overflows: equally invalid)
             if forces.shape != (self.hand.n_fingers, 3) or not math.isfinite(forces.sum()):
                 return self._fallback(state, command, "invalid command")
-            found = self._contacts(command) if self.grasp_term else None
+            found = self._contact_rows(command) if self.grasp_term else None
             block = self.block
             u = None
             slack = 0.0

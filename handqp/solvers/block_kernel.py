@@ -15,9 +15,11 @@ compare it with to 1e-12):
   and posture weight, r the posture term;
 * joint limits: rows :math:`\pm S M^{-1}` with :math:`S = \mathrm{diag}(M_{jj})`,
   right-hand sides from :func:`~handqp.constraints.joint_limit.acceleration_bounds`;
-* friction rows :math:`C_c D_c` with the contact map :math:`D_c = (J_c J_c^T +
-  \epsilon_c I)^{-1} J_c` and ContactMap's variable damping :math:`\epsilon_c =
-  \epsilon_0 + \max(0, 1 - \lambda_{min}(J_c J_c^T) / \sigma_0^2)\,\epsilon_{sing}`;
+* friction rows :math:`C_c D_c u \le b` (C_c from
+  :func:`~handqp.constraints.friction_cone.pyramid_rows`) with the contact map
+  :math:`D_c = (J_c J_c^T + \epsilon_c I)^{-1} J_c` and ContactMap's variable damping
+  :math:`\epsilon_c = \epsilon_0 + \max(0, 1 - \lambda_{min}(J_c J_c^T) / \sigma_0^2)
+  \,\epsilon_{sing}`;
 * torque bounds :math:`-\tau_{max} - h \le u \le \tau_{max} - h`.
 
 Every finger's tip block of J is its 3 rows over all nv columns (exact zeros outside
@@ -29,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from handqp.constraints.friction_cone import pyramid_rows
 from handqp.constraints.joint_limit import acceleration_bounds
 
 __all__ = ["OK", "NOT_POSITIVE_DEFINITE", "assemble"]
@@ -110,7 +113,10 @@ def assemble(
     v_over_T: np.ndarray,
     tau_max: np.ndarray,
     contact_fingers: np.ndarray,
-    friction_rows: np.ndarray,
+    contact_normals: np.ndarray,
+    face_cos: np.ndarray,
+    face_sin: np.ndarray,
+    friction_bounds: np.ndarray,
     contact_options: np.ndarray,
     P: np.ndarray,
     qvec: np.ndarray,
@@ -130,8 +136,10 @@ def assemble(
         metric; joint_metric: the fingertip tasks' metric; extra_rhs: r (nv,);
         limit_constants, upper_pos, lower_pos, v_over_T: JointLimit's constants;
         tau_max: torque limits (nv,);
-        contact_fingers: fingers in contact (k,), friction_rows: their C (k, rows, 3);
-        contact_options: (eps_0, sigma_0, eps_sing) of the contact map.
+        contact_fingers: fingers in contact (k,), contact_normals: their normals (k, 3);
+        face_cos, face_sin, friction_bounds: FrictionCone's face angles and its
+        (slope, f_min, f_max); contact_options: (eps_0, sigma_0, eps_sing) of the
+        contact map.
 
     Returns:
         OK, or NOT_POSITIVE_DEFINITE when M or a 3 x 3 solve is not numerically SPD
@@ -200,7 +208,10 @@ def assemble(
     eps0 = contact_options[0]
     sigma0_sq = contact_options[1] * contact_options[1]
     eps_sing = contact_options[2]
-    n_rows = friction_rows.shape[1]
+    n_faces = face_cos.shape[0]
+    n_rows = n_faces + 2
+    friction_rows = np.empty((contact_fingers.shape[0], n_rows, 3))
+    pyramid_rows(contact_normals, face_cos, face_sin, friction_bounds[0], friction_rows)
     D = np.empty((3, nv))
     for c in range(contact_fingers.shape[0]):
         row = 3 * contact_fingers[c]
@@ -213,7 +224,11 @@ def assemble(
         _cholesky_solve(factor, inverse)
         # lambda_min(J J^T + eps_0 I) >= 1 / ||inverse||_F: when that clears sigma_0^2
         # (the usual case) the variable damping is zero without an eigenvalue
-        if np.sum(inverse * inverse) * sigma0_sq * sigma0_sq > 1.0:
+        norm_sq = 0.0
+        for a in range(3):
+            for b in range(3):
+                norm_sq += inverse[a, b] * inverse[a, b]
+        if norm_sq * sigma0_sq * sigma0_sq > 1.0:
             _tip_gram(J, row, 0.0, gram)
             smallest = np.linalg.eigvalsh(gram)[0]
             extra = max(0.0, 1.0 - smallest / sigma0_sq) * eps_sing
@@ -239,4 +254,7 @@ def assemble(
             c2 = friction_rows[c, r, 2]
             for j in range(nv):
                 G[base + r, j] = c0 * D[0, j] + c1 * D[1, j] + c2 * D[2, j]
+            h[base + r] = 0.0
+        h[base + n_faces] = -friction_bounds[1]
+        h[base + n_faces + 1] = friction_bounds[2]
     return OK

@@ -76,7 +76,6 @@ class _Shape:
             self.G[friction_rows, nv + m + np.repeat(np.arange(k), n_rows)] = -1.0
         self.slack_diag = np.arange(nv, n) * (n + 1)
         self.slack_weights: tuple[float, float] | None = None
-        self.friction_rhs: np.ndarray | None = None
         layout = {"1:JointLimit": slice(nv, nv + m)}
         if k:
             layout["2:FrictionCone"] = slice(nv + m, n)
@@ -135,9 +134,9 @@ class BlockQP:
         self._weights: tuple = (None, None, None)  # key, per finger, per joint
         self._zero_rhs = np.zeros(self.nv)
         self._no_fingers = np.zeros(0, dtype=np.int64)
-        self._no_rows: dict[int, np.ndarray] = {}
+        self._no_normals = np.zeros((0, 3))
         self._shapes: dict[tuple[tuple[int, ...], int], _Shape] = {}
-        self._contact_key: tuple | None = None  # (fingers array, its tuple)
+        self._contact_key: tuple | None = None  # (fingers given, as int64, as tuple)
         self._shape: _Shape | None = None  # the step's, set by prepare()
 
     @staticmethod
@@ -176,8 +175,8 @@ class BlockQP:
         forces: np.ndarray,
         contacts: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
-        """Assemble the step's QP; with ``contacts`` = (fingers, unit normals) the
-        friction rows of those fingers.
+        """Assemble the step's QP; with ``contacts`` = (fingers, normals) the friction
+        rows of those fingers (normals of any non-zero length, one row per finger).
 
         Raises:
             InvalidInput: M or a tip's J J^T is not numerically positive definite
@@ -186,23 +185,21 @@ class BlockQP:
         self._shape = None
         n_rows = self.friction_cone.n_faces + 2
         if contacts is None:
-            fingers, key = self._no_fingers, ()
-            C = self._no_rows.get(n_rows)
-            if C is None:
-                C = self._no_rows.setdefault(n_rows, np.zeros((0, n_rows, 3)))
+            fingers, normals, key = self._no_fingers, self._no_normals, ()
         else:
             fingers, normals = contacts
             cached = self._contact_key
             if cached is not None and cached[0] is fingers:
-                key = cached[1]
+                fingers, key = cached[1], cached[2]
             else:
-                key = tuple(int(i) for i in fingers)
-                self._contact_key = (fingers, key)
-            C, b = self.friction_cone.force_rows(normals)
+                given = fingers
+                fingers = np.asarray(fingers, dtype=np.int64)
+                key = tuple(fingers.tolist())
+                self._contact_key = (given, fingers, key)
+            if normals.shape != (len(key), 3):
+                raise InvalidInput(f"need one normal per finger in contact, got {normals.shape}")
         shape = self._get_shape(key, n_rows)
-        if key and shape.friction_rhs is not b:
-            shape.h[2 * self.nv :] = np.tile(b, len(key))
-            shape.friction_rhs = b
+        cone = self.friction_cone
         tip_weights, joint_weights = self._finger_weights()
         w_p = self.posture_task.weight
         extra = self._zero_rhs
@@ -224,8 +221,10 @@ class BlockQP:
             extra,
             *self.joint_limit.constants,
             self.tau_max,
-            np.asarray(fingers, dtype=np.int64),
-            C,
+            fingers,
+            np.ascontiguousarray(normals, dtype=float),
+            *cone.face_angles,
+            np.array((cone.slope, cone.f_min, cone.f_max)),
             self.contact_options,
             shape.P_uu,
             shape.q_u,
