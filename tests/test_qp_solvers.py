@@ -200,3 +200,18 @@ def test_daqp_failed_warm_start_is_repeated_cold():
     assert result.found and backend.cold_restarts == 1
     np.testing.assert_allclose(result.x, _reference(1), atol=1e-9)
     assert (problem.n, problem.n_rows) not in backend._models  # the failed state is dropped
+
+
+def test_daqp_warm_updates_follow_hessian_changes():
+    """The persistent model skips an unchanged Hessian; a changed one must reach DAQP."""
+    from handqp.solvers.daqp_backend import DaqpBackend
+
+    warm, cold = DaqpBackend(), DaqpBackend(warm_start=False)
+    for index, problem in enumerate(PROBLEMS[:60]):
+        changed = problem.copy()
+        if index % 3 == 1:  # every third problem of a shape gets another Hessian
+            changed.P[:9, :9] *= 4.0
+        expected = cold.solve(changed)
+        result = warm.solve(changed)
+        assert result.found and expected.found
+        np.testing.assert_allclose(result.x, expected.x, atol=1e-8)

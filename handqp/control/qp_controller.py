@@ -204,6 +204,7 @@ class QPInnerMap:
                 self.friction_cone,
                 contact_options=(self.contact_damping, 0.02, 1e-4),
             )
+            _clipped_command(hand.tau_max, -hand.tau_max, hand.tau_max)  # compiled now
 
     @property
     def tasks(self) -> list[Task]:

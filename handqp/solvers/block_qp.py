@@ -138,6 +138,16 @@ class BlockQP:
         self._shapes: dict[tuple[tuple[int, ...], int], _Shape] = {}
         self._contact_key: tuple | None = None  # (fingers given, as int64, as tuple)
         self._shape: _Shape | None = None  # the step's, set by prepare()
+        self._warm_up(hand)
+
+    def _warm_up(self, hand: HandModel) -> None:
+        """Load (or compile, the first time after installation) the compiled assembly
+        now, at the default pose, rather than inside the first control step."""
+        state = hand.state(hand.q_default, np.zeros(hand.nv))
+        forces = np.zeros((self.m, 3))
+        normals = np.tile([0.0, 0.0, 1.0], (self.m, 1))
+        self.prepare(state, forces, (np.arange(self.m), normals))
+        self._shape = None
 
     @staticmethod
     def supports(hand: HandModel) -> bool:

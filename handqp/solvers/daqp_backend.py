@@ -17,7 +17,8 @@ class DaqpBackend(QPBackend):
     rows G x <= h after them. The model of a problem shape is set up once and then
     updated with the new data, which warm-starts the active set from the previous
     solve (on seed-like closed-loop problems: ~1.2 iterations instead of ~4.5, and
-    about 20 % less time per call; the solution is exact either way). A warm-started
+    about 20 % less time per call; the solution is exact either way); an unchanged
+    Hessian is not passed again, so DAQP keeps its factorisation. A warm-started
     solve that fails is repeated cold. At a singular finger pose the Hessian's smallest
     eigenvalue is the damping (2e-6) and DAQP can wrongly report a soft (always
     feasible) QP infeasible; a failed cold solve is therefore retried once with
@@ -46,6 +47,7 @@ class DaqpBackend(QPBackend):
         self.cold_restarts = 0
         self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._models: dict[tuple[int, int], object] = {}
+        self._hessians: dict[tuple[int, int], bytes] = {}  # P of each model, as bytes
 
     def _cold(self, problem: QPProblem, G: np.ndarray, upper: np.ndarray, lower: np.ndarray):
         """A solve from scratch, retried with proximal regularisation if it fails."""
@@ -77,8 +79,16 @@ class DaqpBackend(QPBackend):
                     model.settings = self.settings
                 model.setup(problem.P, problem.q, G, upper, lower)
                 self._models[key] = model
+                self._hessians[key] = problem.P.tobytes()
             else:
-                model.update(H=problem.P, f=problem.q, A=G, bupper=upper, blower=lower)
+                # an unchanged Hessian (the joint metric's is constant) is not passed:
+                # DAQP then keeps its factorisation
+                hessian = problem.P.tobytes()
+                if hessian == self._hessians[key]:
+                    model.update(f=problem.q, A=G, bupper=upper, blower=lower)
+                else:
+                    model.update(H=problem.P, f=problem.q, A=G, bupper=upper, blower=lower)
+                    self._hessians[key] = hessian
             result = model.solve()
             if result[2] not in (1, 2):
                 self.cold_restarts += 1
