@@ -82,6 +82,45 @@ def test_aggregate_groups_and_sums() -> None:
     assert entry["first_goal_reached"] == 1 and entry["time_to_first_goal_s_median"] == 2.0
 
 
+def test_paired_difference_by_hand() -> None:
+    from handqp.bench.comparison import paired_difference
+
+    d = paired_difference([-90.0, -110.0, -95.0, -80.0], [-100.0, -100.0, -100.0, -100.0])
+    # differences 10, -10, 5, 20: mean 6.25, sample std 12.5, t(0.975, 3) = 3.1824
+    assert d["n"] == 4 and d["better"] == 3 and d["worse"] == 1
+    assert d["mean"] == pytest.approx(6.25)
+    assert d["se"] == pytest.approx(6.25)
+    assert d["ci_low"] == pytest.approx(6.25 - 3.182446305 * 6.25)
+    assert d["ci_high"] == pytest.approx(6.25 + 3.182446305 * 6.25)
+    assert math.isnan(paired_difference([1.0], [0.0])["se"])
+
+
+def test_paired_comparisons_pair_seeds_with_the_matching_baseline() -> None:
+    from handqp.bench.comparison import baseline_of, paired_comparisons
+
+    assert baseline_of("qp-triangle") == "pinv-triangle"
+    assert baseline_of("qp-chuck") == "pinv-chuck"
+    assert baseline_of("qp-triangle-nograsp") == "pinv-triangle"
+    assert baseline_of("pinv-triangle") is None
+
+    def episode(config: str, seed: int, reward: float) -> dict[str, object]:
+        return {"variant": "nominal", "config": config, "seed": seed, "cumulative_reward": reward}
+
+    episodes = [
+        episode("pinv-triangle", 0, -100.0),
+        episode("pinv-triangle", 1, -300.0),
+        episode("qp-triangle", 1, -250.0),
+        episode("qp-triangle", 2, -1.0),  # no baseline episode: not paired
+        episode("pinv-chuck", 0, -500.0),
+        episode("qp-chuck", 0, -700.0),
+    ]
+    paired = paired_comparisons(episodes)["nominal"]
+    assert paired["qp-triangle - pinv-triangle"]["n"] == 1
+    assert paired["qp-triangle - pinv-triangle"]["mean"] == 50.0
+    assert paired["qp-chuck - pinv-chuck"]["mean"] == -200.0
+    assert paired["qp-chuck - pinv-chuck"]["worse"] == 1
+
+
 def test_perimeter_variant_keeps_timing_and_moves_goals_out() -> None:
     nominal = variant_trajectory(VARIANTS["nominal"], 3)
     perimeter = variant_trajectory(VARIANTS["perimeter"], 3)
@@ -110,6 +149,7 @@ def test_cli_two_short_episodes_end_to_end(tmp_path, capsys) -> None:
     text = capsys.readouterr().out
     assert "| pinv-triangle |" in text and "| qp-triangle |" in text
     assert "seed paper: PyBullet sim" in text
+    assert "| nominal | qp-triangle - pinv-triangle | 2 |" in text
     data = json.loads((out / "results.json").read_text())
     episodes = data["episodes"]
     assert [(e["config"], e["seed"]) for e in episodes] == [
@@ -120,6 +160,10 @@ def test_cli_two_short_episodes_end_to_end(tmp_path, capsys) -> None:
     ]
     assert all(e["steps"] == 300 for e in episodes)
     assert data["summary"]["nominal"]["qp-triangle"]["torque_limit_excess_Nm"] == 0.0
+    paired = data["paired"]["nominal"]["qp-triangle - pinv-triangle"]
+    by_seed = {(e["config"], e["seed"]): e["cumulative_reward"] for e in episodes}
+    differences = [by_seed["qp-triangle", s] - by_seed["pinv-triangle", s] for s in (0, 1)]
+    assert paired["mean"] == pytest.approx(np.mean(differences))
     assert (out / "plots" / "reward_nominal.png").stat().st_size > 1000
     assert (out / "plots" / "episode_nominal.png").stat().st_size > 1000
     # Same seed, same numbers; and the rerun resumes from the stored episodes.

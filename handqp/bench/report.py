@@ -7,7 +7,9 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-__all__ = ["SEED_PAPER_ROWS", "markdown_table", "write_plots", "write_report"]
+from handqp.bench.comparison import paired_comparisons
+
+__all__ = ["SEED_PAPER_ROWS", "markdown_table", "paired_table", "write_plots", "write_report"]
 
 SEED_PAPER_ROWS = (
     ("seed paper: PyBullet sim, CPC chuck (CG)", -7270.249, -6113.044, 2799.856),
@@ -64,6 +66,33 @@ def markdown_table(table: dict[str, dict[str, dict[str, object]]]) -> str:
         "real robot, not MuJoCo) for scale; they were not run here."
     )
     return "\n".join(lines) + "\n"
+
+
+def paired_table(paired: dict[str, dict[str, dict[str, float]]]) -> str:
+    """The paired QP - pseudo-inverse differences (:mod:`handqp.bench.comparison`)."""
+    if not paired:
+        return ""
+    lines = [
+        "### Paired: QP minus its pseudo-inverse baseline, per seed",
+        "",
+        "| variant | comparison | n | mean difference | standard error | 95 % interval "
+        "| QP better / worse |",
+        "|" + "---|" * 7,
+    ]
+    for variant, rows in paired.items():
+        for name, d in rows.items():
+            lines.append(
+                f"| {variant} | {name} | {d['n']} | {_fmt(d['mean'])} | {_fmt(d['se'])} | "
+                f"{_fmt(d['ci_low'])} .. {_fmt(d['ci_high'])} | {d['better']} / {d['worse']} |"
+            )
+    lines += [
+        "",
+        "Difference of cumulative rewards on the same trajectories (positive: the QP "
+        "is better); an interval that contains 0 means the benchmark cannot tell the "
+        "two apart.",
+        "",
+    ]
+    return "\n".join(lines)
 
 
 def write_plots(
@@ -132,12 +161,13 @@ def write_report(
 ) -> dict[str, Path]:
     """Write ``results.md``, ``results.json`` and the plots into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
+    paired = paired_comparisons(episodes)
     md = out / "results.md"
-    md.write_text(f"Command: `{command}`\n\n" + markdown_table(table))
+    md.write_text(f"Command: `{command}`\n\n" + markdown_table(table) + "\n" + paired_table(paired))
     js = out / "results.json"
     js.write_text(
         json.dumps(
-            {"command": command, "summary": table, "episodes": list(episodes)},
+            {"command": command, "summary": table, "paired": paired, "episodes": list(episodes)},
             indent=1,
             default=float,
         )
