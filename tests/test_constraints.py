@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from qp_cases import random_case
@@ -66,6 +68,44 @@ def test_joint_limit_rows_are_soft_with_one_slack_per_finger(pro):
     assert set(rows.slack_index.tolist()) == {0, 1, 2}
     hard = JointLimit(pro, soft=False).compute(state, None)
     assert hard.slack_index is None
+
+
+def test_joint_limit_rows_predict_with_the_measured_tip_forces(pro):
+    """Rows with measured forces f: G u <= h holds iff the contact-free rows hold at
+    u + J^T f (the dynamics M ddq = u + J^T f), and f = 0 or the switch off changes
+    nothing."""
+    rng = np.random.default_rng(14)
+    aware = JointLimit(pro, horizon=0.02)
+    free = JointLimit(pro, horizon=0.02, measured_forces=False)
+    for _ in range(30):
+        state, command = random_case(pro, rng, grasp=True)
+        forces = rng.normal(0.0, 2.0, (3, 3))
+        measured = replace(command, tip_forces=forces)
+        rows = aware.compute(state, measured)
+        reference = free.compute(state, measured)
+        u = rng.normal(0.0, 0.3, pro.nv)
+        tau_ext = state.jacobian.T @ forces.ravel()
+        np.testing.assert_allclose(rows.G, reference.G)
+        np.testing.assert_allclose(
+            rows.G @ u - rows.h, reference.G @ (u + tau_ext) - reference.h, atol=1e-9
+        )
+        assert aware.violation(u, state, measured) == pytest.approx(
+            free.violation(u + tau_ext, state, measured), abs=1e-9
+        )
+        zero = aware.compute(state, replace(command, tip_forces=np.zeros((3, 3))))
+        np.testing.assert_allclose(zero.h, reference.h, atol=1e-12)
+        np.testing.assert_allclose(aware.compute(state, command).h, reference.h, atol=1e-12)
+
+
+@pytest.mark.parametrize("bad", [np.full((3, 3), np.nan), np.zeros((2, 3))])
+def test_joint_limit_rejects_bad_tip_forces(pro, bad):
+    state, command = random_case(pro, np.random.default_rng(15), grasp=True)
+    with pytest.raises(InvalidInput, match="tip_forces"):
+        JointLimit(pro).compute(state, replace(command, tip_forces=bad))
+    # inside the control loop the QP falls back instead, and says why
+    result = QPInnerMap(pro).torque(state, replace(command, tip_forces=bad))
+    assert result.fallback and "tip_forces" in result.status
+    assert np.all(np.abs(result.tau) <= pro.tau_max)
 
 
 def test_joint_limit_rejects_bad_horizon(pro):

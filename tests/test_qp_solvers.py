@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -166,12 +167,16 @@ def test_block_assembly_equals_the_generic_build(pro, metric, friction_slack_wei
     qp = QPInnerMap(
         pro, posture_weight=0.3, metric=metric, friction_slack_weight=friction_slack_weight
     )
-    for k in range(30):
+    for k in range(40):
         state, command = random_case(pro, rng, grasp=k % 2 == 0, scale=1.0, speed=1.0)
+        if k % 4 >= 2:  # measured tip forces in the joint-limit rows
+            command = replace(command, tip_forces=rng.normal(0.0, 2.0, (3, 3)))
         contacts = qp.contact_map(state, command)
         generic = build_qp(state, command, qp.tasks, qp.constraints, contacts)
         found = None if contacts is None else (np.array(contacts.fingers), contacts.normals)
-        qp.block.prepare(state, command.forces, found)
+        measured = qp.joint_limit.measured_tip_forces(command)
+        assert (measured is None) == (k % 4 < 2)
+        qp.block.prepare(state, command.forces, found, measured)
         qp.block.is_feasible(state, qp.block.unconstrained())
         block = qp.block.build(state)
         assert block.slack_layout == generic.slack_layout

@@ -2,6 +2,7 @@ r"""JointLimit: joint position and velocity limits at torque level, soft."""
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -52,8 +53,14 @@ def acceleration_bounds(
 class JointLimit(Constraint):
     r"""Bound the joint acceleration so position and speed stay in their limits over T.
 
-    Contacts ignored, :math:`\ddot q = M^{-1} u`. Holding :math:`\ddot q` for a horizon T
-    keeps :math:`q(T) \le q_{max}` and :math:`\dot q(T) \le v_{max}` when
+    The joint acceleration is predicted as :math:`\ddot q = M^{-1} (u + \tau_{ext})`
+    with :math:`\tau_{ext} = \sum_i J_i^T f_i` from the measured contact force f_i on
+    each fingertip (``command.tip_forces``, the previous step's; with
+    ``measured_forces=False`` or no measurement, :math:`\tau_{ext} = 0`: contacts
+    ignored). Without it, a finger pressing on the cube looks free to the rows: the
+    cube's push-back can hold a joint past its limit while the QP, predicting the
+    push-back's absence, spends no torque against it. Holding :math:`\ddot q` for a
+    horizon T keeps :math:`q(T) \le q_{max}` and :math:`\dot q(T) \le v_{max}` when
 
     .. math::
 
@@ -66,8 +73,9 @@ class JointLimit(Constraint):
     The set is never empty: where :math:`\underline a > \bar a` (a state already outside
     its limits, or moving too fast) the lower bound is replaced by
     :math:`\min(\underline a, \bar a)`. Row j is scaled by :math:`M_{jj}` so it reads in
-    [N m]: :math:`M_{jj} (M^{-1} u)_j \le M_{jj} \bar a_j`. The rows are soft (they
-    can conflict with the torque limits) with one slack per finger, in [N m].
+    [N m]: :math:`M_{jj} (M^{-1} u)_j \le M_{jj} (\bar a_j - (M^{-1} \tau_{ext})_j)`.
+    The rows are soft (they can conflict with the torque limits) with one slack per
+    finger, in [N m].
 
     Args:
         hand: the hand (``q_min``, ``q_max`` [rad], ``v_max`` [rad/s], finger joints);
@@ -80,6 +88,7 @@ class JointLimit(Constraint):
             0.3 N m in the contact-free model ddq = M^-1 u.
         soft: whether the rows get slack (default True).
         slack_weight: penalty on the slack [1/(N m)^2].
+        measured_forces: predict with the measured tip contact forces (see above).
     """
 
     def __init__(
@@ -88,8 +97,11 @@ class JointLimit(Constraint):
         horizon: float = 0.005,
         soft: bool = True,
         slack_weight: float = 1e5,
+        measured_forces: bool = True,
     ) -> None:
         super().__init__(soft=soft, slack_weight=slack_weight)
+        self.measured_forces = bool(measured_forces)
+        self._n_fingers = hand.n_fingers
         horizon = float(horizon)
         if not np.isfinite(horizon) or horizon <= 0:
             raise InvalidInput(f"horizon must be finite and > 0 [s], got {horizon}")
@@ -133,15 +145,44 @@ class JointLimit(Constraint):
         """The bounds' precomputed constants, as :func:`acceleration_bounds` takes them."""
         return self._constants
 
+    def measured_tip_forces(self, command: object) -> np.ndarray | None:
+        """The command's measured tip forces, stacked (3 m,) [N], or None when unused.
+
+        Raises:
+            InvalidInput: they are given but not finite with shape (m, 3).
+        """
+        if not self.measured_forces:
+            return None
+        forces = getattr(command, "tip_forces", None)
+        if forces is None:
+            return None
+        if type(forces) is not np.ndarray or forces.dtype != np.float64:
+            forces = np.asarray(forces, dtype=float)
+        # a sum is finite iff every entry is (or it overflows: equally invalid)
+        if forces.shape != (self._n_fingers, 3) or not math.isfinite(sum(forces.ravel().tolist())):
+            raise InvalidInput(
+                f"command.tip_forces must be finite with shape ({self._n_fingers}, 3) [N]"
+            )
+        return forces.reshape(-1)
+
+    def external_acceleration(self, state: HandState, command: object) -> np.ndarray:
+        """M^-1 tau_ext with tau_ext = J^T f of the measured tip forces [rad/s^2]."""
+        forces = self.measured_tip_forces(command)
+        if forces is None:
+            return np.zeros(state.q.shape[0])
+        return np.linalg.solve(state.M, state.jacobian.T @ forces)
+
     def compute(
         self, state: HandState, command: object, contacts: ContactMap | None = None
     ) -> LinearConstraint:
-        """Rows [S M^-1; -S M^-1] u <= [S a_up; -S a_low] with S = diag(M_jj)."""
+        """Rows [S M^-1; -S M^-1] u <= [S (a_up - a_ext); -S (a_low - a_ext)] with
+        S = diag(M_jj) and a_ext = M^-1 tau_ext."""
         lower, upper = self.acceleration_bounds(state)
+        shift = self.external_acceleration(state, command)
         scale = np.diag(state.M)
         rows = scale[:, None] * np.linalg.inv(state.M)
         G = np.vstack([rows, -rows])
-        h = np.concatenate([scale * upper, -scale * lower])
+        h = np.concatenate([scale * (upper - shift), -scale * (lower - shift)])
         if not self.soft:
             return LinearConstraint(G, h)
         return LinearConstraint(G, h, slack_index=self._slack_index, n_slack=self._n_groups)
@@ -155,6 +196,6 @@ class JointLimit(Constraint):
     ) -> float:
         """Largest scaled row violation at u [N m]."""
         lower, upper = self.acceleration_bounds(state)
-        ddq = np.linalg.solve(state.M, u)
+        ddq = np.linalg.solve(state.M, u) + self.external_acceleration(state, command)
         scale = np.diag(state.M)
         return float(np.max(scale * np.maximum(ddq - upper, lower - ddq)))

@@ -26,6 +26,9 @@ class CartesianCommand:
         cube_position: cube centre used for the command, shape (3,) [m].
         object_acceleration: desired cube acceleration for a wrench task, shape (3,)
             [m/s^2] (zero: hold the cube against gravity).
+        tip_forces: measured contact force acting on each fingertip, world frame,
+            shape (m, 3) [N] (the observation's), or None. The QP's joint-limit rows
+            use it to predict the joint accelerations (:class:`~handqp.constraints.JointLimit`).
     """
 
     forces: np.ndarray
@@ -35,6 +38,7 @@ class CartesianCommand:
     contact_normals: np.ndarray | None = None
     cube_position: np.ndarray | None = None
     object_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    tip_forces: np.ndarray | None = None
 
     @classmethod
     def _from_fields(
@@ -46,6 +50,7 @@ class CartesianCommand:
         contact_points: np.ndarray | None,
         contact_normals: np.ndarray | None,
         cube_position: np.ndarray | None,
+        tip_forces: np.ndarray | None = None,
     ) -> CartesianCommand:
         """Build a command with a zero ``object_acceleration``, skipping ``__init__``.
 
@@ -62,5 +67,6 @@ class CartesianCommand:
             contact_normals=contact_normals,
             cube_position=cube_position,
             object_acceleration=np.zeros(3),
+            tip_forces=tip_forces,
         )
         return command

@@ -220,6 +220,7 @@ class OuterLoop:
             contact_points=sm.contact_points,
             contact_normals=sm.contact_normals,
             cube_position=cube.copy(),
+            tip_forces=tip_forces,
         )
 
     def _checked_inputs(

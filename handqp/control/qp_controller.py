@@ -103,6 +103,9 @@ class QPInnerMap:
             contact tasks) on while a grasp is held; False only for ablations.
         f_min, f_max: normal-force bounds [N].
         horizon: horizon T of the :class:`~handqp.constraints.JointLimit` [s].
+        measured_forces: the joint-limit rows predict the joint accelerations with the
+            measured tip contact forces (``command.tip_forces``) as well as the torque;
+            False: contact-free prediction (see :class:`~handqp.constraints.JointLimit`).
         slack_weight: penalty weight of the joint-limit rows' slack [1/(N m)^2].
         friction_slack_weight: penalty weight of the friction and normal-force rows'
             slack [1/N^2]. The joint limits weigh far more (1e5 against 1e2): where the
@@ -143,6 +146,7 @@ class QPInnerMap:
         f_min: float = 0.3,
         f_max: float = 5.0,
         horizon: float = 0.005,
+        measured_forces: bool = True,
         slack_weight: float = 1e5,
         friction_slack_weight: float = 1e2,
         contact_damping: float = 1e-10,
@@ -175,7 +179,9 @@ class QPInnerMap:
         self.contact_force_task = ContactForceTask(contact_force_weight)
         self.extra_tasks = list(tasks)
         self.torque_limit = TorqueLimit(hand)
-        self.joint_limit = JointLimit(hand, horizon=horizon, slack_weight=slack_weight)
+        self.joint_limit = JointLimit(
+            hand, horizon=horizon, slack_weight=slack_weight, measured_forces=measured_forces
+        )
         self.friction_cone = FrictionCone(
             friction=friction,
             n_faces=n_faces,
@@ -334,7 +340,7 @@ class QPInnerMap:
             slack = 0.0
             solve_time = 0.0
             if block is not None and not self._coupled(command, found is not None):
-                block.prepare(state, forces, found)
+                block.prepare(state, forces, found, self.joint_limit.measured_tip_forces(command))
                 if self.closed_form_first:
                     u0 = block.unconstrained()
                     if np.isfinite(u0).all() and block.is_feasible(state, u0):

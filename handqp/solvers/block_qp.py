@@ -133,6 +133,7 @@ class BlockQP:
         self.contact_options = np.array(contact_options, dtype=float)
         self._weights: tuple = (None, None, None)  # key, per finger, per joint
         self._zero_rhs = np.zeros(self.nv)
+        self._no_tip_forces = np.zeros(3 * self.m)
         self._no_fingers = np.zeros(0, dtype=np.int64)
         self._no_normals = np.zeros((0, 3))
         self._shapes: dict[tuple[tuple[int, ...], int], _Shape] = {}
@@ -184,9 +185,12 @@ class BlockQP:
         state: HandState,
         forces: np.ndarray,
         contacts: tuple[np.ndarray, np.ndarray] | None = None,
+        tip_forces: np.ndarray | None = None,
     ) -> None:
         """Assemble the step's QP; with ``contacts`` = (fingers, normals) the friction
-        rows of those fingers (normals of any non-zero length, one row per finger).
+        rows of those fingers (normals of any non-zero length, one row per finger);
+        ``tip_forces``: the measured tip contact forces of the joint-limit rows,
+        stacked (3 m,) [N] (:meth:`JointLimit.measured_tip_forces`), or None.
 
         Raises:
             InvalidInput: M or a tip's J J^T is not numerically positive definite
@@ -229,6 +233,7 @@ class BlockQP:
             task.damping,
             task.metric == "joint",
             extra,
+            self._no_tip_forces if tip_forces is None else tip_forces,
             *self.joint_limit.constants,
             self.tau_max,
             fingers,
