@@ -26,6 +26,10 @@ class Observation:
         cube_position: cube centre in the world frame, shape (3,) [m].
         cube_orientation: cube orientation quaternion (x, y, z, w), shape (4,).
         tip_forces: contact force exerted on each fingertip, world frame, shape (m, 3) [N].
+        contact_torque: joint torques of every contact force acting on the hand
+            (fingertips and links), shape (nv,) [N m], or None where the source cannot
+            tell. The simulator gives MuJoCo's exact value; on a robot it is what a
+            momentum observer estimates as the external joint torque.
     """
 
     t: float
@@ -36,6 +40,7 @@ class Observation:
     cube_position: np.ndarray
     cube_orientation: np.ndarray
     tip_forces: np.ndarray
+    contact_torque: np.ndarray | None = None
 
     @classmethod
     def _from_fields(cls, **fields: object) -> Observation:

@@ -95,16 +95,31 @@ def test_joint_limit_rows_predict_with_the_measured_tip_forces(pro):
         zero = aware.compute(state, replace(command, tip_forces=np.zeros((3, 3))))
         np.testing.assert_allclose(zero.h, reference.h, atol=1e-12)
         np.testing.assert_allclose(aware.compute(state, command).h, reference.h, atol=1e-12)
+        # a measured contact torque takes the place of J^T f
+        torque = rng.normal(0.0, 0.2, pro.nv)
+        both = replace(measured, contact_torque=torque)
+        rows = aware.compute(state, both)
+        np.testing.assert_allclose(
+            rows.G @ u - rows.h, reference.G @ (u + torque) - reference.h, atol=1e-9
+        )
 
 
-@pytest.mark.parametrize("bad", [np.full((3, 3), np.nan), np.zeros((2, 3))])
-def test_joint_limit_rejects_bad_tip_forces(pro, bad):
+@pytest.mark.parametrize(
+    ("field", "bad"),
+    [
+        ("tip_forces", np.full((3, 3), np.nan)),
+        ("tip_forces", np.zeros((2, 3))),
+        ("contact_torque", np.full(9, np.inf)),
+        ("contact_torque", np.zeros(3)),
+    ],
+)
+def test_joint_limit_rejects_bad_measurements(pro, field, bad):
     state, command = random_case(pro, np.random.default_rng(15), grasp=True)
-    with pytest.raises(InvalidInput, match="tip_forces"):
-        JointLimit(pro).compute(state, replace(command, tip_forces=bad))
+    with pytest.raises(InvalidInput, match=field):
+        JointLimit(pro).compute(state, replace(command, **{field: bad}))
     # inside the control loop the QP falls back instead, and says why
-    result = QPInnerMap(pro).torque(state, replace(command, tip_forces=bad))
-    assert result.fallback and "tip_forces" in result.status
+    result = QPInnerMap(pro).torque(state, replace(command, **{field: bad}))
+    assert result.fallback and field in result.status
     assert np.all(np.abs(result.tau) <= pro.tau_max)
 
 

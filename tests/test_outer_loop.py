@@ -117,6 +117,22 @@ def test_go_to_init_command_is_the_seed_tip_pd():
     assert cmd.phase == "go_to_init" and loop.phase.value == "go_to_init"
 
 
+def test_measured_contacts_pass_into_the_command():
+    loop = OuterLoop(grasp=ThreeJawChuckGrasp())
+    loop.reset(Trajectory(start_steps=np.array([0]), goals=CUBE[None, :]))
+    forces, torque = np.full((3, 3), 0.5), np.linspace(-0.1, 0.1, 9)
+    obs = Observation(0.0, 0, np.zeros(9), np.zeros(9), np.zeros(9), CUBE, IDENTITY, forces, torque)
+    cmd = loop.command(obs, hand_state(START_TIPS))
+    np.testing.assert_array_equal(cmd.tip_forces, forces)
+    np.testing.assert_array_equal(cmd.contact_torque, torque)
+    for bad in (np.full(9, np.nan), np.zeros(4)):
+        obs = Observation(
+            0.0, 0, np.zeros(9), np.zeros(9), np.zeros(9), CUBE, IDENTITY, forces, bad
+        )
+        with pytest.raises(InvalidInput, match="contact_torque"):
+            loop.command(obs, hand_state(START_TIPS))
+
+
 def test_outer_loop_validation():
     loop = OuterLoop()
     obs = Observation(0.0, 0, np.zeros(9), np.zeros(9), np.zeros(9), CUBE, IDENTITY, None)

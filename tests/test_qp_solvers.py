@@ -169,12 +169,14 @@ def test_block_assembly_equals_the_generic_build(pro, metric, friction_slack_wei
     )
     for k in range(40):
         state, command = random_case(pro, rng, grasp=k % 2 == 0, scale=1.0, speed=1.0)
-        if k % 4 >= 2:  # measured tip forces in the joint-limit rows
+        if k % 4 == 2:  # measured tip forces in the joint-limit rows
             command = replace(command, tip_forces=rng.normal(0.0, 2.0, (3, 3)))
+        if k % 4 == 3:  # a measured contact torque
+            command = replace(command, contact_torque=rng.normal(0.0, 0.2, pro.nv))
         contacts = qp.contact_map(state, command)
         generic = build_qp(state, command, qp.tasks, qp.constraints, contacts)
         found = None if contacts is None else (np.array(contacts.fingers), contacts.normals)
-        measured = qp.joint_limit.measured_tip_forces(command)
+        measured = qp.joint_limit.external_torque(state, command)
         assert (measured is None) == (k % 4 < 2)
         qp.block.prepare(state, command.forces, found, measured)
         qp.block.is_feasible(state, qp.block.unconstrained())

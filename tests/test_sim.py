@@ -103,6 +103,44 @@ def test_tip_force_points_away_from_the_surface(sim: Simulator, pro: handqp.Hand
     assert np.linalg.norm(obs.tip_forces[1:]) == 0.0
 
 
+def test_contact_torque_is_the_contacts_share_of_the_constraint_force(
+    sim: Simulator, pro: handqp.HandModel
+) -> None:
+    """Tips pressed on the table, inside the joint limits: the contacts are the only
+    constraint on the hand, so the contact torque is MuJoCo's whole constraint force
+    on its joints, and about J^T f of the tip forces (the contact point lies on the tip
+    sphere, 1 cm from the tip frame)."""
+    sim.reset(cube_position=[0.0, 0.0, 0.0325])
+    obs = sim.observe()
+    assert np.all(obs.contact_torque == 0.0)  # no contact yet
+    push = np.array([0.0, 0.0, -1.0])  # [N] on every tip
+    for _ in range(1500):
+        state = pro.state(obs.q, obs.dq)
+        tau = state.h + state.jacobian.T @ np.tile(push, 3) - 0.05 * obs.dq
+        obs = sim.step(pro.clip_torque(tau))
+    state = pro.state(obs.q, obs.dq)
+    assert np.all((obs.q > pro.q_min + 1e-3) & (obs.q < pro.q_max - 1e-3))
+    assert np.linalg.norm(obs.tip_forces, axis=1) == pytest.approx([1.0] * 3, abs=0.1)
+    np.testing.assert_allclose(
+        obs.contact_torque, sim.data.qfrc_constraint[: pro.nv], rtol=1e-9, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        obs.contact_torque, state.jacobian.T @ obs.tip_forces.ravel(), atol=0.01
+    )
+
+
+def test_contact_torque_leaves_out_the_joint_stops(pro: handqp.HandModel) -> None:
+    """A joint driven into its stop in free space: constraint force, no contact torque."""
+    sim = Simulator(pro)
+    obs = sim.reset(cube_position=[0.0, 0.0, 0.0325])
+    for _ in range(500):
+        tau = pro.state(obs.q, obs.dq).h  # hold every finger up against gravity
+        tau[0] = -pro.tau_max[0]  # but drive finger 0's base joint into q_min
+        obs = sim.step(pro.clip_torque(tau))
+    assert obs.q[0] < pro.q_min[0] and abs(sim.data.qfrc_constraint[0]) > 0.05
+    assert np.all(obs.contact_torque == 0.0)
+
+
 def test_bad_torque_and_timestep_are_rejected(sim: Simulator, pro: handqp.HandModel) -> None:
     with pytest.raises(InvalidInput, match="shape"):
         sim.step(np.zeros(3))

@@ -54,9 +54,10 @@ class JointLimit(Constraint):
     r"""Bound the joint acceleration so position and speed stay in their limits over T.
 
     The joint acceleration is predicted as :math:`\ddot q = M^{-1} (u + \tau_{ext})`
-    with :math:`\tau_{ext} = \sum_i J_i^T f_i` from the measured contact force f_i on
-    each fingertip (``command.tip_forces``, the previous step's; with
-    ``measured_forces=False`` or no measurement, :math:`\tau_{ext} = 0`: contacts
+    with :math:`\tau_{ext}` the joint torque of the contacts measured at the previous
+    step: ``command.contact_torque`` (every contact on the hand, fingertips and links),
+    else :math:`\sum_i J_i^T f_i` of the fingertip forces ``command.tip_forces``; with
+    ``measured_forces=False`` or no measurement, :math:`\tau_{ext} = 0` (contacts
     ignored). Without it, a finger pressing on the cube looks free to the rows: the
     cube's push-back can hold a joint past its limit while the QP, predicting the
     push-back's absence, spends no torque against it. Holding :math:`\ddot q` for a
@@ -145,32 +146,41 @@ class JointLimit(Constraint):
         """The bounds' precomputed constants, as :func:`acceleration_bounds` takes them."""
         return self._constants
 
-    def measured_tip_forces(self, command: object) -> np.ndarray | None:
-        """The command's measured tip forces, stacked (3 m,) [N], or None when unused.
+    def external_torque(self, state: HandState, command: object) -> np.ndarray | None:
+        """tau_ext [N m] of the step, or None (``measured_forces`` off, or no measurement).
+
+        ``command.contact_torque`` (the joint torques of every contact on the hand) when
+        given, else J^T ``command.tip_forces`` (fingertip contacts only).
 
         Raises:
-            InvalidInput: they are given but not finite with shape (m, 3).
+            InvalidInput: a measurement is given but not finite with the right shape.
         """
         if not self.measured_forces:
             return None
+        torque = getattr(command, "contact_torque", None)
+        if torque is not None:
+            return self._checked(torque, (state.q.shape[0],), "contact_torque", "[N m]")
         forces = getattr(command, "tip_forces", None)
         if forces is None:
             return None
-        if type(forces) is not np.ndarray or forces.dtype != np.float64:
-            forces = np.asarray(forces, dtype=float)
+        forces = self._checked(forces, (self._n_fingers, 3), "tip_forces", "[N]")
+        return state.jacobian.T @ forces.reshape(-1)
+
+    @staticmethod
+    def _checked(values: object, shape: tuple[int, ...], name: str, unit: str) -> np.ndarray:
+        if type(values) is not np.ndarray or values.dtype != np.float64:
+            values = np.asarray(values, dtype=float)
         # a sum is finite iff every entry is (or it overflows: equally invalid)
-        if forces.shape != (self._n_fingers, 3) or not math.isfinite(sum(forces.ravel().tolist())):
-            raise InvalidInput(
-                f"command.tip_forces must be finite with shape ({self._n_fingers}, 3) [N]"
-            )
-        return forces.reshape(-1)
+        if values.shape != shape or not math.isfinite(sum(values.ravel().tolist())):
+            raise InvalidInput(f"command.{name} must be finite with shape {shape} {unit}")
+        return values
 
     def external_acceleration(self, state: HandState, command: object) -> np.ndarray:
-        """M^-1 tau_ext with tau_ext = J^T f of the measured tip forces [rad/s^2]."""
-        forces = self.measured_tip_forces(command)
-        if forces is None:
+        """M^-1 tau_ext [rad/s^2] (zero without a measurement, see :meth:`external_torque`)."""
+        torque = self.external_torque(state, command)
+        if torque is None:
             return np.zeros(state.q.shape[0])
-        return np.linalg.solve(state.M, state.jacobian.T @ forces)
+        return np.linalg.solve(state.M, torque)
 
     def compute(
         self, state: HandState, command: object, contacts: ContactMap | None = None

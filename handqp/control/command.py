@@ -27,8 +27,11 @@ class CartesianCommand:
         object_acceleration: desired cube acceleration for a wrench task, shape (3,)
             [m/s^2] (zero: hold the cube against gravity).
         tip_forces: measured contact force acting on each fingertip, world frame,
-            shape (m, 3) [N] (the observation's), or None. The QP's joint-limit rows
-            use it to predict the joint accelerations (:class:`~handqp.constraints.JointLimit`).
+            shape (m, 3) [N] (the observation's), or None.
+        contact_torque: measured joint torque of every contact on the hand, shape
+            (nv,) [N m] (the observation's), or None. The QP's joint-limit rows predict
+            the joint accelerations with it, or with J^T ``tip_forces`` without it
+            (:class:`~handqp.constraints.JointLimit`).
     """
 
     forces: np.ndarray
@@ -39,6 +42,7 @@ class CartesianCommand:
     cube_position: np.ndarray | None = None
     object_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
     tip_forces: np.ndarray | None = None
+    contact_torque: np.ndarray | None = None
 
     @classmethod
     def _from_fields(
@@ -51,6 +55,7 @@ class CartesianCommand:
         contact_normals: np.ndarray | None,
         cube_position: np.ndarray | None,
         tip_forces: np.ndarray | None = None,
+        contact_torque: np.ndarray | None = None,
     ) -> CartesianCommand:
         """Build a command with a zero ``object_acceleration``, skipping ``__init__``.
 
@@ -68,5 +73,6 @@ class CartesianCommand:
             cube_position=cube_position,
             object_acceleration=np.zeros(3),
             tip_forces=tip_forces,
+            contact_torque=contact_torque,
         )
         return command

@@ -191,6 +191,14 @@ class OuterLoop:
             )
         ):
             cube, quaternion, tip_forces = self._checked_inputs(observation, t, tips)
+        contact_torque = getattr(observation, "contact_torque", None)
+        if contact_torque is not None and not (
+            _is_float_array(contact_torque, (state.q.shape[0],))
+            and math.isfinite(sum(contact_torque.tolist()))
+        ):
+            raise InvalidInput(
+                f"contact_torque must be None or finite with shape ({state.q.shape[0]},) [N m]"
+            )
         rotation = _rotation(quaternion)
         self.goal = goal
         sm = self.state_machine
@@ -221,6 +229,7 @@ class OuterLoop:
             contact_normals=sm.contact_normals,
             cube_position=cube.copy(),
             tip_forces=tip_forces,
+            contact_torque=contact_torque,
         )
 
     def _checked_inputs(

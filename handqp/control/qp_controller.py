@@ -340,7 +340,8 @@ class QPInnerMap:
             slack = 0.0
             solve_time = 0.0
             if block is not None and not self._coupled(command, found is not None):
-                block.prepare(state, forces, found, self.joint_limit.measured_tip_forces(command))
+                measured = self.joint_limit.external_torque(state, command)
+                block.prepare(state, forces, found, measured)
                 if self.closed_form_first:
                     u0 = block.unconstrained()
                     if np.isfinite(u0).all() and block.is_feasible(state, u0):

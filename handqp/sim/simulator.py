@@ -31,6 +31,9 @@ from handqp.sim.scene import SceneConfig, build_scene
 
 __all__ = ["RRC_JOINT_DAMPING", "Simulator"]
 
+# constraint row types from here on are contacts (frictionless, pyramidal, elliptic)
+_FIRST_CONTACT_ROW = int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)
+
 RRC_JOINT_DAMPING = np.tile([0.08, 0.08, 0.04], 3)  # [N m s/rad], TriFingerPro
 
 
@@ -89,6 +92,7 @@ class Simulator:
             self._goal_mocap = self.model.body_mocapid[self.model.body("goal").id]
         self._tau = np.zeros(nv)
         self._force6 = np.zeros(6)  # mj_contactForce's output
+        self._generalised = np.zeros(self.model.nv)  # mj_mulJacTVec's output
         self._contact_force = self._force6[:3]  # its force part (the rest is torque)
         # The per-step hot path works on these, not on fresh lookups each step: the
         # torque limits as the hand has them now, and views of MjData's joint arrays
@@ -294,6 +298,23 @@ class Simulator:
                 forces[first] -= world
         return forces
 
+    def contact_torque(self) -> np.ndarray:
+        """Joint torques of every contact force on the hand, shape (nv,) [N m].
+
+        J^T f over the contact rows of MuJoCo's constraint (joint-limit and other rows
+        left out): the generalised force the contacts of the last step applied on the
+        hand's joints, fingertips and links alike.
+        """
+        data = self.data
+        if data.ncon == 0 or data.nefc == 0:
+            return np.zeros(self.hand.nv)
+        forces = data.efc_force.copy()
+        forces[data.efc_type < _FIRST_CONTACT_ROW] = 0.0
+        out = self._generalised
+        out[:] = 0.0
+        mujoco.mj_mulJacTVec(self.model, data, out, forces)
+        return out[: self.hand.nv].copy()
+
     def observe(self) -> Observation:
         """The current observation (see :class:`handqp.observation.Observation`).
 
@@ -318,6 +339,7 @@ class Simulator:
             cube_position=pos,
             cube_orientation=quat,
             tip_forces=self.tip_forces(),
+            contact_torque=self.contact_torque(),
         )
 
     def tip_positions(self) -> np.ndarray:

@@ -15,7 +15,7 @@ compare it with to 1e-12):
   and posture weight, r the posture term;
 * joint limits: rows :math:`\pm S M^{-1}` with :math:`S = \mathrm{diag}(M_{jj})`,
   right-hand sides from :func:`~handqp.constraints.joint_limit.acceleration_bounds`
-  less the acceleration :math:`M^{-1} J^T f` of the measured tip forces f;
+  less the acceleration :math:`M^{-1} \tau_{ext}` of the measured contact torque;
 * friction rows :math:`C_c D_c u \le b` (C_c from
   :func:`~handqp.constraints.friction_cone.pyramid_rows`) with the contact map
   :math:`D_c = (J_c J_c^T + \epsilon_c I)^{-1} J_c` and ContactMap's variable damping
@@ -108,7 +108,7 @@ def assemble(
     damping: float,
     joint_metric: bool,
     extra_rhs: np.ndarray,
-    tip_forces: np.ndarray,
+    external_torque: np.ndarray,
     limit_constants: np.ndarray,
     upper_pos: np.ndarray,
     lower_pos: np.ndarray,
@@ -136,7 +136,7 @@ def assemble(
         tip_weights: w_i per finger (m,); joint_weights: w of each joint's finger (nv,);
         diagonal: damping task plus posture weight d; damping: lambda of the joint
         metric; joint_metric: the fingertip tasks' metric; extra_rhs: r (nv,);
-        tip_forces: measured tip contact forces, stacked (3 m,) [N] (zeros: none);
+        external_torque: measured joint torque of the contacts tau_ext (nv,) [N m];
         limit_constants, upper_pos, lower_pos, v_over_T: JointLimit's constants;
         tau_max: torque limits (nv,);
         contact_fingers: fingers in contact (k,), contact_normals: their normals (k, 3);
@@ -197,12 +197,6 @@ def assemble(
         m_inv[a, a] = 1.0
     _cholesky_solve(L, m_inv)
     lower, upper = acceleration_bounds(q, dq, limit_constants, upper_pos, lower_pos, v_over_T)
-    tau_ext = np.zeros(nv)
-    for r in range(tip_forces.shape[0]):
-        f = tip_forces[r]
-        if f != 0.0:
-            for j in range(nv):
-                tau_ext[j] += J[r, j] * f
     for a in range(nv):
         scale = M[a, a]
         shift = 0.0
@@ -210,7 +204,7 @@ def assemble(
             value = scale * m_inv[a, b]
             G[a, b] = value
             G[nv + a, b] = -value
-            shift += m_inv[a, b] * tau_ext[b]
+            shift += m_inv[a, b] * external_torque[b]
         h[a] = scale * (upper[a] - shift)
         h[nv + a] = -scale * (lower[a] - shift)
         lb[a] = -tau_max[a] - bias[a]

@@ -133,7 +133,6 @@ class BlockQP:
         self.contact_options = np.array(contact_options, dtype=float)
         self._weights: tuple = (None, None, None)  # key, per finger, per joint
         self._zero_rhs = np.zeros(self.nv)
-        self._no_tip_forces = np.zeros(3 * self.m)
         self._no_fingers = np.zeros(0, dtype=np.int64)
         self._no_normals = np.zeros((0, 3))
         self._shapes: dict[tuple[tuple[int, ...], int], _Shape] = {}
@@ -185,12 +184,12 @@ class BlockQP:
         state: HandState,
         forces: np.ndarray,
         contacts: tuple[np.ndarray, np.ndarray] | None = None,
-        tip_forces: np.ndarray | None = None,
+        external_torque: np.ndarray | None = None,
     ) -> None:
         """Assemble the step's QP; with ``contacts`` = (fingers, normals) the friction
         rows of those fingers (normals of any non-zero length, one row per finger);
-        ``tip_forces``: the measured tip contact forces of the joint-limit rows,
-        stacked (3 m,) [N] (:meth:`JointLimit.measured_tip_forces`), or None.
+        ``external_torque``: the measured joint torque of the contacts of the
+        joint-limit rows (nv,) [N m] (:meth:`JointLimit.external_torque`), or None.
 
         Raises:
             InvalidInput: M or a tip's J J^T is not numerically positive definite
@@ -233,7 +232,7 @@ class BlockQP:
             task.damping,
             task.metric == "joint",
             extra,
-            self._no_tip_forces if tip_forces is None else tip_forces,
+            self._zero_rhs if external_torque is None else external_torque,
             *self.joint_limit.constants,
             self.tau_max,
             fingers,
