@@ -56,7 +56,8 @@ CONFIGS: dict[str, ControllerConfig] = {
         ControllerConfig("qp-chuck", "qp", "chuck", "linear"),
         # ablations of the QP: DESIGN.md 3.2's Cartesian metric with a 4-face pyramid
         # and equal slack weights (the first QP shipped), the Cartesian metric with the
-        # default pyramid and weights, and the QP without its grasp term
+        # default pyramid and weights, the QP without its grasp term, and with soft grasp
+        # rows
         ControllerConfig(
             "qp-triangle-cartesian",
             "qp",
@@ -68,6 +69,11 @@ CONFIGS: dict[str, ControllerConfig] = {
             "qp-triangle-cartesian8", "qp", "triangle", "linear", {"metric": "cartesian"}
         ),
         ControllerConfig("qp-triangle-nograsp", "qp", "triangle", "linear", {"grasp_term": False}),
+        # the friction and normal-force rows as a soft preference: 1 N of violation costs
+        # what 0.1 N m of torque change does (defaults: 1e2, all but hard)
+        ControllerConfig(
+            "qp-triangle-softgrasp", "qp", "triangle", "linear", {"friction_slack_weight": 0.01}
+        ),
     )
 }
 """Every named controller configuration."""
