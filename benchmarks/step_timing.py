@@ -36,7 +36,8 @@ def trajectory(
     """(q, dq, command) per step: smooth joint motion, seed-like commands.
 
     The command is F_i = 0.18 n_i + 1.5 e with n the jointly normalised tip-to-centre
-    vectors and e a random walk clipped at +-max_error [m] (the seed's cube error).
+    vectors and e a random walk clipped at +-max_error [m] (the seed's cube error); it
+    carries a measured contact torque (random while a grasp is held, zero otherwise).
     """
     dt = 1e-3
     phase = rng.uniform(0, 2 * np.pi, hand.nv)
@@ -67,6 +68,8 @@ def trajectory(
             contact_points=tips,
             contact_normals=normals.copy(),
             cube_position=centre,
+            # the measured joint torque of the contacts, as the simulator reports it
+            contact_torque=rng.normal(0.0, 0.05, hand.nv) if grasp else np.zeros(hand.nv),
         )
         cases.append((q, dq, command))
     return cases
