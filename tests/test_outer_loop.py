@@ -125,7 +125,11 @@ def test_measured_contacts_pass_into_the_command():
     cmd = loop.command(obs, hand_state(START_TIPS))
     np.testing.assert_array_equal(cmd.tip_forces, forces)
     np.testing.assert_array_equal(cmd.contact_torque, torque)
-    for bad in (np.full(9, np.nan), np.zeros(4)):
+    obs = Observation(
+        0.0, 0, np.zeros(9), np.zeros(9), np.zeros(9), CUBE, IDENTITY, forces, [0.1] * 9
+    )
+    np.testing.assert_array_equal(loop.command(obs, hand_state(START_TIPS)).contact_torque, 0.1)
+    for bad in (np.full(9, np.nan), np.zeros(4), "torque"):
         obs = Observation(
             0.0, 0, np.zeros(9), np.zeros(9), np.zeros(9), CUBE, IDENTITY, forces, bad
         )

@@ -104,8 +104,9 @@ class QPInnerMap:
         f_min, f_max: normal-force bounds [N].
         horizon: horizon T of the :class:`~handqp.constraints.JointLimit` [s].
         measured_forces: the joint-limit rows predict the joint accelerations with the
-            measured tip contact forces (``command.tip_forces``) as well as the torque;
-            False: contact-free prediction (see :class:`~handqp.constraints.JointLimit`).
+            measured joint torque of the contacts (``command.contact_torque``, else J^T
+            ``command.tip_forces``) as well as the torque; False: contact-free
+            prediction (see :class:`~handqp.constraints.JointLimit`).
         slack_weight: penalty weight of the joint-limit rows' slack [1/(N m)^2].
         friction_slack_weight: penalty weight of the friction and normal-force rows'
             slack [1/N^2]. The joint limits weigh far more (1e5 against 1e2): where the

@@ -4,19 +4,18 @@ For the default task and constraint set (a :class:`~handqp.tasks.FingertipTask` 
 finger, :class:`~handqp.tasks.DampingTask`, :class:`~handqp.tasks.PostureTask`;
 :class:`~handqp.constraints.TorqueLimit`, :class:`~handqp.constraints.JointLimit`,
 :class:`~handqp.constraints.FrictionCone`) and fingers with disjoint joint sets (the
-TriFinger), every term is block diagonal per finger. The stacked products are then
-block diagonal by themselves, so BlockQP works on the stacked nv x nv matrices and
-lets a few BLAS/LAPACK calls do all fingers at once:
+TriFinger), every term is block diagonal per finger: each finger's tip rows of J touch
+only its own joints, so the objective, M^-1 and the contact map decompose per finger
+without any index bookkeeping:
 
 .. math::
 
     P_{uu} = 2 (J^T W J + (\lambda + w_p) I), \qquad q_u = -2 (J^T W F + w_p e)
 
 in the Cartesian metric (in the joint metric :math:`P_{uu} = 2 (W + w_p I)` and
-:math:`q_u = -2 (W u^* + w_p e)` with u* the stacked pseudo-inverse torque),
-
-:math:`M^{-1}` and the contact map :math:`D = (J_c J_c^T + \epsilon_0 I)^{-1} J_c` by
-Cholesky solves, the friction rows as one product :math:`\mathrm{blkdiag}(C_i)\, D`.
+:math:`q_u = -2 (W u^* + w_p e)` with u* the per-finger pseudo-inverse torque),
+:math:`M^{-1}` and the contact map :math:`D_c = (J_c J_c^T + \epsilon_c I)^{-1} J_c` by
+Cholesky factorisations, the friction rows :math:`C_c D_c` per contact.
 It writes the same :class:`QPProblem` as :func:`~handqp.solvers.build_qp.build_qp`
 (same variables, rows and slack layout) into arrays preallocated per shape, constant
 parts (slack columns, slack Hessian, slack bounds) written once, the per-step parts by
