@@ -6,7 +6,9 @@ import math
 
 import numpy as np
 
-__all__ = ["all_finite"]
+from handqp.errors import InvalidInput
+
+__all__ = ["all_finite", "finite_array"]
 
 
 def all_finite(x: np.ndarray) -> bool:
@@ -18,3 +20,20 @@ def all_finite(x: np.ndarray) -> bool:
     """
     # the array method ravel costs half of the np.ravel function's wrapper
     return math.isfinite(sum(np.asarray(x).ravel().tolist())) or bool(np.isfinite(x).all())
+
+
+def finite_array(x: object, shape: tuple[int, ...], name: str, unit: str = "") -> np.ndarray:
+    """``x`` as a finite float64 array of ``shape`` (unchanged when it already is one).
+
+    Raises:
+        InvalidInput: naming ``name``, the shape and ``unit``, when ``x`` is not numeric,
+            has another shape or holds NaN/inf.
+    """
+    if type(x) is not np.ndarray or x.dtype != np.float64:
+        try:
+            x = np.asarray(x, dtype=float)
+        except (TypeError, ValueError):
+            x = None
+    if x is None or x.shape != shape or not all_finite(x):
+        raise InvalidInput(f"{name} must be finite with shape {shape} {unit}".rstrip())
+    return x

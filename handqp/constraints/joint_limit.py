@@ -2,12 +2,12 @@ r"""JointLimit: joint position and velocity limits at torque level, soft."""
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
+from handqp.checks import finite_array
 from handqp.constraints.constraint import Constraint, LinearConstraint
 from handqp.errors import InvalidInput
 
@@ -159,21 +159,12 @@ class JointLimit(Constraint):
             return None
         torque = getattr(command, "contact_torque", None)
         if torque is not None:
-            return self._checked(torque, (state.q.shape[0],), "contact_torque", "[N m]")
+            return finite_array(torque, (state.q.shape[0],), "command.contact_torque", "[N m]")
         forces = getattr(command, "tip_forces", None)
         if forces is None:
             return None
-        forces = self._checked(forces, (self._n_fingers, 3), "tip_forces", "[N]")
+        forces = finite_array(forces, (self._n_fingers, 3), "command.tip_forces", "[N]")
         return state.jacobian.T @ forces.reshape(-1)
-
-    @staticmethod
-    def _checked(values: object, shape: tuple[int, ...], name: str, unit: str) -> np.ndarray:
-        if type(values) is not np.ndarray or values.dtype != np.float64:
-            values = np.asarray(values, dtype=float)
-        # a sum is finite iff every entry is (or it overflows: equally invalid)
-        if values.shape != shape or not math.isfinite(sum(values.ravel().tolist())):
-            raise InvalidInput(f"command.{name} must be finite with shape {shape} {unit}")
-        return values
 
     def external_acceleration(self, state: HandState, command: object) -> np.ndarray:
         """M^-1 tau_ext [rad/s^2] (zero without a measurement, see :meth:`external_torque`)."""

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, TypeGuard
 
 import numpy as np
 
-from handqp.checks import all_finite
+from handqp.checks import all_finite, finite_array
 from handqp.control.command import CartesianCommand
 from handqp.control.grasps import Grasp, TriangleGrasp, _rotation, rotation_from_quaternion
 from handqp.control.interpolation import Interpolator, MovingSubgoal
@@ -193,7 +193,9 @@ class OuterLoop:
             cube, quaternion, tip_forces = self._checked_inputs(observation, t, tips)
         contact_torque = getattr(observation, "contact_torque", None)
         if contact_torque is not None:
-            contact_torque = self._checked_contact_torque(contact_torque, state.q.shape[0])
+            contact_torque = finite_array(
+                contact_torque, (state.q.shape[0],), "contact_torque", "[N m]"
+            )
         rotation = _rotation(quaternion)
         self.goal = goal
         sm = self.state_machine
@@ -251,22 +253,6 @@ class OuterLoop:
                     f"tip_forces must be finite with shape ({m}, 3), got shape {tip_forces.shape}"
                 )
         return cube, quaternion, tip_forces
-
-    @staticmethod
-    def _checked_contact_torque(torque: object, nv: int) -> np.ndarray:
-        """The observation's contact torque as a finite float array of shape (nv,)."""
-        if not _is_float_array(torque, (nv,)):
-            try:
-                torque = np.asarray(torque, dtype=float)
-            except (TypeError, ValueError):
-                torque = None
-        if not (
-            isinstance(torque, np.ndarray)
-            and torque.shape == (nv,)
-            and math.isfinite(sum(torque.tolist()))
-        ):
-            raise InvalidInput(f"contact_torque must be None or finite with shape ({nv},) [N m]")
-        return torque
 
     def _goal_at(self, step: int) -> np.ndarray:
         """The trajectory's goal at ``step``, shape (3,) [m] (a new array).
