@@ -22,7 +22,7 @@ def tangent_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit tangents t1, t2 with (t1, t2, n) orthonormal and right-handed, per row.
 
     Branch-free construction of Duff et al. (2017, "Building an orthonormal basis,
-    revisited"), vectorised over the rows.
+    revisited"), row by row in compiled code.
 
     Args:
         normals: unit normals, shape (3,) or (k, 3).
@@ -34,25 +34,30 @@ def tangent_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     single = n.ndim == 1
     n = np.atleast_2d(n)
     n = n / np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
-    basis = _tangents(n)
+    basis = _tangents(np.ascontiguousarray(n))
     if single:
         return basis[0, 0], basis[1, 0]
     return basis[0], basis[1]
 
 
-def _tangents(n: np.ndarray) -> np.ndarray:
-    """t1 and t2 of unit normals n (k, 3), stacked as shape (2, k, 3)."""
-    x, y, z = n[:, 0], n[:, 1], n[:, 2]
-    sign = np.copysign(1.0, z)
+@njit(cache=True, error_model="numpy")
+def _duff_tangents(x: float, y: float, z: float) -> tuple:
+    """t1 and t2 of the unit normal (x, y, z) (Duff et al. 2017), as two 3-tuples."""
+    sign = math.copysign(1.0, z)
     a = -1.0 / (sign + z)
     b = x * y * a
+    return (1.0 + sign * x * x * a, sign * b, -sign * x), (b, sign + y * y * a, -y)
+
+
+@njit(cache=True, error_model="numpy")
+def _tangents(n: np.ndarray) -> np.ndarray:
+    """t1 and t2 of unit normals n (k, 3), stacked as shape (2, k, 3)."""
     basis = np.empty((2, n.shape[0], 3))
-    basis[0, :, 0] = 1.0 + sign * x * x * a
-    basis[0, :, 1] = sign * b
-    basis[0, :, 2] = -sign * x
-    basis[1, :, 0] = b
-    basis[1, :, 1] = sign + y * y * a
-    basis[1, :, 2] = -y
+    for i in range(n.shape[0]):
+        t1, t2 = _duff_tangents(n[i, 0], n[i, 1], n[i, 2])
+        for a in range(3):
+            basis[0, i, a] = t1[a]
+            basis[1, i, a] = t2[a]
     return basis
 
 
@@ -73,12 +78,7 @@ def pyramid_rows(
         x, y, z = normals[i, 0], normals[i, 1], normals[i, 2]
         length = math.sqrt(x * x + y * y + z * z)
         x, y, z = x / length, y / length, z / length
-        # tangents of Duff et al. (2017), as _tangents
-        sign = math.copysign(1.0, z)
-        a = -1.0 / (sign + z)
-        b = x * y * a
-        t1x, t1y, t1z = 1.0 + sign * x * x * a, sign * b, -sign * x
-        t2x, t2y, t2z = b, sign + y * y * a, -y
+        (t1x, t1y, t1z), (t2x, t2y, t2z) = _duff_tangents(x, y, z)
         for j in range(n_faces):
             c, s = cos[j], sin[j]
             out[i, j, 0] = (c * t1x + s * t2x) - slope * x

@@ -89,7 +89,8 @@ class JointLimit(Constraint):
             0.3 N m in the contact-free model ddq = M^-1 u.
         soft: whether the rows get slack (default True).
         slack_weight: penalty on the slack [1/(N m)^2].
-        measured_forces: predict with the measured tip contact forces (see above).
+        measured_forces: predict with the measured joint torque of the contacts (see
+            above).
     """
 
     def __init__(
