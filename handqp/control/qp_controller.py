@@ -54,8 +54,6 @@ from handqp.tasks.task import Task, check_weight
 
 __all__ = ["QPInnerMap"]
 
-_FAST_TASKS = (FingertipTask, DampingTask, PostureTask)
-
 
 @njit(cache=True)
 def _clipped_command(bias: np.ndarray, u: np.ndarray, tau_max: np.ndarray):

@@ -118,7 +118,8 @@ def assemble(
     contact_normals: np.ndarray,
     face_cos: np.ndarray,
     face_sin: np.ndarray,
-    friction_bounds: np.ndarray,
+    friction_slope: float,
+    friction_rhs: np.ndarray,
     contact_options: np.ndarray,
     P: np.ndarray,
     qvec: np.ndarray,
@@ -140,9 +141,9 @@ def assemble(
         limit_constants, upper_pos, lower_pos, v_over_T: JointLimit's constants;
         tau_max: torque limits (nv,);
         contact_fingers: fingers in contact (k,), contact_normals: their normals (k, 3);
-        face_cos, face_sin, friction_bounds: FrictionCone's face angles and its
-        (slope, f_min, f_max); contact_options: (eps_0, sigma_0, eps_sing) of the
-        contact map.
+        face_cos, face_sin, friction_slope, friction_rhs: FrictionCone's face angles,
+        slope and per-contact right-hand side (:meth:`FrictionCone.bounds`);
+        contact_options: (eps_0, sigma_0, eps_sing) of the contact map.
 
     Returns:
         OK, or NOT_POSITIVE_DEFINITE when M or a 3 x 3 solve is not numerically SPD
@@ -216,7 +217,7 @@ def assemble(
     n_faces = face_cos.shape[0]
     n_rows = n_faces + 2
     friction_rows = np.empty((contact_fingers.shape[0], n_rows, 3))
-    pyramid_rows(contact_normals, face_cos, face_sin, friction_bounds[0], friction_rows)
+    pyramid_rows(contact_normals, face_cos, face_sin, friction_slope, friction_rows)
     D = np.empty((3, nv))
     for c in range(contact_fingers.shape[0]):
         row = 3 * contact_fingers[c]
@@ -259,7 +260,5 @@ def assemble(
             c2 = friction_rows[c, r, 2]
             for j in range(nv):
                 G[base + r, j] = c0 * D[0, j] + c1 * D[1, j] + c2 * D[2, j]
-            h[base + r] = 0.0
-        h[base + n_faces] = -friction_bounds[1]
-        h[base + n_faces + 1] = friction_bounds[2]
+            h[base + r] = friction_rhs[r]
     return OK
