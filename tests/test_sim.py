@@ -7,9 +7,18 @@ import numpy as np
 import pytest
 
 import handqp
+from handqp.bench.configs import CONFIGS, VARIANTS, variant_trajectory
+from handqp.control.controller import make_controller
 from handqp.errors import InvalidInput, TimestepMismatch
 from handqp.sim.scene import SceneConfig
-from handqp.sim.simulator import RRC_JOINT_DAMPING, Simulator
+from handqp.sim.simulator import (
+    _FIRST_CONTACT_ROW,
+    _HAS_ADHESION,
+    RRC_JOINT_DAMPING,
+    Simulator,
+    _clip_finite,
+    _damped_command,
+)
 
 
 @pytest.fixture(scope="module")
@@ -168,3 +177,111 @@ def test_joint_limit_timeconst_sets_the_joint_stops(pro):
     np.testing.assert_array_equal(default.model.jnt_solref[: pro.nv, 0], 0.02)  # MuJoCo's
     with pytest.raises(InvalidInput, match="joint_limit_timeconst"):
         SceneConfig(joint_limit_timeconst=0.0)
+
+
+def reference_tip_forces(sim: Simulator) -> np.ndarray:
+    """The tip forces as mujoco.mj_contactForce and numpy give them, contact by contact."""
+    forces = np.zeros((len(sim._tip_geoms), 3))
+    tip_of = sim._tip_of_geom.tolist()
+    force6 = np.zeros(6)
+    for c in range(sim.data.ncon):
+        geom1, geom2 = sim.data.contact.geom[c]
+        if tip_of[geom1] < 0 and tip_of[geom2] < 0:
+            continue
+        mujoco.mj_contactForce(sim.model, sim.data, c, force6)
+        world = sim.data.contact.frame[c].reshape(3, 3).T @ force6[:3]
+        if tip_of[geom2] >= 0:
+            forces[tip_of[geom2]] += world
+        if tip_of[geom1] >= 0:
+            forces[tip_of[geom1]] -= world
+    return forces
+
+
+def reference_contact_torque(sim: Simulator) -> np.ndarray:
+    """J^T f of the contact rows by numpy masking and mujoco.mj_mulJacTVec."""
+    data = sim.data
+    if data.ncon == 0 or data.nefc == 0:
+        return np.zeros(sim.hand.nv)
+    forces = data.efc_force.copy()
+    forces[data.efc_type < _FIRST_CONTACT_ROW] = 0.0
+    out = np.zeros(sim.model.nv)
+    mujoco.mj_mulJacTVec(sim.model, data, out, forces)
+    return out[: sim.hand.nv]
+
+
+def test_the_scene_uses_elliptic_cones(sim: Simulator) -> None:
+    """contact_forces reads efc_force as elliptic cones lay it out (pyramids differ)."""
+    assert sim.model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+
+
+def test_compiled_contact_forces_equal_mujocos_on_a_grasp(pro: handqp.HandModel) -> None:
+    """Along a closed-loop grasp and lift (tips on the cube, the cube on the table, joint
+    stops), the compiled tip forces and contact torque are those of mj_contactForce and
+    mj_mulJacTVec."""
+    variant = VARIANTS["nominal"]
+    sim = Simulator(pro)
+    controller = make_controller(pro, **CONFIGS["pinv-triangle"].controller_kwargs())
+    controller.reset(variant_trajectory(variant, 0))
+    obs = sim.reset()
+    worst_force, worst_torque, grasped, tip_contacts = 0.0, 0.0, 0, 0
+    for k in range(1500):
+        obs = sim.step(controller.step(obs))
+        if k % 5:
+            continue
+        worst_force = max(worst_force, np.abs(obs.tip_forces - reference_tip_forces(sim)).max())
+        torque = reference_contact_torque(sim)
+        worst_torque = max(worst_torque, np.abs(obs.contact_torque - torque).max())
+        grasped += bool(np.all(np.linalg.norm(obs.tip_forces, axis=1) > 0.1))
+        tip_contacts += sum(
+            int(sim._tip_of_geom[g1] >= 0 or sim._tip_of_geom[g2] >= 0)
+            for g1, g2 in sim.data.contact.geom
+        )
+    assert grasped > 50 and tip_contacts > 300  # not vacuous: every tip on the cube
+    assert worst_force <= 1e-12
+    assert worst_torque == 0.0  # the same MuJoCo call on the same forces
+    # the methods agree with the observation
+    np.testing.assert_array_equal(sim.tip_forces(), obs.tip_forces)
+    np.testing.assert_array_equal(sim.contact_torque(), obs.contact_torque)
+    if _HAS_ADHESION:  # mj_contactForce subtracts a contact's adhesion: so must we
+        sim.data.contact.adhesion[: sim.data.ncon] = 0.25
+        with_adhesion = sim.tip_forces()
+        assert np.abs(with_adhesion - obs.tip_forces).max() > 0.1
+        np.testing.assert_allclose(with_adhesion, reference_tip_forces(sim), rtol=0, atol=1e-12)
+    # a contact-row buffer too small for the step's rows grows
+    sim._contact_rows = np.zeros(1)
+    np.testing.assert_array_equal(sim.contact_torque(), obs.contact_torque)
+    assert len(sim._contact_rows) >= sim.data.nefc
+
+
+def test_torque_kernels_clip_like_numpy() -> None:
+    rng = np.random.default_rng(5)
+    high = rng.uniform(0.1, 1.0, 9)
+    low = -high
+    out = np.zeros(9)
+    for _ in range(200):
+        tau = rng.normal(0.0, 1.0, 9)
+        assert _clip_finite(tau, low, high, out)
+        np.testing.assert_array_equal(out, np.minimum(np.maximum(tau, low), high))
+        dq = rng.normal(0.0, 10.0, 9)
+        damping = rng.uniform(0.0, 0.1, 9)
+        command = np.zeros(9)
+        _damped_command(out, damping, dq, low, high, command)
+        np.testing.assert_array_equal(command, np.clip(out - damping * dq, low, high))
+    before = out.copy()
+    for bad in (np.nan, np.inf, -np.inf):
+        tau = np.zeros(9)
+        tau[4] = bad
+        assert not _clip_finite(tau, low, high, out)
+        np.testing.assert_array_equal(out, before)  # untouched
+
+
+def test_a_rejected_torque_changes_nothing(sim: Simulator) -> None:
+    sim.reset()
+    obs = sim.step(np.full(9, 0.1))
+    bad = np.full(9, 0.2)
+    bad[3] = np.nan
+    with pytest.raises(InvalidInput, match="finite"):
+        sim.step(bad)
+    assert sim.step_count == 1 and sim.time == obs.t
+    np.testing.assert_array_equal(sim.observe().tau, obs.tau)
+    np.testing.assert_array_equal(sim.step([0.1] * 9).tau, np.full(9, 0.1))  # a list works

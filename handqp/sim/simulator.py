@@ -17,11 +17,12 @@ from collections.abc import Sequence
 
 import mujoco
 import numpy as np
+from numba import njit
 
-from handqp.checks import all_finite
 from handqp.errors import InvalidInput, TimestepMismatch
 from handqp.hand_model import HandModel
 from handqp.observation import Observation
+from handqp.sim import contact_forces
 from handqp.sim.perturbation import (
     Perturbation,
     quaternion_from_rotation_vector,
@@ -33,8 +34,57 @@ __all__ = ["RRC_JOINT_DAMPING", "Simulator"]
 
 # constraint row types from here on are contacts (frictionless, pyramidal, elliptic)
 _FIRST_CONTACT_ROW = int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)
+# MuJoCo's mj_contactForce subtracts a contact's adhesion from its normal force in
+# the versions that have one (an empty array stands for none in the others)
+_HAS_ADHESION = hasattr(mujoco.MjContact, "adhesion")
+_NO_ADHESION = np.zeros(0)
+# MuJoCo's quaternion (w, x, y, z) read as (x, y, z, w) in one gather
+_XYZW = np.array([1, 2, 3, 0])
 
 RRC_JOINT_DAMPING = np.tile([0.08, 0.08, 0.04], 3)  # [N m s/rad], TriFingerPro
+
+
+# The two per-step torque kernels below replace some ten numpy calls on 9-element
+# arrays (each costs about what its arithmetic does); compiled by numba once per
+# installation (cache=True). Each clip is np.minimum(np.maximum(x, low), high), bit for
+# bit: the bound replaces x only when x lies beyond it.
+
+
+@njit(cache=True)
+def _clip_finite(tau: np.ndarray, low: np.ndarray, high: np.ndarray, out: np.ndarray) -> bool:
+    """out = tau clipped to [low, high] if every entry of tau is finite, else False
+    with out untouched."""
+    n = tau.shape[0]
+    for i in range(n):
+        if not np.isfinite(tau[i]):
+            return False
+    for i in range(n):
+        x = tau[i]
+        if x < low[i]:
+            x = low[i]
+        if x > high[i]:
+            x = high[i]
+        out[i] = x
+    return True
+
+
+@njit(cache=True)
+def _damped_command(
+    applied: np.ndarray,
+    damping: np.ndarray,
+    dq: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """out = (applied - damping * dq) clipped to [low, high]: the RRC's damped command."""
+    for i in range(applied.shape[0]):
+        x = applied[i] - damping[i] * dq[i]
+        if x < low[i]:
+            x = low[i]
+        if x > high[i]:
+            x = high[i]
+        out[i] = x
 
 
 class Simulator:
@@ -83,17 +133,18 @@ class Simulator:
             [self.model.geom(f"tip_geom_{k}").id for k in range(hand.n_fingers)]
         )
         # finger index of each geom, -1 for geoms that are not fingertips
-        self._tip_of_geom = [-1] * self.model.ngeom
-        for k, geom in enumerate(self._tip_geoms.tolist()):
-            self._tip_of_geom[geom] = k
+        self._tip_of_geom = np.full(self.model.ngeom, -1, dtype=np.int32)
+        self._tip_of_geom[self._tip_geoms] = np.arange(hand.n_fingers)
+        # (build_scene's friction cones are elliptic, which contact_forces.contact_forces
+        # reads; tests/test_sim.py holds it to that)
         self._has_cube = self.config.cube
         if self._has_cube:
             self._cube_qpos = self.model.jnt_qposadr[self.model.joint("cube").id]
             self._goal_mocap = self.model.body_mocapid[self.model.body("goal").id]
         self._tau = np.zeros(nv)
-        self._force6 = np.zeros(6)  # mj_contactForce's output
         self._generalised = np.zeros(self.model.nv)  # mj_mulJacTVec's output
-        self._contact_force = self._force6[:3]  # its force part (the rest is torque)
+        # the contact rows' constraint forces (the rest zero), grown when nefc outgrows it
+        self._contact_rows = np.zeros(64)
         # The per-step hot path works on these, not on fresh lookups each step: the
         # torque limits as the hand has them now, and views of MjData's joint arrays
         # (MuJoCo allocates them once with the MjData; they never move).
@@ -105,8 +156,7 @@ class Simulator:
         if self._has_cube:
             a = self._cube_qpos
             self._cube_position_view = self.data.qpos[a : a + 3]
-            # MuJoCo's (w, x, y, z) read as (x, y, z, w) in one gather
-            self._cube_xyzw_index = np.array([a + 4, a + 5, a + 6, a + 3])
+            self._cube_quaternion_view = self.data.qpos[a + 3 : a + 7]  # (w, x, y, z)
         self.step_count = 0
         if perturbation is not None and not isinstance(perturbation, Perturbation):
             raise InvalidInput(f"perturbation must be a Perturbation or None, got {perturbation!r}")
@@ -211,7 +261,7 @@ class Simulator:
         """The true cube pose: centre [m] and quaternion (x, y, z, w), whatever is observed."""
         if not self._has_cube:
             return np.full(3, np.nan), np.array([0.0, 0.0, 0.0, 1.0])
-        return self._cube_position_view.copy(), self.data.qpos.take(self._cube_xyzw_index)
+        return self._cube_position_view.copy(), self._cube_quaternion_view[_XYZW]
 
     def _update_cube_observation(self) -> None:
         """Record the true pose; at update steps, hold the delayed pose plus noise."""
@@ -251,20 +301,17 @@ class Simulator:
         """
         tau = np.asarray(tau, dtype=float)
         applied = self._tau
-        if tau.shape != applied.shape or not all_finite(tau):
+        tau_max, tau_min = self._tau_max, self._tau_min
+        if tau.shape != applied.shape or not _clip_finite(tau, tau_min, tau_max, applied):
             nv = self.hand.nv
             raise InvalidInput(f"torque must be finite with shape ({nv},), got {tau!r}")
-        tau_max, tau_min = self._tau_max, self._tau_min
-        # np.minimum(np.maximum(...)) is np.clip, bit for bit, with less call overhead
-        np.minimum(np.maximum(tau, tau_min), tau_max, out=applied)
         perturbed = self.perturbation is not None
         if perturbed:
             self._perturb_torque()
         model, data = self.model, self.data
         qvel, ctrl, damping = self._dq_view, self._ctrl_view, self.joint_damping
         for _ in range(self.substeps):
-            command = applied - damping * qvel
-            np.minimum(np.maximum(command, tau_min, out=command), tau_max, out=ctrl)
+            _damped_command(applied, damping, qvel, tau_min, tau_max, ctrl)
             mujoco.mj_step(model, data)
         self.step_count += 1
         if perturbed:
@@ -272,31 +319,12 @@ class Simulator:
         return self.observe()
 
     def tip_forces(self) -> np.ndarray:
-        """Contact force acting on each fingertip, world frame, shape (m, 3) [N]."""
-        forces = np.zeros((len(self._tip_geoms), 3))
-        data = self.data
-        if data.ncon == 0:
-            return forces
-        contact = data.contact  # its arrays hold the ncon active contacts
-        tip_of = self._tip_of_geom
-        model, force6, force = self.model, self._force6, self._contact_force
-        frames = None
-        # a few contacts per step (cube on the floor, tips on the cube): plain Python
-        for c, (geom1, geom2) in enumerate(contact.geom.tolist()):
-            first, second = tip_of[geom1], tip_of[geom2]
-            if first < 0 and second < 0:
-                continue
-            if frames is None:
-                frames = contact.frame.reshape(-1, 3, 3)
-            mujoco.mj_contactForce(model, data, c, force6)
-            # mj_contactForce gives the force geom1 exerts on geom2 in the contact
-            # frame, whose rows are the frame axes (normal first).
-            world = frames[c].T @ force
-            if second >= 0:
-                forces[second] += world
-            if first >= 0:
-                forces[first] -= world
-        return forces
+        """Contact force acting on each fingertip, world frame, shape (m, 3) [N].
+
+        MuJoCo's ``mj_contactForce`` of every fingertip contact, rotated to the world
+        frame and summed per finger.
+        """
+        return self._contact_forces()[0]
 
     def contact_torque(self) -> np.ndarray:
         """Joint torques of every contact force on the hand, shape (nv,) [N m].
@@ -305,15 +333,42 @@ class Simulator:
         left out): the generalised force the contacts of the last step applied on the
         hand's joints, fingertips and links alike.
         """
+        return self._contact_forces()[1]
+
+    def _contact_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`tip_forces` and :meth:`contact_torque` in one pass over the contacts.
+
+        The arithmetic is compiled (:func:`handqp.sim.contact_forces.contact_forces`);
+        MuJoCo's ``mj_mulJacTVec`` maps the contact rows' forces to the joints.
+        """
+        forces = np.zeros((len(self._tip_geoms), 3))
         data = self.data
-        if data.ncon == 0 or data.nefc == 0:
-            return np.zeros(self.hand.nv)
-        forces = data.efc_force.copy()
-        forces[data.efc_type < _FIRST_CONTACT_ROW] = 0.0
-        out = self._generalised
-        out[:] = 0.0
-        mujoco.mj_mulJacTVec(self.model, data, out, forces)
-        return out[: self.hand.nv].copy()
+        if data.ncon == 0:
+            return forces, np.zeros(self.hand.nv)
+        efc_force = data.efc_force
+        nefc = len(efc_force)
+        if nefc == 0:  # every contact outside the margin: no constraint rows
+            return forces, np.zeros(self.hand.nv)
+        rows = self._contact_rows
+        if len(rows) < nefc:
+            rows = self._contact_rows = np.zeros(2 * nefc)
+        contact = data.contact  # its arrays hold the ncon active contacts
+        contact_forces.contact_forces(
+            self._tip_of_geom,
+            contact.geom,
+            contact.efc_address,
+            contact.dim,
+            contact.frame,
+            contact.adhesion if _HAS_ADHESION else _NO_ADHESION,
+            efc_force,
+            data.efc_type,
+            _FIRST_CONTACT_ROW,
+            forces,
+            rows,
+        )
+        torque = self._generalised  # mj_mulJacTVec overwrites all of it
+        mujoco.mj_mulJacTVec(self.model, data, torque, rows[:nefc])
+        return forces, torque[: self.hand.nv].copy()
 
     def observe(self) -> Observation:
         """The current observation (see :class:`handqp.observation.Observation`).
@@ -326,10 +381,11 @@ class Simulator:
             pos, quat = (x.copy() for x in self._held_cube)
         elif self._has_cube:
             pos = self._cube_position_view.copy()
-            quat = data.qpos.take(self._cube_xyzw_index)
+            quat = self._cube_quaternion_view[_XYZW]
         else:
             pos = np.full(3, np.nan)
             quat = np.array([0.0, 0.0, 0.0, 1.0])
+        tip_forces, contact_torque = self._contact_forces()
         return Observation._from_fields(
             t=float(data.time),
             step=self.step_count,
@@ -338,8 +394,8 @@ class Simulator:
             tau=self._tau.copy(),
             cube_position=pos,
             cube_orientation=quat,
-            tip_forces=self.tip_forces(),
-            contact_torque=self.contact_torque(),
+            tip_forces=tip_forces,
+            contact_torque=contact_torque,
         )
 
     def tip_positions(self) -> np.ndarray:

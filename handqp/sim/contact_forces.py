@@ -1,0 +1,111 @@
+r"""The compiled per-step contact forces of :class:`~handqp.sim.simulator.Simulator`.
+
+Every observation reports the contact force on each fingertip and the contacts' joint
+torque. At a few contacts per step, a Python loop over ``mujoco.mj_contactForce`` with
+a 3 x 3 product per contact cost some 7 us, mostly call overhead; this module does the
+same arithmetic in one function compiled by numba (``cache=True``: compiled once per
+installation, then loaded), straight from MuJoCo's contact and constraint arrays.
+
+The scene uses elliptic friction cones, for which MuJoCo's ``mj_contactForce`` copies
+the contact's ``dim`` constraint forces ``efc_force[efc_address : efc_address + dim]``
+(normal force first, then the friction forces, in the contact frame), zeroes the rest
+and subtracts the contact's adhesion from the normal force; a contact without
+constraint rows (``efc_address < 0``) has no force. The world force is
+:math:`F^T f` with the contact frame F (its rows are the frame axes, normal first).
+The Python loop this replaces had numpy compute that product, which calls OpenBLAS's
+gemv; its x86-64 kernels sum the three products in order with fused multiply-adds.
+:func:`_fma` rounds the same way, so on such machines the forces are the loop's bit
+for bit (checked on 8 closed-loop episodes of 6000 steps); elsewhere they may differ
+from it by rounding, about 1e-16 N.
+
+The joint torque of the contacts stays MuJoCo's own ``mj_mulJacTVec`` of the contact
+rows' forces; this module only zeroes the other rows (joint limits) for it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
+
+__all__ = ["contact_forces"]
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]
+    """a * b + c of three float64, rounded once (LLVM's fma: one instruction on CPUs
+    with FMA, a correctly rounded library call on others)."""
+    if not (a == b == c == types.float64):
+        return None  # a typing error: only float64 is meant
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        double = ir.DoubleType()
+        fma = builder.module.declare_intrinsic(
+            "llvm.fma", [double], ir.FunctionType(double, [double, double, double])
+        )
+        return builder.call(fma, args)
+
+    return types.float64(types.float64, types.float64, types.float64), codegen
+
+
+@njit(cache=True)
+def contact_forces(
+    tip_of_geom: np.ndarray,
+    geom: np.ndarray,
+    efc_address: np.ndarray,
+    dim: np.ndarray,
+    frame: np.ndarray,
+    adhesion: np.ndarray,
+    efc_force: np.ndarray,
+    efc_type: np.ndarray,
+    first_contact_row: int,
+    tip_forces: np.ndarray,
+    contact_rows: np.ndarray,
+) -> None:
+    """The fingertips' contact forces and the contact rows' constraint forces.
+
+    Args:
+        tip_of_geom: finger index of each geom, -1 for geoms that are not fingertips
+            (ngeom,).
+        geom, efc_address, dim, frame, adhesion: MuJoCo's arrays of the ncon active
+            contacts (``data.contact``): geom pair (ncon, 2), first constraint row
+            (ncon,), constraint dimension (ncon,), contact frame (ncon, 9) and
+            adhesion [N] (ncon,); adhesion may be empty (MuJoCo versions without it).
+        efc_force: constraint forces of the step (nefc,) [N, N m]; efc_type: their
+            row types (nefc,).
+        first_contact_row: the first contact row type (the types from it on are
+            contacts).
+        tip_forces: (m, 3), zero on entry: gets the contact force on each fingertip,
+            world frame [N]; a contact between geom1 and geom2 pushes geom2 with +f and
+            geom1 with -f.
+        contact_rows: at least nefc entries: the first nefc get ``efc_force`` on the
+            contact rows and 0 on every other row (the rest are left alone).
+    """
+    with_adhesion = adhesion.shape[0] > 0
+    for c in range(geom.shape[0]):
+        first = tip_of_geom[geom[c, 0]]
+        second = tip_of_geom[geom[c, 1]]
+        if first < 0 and second < 0:
+            continue
+        # mj_contactForce: the force geom1 exerts on geom2, in the contact frame
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        a = efc_address[c]
+        if a >= 0:
+            f0 = efc_force[a]
+            if dim[c] >= 3:
+                f1 = efc_force[a + 1]
+                f2 = efc_force[a + 2]
+            if with_adhesion:
+                f0 -= adhesion[c]
+        for j in range(3):
+            # (F^T f)_j = F_0j f0 + F_1j f1 + F_2j f2, summed as OpenBLAS's gemv does
+            w = _fma(frame[c, 6 + j], f2, _fma(frame[c, 3 + j], f1, frame[c, j] * f0))
+            if second >= 0:
+                tip_forces[second, j] += w
+            if first >= 0:
+                tip_forces[first, j] -= w
+    for i in range(efc_force.shape[0]):
+        contact_rows[i] = efc_force[i] if efc_type[i] >= first_contact_row else 0.0
