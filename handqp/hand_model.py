@@ -99,10 +99,6 @@ class HandModel:
                 f"v_max and tau_max must be positive, got {self.v_max} and {self.tau_max}"
             )
         self.lower_triangle = np.tril_indices(nv, -1)
-        # flat index into an (nv, nv) matrix of its upper-triangle entry (i, j), i <= j,
-        # for every (i, j): ``U.take(index)`` is the symmetric matrix U's upper half gives
-        rows, cols = np.indices((nv, nv))
-        self._symmetric_index = np.minimum(rows, cols) * nv + np.maximum(rows, cols)
         self.joint_names = [model.names[j] for j in range(1, model.njoints)]
         # Velocity indices of the joints that move each fingertip (its kinematic support).
         self.finger_joints: list[np.ndarray] = []
@@ -110,6 +106,61 @@ class HandModel:
             parent = model.frames[fid].parentJoint
             support = [j for j in model.supports[parent] if j > 0]
             self.finger_joints.append(np.array(sorted(model.idx_vs[j] for j in support), dtype=int))
+        # HandState.compute's layout: one flat array per state, of q, dq, h, g (nv each),
+        # the tip positions (3 m), the stacked tip Jacobian (3 m nv) and M (nv nv); the
+        # columns of each tip's Jacobian that its joints fill (the rest are zero)
+        m = len(self.tip_frame_ids)
+        self._state_offsets = (
+            nv,
+            2 * nv,
+            3 * nv,
+            4 * nv,
+            4 * nv + 3 * m,
+            4 * nv + 3 * m * (nv + 1),
+        )
+        self._state_size = self._state_offsets[-1] + nv * nv
+        self._tip_support = np.zeros((m, nv), dtype=np.bool_)
+        for i, joints in enumerate(self.finger_joints):
+            self._tip_support[i, joints] = True
+        self._pinocchio_views: tuple = (None,)
+        self._views_track = False
+        self._views_track = self._check_views()
+        # load (or compile, the first time after installation) HandState's compiled
+        # part now, not inside the first control step
+        self.state(self.q_default)
+
+    def _views_of(self, data: pin.Data) -> tuple:
+        """(data, nle, g, M, J, tip translations): the arrays HandState.compute reads.
+
+        Pinocchio's accessors return arrays that view ``data``'s own memory, and the
+        sizes never change, so the arrays of one ``data`` are fetched once and cached
+        (each accessor costs about as much as copying its values); if they do not
+        track ``data`` (:meth:`_check_views`), fresh ones are fetched every step.
+        """
+        views = (
+            data,
+            data.nle,
+            data.g,
+            data.M,
+            data.J,
+            tuple([data.oMf[fid].translation for fid in self.tip_frame_ids]),
+        )
+        if self._views_track:
+            self._pinocchio_views = views
+        return views
+
+    def _check_views(self) -> bool:
+        """Whether arrays fetched from ``self.data`` follow later Pinocchio calls."""
+        self._views_track = False
+        views = self._views_of(self.data)
+        q = self.q_default + 0.1
+        pin.computeAllTerms(self.model, self.data, q, np.full(self._nv, 0.1))
+        pin.updateFramePlacements(self.model, self.data)
+        fresh = self._views_of(self.data)
+        return all(
+            np.array_equal(a, b)
+            for a, b in zip(views[1:5] + views[5], fresh[1:5] + fresh[5], strict=True)
+        )
 
     @classmethod
     def from_urdf(

@@ -2,6 +2,7 @@ r"""JointLimit: joint position and velocity limits at torque level, soft."""
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -160,6 +161,15 @@ class JointLimit(Constraint):
             return None
         torque = getattr(command, "contact_torque", None)
         if torque is not None:
+            # the closed loop's case first, without finite_array's call: a float64 array
+            # of the right shape with a finite sum (then every entry is finite)
+            if (
+                type(torque) is np.ndarray
+                and torque.dtype == np.float64
+                and torque.shape == state.q.shape
+                and math.isfinite(sum(torque.tolist()))
+            ):
+                return torque
             return finite_array(torque, (state.q.shape[0],), "command.contact_torque", "[N m]")
         forces = getattr(command, "tip_forces", None)
         if forces is None:

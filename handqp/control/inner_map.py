@@ -38,6 +38,33 @@ class TorqueResult:
     slack: float = 0.0
     solve_time: float = 0.0
 
+    @classmethod
+    def _make(
+        cls,
+        tau: np.ndarray,
+        status: str = "ok",
+        clipped: bool = False,
+        fallback: bool = False,
+        slack: float = 0.0,
+        solve_time: float = 0.0,
+    ) -> TorqueResult:
+        """The same result as ``TorqueResult(...)``, built for the control loop.
+
+        The generated ``__init__`` of a frozen dataclass sets each field through
+        ``object.__setattr__``; an inner map returns one result per control step, so it
+        fills the instance dictionary at once instead (a fraction of the cost).
+        """
+        result = object.__new__(cls)
+        result.__dict__.update(
+            tau=tau,
+            status=status,
+            clipped=clipped,
+            fallback=fallback,
+            slack=slack,
+            solve_time=solve_time,
+        )
+        return result
+
 
 class InnerMap(Protocol):
     """Maps the hand state and a Cartesian command to a torque."""

@@ -7,11 +7,21 @@
 
 with J the stacked fingertip Jacobians, F the stacked Cartesian commands and h the
 nonlinear effects (gravity and Coriolis).
+
+The controller evaluates this in one numba-compiled function
+(:func:`damped_command`: J J^T, its Cholesky factorisation, the two triangular
+solves, J^T, the sum and the clip), since at 9 x 9 each numpy or LAPACK call costs more
+than its arithmetic. It agrees with the numpy/LAPACK formula
+(:func:`damped_pseudo_inverse_torque`, LU) to rounding (relative 1e-15 over
+closed-loop states), not bit for bit. Where the compiled factorisation fails (J J^T not
+numerically positive definite, e.g. singular with zero damping, or non-finite) the
+controller evaluates the numpy formula instead, with its results and its LinAlgError.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from handqp.checks import all_finite
 from handqp.control.command import CartesianCommand
@@ -19,8 +29,17 @@ from handqp.control.inner_map import TorqueResult
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
+from handqp.linalg import cholesky, cholesky_solve
 
-__all__ = ["PseudoInverseController", "damped_pseudo_inverse_torque"]
+__all__ = ["PseudoInverseController", "damped_command", "damped_pseudo_inverse_torque"]
+
+UNCLIPPED = 0
+"""Status of :func:`damped_command`: tau written, clipping changed nothing."""
+CLIPPED = 1
+"""Status of :func:`damped_command`: tau written, clipping changed some entry."""
+NOT_POSITIVE_DEFINITE = 2
+"""Status of :func:`damped_command`: J J^T + lambda I not numerically positive definite
+(or not finite); tau not written."""
 
 try:  # the LAPACK gesv gufunc that np.linalg.solve calls for an (n,) right-hand side
     from numpy.linalg._umath_linalg import solve1 as _gesv
@@ -57,6 +76,70 @@ def damped_pseudo_inverse_torque(
     return jacobian.T @ np.linalg.solve(jjt, rhs)
 
 
+@njit(cache=True)
+def damped_command(
+    jacobian: np.ndarray,
+    forces: np.ndarray,
+    bias: np.ndarray,
+    damping: float,
+    tau_max: np.ndarray,
+    tau: np.ndarray,
+) -> int:
+    """Write tau = clip(bias + J^T (J J^T + damping I)^-1 F, -tau_max, tau_max); a status.
+
+    Args:
+        jacobian: stacked tip Jacobians J, shape (3 m, nv).
+        forces: Cartesian commands F, shape (m, 3), finite.
+        bias: nonlinear effects h, shape (nv,) [N m].
+        damping: lambda >= 0.
+        tau_max: torque limits, shape (nv,) [N m].
+        tau: output, shape (nv,) [N m].
+
+    Returns:
+        UNCLIPPED or CLIPPED (whether the clip changed an entry; a NaN entry of
+        bias + u stays NaN and counts as clipped, as with np.clip), or
+        NOT_POSITIVE_DEFINITE when the Cholesky factorisation of J J^T + damping I
+        fails (a pivot <= 0 or NaN) or its solution is not finite; tau is then not
+        written and the caller evaluates the numpy formula.
+    """
+    n, nv = jacobian.shape
+    gram = np.empty((n, n))
+    for a in range(n):
+        for b in range(a + 1):
+            s = 0.0
+            for j in range(nv):
+                s += jacobian[a, j] * jacobian[b, j]
+            gram[a, b] = s
+        gram[a, a] += damping
+    factor = np.empty((n, n))
+    if not cholesky(gram, factor):
+        return NOT_POSITIVE_DEFINITE
+    x = np.empty((n, 1))
+    for a in range(n):
+        x[a, 0] = forces[a // 3, a % 3]
+    cholesky_solve(factor, x)
+    for a in range(n):
+        if not np.isfinite(x[a, 0]):
+            return NOT_POSITIVE_DEFINITE
+    status = UNCLIPPED
+    for j in range(nv):
+        u = 0.0
+        for a in range(n):
+            u += jacobian[a, j] * x[a, 0]
+        raw = bias[j] + u
+        limit = tau_max[j]
+        # np.minimum(np.maximum(raw, -limit), limit), NaN propagating
+        clipped = raw
+        if raw > limit:
+            clipped = limit
+        elif raw < -limit:
+            clipped = -limit
+        if clipped != raw:
+            status = CLIPPED
+        tau[j] = clipped
+    return status
+
+
 class PseudoInverseController:
     """The seed's inner map: damped pseudo-inverse plus nonlinear-effect compensation.
 
@@ -70,16 +153,44 @@ class PseudoInverseController:
             raise InvalidInput(f"damping must be finite and >= 0, got {damping}")
         self.hand = hand
         self.damping = float(damping)
+        self._shape = (hand.n_fingers, 3)
+        self._tau_max = hand.tau_max
+        # load (or compile, the first time after installation) the compiled map now,
+        # not inside the first control step
+        damped_command(
+            np.eye(3 * hand.n_fingers, hand.nv),
+            np.zeros(self._shape),
+            np.zeros(hand.nv),
+            1.0,
+            self._tau_max,
+            np.empty(hand.nv),
+        )
 
     def torque(self, state: HandState, command: CartesianCommand) -> TorqueResult:
         """Map the command to a clipped torque; records whether clipping changed it."""
-        forces = np.asarray(command.forces, dtype=float)
-        if forces.shape != (self.hand.n_fingers, 3) or not all_finite(forces):
+        forces = command.forces
+        if type(forces) is not np.ndarray or forces.dtype != np.float64:
+            forces = np.asarray(forces, dtype=float)
+        if forces.shape != self._shape or not all_finite(forces):
             tau = self.hand.clip_torque(state.h)
             return TorqueResult(tau=tau, status="invalid command: holding gravity", fallback=True)
-        raw = state.h + damped_pseudo_inverse_torque(state.jacobian, forces, self.damping)
-        tau = self.hand.clip_torque(raw)
-        # lists of floats compare as the arrays do elementwise (NaN differs from
-        # itself), without numpy's comparison and reduction calls
-        clipped = tau.tolist() != raw.tolist()
-        return TorqueResult(tau=tau, status="clipped" if clipped else "ok", clipped=clipped)
+        h = state.h
+        jacobian = state.jacobian
+        tau = np.empty(h.shape[0])
+        status = NOT_POSITIVE_DEFINITE
+        if (
+            jacobian.dtype == np.float64
+            and jacobian.shape == (forces.size, h.shape[0])
+            and h.dtype == np.float64
+        ):
+            status = damped_command(jacobian, forces, h, self.damping, self._tau_max, tau)
+        if status == NOT_POSITIVE_DEFINITE:
+            # the numpy formula: its result, or its LinAlgError for a singular system
+            raw = h + damped_pseudo_inverse_torque(jacobian, forces, self.damping)
+            tau = self.hand.clip_torque(raw)
+            # lists of floats compare as the arrays do elementwise (NaN differs from
+            # itself), without numpy's comparison and reduction calls
+            clipped = tau.tolist() != raw.tolist()
+        else:
+            clipped = status == CLIPPED
+        return TorqueResult._make(tau, "clipped" if clipped else "ok", clipped)

@@ -72,6 +72,21 @@ def _clipped_command(bias: np.ndarray, u: np.ndarray, tau_max: np.ndarray):
     return tau, excess
 
 
+@njit(cache=True)
+def _contact_mask(normals: np.ndarray) -> int:
+    """Bit i set when row i of ``normals`` (m, 3) is a contact normal: finite and longer
+    than 1e-9 (x x + y y + z z > 1e-18 and finite, evaluated as in Python)."""
+    mask = 0
+    for i in range(normals.shape[0]):
+        x = normals[i, 0]
+        y = normals[i, 1]
+        z = normals[i, 2]
+        length_sq = x * x + y * y + z * z
+        if length_sq > 1e-18 and np.isfinite(length_sq):
+            mask |= 1 << i
+    return mask
+
+
 class QPInnerMap:
     """The QP inner map; same ``torque(state, command)`` interface as the pseudo-inverse.
 
@@ -197,7 +212,7 @@ class QPInnerMap:
         self.workspace = QPWorkspace()
         self.last_result: QPResult | None = None
         self.stats = {"steps": 0, "qp_solves": 0, "fallbacks": 0, "final_clips": 0}
-        self._finger_sets: dict[tuple[int, ...], np.ndarray] = {}
+        self._finger_sets: dict[int, np.ndarray] = {}  # contact mask -> fingers
         self.block: BlockQP | None = None
         if block_structure and BlockQP.supports(hand):
             self.block = BlockQP(
@@ -210,6 +225,8 @@ class QPInnerMap:
                 contact_options=(self.contact_damping, 0.02, 1e-4),
             )
             _clipped_command(hand.tau_max, -hand.tau_max, hand.tau_max)  # compiled now
+        _contact_mask(np.zeros((hand.n_fingers, 3)))
+        self._forces_shape = (hand.n_fingers, 3)
 
     @property
     def tasks(self) -> list[Task]:
@@ -237,21 +254,20 @@ class QPInnerMap:
         normals = command.contact_normals
         if type(normals) is not np.ndarray or normals.dtype != np.float64:
             normals = np.asarray(normals, dtype=float)
-        if normals.shape != (self.hand.n_fingers, 3):
+        if normals.shape != self._forces_shape:
             raise InvalidInput(f"contact_normals must have shape ({self.hand.n_fingers}, 3)")
-        # plain floats: the normals change every step in closed loop, and at this size
-        # numpy's norm and mask calls cost more than the loop
-        valid = tuple(
-            i
-            for i, (x, y, z) in enumerate(normals.tolist())
-            if (length_sq := x * x + y * y + z * z) > 1e-18 and math.isfinite(length_sq)
-        )
-        if not valid:
+        if not normals.flags.c_contiguous:
+            normals = np.ascontiguousarray(normals)
+        # one compiled pass over the rows: the normals change every step in closed loop,
+        # and at this size numpy's norm and mask calls cost more than the loop
+        mask = _contact_mask(normals)
+        if not mask:
             return None
-        fingers = self._finger_sets.get(valid)
+        fingers = self._finger_sets.get(mask)
         if fingers is None:
-            fingers = self._finger_sets.setdefault(valid, np.array(valid, dtype=np.int64))
-        if len(valid) == self.hand.n_fingers:
+            valid = [i for i in range(self.hand.n_fingers) if mask >> i & 1]
+            fingers = self._finger_sets.setdefault(mask, np.array(valid, dtype=np.int64))
+        if fingers.shape[0] == self.hand.n_fingers:
             return fingers, normals
         return fingers, normals[fingers]
 
@@ -326,19 +342,28 @@ class QPInnerMap:
 
     def torque(self, state: HandState, command: CartesianCommand) -> TorqueResult:
         """Map the command to a torque; never raises (failures fall back, see the class)."""
-        self.stats["steps"] += 1
+        stats = self.stats
+        stats["steps"] += 1
         self.last_result = None
         try:
-            forces = np.asarray(command.forces, dtype=float)
-            # a sum is finite iff every entry is (or it overflows: equally invalid)
-            if forces.shape != (self.hand.n_fingers, 3) or not math.isfinite(forces.sum()):
+            forces = command.forces
+            if type(forces) is not np.ndarray or forces.dtype != np.float64:
+                forces = np.asarray(forces, dtype=float)
+            # a sum is finite iff every entry is (or it overflows: equally invalid); a
+            # Python sum of the few values costs less than numpy's reduction
+            if forces.shape != self._forces_shape or not math.isfinite(
+                sum(forces.ravel().tolist())
+            ):
                 return self._fallback(state, command, "invalid command")
             found = self._contact_rows(command) if self.grasp_term else None
             block = self.block
             u = None
             slack = 0.0
             solve_time = 0.0
-            if block is not None and not self._coupled(command, found is not None):
+            if block is not None and not (
+                (self.extra_tasks or self.extra_constraints)
+                or (found is not None and self._coupled(command, True))
+            ):
                 measured = self.joint_limit.external_torque(state, command)
                 block.prepare(state, forces, found, measured)
                 if self.closed_form_first:
@@ -362,26 +387,20 @@ class QPInnerMap:
                         state, command, self.tasks, self.constraints, contacts, self.workspace
                     )
             if u is None:
-                self.stats["qp_solves"] += 1
+                stats["qp_solves"] += 1
                 result = self.backend.solve(problem)
                 solve_time = time.perf_counter() - start
                 self.last_result = result
                 if not result.found:
                     return self._fallback(state, command, f"{self.backend.name}: {result.status}")
-                u = result.u
+                u = result.x[: result.n_u]
                 slack = result.max_slack
             tau, excess = _clipped_command(state.h, u, self.hand.tau_max)
             if not math.isfinite(excess):
                 return self._fallback(state, command, "non-finite torque")
-            clipped = excess > 1e-9
-            if clipped:
-                self.stats["final_clips"] += 1
-            return TorqueResult(
-                tau=tau,
-                status="clipped" if clipped else "ok",
-                clipped=clipped,
-                slack=slack,
-                solve_time=solve_time,
-            )
+            if excess > 1e-9:
+                stats["final_clips"] += 1
+                return TorqueResult._make(tau, "clipped", True, False, slack, solve_time)
+            return TorqueResult._make(tau, "ok", False, False, slack, solve_time)
         except Exception as err:  # the control loop must never see an exception
             return self._fallback(state, command, f"{type(err).__name__}: {err}")

@@ -87,18 +87,19 @@ class QPBackend(ABC):
                 setup_time=raw.setup_time,
                 solve_time=raw.solve_time or elapsed,
             )
-        slack = values[problem.n_u :]
-        return QPResult(
-            found=True,
-            x=x,
-            n_u=problem.n_u,
-            status=raw.status,
-            solver=self.name,
-            objective=problem.objective(x) if raw.objective is None else float(raw.objective),
-            max_slack=max(slack) if slack else 0.0,
-            iterations=raw.iterations,
-            setup_time=raw.setup_time,
-            solve_time=raw.solve_time or elapsed,
+        n_u = problem.n_u
+        slack = values[n_u:]
+        return QPResult._make(
+            True,
+            x,
+            n_u,
+            raw.status,
+            self.name,
+            problem.objective(x) if raw.objective is None else float(raw.objective),
+            max(slack) if slack else 0.0,
+            raw.iterations,
+            raw.setup_time,
+            raw.solve_time or elapsed,
         )
 
     def __repr__(self) -> str:

@@ -34,50 +34,61 @@ from numba import njit
 
 from handqp.constraints.friction_cone import pyramid_rows
 from handqp.constraints.joint_limit import acceleration_bounds
+from handqp.linalg import cholesky as _cholesky
+from handqp.linalg import cholesky_solve as _cholesky_solve
 
-__all__ = ["OK", "NOT_POSITIVE_DEFINITE", "assemble"]
+__all__ = ["NOT_POSITIVE_DEFINITE", "OK", "assemble", "pack_parameters"]
 
 OK = 0
 NOT_POSITIVE_DEFINITE = 1
 
 
-@njit(cache=True)
-def _cholesky(A: np.ndarray, L: np.ndarray) -> bool:
-    """Lower Cholesky factor of the SPD matrix A into L; False if A is not PD."""
-    n = A.shape[0]
-    for j in range(n):
-        s = A[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not s > 0.0:
-            return False
-        d = np.sqrt(s)
-        L[j, j] = d
-        for i in range(j + 1, n):
-            t = A[i, j]
-            for k in range(j):
-                t -= L[i, k] * L[j, k]
-            L[i, j] = t / d
-        for i in range(j):
-            L[i, j] = 0.0
-    return True
+def pack_parameters(
+    tip_weights: np.ndarray,
+    joint_weights: np.ndarray,
+    diagonal: float,
+    damping: float,
+    joint_metric: bool,
+    limit_constants: np.ndarray,
+    upper_pos: np.ndarray,
+    lower_pos: np.ndarray,
+    v_over_T: np.ndarray,
+    tau_max: np.ndarray,
+    face_cos: np.ndarray,
+    face_sin: np.ndarray,
+    friction_slope: float,
+    friction_rhs: np.ndarray,
+    contact_options: np.ndarray,
+) -> np.ndarray:
+    """The constant parameters of :func:`assemble` as one float64 array, in this order.
 
-
-@njit(cache=True)
-def _cholesky_solve(L: np.ndarray, B: np.ndarray) -> None:
-    """Overwrite B (n x p) with A^-1 B given A = L L^T."""
-    n, p = B.shape
-    for c in range(p):
-        for i in range(n):
-            t = B[i, c]
-            for k in range(i):
-                t -= L[i, k] * B[k, c]
-            B[i, c] = t / L[i, i]
-        for i in range(n - 1, -1, -1):
-            t = B[i, c]
-            for k in range(i + 1, n):
-                t -= L[k, i] * B[k, c]
-            B[i, c] = t / L[i, i]
+    Args:
+        tip_weights: w_i per finger (m,); joint_weights: w of each joint's finger (nv,);
+        diagonal: damping task plus posture weight d; damping: lambda of the joint
+        metric; joint_metric: the fingertip tasks' metric (stored as 1.0 or 0.0);
+        limit_constants, upper_pos, lower_pos, v_over_T: JointLimit's constants;
+        tau_max: torque limits (nv,);
+        face_cos, face_sin, friction_slope, friction_rhs: FrictionCone's face angles,
+        slope and per-contact right-hand side (:meth:`FrictionCone.bounds`);
+        contact_options: (eps_0, sigma_0, eps_sing) of the contact map.
+    """
+    return np.concatenate(
+        [
+            np.asarray(tip_weights, dtype=float),
+            np.asarray(joint_weights, dtype=float),
+            [float(diagonal), float(damping), 1.0 if joint_metric else 0.0],
+            np.asarray(limit_constants, dtype=float).reshape(-1),
+            np.asarray(upper_pos, dtype=float),
+            np.asarray(lower_pos, dtype=float),
+            np.asarray(v_over_T, dtype=float),
+            np.asarray(tau_max, dtype=float),
+            np.asarray(face_cos, dtype=float),
+            np.asarray(face_sin, dtype=float),
+            [float(friction_slope)],
+            np.asarray(friction_rhs, dtype=float),
+            np.asarray(contact_options, dtype=float),
+        ]
+    )
 
 
 @njit(cache=True)
@@ -102,25 +113,12 @@ def assemble(
     q: np.ndarray,
     dq: np.ndarray,
     forces: np.ndarray,
-    tip_weights: np.ndarray,
-    joint_weights: np.ndarray,
-    diagonal: float,
-    damping: float,
-    joint_metric: bool,
     extra_rhs: np.ndarray,
     external_torque: np.ndarray,
-    limit_constants: np.ndarray,
-    upper_pos: np.ndarray,
-    lower_pos: np.ndarray,
-    v_over_T: np.ndarray,
-    tau_max: np.ndarray,
     contact_fingers: np.ndarray,
     contact_normals: np.ndarray,
-    face_cos: np.ndarray,
-    face_sin: np.ndarray,
-    friction_slope: float,
-    friction_rhs: np.ndarray,
-    contact_options: np.ndarray,
+    params: np.ndarray,
+    n_faces: int,
     P: np.ndarray,
     qvec: np.ndarray,
     G: np.ndarray,
@@ -133,24 +131,40 @@ def assemble(
     Args:
         J: stacked tip Jacobians (3 m, nv); M: joint-space inertia (nv, nv), SPD;
         bias: h = nle (nv,); q, dq: joint positions and velocities (nv,);
-        forces: stacked tip forces F (3 m,);
-        tip_weights: w_i per finger (m,); joint_weights: w of each joint's finger (nv,);
-        diagonal: damping task plus posture weight d; damping: lambda of the joint
-        metric; joint_metric: the fingertip tasks' metric; extra_rhs: r (nv,);
+        forces: tip forces F (m, 3); extra_rhs: the posture term r (nv,);
         external_torque: measured joint torque of the contacts tau_ext (nv,) [N m];
-        limit_constants, upper_pos, lower_pos, v_over_T: JointLimit's constants;
-        tau_max: torque limits (nv,);
         contact_fingers: fingers in contact (k,), contact_normals: their normals (k, 3);
-        face_cos, face_sin, friction_slope, friction_rhs: FrictionCone's face angles,
-        slope and per-contact right-hand side (:meth:`FrictionCone.bounds`);
-        contact_options: (eps_0, sigma_0, eps_sing) of the contact map.
+        params: the step's constant parameters, packed by :func:`pack_parameters`
+            (one array: each numba argument costs about 50 ns to pass);
+        n_faces: faces of the friction pyramid.
 
     Returns:
         OK, or NOT_POSITIVE_DEFINITE when M or a 3 x 3 solve is not numerically SPD
         (then the arrays are partly written and must not be used).
     """
     nv = J.shape[1]
-    m = tip_weights.shape[0]
+    m = J.shape[0] // 3
+    # unpack params (views), in pack_parameters' order
+    tip_weights = params[:m]
+    o = m
+    joint_weights = params[o : o + nv]
+    o += nv
+    diagonal = params[o]
+    damping = params[o + 1]
+    joint_metric = params[o + 2] != 0.0
+    limit_constants = params[o + 3 : o + 5]
+    o += 5
+    upper_pos = params[o : o + nv]
+    lower_pos = params[o + nv : o + 2 * nv]
+    v_over_T = params[o + 2 * nv : o + 3 * nv]
+    tau_max = params[o + 3 * nv : o + 4 * nv]
+    o += 4 * nv
+    face_cos = params[o : o + n_faces]
+    face_sin = params[o + n_faces : o + 2 * n_faces]
+    o += 2 * n_faces
+    friction_slope = params[o]
+    friction_rhs = params[o + 1 : o + n_faces + 3]
+    contact_options = params[o + n_faces + 3 : o + n_faces + 6]
     gram = np.empty((3, 3))
     factor = np.empty((3, 3))
     rhs3 = np.empty((3, 1))
@@ -168,7 +182,7 @@ def assemble(
             if not _cholesky(gram, factor):
                 return NOT_POSITIVE_DEFINITE
             for a in range(3):
-                rhs3[a, 0] = forces[row + a]
+                rhs3[a, 0] = forces[i, a]
             _cholesky_solve(factor, rhs3)
             w2 = 2.0 * tip_weights[i]
             for j in range(nv):
@@ -186,7 +200,7 @@ def assemble(
                 ja2 = J[row + 2, a]
                 if ja0 == 0.0 and ja1 == 0.0 and ja2 == 0.0:
                     continue  # a joint of another finger
-                qvec[a] -= w2 * (ja0 * forces[row] + ja1 * forces[row + 1] + ja2 * forces[row + 2])
+                qvec[a] -= w2 * (ja0 * forces[i, 0] + ja1 * forces[i, 1] + ja2 * forces[i, 2])
                 for b in range(nv):
                     P[a, b] += w2 * (ja0 * J[row, b] + ja1 * J[row + 1, b] + ja2 * J[row + 2, b])
     # joint limits: [S M^-1; -S M^-1] u <= [S a_up; -S a_low]
@@ -214,7 +228,6 @@ def assemble(
     eps0 = contact_options[0]
     sigma0_sq = contact_options[1] * contact_options[1]
     eps_sing = contact_options[2]
-    n_faces = face_cos.shape[0]
     n_rows = n_faces + 2
     friction_rows = np.empty((contact_fingers.shape[0], n_rows, 3))
     pyramid_rows(contact_normals, face_cos, face_sin, friction_slope, friction_rows)

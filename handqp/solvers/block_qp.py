@@ -39,7 +39,7 @@ import numpy as np
 
 from handqp.errors import InvalidInput
 from handqp.linalg import spd_solve
-from handqp.solvers.block_kernel import OK, assemble
+from handqp.solvers.block_kernel import OK, assemble, pack_parameters
 from handqp.solvers.qp_problem import QPProblem
 
 if TYPE_CHECKING:
@@ -119,6 +119,7 @@ class BlockQP:
             raise InvalidInput("BlockQP needs the same metric and damping for every FingertipTask")
         self.nv = hand.nv
         self.m = hand.n_fingers
+        self._forces_shape = (self.m, 3)
         self.finger_joints = [np.asarray(j) for j in hand.finger_joints]
         self.joint_group = np.empty(self.nv, dtype=int)
         for i, joints in enumerate(hand.finger_joints):
@@ -131,6 +132,7 @@ class BlockQP:
         self.friction_cone = friction_cone
         self.contact_options = np.array(contact_options, dtype=float)
         self._weights: tuple = (None, None, None)  # key, per finger, per joint
+        self._parameters: tuple = (None, None, None)  # key, constants, packed
         self._zero_rhs = np.zeros(self.nv)
         self._no_fingers = np.zeros(0, dtype=np.int64)
         self._no_normals = np.zeros((0, 3))
@@ -156,13 +158,54 @@ class BlockQP:
 
     def _finger_weights(self) -> tuple[np.ndarray, np.ndarray]:
         """The fingertip weights per finger and per joint (cached while unchanged)."""
-        key = tuple(t.weight for t in self.fingertip_tasks)
+        key = tuple([t.weight for t in self.fingertip_tasks])
         if self._weights[0] != key:
             per_joint = np.empty(self.nv)
             for w, joints in zip(key, self.finger_joints, strict=True):
                 per_joint[joints] = w
             self._weights = (key, np.array(key, dtype=float), per_joint)
         return self._weights[1], self._weights[2]
+
+    def _packed_parameters(self) -> np.ndarray:
+        """The step's constant parameters of the compiled assembly, packed
+        (:func:`~handqp.solvers.block_kernel.pack_parameters`), read from the tasks and
+        constraints at every step and repacked only when one of them changed."""
+        task = self.fingertip_tasks[0]
+        cone = self.friction_cone
+        key = (
+            tuple([t.weight for t in self.fingertip_tasks]),
+            self.damping_task.weight,
+            self.posture_task.weight,
+            task.damping,
+            task.metric,
+            cone.friction,
+            cone.margin,
+            cone.n_faces,
+            cone.f_min,
+            cone.f_max,
+        )
+        constants = self.joint_limit.constants
+        cached = self._parameters
+        if cached[0] == key and cached[1] is constants:
+            return cached[2]
+        tip_weights, joint_weights = self._finger_weights()
+        cos, sin = cone.face_angles
+        packed = pack_parameters(
+            tip_weights,
+            joint_weights,
+            key[1] + key[2],
+            task.damping,
+            task.metric == "joint",
+            *constants,
+            self.tau_max,
+            cos,
+            sin,
+            cone.slope,
+            cone.bounds(),
+            self.contact_options,
+        )
+        self._parameters = (key, constants, packed)
+        return packed
 
     def _get_shape(self, fingers: tuple[int, ...], n_rows: int) -> _Shape:
         key = (fingers, n_rows)
@@ -210,36 +253,33 @@ class BlockQP:
                 self._contact_key = (given, fingers, key)
             if normals.shape != (len(key), 3):
                 raise InvalidInput(f"need one normal per finger in contact, got {normals.shape}")
+        params = self._packed_parameters()
         shape = self._get_shape(key, n_rows)
-        cone = self.friction_cone
-        tip_weights, joint_weights = self._finger_weights()
-        w_p = self.posture_task.weight
         extra = self._zero_rhs
-        if w_p > 0:
-            extra = w_p * self.posture_task.compute_error(state, None)
-        task = self.fingertip_tasks[0]
+        if self.posture_task.weight > 0:
+            extra = self.posture_task.weight * self.posture_task.compute_error(state, None)
+        if (
+            type(forces) is not np.ndarray
+            or forces.dtype != np.float64
+            or forces.shape != self._forces_shape
+            or not forces.flags.c_contiguous
+        ):
+            forces = np.ascontiguousarray(forces, dtype=float).reshape(self._forces_shape)
+        if normals.dtype != np.float64 or not normals.flags.c_contiguous:
+            normals = np.ascontiguousarray(normals, dtype=float)
         status = assemble(
             state.jacobian,
             state.M,
             state.h,
             state.q,
             state.dq,
-            np.ascontiguousarray(forces, dtype=float).reshape(-1),
-            tip_weights,
-            joint_weights,
-            self.damping_task.weight + w_p,
-            task.damping,
-            task.metric == "joint",
+            forces,
             extra,
             self._zero_rhs if external_torque is None else external_torque,
-            *self.joint_limit.constants,
-            self.tau_max,
             fingers,
-            np.ascontiguousarray(normals, dtype=float),
-            *cone.face_angles,
-            cone.slope,
-            cone.bounds(),
-            self.contact_options,
+            normals,
+            params,
+            self.friction_cone.n_faces,
             shape.P_uu,
             shape.q_u,
             shape.G_u,

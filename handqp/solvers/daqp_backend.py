@@ -48,6 +48,7 @@ class DaqpBackend(QPBackend):
         self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._models: dict[tuple[int, int], object] = {}
         self._hessians: dict[tuple[int, int], bytes] = {}  # P of each model, as bytes
+        self._status: dict[int, str] = {}  # exitflag -> status string
 
     def _cold(self, problem: QPProblem, G: np.ndarray, upper: np.ndarray, lower: np.ndarray):
         """A solve from scratch, retried with proximal regularisation if it fails."""
@@ -59,7 +60,7 @@ class DaqpBackend(QPBackend):
         return result
 
     def _solve(self, problem: QPProblem) -> RawSolution:
-        n, r = problem.n, problem.n_rows
+        n, r = problem.q.shape[0], problem.h.shape[0]
         key = (n, r)
         buffers = self._buffers.get(key)
         if buffers is None:
@@ -98,12 +99,15 @@ class DaqpBackend(QPBackend):
         if result is None:
             result = self._cold(problem, G, upper, lower)
         x, fval, exitflag, info = result
+        status = self._status.get(exitflag)
+        if status is None:
+            status = self._status.setdefault(exitflag, f"exitflag {exitflag}")
         return RawSolution(
-            np.asarray(x),
-            solved=exitflag in (1, 2),
-            status=f"exitflag {exitflag}",
-            iterations=int(info.get("iterations", -1)),
-            setup_time=float(info.get("setup_time", 0.0)),
-            solve_time=float(info.get("solve_time", 0.0)),
-            objective=float(fval),
+            x if type(x) is np.ndarray else np.asarray(x),
+            exitflag in (1, 2),
+            status,
+            int(info.get("iterations", -1)),
+            float(info.get("setup_time", 0.0)),
+            float(info.get("solve_time", 0.0)),
+            float(fval),
         )

@@ -37,6 +37,38 @@ class QPResult:
     setup_time: float = 0.0
     solve_time: float = 0.0
 
+    @classmethod
+    def _make(
+        cls,
+        found: bool,
+        x: np.ndarray,
+        n_u: int,
+        status: str,
+        solver: str,
+        objective: float,
+        max_slack: float,
+        iterations: int,
+        setup_time: float,
+        solve_time: float,
+    ) -> QPResult:
+        """The same result as ``QPResult(...)`` with every field given, built for the
+        control loop: a backend returns one per step, and filling the instance
+        dictionary at once costs less than the generated ``__init__``."""
+        result = object.__new__(cls)
+        result.__dict__.update(
+            found=found,
+            x=x,
+            n_u=n_u,
+            status=status,
+            solver=solver,
+            objective=objective,
+            max_slack=max_slack,
+            iterations=iterations,
+            setup_time=setup_time,
+            solve_time=solve_time,
+        )
+        return result
+
     @property
     def u(self) -> np.ndarray:
         """Torque offset u, shape (n_u,) [N m]."""
