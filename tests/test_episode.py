@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import handqp
-from handqp.errors import ControllerError
+from handqp.errors import ControllerError, InvalidInput
 from handqp.rrc.reward import step_reward
 from handqp.rrc.trajectory import Trajectory
 from handqp.sim.episode import EpisodeLog, run_episode
@@ -99,3 +99,40 @@ def test_same_inputs_same_log(sim: Simulator, pro: handqp.HandModel) -> None:
     b = run_episode(sim, GravityHold(pro), TRAJECTORY, steps=50).log
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.cube_position, b.cube_position)
+
+
+class CountingSimulator:
+    """Another simulator: delegates to a Simulator and counts the steps it is asked for."""
+
+    def __init__(self, sim: Simulator) -> None:
+        self.sim, self.steps = sim, 0
+        self.hand, self.control_dt = sim.hand, sim.control_dt
+
+    def __getattr__(self, name: str):
+        return getattr(self.sim, name)
+
+    def step(self, tau: np.ndarray):
+        self.steps += 1
+        return self.sim.step(tau)
+
+
+@pytest.mark.parametrize("mode", ["nan", "shape"])
+def test_an_invalid_torque_never_reaches_another_simulator(sim: Simulator, mode: str) -> None:
+    other = CountingSimulator(sim)
+    with pytest.raises(ControllerError, match="invalid torque at step 7") as info:
+        run_episode(other, FailsAt(7, mode), TRAJECTORY, steps=30)
+    assert other.steps == 7 and len(info.value.log) == 7
+
+
+def test_a_simulator_error_on_a_valid_torque_is_not_the_controllers(pro: handqp.HandModel) -> None:
+    sim = Simulator(pro)
+    step = sim.step
+
+    def refuses_step_3(tau: np.ndarray):
+        if sim.step_count == 3:
+            raise InvalidInput("the simulator's own fault")
+        return step(tau)
+
+    sim.step = refuses_step_3  # type: ignore[method-assign]
+    with pytest.raises(InvalidInput, match="own fault"):
+        run_episode(sim, GravityHold(pro), TRAJECTORY, steps=10)

@@ -16,7 +16,7 @@ from handqp.sim.simulator import (
     _HAS_ADHESION,
     RRC_JOINT_DAMPING,
     Simulator,
-    _clip_finite,
+    _apply_torque,
     _damped_command,
 )
 
@@ -257,22 +257,23 @@ def test_torque_kernels_clip_like_numpy() -> None:
     rng = np.random.default_rng(5)
     high = rng.uniform(0.1, 1.0, 9)
     low = -high
-    out = np.zeros(9)
+    applied, command, again = np.zeros(9), np.zeros(9), np.zeros(9)
     for _ in range(200):
         tau = rng.normal(0.0, 1.0, 9)
-        assert _clip_finite(tau, low, high, out)
-        np.testing.assert_array_equal(out, np.minimum(np.maximum(tau, low), high))
         dq = rng.normal(0.0, 10.0, 9)
         damping = rng.uniform(0.0, 0.1, 9)
-        command = np.zeros(9)
-        _damped_command(out, damping, dq, low, high, command)
-        np.testing.assert_array_equal(command, np.clip(out - damping * dq, low, high))
-    before = out.copy()
+        assert _apply_torque(tau, low, high, damping, dq, applied, command)
+        np.testing.assert_array_equal(applied, np.minimum(np.maximum(tau, low), high))
+        np.testing.assert_array_equal(command, np.clip(applied - damping * dq, low, high))
+        _damped_command(applied, damping, dq, low, high, again)
+        np.testing.assert_array_equal(again, command)
+    before = applied.copy(), command.copy()
     for bad in (np.nan, np.inf, -np.inf):
         tau = np.zeros(9)
         tau[4] = bad
-        assert not _clip_finite(tau, low, high, out)
-        np.testing.assert_array_equal(out, before)  # untouched
+        assert not _apply_torque(tau, low, high, damping, dq, applied, command)
+        np.testing.assert_array_equal(applied, before[0])  # untouched
+        np.testing.assert_array_equal(command, before[1])
 
 
 def test_a_rejected_torque_changes_nothing(sim: Simulator) -> None:

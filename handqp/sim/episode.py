@@ -108,6 +108,22 @@ class EpisodeResult:
     info: dict[str, object] = field(default_factory=dict)
 
 
+def _valid_torque(tau: np.ndarray, nv: int) -> bool:
+    """True if ``tau`` is a torque a controller may return: nv finite values."""
+    return tau.shape == (nv,) and all_finite(tau)
+
+
+def _invalid_torque(k: int, tau: np.ndarray, log: EpisodeLog) -> ControllerError:
+    """The error for an invalid torque returned at step ``k``, with the log so far."""
+    nv = log.tau.shape[1]
+    return ControllerError(
+        f"controller returned an invalid torque at step {k}: expected {nv} finite "
+        f"values, got {tau!r}",
+        step=k,
+        log=log.truncated(k),
+    )
+
+
 def run_episode(
     sim: Simulator,
     controller: Controller,
@@ -134,6 +150,10 @@ def run_episode(
     controller.reset(trajectory)
     # a perturbed simulator observes a noisy, delayed cube: log and score the true one
     perturbed = getattr(sim, "perturbation", None) is not None
+    # Simulator.step rejects a torque of the wrong shape or with NaN/inf (InvalidInput)
+    # before it changes anything, by the same test as here: with it, the test below
+    # runs only when the step refuses the torque (other simulators: on every step).
+    checked_by_step = type(sim) is Simulator
     # The loop runs millions of times per benchmark: look the log arrays and the
     # bound methods up once.
     set_goal_marker, sim_step, controller_step = sim.set_goal_marker, sim.step, controller.step
@@ -159,14 +179,14 @@ def run_episode(
                 log=log.truncated(k),
             ) from err
         tau = np.asarray(tau, dtype=float) if tau is not None else np.full(nv, np.nan)
-        if tau.shape != (nv,) or not all_finite(tau):
-            raise ControllerError(
-                f"controller returned an invalid torque at step {k}: expected {nv} finite "
-                f"values, got {tau!r}",
-                step=k,
-                log=log.truncated(k),
-            )
-        obs = sim_step(tau)
+        if not checked_by_step and not _valid_torque(tau, nv):
+            raise _invalid_torque(k, tau, log)
+        try:
+            obs = sim_step(tau)
+        except InvalidInput:
+            if checked_by_step and not _valid_torque(tau, nv):
+                raise _invalid_torque(k, tau, log) from None
+            raise
         log_t[k] = obs.t
         log_q[k] = obs.q
         log_dq[k] = obs.dq

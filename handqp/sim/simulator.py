@@ -44,28 +44,10 @@ _XYZW = np.array([1, 2, 3, 0])
 RRC_JOINT_DAMPING = np.tile([0.08, 0.08, 0.04], 3)  # [N m s/rad], TriFingerPro
 
 
-# The two per-step torque kernels below replace some ten numpy calls on 9-element
-# arrays (each costs about what its arithmetic does); compiled by numba once per
-# installation (cache=True). Each clip is np.minimum(np.maximum(x, low), high), bit for
-# bit: the bound replaces x only when x lies beyond it.
-
-
-@njit(cache=True)
-def _clip_finite(tau: np.ndarray, low: np.ndarray, high: np.ndarray, out: np.ndarray) -> bool:
-    """out = tau clipped to [low, high] if every entry of tau is finite, else False
-    with out untouched."""
-    n = tau.shape[0]
-    for i in range(n):
-        if not np.isfinite(tau[i]):
-            return False
-    for i in range(n):
-        x = tau[i]
-        if x < low[i]:
-            x = low[i]
-        if x > high[i]:
-            x = high[i]
-        out[i] = x
-    return True
+# The per-step torque kernels below replace some ten numpy calls on 9-element arrays
+# (each costs about what its arithmetic does); compiled by numba once per installation
+# (cache=True). Each clip is np.minimum(np.maximum(x, low), high), bit for bit: the
+# bound replaces x only when x lies beyond it.
 
 
 @njit(cache=True)
@@ -85,6 +67,34 @@ def _damped_command(
         if x > high[i]:
             x = high[i]
         out[i] = x
+
+
+@njit(cache=True)
+def _apply_torque(
+    tau: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    damping: np.ndarray,
+    dq: np.ndarray,
+    applied: np.ndarray,
+    command: np.ndarray,
+) -> bool:
+    """applied = tau clipped to [low, high] and command = its damped command (see
+    :func:`_damped_command`) if every entry of tau is finite; else False, and neither
+    is touched."""
+    n = tau.shape[0]
+    for i in range(n):
+        if not np.isfinite(tau[i]):
+            return False
+    for i in range(n):
+        x = tau[i]
+        if x < low[i]:
+            x = low[i]
+        if x > high[i]:
+            x = high[i]
+        applied[i] = x
+    _damped_command(applied, damping, dq, low, high, command)
+    return True
 
 
 class Simulator:
@@ -300,17 +310,21 @@ class Simulator:
         result is clipped again; ``observation.tau`` is that applied torque.
         """
         tau = np.asarray(tau, dtype=float)
-        applied = self._tau
-        tau_max, tau_min = self._tau_max, self._tau_min
-        if tau.shape != applied.shape or not _clip_finite(tau, tau_min, tau_max, applied):
+        applied, tau_max, tau_min = self._tau, self._tau_max, self._tau_min
+        qvel, ctrl, damping = self._dq_view, self._ctrl_view, self.joint_damping
+        # one call: the clipped torque and the first physics step's damped command
+        if tau.shape != applied.shape or not _apply_torque(
+            tau, tau_min, tau_max, damping, qvel, applied, ctrl
+        ):
             nv = self.hand.nv
             raise InvalidInput(f"torque must be finite with shape ({nv},), got {tau!r}")
         perturbed = self.perturbation is not None
         if perturbed:
-            self._perturb_torque()
+            self._perturb_torque()  # changes the applied torque: command it anew
+            _damped_command(applied, damping, qvel, tau_min, tau_max, ctrl)
         model, data = self.model, self.data
-        qvel, ctrl, damping = self._dq_view, self._ctrl_view, self.joint_damping
-        for _ in range(self.substeps):
+        mujoco.mj_step(model, data)
+        for _ in range(self.substeps - 1):
             _damped_command(applied, damping, qvel, tau_min, tau_max, ctrl)
             mujoco.mj_step(model, data)
         self.step_count += 1
