@@ -153,6 +153,9 @@ class Simulator:
             self._goal_mocap = self.model.body_mocapid[self.model.body("goal").id]
         self._tau = np.zeros(nv)
         self._generalised = np.zeros(self.model.nv)  # mj_mulJacTVec's output
+        self._hand_generalised = self._generalised[:nv]  # the hand's joints
+        self._nv = nv
+        self._tip_forces_shape = (hand.n_fingers, 3)
         # the contact rows' constraint forces (the rest zero), grown when nefc outgrows it
         self._contact_rows = np.zeros(64)
         # The per-step hot path works on these, not on fresh lookups each step: the
@@ -355,14 +358,14 @@ class Simulator:
         The arithmetic is compiled (:func:`handqp.sim.contact_forces.contact_forces`);
         MuJoCo's ``mj_mulJacTVec`` maps the contact rows' forces to the joints.
         """
-        forces = np.zeros((len(self._tip_geoms), 3))
+        forces = np.zeros(self._tip_forces_shape)
         data = self.data
         if data.ncon == 0:
-            return forces, np.zeros(self.hand.nv)
+            return forces, np.zeros(self._nv)
         efc_force = data.efc_force
         nefc = len(efc_force)
         if nefc == 0:  # every contact outside the margin: no constraint rows
-            return forces, np.zeros(self.hand.nv)
+            return forces, np.zeros(self._nv)
         rows = self._contact_rows
         if len(rows) < nefc:
             rows = self._contact_rows = np.zeros(2 * nefc)
@@ -380,9 +383,9 @@ class Simulator:
             forces,
             rows,
         )
-        torque = self._generalised  # mj_mulJacTVec overwrites all of it
-        mujoco.mj_mulJacTVec(self.model, data, torque, rows[:nefc])
-        return forces, torque[: self.hand.nv].copy()
+        # mj_mulJacTVec overwrites all of _generalised; its first nv entries are the hand's
+        mujoco.mj_mulJacTVec(self.model, data, self._generalised, rows[:nefc])
+        return forces, self._hand_generalised.copy()
 
     def observe(self) -> Observation:
         """The current observation (see :class:`handqp.observation.Observation`).
