@@ -231,8 +231,8 @@ def _seed_pid_numpy(gains: PIDGains, steps):
 
 
 @pytest.mark.parametrize("k_d", [0.0, 0.03])
-def test_pid_is_the_numpy_law_bit_for_bit(k_d):
-    # the PID keeps its 3-vectors as Python floats; that must not change a single bit
+def test_pid_is_the_numpy_law(k_d):
+    # the compiled PID (plain sums, not BLAS) is the numpy law up to rounding
     rng = np.random.default_rng(5)
     goal = CUBE + np.array([0.05, 0.0, 0.02])
     steps = []
@@ -247,4 +247,4 @@ def test_pid_is_the_numpy_law_bit_for_bit(k_d):
     pid = CubePID(gains)
     forces = [pid.command(tips, cube, sub, goal, t) for tips, cube, sub, goal, t in steps]
     for got, want in zip(forces, _seed_pid_numpy(gains, steps), strict=True):
-        assert np.array_equal(got, want)
+        np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-15)

@@ -18,7 +18,6 @@ from handqp.control.state_machine import (
     GraspStateMachine,
     Phase,
     StateMachineConfig,
-    _column_sums,
 )
 from handqp.errors import InvalidInput
 
@@ -255,12 +254,3 @@ def test_reset_and_validation():
         StateMachineConfig(align_timeout=-1.0)
     with pytest.raises(InvalidInput):
         GraspStateMachine(TriangleGrasp(), init_tip_positions=np.zeros((2, 3)))
-
-
-def test_drop_check_centroid_sums_are_numpys():
-    # the drop check sums the tips' columns in Python floats: bit for bit numpy's sum
-    rng = np.random.default_rng(3)
-    for m in (1, 3, 5):
-        for _ in range(200):
-            rows = rng.normal(scale=0.1, size=(m, 3))
-            assert _column_sums(rows.tolist()) == tuple(rows.sum(axis=0).tolist())

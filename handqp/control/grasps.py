@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from handqp.checks import all_finite
-from handqp.control.vectors import norm as _norm
+from handqp.control.move_kernel import quaternion_rotation
 from handqp.errors import InvalidInput
 
 __all__ = [
@@ -65,19 +65,10 @@ def rotation_from_quaternion(quaternion: np.ndarray) -> np.ndarray:
 
 def _rotation(q: np.ndarray) -> np.ndarray:
     """:func:`rotation_from_quaternion` of a float array of shape (4,) already checked finite."""
-    norm = _norm(q)
-    if norm < 1e-12:
+    out = np.empty((3, 3))
+    if not quaternion_rotation(q, out):
         raise InvalidInput("quaternion has zero norm; expected a unit quaternion (x, y, z, w)")
-    # Python floats divide as the array division does, without a numpy call
-    x, y, z, w = q.tolist()
-    x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    return out
 
 
 def cube_yaw(quaternion: np.ndarray) -> float:

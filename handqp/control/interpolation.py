@@ -19,8 +19,8 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from handqp.control import move_kernel
 from handqp.control.vectors import moved as _moved
-from handqp.control.vectors import norm as _norm
 from handqp.errors import InvalidInput
 
 __all__ = ["Interpolator", "LinearInterpolation", "MovingSubgoal", "NoInterpolation"]
@@ -83,17 +83,52 @@ class Interpolator(ABC):
         """Return the sub-goal for validated inputs."""
 
 
-class NoInterpolation(Interpolator):
+class _CompiledInterpolator(Interpolator):
+    """A built-in interpolator: goal-change detection and sub-goal in one compiled
+    call (:func:`~handqp.control.move_kernel.subgoal_step`) on state kept in arrays,
+    which the outer loop's MoveToGoal step also calls directly."""
+
+    _kind = move_kernel.KIND_NONE
+
+    def __init__(
+        self,
+        change_distance: float = 1e-6,
+        *,
+        tolerance: float = 0.0,
+        max_steps_per_point: int | None = None,
+        max_distance: float = 0.0,
+        n_points: int = 1,
+    ) -> None:
+        super().__init__(change_distance)
+        steps = -1.0 if max_steps_per_point is None else float(max_steps_per_point)
+        self._params = np.array([self.change_distance, tolerance, steps, max_distance])
+        self._state = np.zeros(move_kernel.SUB_SIZE)
+        self._points = np.zeros((n_points, 3))
+
+    def reset(self) -> None:
+        """Forget the current goal; the next call starts afresh from the cube position."""
+        super().reset()
+        self._state[:] = 0.0
+
+    def _advance(self, cube_position: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        out = np.empty(3)
+        move_kernel.subgoal_step(
+            self._kind, self._params, self._state, self._points, cube_position, goal, out
+        )
+        return out
+
+    def _subgoal(self, cube_position: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        return self._advance(cube_position, goal)
+
+
+class NoInterpolation(_CompiledInterpolator):
     """The active goal, directly."""
 
     def __repr__(self) -> str:
         return "NoInterpolation()"
 
-    def _subgoal(self, cube_position: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        return goal.copy()
 
-
-class LinearInterpolation(Interpolator):
+class LinearInterpolation(_CompiledInterpolator):
     """The paper's N equidistant sub-goals on the line to the new goal.
 
     When a new goal g appears with the cube at c0, the sub-goals are
@@ -111,6 +146,8 @@ class LinearInterpolation(Interpolator):
         change_distance: see :class:`Interpolator` [m].
     """
 
+    _kind = move_kernel.KIND_LINEAR
+
     def __init__(
         self,
         n_points: int = 10,
@@ -118,7 +155,6 @@ class LinearInterpolation(Interpolator):
         max_steps_per_point: int | None = None,
         change_distance: float = 1e-6,
     ) -> None:
-        super().__init__(change_distance)
         if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 1:
             raise InvalidInput(f"n_points must be an int >= 1, got {n_points!r}")
         if max_steps_per_point is not None and (
@@ -127,12 +163,16 @@ class LinearInterpolation(Interpolator):
             raise InvalidInput(
                 f"max_steps_per_point must be None or an int >= 1, got {max_steps_per_point!r}"
             )
+        tolerance = _positive("tolerance", tolerance, allow_zero=True)
+        super().__init__(
+            change_distance,
+            tolerance=tolerance,
+            max_steps_per_point=max_steps_per_point,
+            n_points=n_points,
+        )
         self.n_points = n_points
-        self.tolerance = _positive("tolerance", tolerance, allow_zero=True)
+        self.tolerance = tolerance
         self.max_steps_per_point = max_steps_per_point
-        self._points = np.empty((0, 3))
-        self._index = 0
-        self._steps = 0
 
     def __repr__(self) -> str:
         return (
@@ -143,46 +183,17 @@ class LinearInterpolation(Interpolator):
     @property
     def points(self) -> np.ndarray:
         """The sub-goals of the current goal, shape (N, 3) [m] (empty before the first call)."""
+        if self._state[move_kernel.SUB_HAS_GOAL] == 0.0:
+            return np.empty((0, 3))
         return self._points.copy()
 
     @property
     def index(self) -> int:
         """Index of the current sub-goal in :attr:`points`."""
-        return self._index
-
-    def reset(self) -> None:
-        """Forget the goal and its sub-goals."""
-        super().reset()
-        self._points = np.empty((0, 3))
-        self._index = 0
-        self._steps = 0
-
-    def _on_new_goal(self, cube_position: np.ndarray, goal: np.ndarray) -> None:
-        fractions = np.arange(1, self.n_points + 1, dtype=float) / self.n_points
-        self._points = cube_position + fractions[:, None] * (goal - cube_position)
-        self._points[-1] = goal
-        self._index = 0
-        self._steps = 0
-
-    def _subgoal(self, cube_position: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        last = self.n_points - 1
-        while (
-            self._index < last and _norm(cube_position - self._points[self._index]) < self.tolerance
-        ):
-            self._index += 1
-            self._steps = 0
-        if (
-            self.max_steps_per_point is not None
-            and self._index < last
-            and self._steps >= self.max_steps_per_point
-        ):
-            self._index += 1
-            self._steps = 0
-        self._steps += 1
-        return self._points[self._index].copy()
+        return int(self._state[move_kernel.SUB_INDEX])
 
 
-class MovingSubgoal(Interpolator):
+class MovingSubgoal(_CompiledInterpolator):
     """A sub-goal at most ``max_distance`` ahead of the cube toward the goal.
 
     .. math::
@@ -196,16 +207,12 @@ class MovingSubgoal(Interpolator):
         change_distance: see :class:`Interpolator` [m].
     """
 
+    _kind = move_kernel.KIND_MOVING
+
     def __init__(self, max_distance: float = 0.07, change_distance: float = 1e-6) -> None:
-        super().__init__(change_distance)
-        self.max_distance = _positive("max_distance", max_distance)
+        max_distance = _positive("max_distance", max_distance)
+        super().__init__(change_distance, max_distance=max_distance)
+        self.max_distance = max_distance
 
     def __repr__(self) -> str:
         return f"MovingSubgoal(max_distance={self.max_distance})"
-
-    def _subgoal(self, cube_position: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        delta = goal - cube_position
-        distance = _norm(delta)
-        if distance <= self.max_distance:
-            return goal.copy()
-        return cube_position + delta * (self.max_distance / distance)

@@ -24,7 +24,8 @@ import numpy as np
 from handqp.checks import all_finite, finite_array
 from handqp.control.command import CartesianCommand
 from handqp.control.grasps import Grasp, TriangleGrasp, _rotation, rotation_from_quaternion
-from handqp.control.interpolation import Interpolator, MovingSubgoal
+from handqp.control.interpolation import Interpolator, MovingSubgoal, _CompiledInterpolator
+from handqp.control.move_kernel import MOVE_MISMATCH, move_step
 from handqp.control.pid import (
     SEED_SIM_ALIGN_GAINS,
     SEED_SIM_GAINS,
@@ -53,6 +54,7 @@ __all__ = ["OuterLoop"]
 
 
 _FLOAT64 = np.dtype(np.float64)
+_NO_TORQUE = np.zeros(0)  # move_step's contact torque when the observation has none
 
 
 def _is_float_array(x: object, shape: tuple[int, ...]) -> TypeGuard[np.ndarray]:
@@ -114,6 +116,7 @@ class OuterLoop:
         }
         self._trajectory: Trajectory | None = None
         self._goal_window: tuple[float, float, np.ndarray] | None = None
+        self._rotation = np.empty((3, 3))  # move_step's scratch
         self.subgoal: np.ndarray | None = None
         """The sub-goal of the last MoveToGoal step, shape (3,) [m] (None otherwise)."""
         self.goal: np.ndarray | None = None
@@ -192,13 +195,17 @@ class OuterLoop:
         ):
             cube, quaternion, tip_forces = self._checked_inputs(observation, t, tips)
         contact_torque = getattr(observation, "contact_torque", None)
+        sm = self.state_machine
+        if sm._phase is Phase.MOVE_TO_GOAL and isinstance(self.interpolator, _CompiledInterpolator):
+            command = self._held_command(observation, state, goal, tips, contact_torque)
+            if command is not None:
+                return command
         if contact_torque is not None:
             contact_torque = finite_array(
                 contact_torque, (state.q.shape[0],), "contact_torque", "[N m]"
             )
         rotation = _rotation(quaternion)
         self.goal = goal
-        sm = self.state_machine
         phase = sm._update(t, tips, cube, quaternion, rotation, tip_forces)
         if phase is Phase.MOVE_TO_GOAL:
             if sm.phase_changed:
@@ -224,6 +231,80 @@ class OuterLoop:
             grasp_held=sm.grasp_held,
             contact_points=sm.contact_points,
             contact_normals=sm.contact_normals,
+            cube_position=cube.copy(),
+            tip_forces=tip_forces,
+            contact_torque=contact_torque,
+        )
+
+    def _held_command(
+        self,
+        observation: Observation,
+        state: HandState,
+        goal: np.ndarray,
+        tips: np.ndarray,
+        contact_torque: object,
+    ) -> CartesianCommand | None:
+        """The command of a MoveToGoal step in one compiled call
+        (:func:`~handqp.control.move_kernel.move_step`: drop check, sub-goal, PID), or
+        None when the step needs the checked path: inputs that are not finite float
+        arrays of their shapes, a zero quaternion, or a drop (a phase change)."""
+        cube = observation.cube_position
+        quaternion = observation.cube_orientation
+        tip_forces = observation.tip_forces
+        m = self.n_fingers
+        if contact_torque is None:
+            torque = _NO_TORQUE
+        elif _is_float_array(contact_torque, (state.q.shape[0],)):
+            torque = contact_torque
+        else:
+            return None
+        if not (
+            _is_float_array(cube, (3,))
+            and _is_float_array(quaternion, (4,))
+            and _is_float_array(tip_forces, (m, 3))
+            and tips.dtype == _FLOAT64
+        ):
+            return None
+        sm, pid, interpolator = self.state_machine, self.pid, self.interpolator
+        t = float(observation.t)
+        cfg = sm.config
+        carried = np.empty((3 * m, 3))
+        subgoal = np.empty(3)
+        forces = np.empty((m, 3))
+        answer = move_step(
+            t,
+            tips,
+            cube,
+            quaternion,
+            tip_forces,
+            torque,
+            goal,
+            sm._grasp_local,
+            cfg.drop_centroid_tolerance,
+            cfg.drop_frobenius_tolerance,
+            cfg.drop_steps - sm._drop_failures,
+            interpolator._kind,
+            interpolator._params,
+            interpolator._state,
+            interpolator._points,
+            pid._gains,
+            pid._state,
+            self._rotation,
+            carried,
+            subgoal,
+            forces,
+        )
+        if answer > MOVE_MISMATCH:
+            return None
+        sm._held_step(answer == 0, carried)
+        self.goal = goal
+        self.subgoal = subgoal
+        return CartesianCommand._from_fields(
+            forces=forces,
+            phase=Phase.MOVE_TO_GOAL.value,
+            grasp_held=True,
+            contact_points=carried[m : 2 * m],
+            contact_normals=carried[2 * m :],
             cube_position=cube.copy(),
             tip_forces=tip_forces,
             contact_torque=contact_torque,

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handqp.control.vectors import moved as _moved
+from handqp.control import move_kernel
 from handqp.control.vectors import norm as _norm
 from handqp.errors import InvalidInput
 
@@ -211,40 +211,35 @@ class CubePID:
     Args:
         gains: the gains and schedule; :data:`SEED_SIM_GAINS` by default.
 
-    Call :meth:`reset` when a grasp starts, then :meth:`command` once per step.
+    Call :meth:`reset` when a grasp starts, then :meth:`command` once per step. The
+    law runs compiled (:func:`~handqp.control.move_kernel.pid_command`) on the state
+    kept in one small array.
     """
 
     def __init__(self, gains: PIDGains = SEED_SIM_GAINS) -> None:
         if not isinstance(gains, PIDGains):
             raise InvalidInput(f"gains must be a PIDGains, got {type(gains).__name__}")
         self.gains = gains
-        self._schedule = _Schedule(gains)
+        self._gains = _gain_array(gains)
+        self._state = np.zeros(move_kernel.PID_SIZE)
         self.reset()
 
     @property
     def k_p(self) -> float:
         """The proportional gain used at the last :meth:`command` (after the cap)."""
-        return min(self._schedule.k_p, self.gains.k_p_max)
+        return min(float(self._state[move_kernel.PID_K_P]), self.gains.k_p_max)
 
     @property
     def error_sum(self) -> np.ndarray:
         """The accumulated position error sum(e), shape (3,) [m]."""
-        return np.array(self._error_sum)
+        s = move_kernel.PID_ERROR_SUM
+        return self._state[s : s + 3].copy()
 
     def reset(self) -> None:
         """Forget the goal, the integral, the derivative memory and the gain schedule."""
-        self._reset_gains()
-        self._goal: np.ndarray | None = None
-
-    def _reset_gains(self) -> None:
-        self._schedule.reset()
-        # the 3-vectors of the integral and derivative terms are lists of floats: the
-        # per-step arithmetic on them is elementwise, so Python floats give the numpy
-        # results bit for bit, at a fraction of the cost of numpy calls on 3 entries
-        self._error_sum = [0.0, 0.0, 0.0]
-        self._last_error: list[float] | None = None
-        self._last_t: float | None = None
-        self._settled = 0
+        self._state[:] = 0.0
+        self._state[move_kernel.PID_K_P] = self.gains.k_p
+        self._state[move_kernel.PID_LAST_T] = math.nan
 
     def command(
         self,
@@ -279,49 +274,34 @@ class CubePID:
         task_goal: np.ndarray,
         t: float | None,
     ) -> np.ndarray:
-        """:meth:`command` for checked float arrays (the outer loop's fast path)."""
-        g = self.gains
-        schedule = self._schedule
-
-        # Seed order: grow the gain, cap it, then reset if the goal moved.
-        schedule.step(frozen=self._settled > g.settle_steps)
-        schedule.k_p = min(schedule.k_p, g.k_p_max)
-        if self._goal is None:
-            self._goal = task_goal.copy()
-        elif _moved(task_goal, self._goal, g.reset_distance):
-            self._goal = task_goal.copy()
-            self._reset_gains()
-
-        into = cube - tips
-        norm = _norm(into)
-        into = into / norm if norm > 0 else np.zeros_like(into)
-
-        error = sub - cube
-        error_norm = _norm(error)
-        e = error.tolist()
-        if error_norm < g.integral_window:
-            s = self._error_sum
-            self._error_sum = [s[0] + e[0], s[1] + e[1], s[2] + e[2]]
-        if error_norm < g.settle_tolerance:
-            self._settled += 1
-        elif self._settled > g.settle_steps:
-            self._settled = 0
-
-        k_p, k_i, s = schedule.k_p, g.k_i, self._error_sum
-        linear = [k_p * e[0] + k_i * s[0], k_p * e[1] + k_i * s[1], k_p * e[2] + k_i * s[2]]
-        if g.k_d > 0:
+        """:meth:`command` for checked float arrays (the outer loop's path)."""
+        if self.gains.k_d > 0:
             if t is None or not math.isfinite(t):
                 raise InvalidInput("t [s] is required (finite) when k_d > 0")
-            d = [0.0, 0.0, 0.0]
-            last = self._last_error
-            if last is not None and self._last_t is not None and t > self._last_t:
-                dt = t - self._last_t
-                d = [(e[0] - last[0]) / dt, (e[1] - last[1]) / dt, (e[2] - last[2]) / dt]
-            self._last_t = float(t)
-            k_d = g.k_d
-            linear = [linear[0] + k_d * d[0], linear[1] + k_d * d[1], linear[2] + k_d * d[2]]
-        self._last_error = e
-        return g.k_into * into + np.array(linear)
+        else:
+            t = 0.0  # unused without a derivative term
+        out = np.empty(tips.shape)
+        move_kernel.pid_command(self._gains, self._state, tips, cube, sub, task_goal, t, out)
+        return out
+
+
+def _gain_array(g: PIDGains) -> np.ndarray:
+    """The gains in :mod:`~handqp.control.move_kernel`'s ``GAIN_*`` layout."""
+    k = move_kernel
+    out = np.zeros(k.GAIN_SIZE)
+    out[k.GAIN_K_P] = g.k_p
+    out[k.GAIN_K_INTO] = g.k_into
+    out[k.GAIN_K_I] = g.k_i
+    out[k.GAIN_K_D] = g.k_d
+    out[k.GAIN_INTEGRAL_WINDOW] = g.integral_window
+    out[k.GAIN_RESET_DISTANCE] = g.reset_distance
+    out[k.GAIN_FACTOR] = g.gain_factor
+    out[k.GAIN_INTERVAL] = g.gain_interval
+    out[k.GAIN_MAX_INCREASES] = g.max_gain_increases
+    out[k.GAIN_K_P_MAX] = g.k_p_max
+    out[k.GAIN_SETTLE_TOLERANCE] = g.settle_tolerance
+    out[k.GAIN_SETTLE_STEPS] = g.settle_steps
+    return out
 
 
 class TipPD:

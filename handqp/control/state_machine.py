@@ -33,7 +33,9 @@ from enum import Enum
 
 import numpy as np
 
-from handqp.control.grasps import Grasp, GraspTargets, _norm, rotation_from_quaternion
+from handqp.control.grasps import Grasp, GraspTargets, rotation_from_quaternion
+from handqp.control.move_kernel import carry_grasp, grasp_matches
+from handqp.control.vectors import norm as _norm
 from handqp.errors import InvalidInput
 
 __all__ = [
@@ -130,16 +132,6 @@ def _points(name: str, value: np.ndarray, m: int) -> np.ndarray:
     if array.shape != (m, 3) or not np.all(np.isfinite(array)):
         raise InvalidInput(f"{name} must be finite with shape ({m}, 3), got shape {array.shape}")
     return array
-
-
-def _column_sums(rows: list[list[float]]) -> tuple[float, float, float]:
-    """Column sums of an (m, 3) list of rows, added row after row (as numpy sums axis 0)."""
-    x, y, z = rows[0]
-    for row in rows[1:]:
-        x += row[0]
-        y += row[1]
-        z += row[2]
-    return x, y, z
 
 
 class GraspStateMachine:
@@ -355,6 +347,19 @@ class GraspStateMachine:
         self._refresh_targets(cube, rotation, targets, carried)
         return self._phase
 
+    def _held_step(self, held: bool, carried: np.ndarray) -> None:
+        """:meth:`_update` of a MoveToGoal step that stays in MoveToGoal, whose drop
+        check (``held``) and carried grasp ((3 m, 3): tips, contact points, normals) the
+        outer loop computed in one compiled call
+        (:func:`~handqp.control.move_kernel.move_step`)."""
+        self._changed = False
+        self._drop_failures = 0 if held else self._drop_failures + 1
+        m = self.n_fingers
+        self._targets = None
+        self._tip_targets = None
+        self._contact_points = carried[m : 2 * m]
+        self._contact_normals = carried[2 * m :]
+
     def _active_grasp_targets(self, cube: np.ndarray, rotation: np.ndarray) -> GraspTargets:
         assert self._active_grasp is not None
         return self._active_grasp._targets(cube, rotation)
@@ -383,30 +388,22 @@ class GraspStateMachine:
         self, cube: np.ndarray, rotation: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The grasp-time tips, contact points and normals carried with the cube pose,
-        world frame, each (m, 3).
-
-        One (3 m, 3) product instead of three (m, 3) ones: every entry is the same
-        three-term sum, and episode logs are bitwise identical to three products."""
+        world frame, each (m, 3) (views of one new (3 m, 3) array)."""
         assert self._grasp_local is not None
         m = self.n_fingers
-        world = self._grasp_local @ rotation.T
-        points = cube + world[: 2 * m]
-        return points[:m], points[m:], world[2 * m :]
+        world = np.empty(self._grasp_local.shape)
+        carry_grasp(self._grasp_local, cube, rotation, world)
+        return world[:m], world[m : 2 * m], world[2 * m :]
 
     def _grasp_check(self, tips: np.ndarray, expected: np.ndarray) -> bool:
         """True if the grasp-time tips carried with the cube (``expected``) match the
         actual tips."""
-        m = float(self.n_fingers)  # a float divides faster than an int, same result
-        # The centroids are column means, ``sum(axis=0) / m``: numpy sums the rows of a
-        # C-ordered (m, 3) array one after the other, so the same sums of Python floats
-        # give them bit for bit without a numpy reduction per centroid. The norms stay
-        # numpy dot products (their rounding is BLAS's).
-        ex, ey, ez = _column_sums(expected.tolist())
-        tx, ty, tz = _column_sums(tips.tolist())
-        centroid = _norm(np.array([ex / m - tx / m, ey / m - ty / m, ez / m - tz / m]))
-        if not centroid < self.config.drop_centroid_tolerance:
-            return False
-        return _norm(expected - tips) < self.config.drop_frobenius_tolerance
+        cfg = self.config
+        return bool(
+            grasp_matches(
+                tips, expected, cfg.drop_centroid_tolerance, cfg.drop_frobenius_tolerance
+            )
+        )
 
     def _refresh_targets(
         self,

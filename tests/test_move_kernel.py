@@ -1,0 +1,165 @@
+"""The compiled MoveToGoal arithmetic against the numpy formulas it replaces."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from handqp.control import move_kernel as mk
+from handqp.control.interpolation import LinearInterpolation, MovingSubgoal, NoInterpolation
+from handqp.control.pid import CubePID, PIDGains
+
+RNG_SEED = 11
+
+
+def _rotation_numpy(q: np.ndarray) -> np.ndarray:
+    x, y, z, w = q / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def test_quaternion_rotation_is_the_formula_and_refuses_zero():
+    rng = np.random.default_rng(RNG_SEED)
+    out = np.empty((3, 3))
+    for _ in range(200):
+        q = rng.normal(size=4) * 10 ** rng.uniform(-3, 2)
+        assert mk.quaternion_rotation(q, out)
+        np.testing.assert_allclose(out, _rotation_numpy(q), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(out @ out.T, np.eye(3), atol=1e-14)
+    out[:] = 7.0
+    assert not mk.quaternion_rotation(np.zeros(4), out)
+    assert not mk.quaternion_rotation(np.full(4, np.nan), out)
+    assert np.all(out == 7.0)  # nothing written
+
+
+def test_carry_grasp_moves_points_and_rotates_normals():
+    rng = np.random.default_rng(RNG_SEED)
+    m = 3
+    local = rng.normal(size=(3 * m, 3))
+    cube = rng.normal(size=3)
+    rotation = _rotation_numpy(rng.normal(size=4))
+    out = np.empty_like(local)
+    mk.carry_grasp(local, cube, rotation, out)
+    want = local @ rotation.T
+    want[: 2 * m] += cube
+    np.testing.assert_allclose(out, want, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("m", [1, 3, 4])
+def test_grasp_matches_is_the_drop_check(m):
+    rng = np.random.default_rng(m)
+    agree = 0
+    for _ in range(400):
+        expected = rng.normal(scale=0.05, size=(m, 3))
+        tips = expected + rng.normal(scale=0.04, size=(m, 3))
+        centroid = np.linalg.norm(expected.mean(axis=0) - tips.mean(axis=0))
+        want = centroid < 0.03 and np.linalg.norm(expected - tips) < 0.08
+        got = mk.grasp_matches(tips, expected, 0.03, 0.08)
+        assert got == want
+        agree += want
+    assert 0 < agree < 400  # both answers occur
+
+
+def test_compiled_interpolators_follow_their_definitions():
+    cube = np.array([0.0, 0.0, 0.0325])
+    goal = np.array([0.1, 0.0, 0.0325])
+    linear = LinearInterpolation(n_points=4, tolerance=0.01)
+    assert linear.points.shape == (0, 3)
+    assert np.array_equal(linear.subgoal(cube, goal), cube + 0.25 * (goal - cube))
+    np.testing.assert_array_equal(linear.points[-1], goal)  # the goal exactly
+    # the cube within tolerance of the current sub-goal: advance to the next
+    near = cube + 0.25 * (goal - cube) + np.array([0.0, 0.005, 0.0])
+    np.testing.assert_allclose(linear.subgoal(near, goal), cube + 0.5 * (goal - cube))
+    assert linear.index == 1
+    moving = MovingSubgoal(max_distance=0.03)
+    np.testing.assert_allclose(moving.subgoal(cube, goal), cube + [0.03, 0.0, 0.0], atol=1e-17)
+    np.testing.assert_array_equal(moving.subgoal(goal - [0.02, 0, 0], goal), goal)
+    assert np.array_equal(NoInterpolation().subgoal(cube, goal), goal)
+
+
+def _held_inputs(rng: np.random.Generator, m: int = 3):
+    cube = np.array([0.0, 0.0, 0.06]) + rng.normal(scale=0.002, size=3)
+    quaternion = np.array([0.0, 0.0, 0.1, 1.0]) + rng.normal(scale=0.01, size=4)
+    rotation = _rotation_numpy(quaternion)
+    local = rng.normal(scale=0.04, size=(3 * m, 3))
+    carried = local @ rotation.T
+    tips = carried[:m] + cube + rng.normal(scale=0.001, size=(m, 3))
+    return cube, quaternion, local, tips
+
+
+def _move_step(pid, interpolator, cube, quaternion, local, tips, goal, failures_left, t=0.5):
+    m = tips.shape[0]
+    outputs = (np.empty((3, 3)), np.empty((3 * m, 3)), np.empty(3), np.empty((m, 3)))
+    answer = mk.move_step(
+        t,
+        tips,
+        cube,
+        quaternion,
+        np.zeros((m, 3)),
+        np.zeros(9),
+        goal,
+        local,
+        0.07,
+        0.10,
+        failures_left,
+        interpolator._kind,
+        interpolator._params,
+        interpolator._state,
+        interpolator._points,
+        pid._gains,
+        pid._state,
+        *outputs,
+    )
+    return answer, outputs
+
+
+def test_move_step_is_its_parts_in_order():
+    rng = np.random.default_rng(RNG_SEED)
+    goal = np.array([0.05, 0.02, 0.09])
+    fused = (CubePID(PIDGains(k_d=0.01)), LinearInterpolation())
+    parts = (CubePID(PIDGains(k_d=0.01)), LinearInterpolation())
+    for k in range(50):
+        cube, quaternion, local, tips = _held_inputs(rng)
+        answer, (rotation, carried, subgoal, forces) = _move_step(
+            *fused, cube, quaternion, local, tips, goal, 5, t=0.001 * k
+        )
+        assert answer == mk.MOVE_HELD
+        np.testing.assert_allclose(rotation, _rotation_numpy(quaternion), atol=1e-15)
+        sub = parts[1].subgoal(cube, goal)
+        assert np.array_equal(subgoal, sub)
+        assert np.array_equal(forces, parts[0].command(tips, cube, sub, goal, 0.001 * k))
+        want = local @ rotation.T
+        want[:6] += cube
+        np.testing.assert_allclose(carried, want, atol=1e-15)
+
+
+def test_move_step_drop_and_bad_input_leave_the_state_alone():
+    rng = np.random.default_rng(RNG_SEED)
+    goal = np.array([0.05, 0.02, 0.09])
+    pid, interpolator = CubePID(), LinearInterpolation()
+    cube, quaternion, local, tips = _held_inputs(rng)
+    assert _move_step(pid, interpolator, cube, quaternion, local, tips, goal, 5)[0] == 0
+    pid_state, sub_state = pid._state.copy(), interpolator._state.copy()
+    far = tips + 0.2  # the centroid 35 cm away: the check fails
+    assert _move_step(pid, interpolator, cube, quaternion, local, far, goal, 2)[0] == (
+        mk.MOVE_MISMATCH
+    )
+    assert not np.array_equal(pid._state, pid_state)  # a mismatch still commands
+    pid_state, sub_state = pid._state.copy(), interpolator._state.copy()
+    assert _move_step(pid, interpolator, cube, quaternion, local, far, goal, 1)[0] == mk.MOVE_DROP
+    bad = tips.copy()
+    bad[1, 2] = np.nan
+    assert _move_step(pid, interpolator, cube, quaternion, local, bad, goal, 5)[0] == (
+        mk.MOVE_SLOW_PATH
+    )
+    zero = np.zeros(4)
+    assert _move_step(pid, interpolator, cube, zero, local, tips, goal, 5)[0] == (
+        mk.MOVE_SLOW_PATH
+    )
+    assert np.array_equal(pid._state, pid_state, equal_nan=True)
+    assert np.array_equal(interpolator._state, sub_state)
