@@ -12,11 +12,8 @@ the contact's ``dim`` constraint forces ``efc_force[efc_address : efc_address + 
 and subtracts the contact's adhesion from the normal force; a contact without
 constraint rows (``efc_address < 0``) has no force. The world force is
 :math:`F^T f` with the contact frame F (its rows are the frame axes, normal first).
-The Python loop this replaces had numpy compute that product, which calls OpenBLAS's
-gemv; its x86-64 kernels sum the three products in order with fused multiply-adds.
-:func:`_fma` rounds the same way, so on such machines the forces are the loop's bit
-for bit (checked on 8 closed-loop episodes of 6000 steps); elsewhere they may differ
-from it by rounding, about 1e-16 N.
+The product is three plain multiply-adds in index order (numpy's BLAS may round it
+differently, by about 1e-16 N).
 
 The joint torque of the contacts stays MuJoCo's own ``mj_mulJacTVec`` of the contact
 rows' forces; this module only zeroes the other rows (joint limits) for it.
@@ -25,28 +22,9 @@ rows' forces; this module only zeroes the other rows (joint limits) for it.
 from __future__ import annotations
 
 import numpy as np
-from llvmlite import ir
-from numba import njit, types
-from numba.extending import intrinsic
+from numba import njit
 
 __all__ = ["contact_forces"]
-
-
-@intrinsic
-def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]
-    """a * b + c of three float64, rounded once (LLVM's fma: one instruction on CPUs
-    with FMA, a correctly rounded library call on others)."""
-    if not (a == b == c == types.float64):
-        return None  # a typing error: only float64 is meant
-
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-        double = ir.DoubleType()
-        fma = builder.module.declare_intrinsic(
-            "llvm.fma", [double], ir.FunctionType(double, [double, double, double])
-        )
-        return builder.call(fma, args)
-
-    return types.float64(types.float64, types.float64, types.float64), codegen
 
 
 @njit(cache=True)
@@ -101,8 +79,8 @@ def contact_forces(
             if with_adhesion:
                 f0 -= adhesion[c]
         for j in range(3):
-            # (F^T f)_j = F_0j f0 + F_1j f1 + F_2j f2, summed as OpenBLAS's gemv does
-            w = _fma(frame[c, 6 + j], f2, _fma(frame[c, 3 + j], f1, frame[c, j] * f0))
+            # (F^T f)_j = F_0j f0 + F_1j f1 + F_2j f2
+            w = frame[c, j] * f0 + frame[c, 3 + j] * f1 + frame[c, 6 + j] * f2
             if second >= 0:
                 tip_forces[second, j] += w
             if first >= 0:
