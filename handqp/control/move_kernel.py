@@ -30,6 +30,7 @@ __all__ = [
     "move_step",
     "pid_command",
     "quaternion_rotation",
+    "schedule_step",
     "subgoal_step",
 ]
 
@@ -48,7 +49,7 @@ GAIN_SETTLE_TOLERANCE = 10
 GAIN_SETTLE_STEPS = 11
 GAIN_SIZE = 12
 
-PID_K_P = 0  # the scheduled gain (before the cap)
+PID_K_P = 0  # the scheduled gain (before the cap); these three are schedule_step's
 PID_CALLS = 1  # schedule calls since the last reset
 PID_INCREASES = 2  # gain increases since the last reset
 PID_SETTLED = 3  # steps within settle_tolerance
@@ -218,6 +219,21 @@ def subgoal_step(
 
 
 @njit(cache=True)
+def schedule_step(
+    state: np.ndarray, factor: float, interval: float, max_increases: float, frozen: bool
+) -> None:
+    """The gain schedule of the PID laws (CubePID and TipPD): one call counted in
+    ``state[1]``; unless ``frozen`` or ``state[2]`` (the increases) reached
+    ``max_increases``, the gain ``state[0]`` is multiplied by ``factor`` every
+    ``interval`` calls."""
+    state[1] += 1.0
+    if not frozen and state[2] < max_increases:
+        if int(state[1]) % int(interval) == 0:
+            state[0] *= factor
+            state[2] += 1.0
+
+
+@njit(cache=True)
 def _reset_pid(gains: np.ndarray, state: np.ndarray) -> None:
     """Gains, integral, derivative memory and settle count back to their start (the
     stored goal stays)."""
@@ -250,13 +266,13 @@ def pid_command(
     normalised tip-to-centre vectors and e = subgoal - cube. ``t`` [s] is used only
     when k_d > 0 (the caller checks it is finite then).
     """
-    # the gain schedule: one call, an increase every interval calls, at most max
-    state[PID_CALLS] += 1.0
-    frozen = state[PID_SETTLED] > gains[GAIN_SETTLE_STEPS]
-    if not frozen and state[PID_INCREASES] < gains[GAIN_MAX_INCREASES]:
-        if int(state[PID_CALLS]) % int(gains[GAIN_INTERVAL]) == 0:
-            state[PID_K_P] *= gains[GAIN_FACTOR]
-            state[PID_INCREASES] += 1.0
+    schedule_step(
+        state,
+        gains[GAIN_FACTOR],
+        gains[GAIN_INTERVAL],
+        gains[GAIN_MAX_INCREASES],
+        state[PID_SETTLED] > gains[GAIN_SETTLE_STEPS],
+    )
     state[PID_K_P] = min(state[PID_K_P], gains[GAIN_K_P_MAX])
     if state[PID_HAS_GOAL] == 0.0:
         state[PID_GOAL : PID_GOAL + 3] = goal

@@ -262,7 +262,6 @@ class OuterLoop:
             _is_float_array(cube, (3,))
             and _is_float_array(quaternion, (4,))
             and _is_float_array(tip_forces, (m, 3))
-            and tips.dtype == _FLOAT64
         ):
             return None
         sm, pid, interpolator = self.state_machine, self.pid, self.interpolator

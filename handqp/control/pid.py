@@ -177,34 +177,6 @@ def _as_vector(name: str, value: np.ndarray) -> np.ndarray:
     return array
 
 
-class _Schedule:
-    """k_p growth: times ``factor`` every ``interval`` calls, at most ``max_increases``.
-
-    Built from a :class:`PIDGains` or :class:`TipGains` (their k_p, gain_factor,
-    gain_interval and max_gain_increases).
-    """
-
-    def __init__(self, gains: PIDGains | TipGains) -> None:
-        self.k_p0 = gains.k_p
-        self.factor = gains.gain_factor
-        self.interval = gains.gain_interval
-        self.max_increases = gains.max_gain_increases
-        self.reset()
-
-    def reset(self) -> None:
-        self.k_p = float(self.k_p0)
-        self.calls = 0
-        self.increases = 0
-
-    def step(self, frozen: bool = False) -> None:
-        self.calls += 1
-        if frozen or self.increases >= self.max_increases:
-            return
-        if self.calls % self.interval == 0:
-            self.k_p *= self.factor
-            self.increases += 1
-
-
 class CubePID:
     """The seed's Cartesian PID that carries the grasped cube to a sub-goal.
 
@@ -319,17 +291,18 @@ class TipPD:
         if not isinstance(gains, TipGains):
             raise InvalidInput(f"gains must be a TipGains, got {type(gains).__name__}")
         self.gains = gains
-        self._schedule = _Schedule(gains)
+        # k_p, calls and increases of the gain schedule (move_kernel.schedule_step's)
+        self._schedule = np.zeros(3)
         self.reset()
 
     @property
     def k_p(self) -> float:
         """The proportional gain used at the last :meth:`command`."""
-        return self._schedule.k_p
+        return float(self._schedule[0])
 
     def reset(self) -> None:
         """Clear the integral and restart the gain schedule."""
-        self._schedule.reset()
+        self._schedule[:] = (self.gains.k_p, 0.0, 0.0)
         self._error_sum: np.ndarray | None = None
 
     def command(
@@ -357,7 +330,9 @@ class TipPD:
     ) -> np.ndarray:
         """:meth:`command` for checked (m, 3) float arrays (the outer loop's fast path)."""
         g = self.gains
-        self._schedule.step()
+        move_kernel.schedule_step(
+            self._schedule, g.gain_factor, g.gain_interval, g.max_gain_increases, False
+        )
         error = goal - tips
         if self._error_sum is None or self._error_sum.shape != error.shape:
             self._error_sum = np.zeros_like(error)
