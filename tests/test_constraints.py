@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from qp_cases import random_case
 
+import handqp
 from handqp.constraints import FrictionCone, JointLimit, LinearConstraint, TorqueLimit
 from handqp.constraints.friction_cone import tangent_basis
 from handqp.control.qp_controller import QPInnerMap
@@ -126,6 +127,35 @@ def test_joint_limit_rejects_bad_measurements(pro, field, bad):
 def test_joint_limit_rejects_bad_horizon(pro):
     with pytest.raises(InvalidInput):
         JointLimit(pro, horizon=0.0)
+
+
+def test_joint_limit_margin_is_the_limits_moved_inward(pro):
+    # rows with a margin are the rows of the same hand with its limits narrowed by it
+    rng = np.random.default_rng(14)
+    margin = np.linspace(0.001, 0.004, pro.nv)
+    narrowed = handqp.trifingerpro()
+    narrowed.q_min = pro.q_min + margin
+    narrowed.q_max = pro.q_max - margin
+    with_margin = JointLimit(pro, horizon=0.02, margin=margin)
+    plain = JointLimit(narrowed, horizon=0.02)
+    assert np.array_equal(with_margin.margin, margin)
+    for _ in range(20):
+        state, command = random_case(pro, rng, grasp=False, speed=2.0)
+        a, b = with_margin.compute(state, command), plain.compute(state, command)
+        np.testing.assert_allclose(a.h, b.h, rtol=1e-12, atol=1e-9)
+        np.testing.assert_array_equal(a.G, b.G)
+    # a joint at its limit, at rest: the margin asks for acceleration back inside
+    q = pro.q_default.copy()
+    q[0] = pro.q_max[0]
+    state = pro.state(q, np.zeros(pro.nv))
+    assert JointLimit(pro, margin=0.002).acceleration_bounds(state)[1][0] < 0
+    assert JointLimit(pro).acceleration_bounds(state)[1][0] == pytest.approx(0.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("margin", [-0.001, np.nan, 10.0, [0.001, 0.002]])
+def test_joint_limit_rejects_bad_margin(pro, margin):
+    with pytest.raises(InvalidInput, match="margin"):
+        JointLimit(pro, margin=margin)
 
 
 def test_tangent_basis_is_orthonormal():

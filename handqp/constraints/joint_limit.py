@@ -92,6 +92,13 @@ class JointLimit(Constraint):
         slack_weight: penalty on the slack [1/(N m)^2].
         measured_forces: predict with the measured joint torque of the contacts (see
             above).
+        margin: keep the positions this far inside their limits [rad], a scalar or one
+            value per joint, >= 0 and below half of every joint's range: the rows
+            then bound q(T) by q_min + margin and q_max - margin. The prediction
+            uses the previous step's contact torque, so a load that changes within
+            a step, or one larger than the torque limits can hold (the cube pressed
+            onto a link), still moves a joint; the margin is the travel it has
+            before the limit itself.
     """
 
     def __init__(
@@ -101,6 +108,7 @@ class JointLimit(Constraint):
         soft: bool = True,
         slack_weight: float = 1e5,
         measured_forces: bool = True,
+        margin: float | np.ndarray = 0.0,
     ) -> None:
         super().__init__(soft=soft, slack_weight=slack_weight)
         self.measured_forces = bool(measured_forces)
@@ -112,14 +120,29 @@ class JointLimit(Constraint):
         self.q_min = hand.q_min.copy()
         self.q_max = hand.q_max.copy()
         self.v_max = hand.v_max.copy()
+        nv = hand.nv
+        try:
+            margins = np.broadcast_to(np.asarray(margin, dtype=float), (nv,)).copy()
+        except (TypeError, ValueError) as err:
+            raise InvalidInput(
+                f"margin must be a scalar or {nv} values [rad], got {margin!r}"
+            ) from err
+        half_range = 0.5 * (self.q_max - self.q_min)
+        if not (np.all(np.isfinite(margins)) and np.all(margins >= 0)) or np.any(
+            margins >= half_range
+        ):
+            raise InvalidInput(
+                f"margin must be >= 0 and below half of each joint's range "
+                f"({np.round(half_range, 4).tolist()} rad), got {margins.tolist()}"
+            )
+        self._margin = margins
         c_pos = 2.0 / (horizon * horizon)
         self._constants = (
             np.array([c_pos, 2.0 / horizon]),
-            c_pos * self.q_max,
-            c_pos * self.q_min,
+            c_pos * (self.q_max - margins),
+            c_pos * (self.q_min + margins),
             self.v_max / horizon,
         )
-        nv = hand.nv
         # One slack per finger (a joint belongs to the first finger that moves it).
         group = np.full(nv, -1, dtype=int)
         for i, joints in enumerate(hand.finger_joints):
@@ -138,6 +161,11 @@ class JointLimit(Constraint):
     def horizon(self) -> float:
         """The horizon T [s] (fixed at construction: the bounds' constants depend on it)."""
         return self._horizon
+
+    @property
+    def margin(self) -> np.ndarray:
+        """The position margin per joint [rad] (fixed at construction, as the horizon)."""
+        return self._margin.copy()
 
     def acceleration_bounds(self, state: HandState) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper joint acceleration bounds [rad/s^2], lower <= upper always."""

@@ -116,6 +116,11 @@ class QPInnerMap:
             contact tasks) on while a grasp is held; False only for ablations.
         f_min, f_max: normal-force bounds [N].
         horizon: horizon T of the :class:`~handqp.constraints.JointLimit` [s].
+        joint_margin: the JointLimit rows keep the joints this far inside their
+            position limits [rad]. 2 mrad by the benchmark: without it, a load the
+            previous step's contact torque does not predict (or the torque limits
+            cannot hold) took a QP-triangle joint up to 1.8 mrad past its limit on one
+            of 20 episodes (seeds 0-19); with it, at most 0.1 mrad.
         measured_forces: the joint-limit rows predict the joint accelerations with the
             measured joint torque of the contacts (``command.contact_torque``, else J^T
             ``command.tip_forces``) as well as the torque; False: contact-free
@@ -161,6 +166,7 @@ class QPInnerMap:
         f_max: float = 5.0,
         horizon: float = 0.005,
         measured_forces: bool = True,
+        joint_margin: float = 0.002,
         slack_weight: float = 1e5,
         friction_slack_weight: float = 1e2,
         contact_damping: float = 1e-10,
@@ -194,7 +200,11 @@ class QPInnerMap:
         self.extra_tasks = list(tasks)
         self.torque_limit = TorqueLimit(hand)
         self.joint_limit = JointLimit(
-            hand, horizon=horizon, slack_weight=slack_weight, measured_forces=measured_forces
+            hand,
+            horizon=horizon,
+            slack_weight=slack_weight,
+            measured_forces=measured_forces,
+            margin=joint_margin,
         )
         self.friction_cone = FrictionCone(
             friction=friction,
