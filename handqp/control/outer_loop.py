@@ -116,7 +116,7 @@ class OuterLoop:
         }
         self._trajectory: Trajectory | None = None
         self._goal_window: tuple[float, float, np.ndarray] | None = None
-        self._rotation = np.empty((3, 3))  # move_step's scratch
+        self._rotation_scratch = np.empty((3, 3))  # move_step writes the rotation here
         self.subgoal: np.ndarray | None = None
         """The sub-goal of the last MoveToGoal step, shape (3,) [m] (None otherwise)."""
         self.goal: np.ndarray | None = None
@@ -288,7 +288,7 @@ class OuterLoop:
             interpolator._points,
             pid._gains,
             pid._state,
-            self._rotation,
+            self._rotation_scratch,
             carried,
             subgoal,
             forces,
