@@ -177,6 +177,22 @@ class OuterLoop:
         cube = observation.cube_position
         quaternion = observation.cube_orientation
         tip_forces = observation.tip_forces
+        contact_torque = getattr(observation, "contact_torque", None)
+        sm = self.state_machine
+        if (
+            sm._phase is Phase.MOVE_TO_GOAL
+            and isinstance(self.interpolator, _CompiledInterpolator)
+            and _is_float_array(cube, (3,))
+            and _is_float_array(quaternion, (4,))
+            and _is_float_array(tip_forces, (m, 3))
+        ):
+            # move_step tests every entry for finiteness itself (and declines if one is
+            # not, for the checked path below to name it)
+            command = self._held_command(
+                t, state, goal, tips, cube, quaternion, tip_forces, contact_torque
+            )
+            if command is not None:
+                return command
         # The usual observation (float arrays of the right shapes, all finite) passes
         # with one sum over every entry: a sum of floats is finite exactly when its
         # terms are, unless huge finite terms overflow it. Anything else goes through
@@ -194,12 +210,6 @@ class OuterLoop:
             )
         ):
             cube, quaternion, tip_forces = self._checked_inputs(observation, t, tips)
-        contact_torque = getattr(observation, "contact_torque", None)
-        sm = self.state_machine
-        if sm._phase is Phase.MOVE_TO_GOAL and isinstance(self.interpolator, _CompiledInterpolator):
-            command = self._held_command(observation, state, goal, tips, contact_torque)
-            if command is not None:
-                return command
         if contact_torque is not None:
             contact_torque = finite_array(
                 contact_torque, (state.q.shape[0],), "contact_torque", "[N m]"
@@ -238,19 +248,21 @@ class OuterLoop:
 
     def _held_command(
         self,
-        observation: Observation,
+        t: float,
         state: HandState,
         goal: np.ndarray,
         tips: np.ndarray,
+        cube: np.ndarray,
+        quaternion: np.ndarray,
+        tip_forces: np.ndarray,
         contact_torque: object,
     ) -> CartesianCommand | None:
         """The command of a MoveToGoal step in one compiled call
         (:func:`~handqp.control.move_kernel.move_step`: drop check, sub-goal, PID), or
-        None when the step needs the checked path: inputs that are not finite float
-        arrays of their shapes, a zero quaternion, or a drop (a phase change)."""
-        cube = observation.cube_position
-        quaternion = observation.cube_orientation
-        tip_forces = observation.tip_forces
+        None when the step needs the checked path: a contact torque that is not a
+        float array of shape (nv,), an input that is not finite, a zero quaternion, or
+        a drop (a phase change). ``cube``, ``quaternion`` and ``tip_forces`` are float
+        arrays of their shapes."""
         m = self.n_fingers
         if contact_torque is None:
             torque = _NO_TORQUE
@@ -258,14 +270,7 @@ class OuterLoop:
             torque = contact_torque
         else:
             return None
-        if not (
-            _is_float_array(cube, (3,))
-            and _is_float_array(quaternion, (4,))
-            and _is_float_array(tip_forces, (m, 3))
-        ):
-            return None
         sm, pid, interpolator = self.state_machine, self.pid, self.interpolator
-        t = float(observation.t)
         cfg = sm.config
         carried = np.empty((3 * m, 3))
         subgoal = np.empty(3)
