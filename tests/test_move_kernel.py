@@ -163,3 +163,35 @@ def test_move_step_drop_and_bad_input_leave_the_state_alone():
     )
     assert np.array_equal(pid._state, pid_state, equal_nan=True)
     assert np.array_equal(interpolator._state, sub_state)
+
+
+def test_no_compilation_inside_the_control_loop():
+    # OuterLoop's construction loads every compiled entry point with the argument types
+    # the loop passes: a held episode afterwards adds no specialisation (a compile in
+    # the loop would stall it for seconds on a fresh installation)
+    import handqp
+    from handqp.control.controller import make_controller
+    from handqp.rrc import sample_trajectory
+    from handqp.sim import Simulator, run_episode
+
+    entry_points = [
+        mk.move_step,
+        mk.subgoal_step,
+        mk.pid_command,
+        mk.schedule_step,
+        mk.quaternion_rotation,
+        mk.carry_grasp,
+        mk.grasp_matches,
+    ]
+    hand = handqp.trifingerpro()
+    controllers = [
+        make_controller(hand, interpolation=name, grasp=grasp)
+        for name, grasp in (("linear", "triangle"), ("moving", "chuck"), ("none", "triangle"))
+    ]
+    before = [len(f.signatures) for f in entry_points]
+    for controller in controllers:
+        result = run_episode(
+            Simulator(hand), controller, sample_trajectory(np.random.default_rng(1)), 3000
+        )
+        assert result.info["phase"] == "move_to_goal"
+    assert [len(f.signatures) for f in entry_points] == before

@@ -98,6 +98,22 @@ def run_job(job: EpisodeJob, out: Path | None = None) -> dict[str, object]:
     return metrics
 
 
+def _load_compiled_code(inner_maps: set[str]) -> None:
+    """Build a controller per inner map and step a simulator once, in this process.
+
+    The first use after installation compiles the numba functions of the control step
+    and the simulator (some 10 s) and caches them; done here, before the worker
+    processes start, the workers load them from the cache instead of each compiling
+    them at the same time.
+    """
+    from handqp.sim import Simulator
+
+    hand = VARIANTS["nominal"].hand()
+    for inner in sorted(inner_maps):
+        make_controller(hand, inner=inner)
+    Simulator(hand).step(hand.clip_torque(hand.state(hand.q_default).h))
+
+
 def _run_and_store(job: EpisodeJob, out: Path) -> dict[str, object]:
     metrics = run_job(job, out)
     path = job.path(out)
@@ -199,6 +215,7 @@ def run_benchmark(
             if on_done:
                 on_done(metrics)
     else:
+        _load_compiled_code({CONFIGS[job.config].inner for job in todo})
         with ProcessPoolExecutor(max_workers=workers) as pool:
             futures = [pool.submit(_run_and_store, job, out) for job in todo]
             for future in as_completed(futures):

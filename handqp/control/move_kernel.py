@@ -32,6 +32,7 @@ __all__ = [
     "quaternion_rotation",
     "schedule_step",
     "subgoal_step",
+    "warm_up",
 ]
 
 # --- CubePID: gains (read only) and state (updated in place) -----------------------
@@ -388,3 +389,55 @@ def move_step(
     subgoal_step(kind, sub_params, sub_state, points, cube, goal, subgoal)
     pid_command(gains, pid_state, tips, cube, subgoal, goal, t, forces)
     return MOVE_HELD if held else MOVE_MISMATCH
+
+
+def warm_up(n_fingers: int = 3) -> None:
+    """Load (or compile, the first time after installation: several seconds) every
+    function of this module that the classes call, with the argument types they pass.
+
+    Numba compiles a function at its first call; without this, the first held
+    MoveToGoal step of a fresh installation would stall the control loop for that
+    long. :class:`~handqp.control.outer_loop.OuterLoop` calls it at construction.
+    """
+    m = n_fingers
+    tips = np.zeros((m, 3))
+    cube = np.zeros(3)
+    quaternion = np.array([0.0, 0.0, 0.0, 1.0])
+    rotation = np.empty((3, 3))
+    local = np.zeros((3 * m, 3))
+    carried = np.empty((3 * m, 3))
+    out = np.empty(3)
+    forces = np.empty((m, 3))
+    gains = np.zeros(GAIN_SIZE)
+    gains[GAIN_INTERVAL] = 1.0
+    params = np.zeros(4)
+    for kind in (KIND_NONE, KIND_LINEAR, KIND_MOVING):
+        move_step(
+            0.0,
+            tips,
+            cube,
+            quaternion,
+            tips,
+            np.zeros(1),
+            cube,
+            local,
+            1.0,
+            1.0,
+            2,
+            kind,
+            params,
+            np.zeros(SUB_SIZE),
+            np.zeros((2, 3)),
+            gains,
+            np.zeros(PID_SIZE),
+            rotation,
+            carried,
+            out,
+            forces,
+        )
+        subgoal_step(kind, params, np.zeros(SUB_SIZE), np.zeros((2, 3)), cube, cube, out)
+    quaternion_rotation(quaternion, rotation)
+    carry_grasp(local, cube, rotation, carried)
+    grasp_matches(tips, tips, 1.0, 1.0)
+    pid_command(gains, np.zeros(PID_SIZE), tips, cube, cube, cube, 0.0, forces)
+    schedule_step(np.zeros(3), 1.0, 1, 1, False)  # TipPD's argument types

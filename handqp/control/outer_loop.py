@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, TypeGuard
 import numpy as np
 
 from handqp.checks import all_finite, finite_array
+from handqp.control import move_kernel
 from handqp.control.command import CartesianCommand
 from handqp.control.grasps import Grasp, TriangleGrasp, _rotation, rotation_from_quaternion
 from handqp.control.interpolation import Interpolator, MovingSubgoal, _CompiledInterpolator
@@ -117,6 +118,9 @@ class OuterLoop:
         self._trajectory: Trajectory | None = None
         self._goal_window: tuple[float, float, np.ndarray] | None = None
         self._rotation_scratch = np.empty((3, 3))  # move_step writes the rotation here
+        # load (or compile, the first time after installation) the compiled MoveToGoal
+        # step now, not inside the first held step of an episode
+        move_kernel.warm_up(n_fingers)
         self.subgoal: np.ndarray | None = None
         """The sub-goal of the last MoveToGoal step, shape (3,) [m] (None otherwise)."""
         self.goal: np.ndarray | None = None
