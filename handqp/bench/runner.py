@@ -216,8 +216,11 @@ def run_benchmark(
                 on_done(metrics)
     else:
         _load_compiled_code({CONFIGS[job.config].inner for job in todo})
+        # the slower QP episodes first, so that the last episodes to finish (while the
+        # other workers may already idle) are the shorter ones
+        by_cost = sorted(todo, key=lambda job: CONFIGS[job.config].inner != "qp")
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(_run_and_store, job, out) for job in todo]
+            futures = [pool.submit(_run_and_store, job, out) for job in by_cost]
             for future in as_completed(futures):
                 metrics = future.result()
                 results.append(metrics)
