@@ -8,6 +8,7 @@ import pytest
 from handqp.control import move_kernel as mk
 from handqp.control.interpolation import LinearInterpolation, MovingSubgoal, NoInterpolation
 from handqp.control.pid import CubePID, PIDGains
+from handqp.errors import InvalidInput
 
 RNG_SEED = 11
 
@@ -195,3 +196,25 @@ def test_no_compilation_inside_the_control_loop():
         )
         assert result.info["phase"] == "move_to_goal"
     assert [len(f.signatures) for f in entry_points] == before
+
+
+def test_parameters_set_after_construction_reach_the_compiled_law():
+    # the compiled functions read packed copies; the attributes must write them
+    cube = np.array([0.0, 0.0, 0.0325])
+    goal = np.array([0.1, 0.0, 0.0325])
+    moving = MovingSubgoal(max_distance=0.05)
+    moving.max_distance = 0.01
+    np.testing.assert_allclose(moving.subgoal(cube, goal), cube + [0.01, 0.0, 0.0], atol=1e-17)
+    linear = LinearInterpolation(n_points=4, tolerance=0.0)
+    linear.tolerance = 0.03  # the first sub-goal (2.5 cm away) now counts as reached
+    np.testing.assert_allclose(linear.subgoal(cube, goal), cube + 0.5 * (goal - cube))
+    linear.max_steps_per_point = 2
+    assert linear.max_steps_per_point == 2 and linear.n_points == 4
+    with pytest.raises(InvalidInput):
+        linear.tolerance = -1.0
+    tips = cube + np.array([[0.05, 0.0, 0.0], [-0.05, 0.0, 0.0], [0.0, 0.05, 0.0]])
+    pid = CubePID()
+    pid.gains = PIDGains(k_into=0.0, k_i=0.0, gain_factor=1.0)
+    np.testing.assert_allclose(pid.command(tips, cube, goal), np.tile(0.5 * (goal - cube), (3, 1)))
+    with pytest.raises(InvalidInput):
+        pid.gains = "fast"

@@ -86,24 +86,26 @@ class Interpolator(ABC):
 class _CompiledInterpolator(Interpolator):
     """A built-in interpolator: goal-change detection and sub-goal in one compiled
     call (:func:`~handqp.control.move_kernel.subgoal_step`) on state kept in arrays,
-    which the outer loop's MoveToGoal step also calls directly."""
+    which the outer loop's MoveToGoal step also calls directly. Its parameters live in
+    that call's parameter array only; the attributes read and write it."""
 
     _kind = move_kernel.KIND_NONE
 
-    def __init__(
-        self,
-        change_distance: float = 1e-6,
-        *,
-        tolerance: float = 0.0,
-        max_steps_per_point: int | None = None,
-        max_distance: float = 0.0,
-        n_points: int = 1,
-    ) -> None:
-        super().__init__(change_distance)
-        steps = -1.0 if max_steps_per_point is None else float(max_steps_per_point)
-        self._params = np.array([self.change_distance, tolerance, steps, max_distance])
+    def __init__(self, change_distance: float = 1e-6, *, n_points: int = 1) -> None:
+        # change_distance, tolerance, max_steps_per_point (< 0: none), max_distance
+        self._params = np.array([0.0, 0.0, -1.0, 0.0])
         self._state = np.zeros(move_kernel.SUB_SIZE)
         self._points = np.zeros((n_points, 3))
+        super().__init__(change_distance)
+
+    @property
+    def change_distance(self) -> float:
+        """A goal that moved by more than this counts as a new goal [m]."""
+        return float(self._params[0])
+
+    @change_distance.setter
+    def change_distance(self, value: float) -> None:
+        self._params[0] = _positive("change_distance", value, allow_zero=True)
 
     def reset(self) -> None:
         """Forget the current goal; the next call starts afresh from the cube position."""
@@ -157,22 +159,37 @@ class LinearInterpolation(_CompiledInterpolator):
     ) -> None:
         if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 1:
             raise InvalidInput(f"n_points must be an int >= 1, got {n_points!r}")
-        if max_steps_per_point is not None and (
-            not isinstance(max_steps_per_point, int) or max_steps_per_point < 1
-        ):
-            raise InvalidInput(
-                f"max_steps_per_point must be None or an int >= 1, got {max_steps_per_point!r}"
-            )
-        tolerance = _positive("tolerance", tolerance, allow_zero=True)
-        super().__init__(
-            change_distance,
-            tolerance=tolerance,
-            max_steps_per_point=max_steps_per_point,
-            n_points=n_points,
-        )
-        self.n_points = n_points
+        super().__init__(change_distance, n_points=n_points)
         self.tolerance = tolerance
         self.max_steps_per_point = max_steps_per_point
+
+    @property
+    def n_points(self) -> int:
+        """Number of sub-goals N (fixed at construction)."""
+        return self._points.shape[0]
+
+    @property
+    def tolerance(self) -> float:
+        """Advance when ``||cube - subgoal|| <`` this [m]."""
+        return float(self._params[1])
+
+    @tolerance.setter
+    def tolerance(self, value: float) -> None:
+        self._params[1] = _positive("tolerance", value, allow_zero=True)
+
+    @property
+    def max_steps_per_point(self) -> int | None:
+        """Advance after this many steps on one sub-goal (None: never by time)."""
+        steps = self._params[2]
+        return None if steps < 0 else int(steps)
+
+    @max_steps_per_point.setter
+    def max_steps_per_point(self, value: int | None) -> None:
+        if value is not None and (not isinstance(value, int) or value < 1):
+            raise InvalidInput(
+                f"max_steps_per_point must be None or an int >= 1, got {value!r}"
+            )
+        self._params[2] = -1.0 if value is None else float(value)
 
     def __repr__(self) -> str:
         return (
@@ -210,9 +227,17 @@ class MovingSubgoal(_CompiledInterpolator):
     _kind = move_kernel.KIND_MOVING
 
     def __init__(self, max_distance: float = 0.07, change_distance: float = 1e-6) -> None:
-        max_distance = _positive("max_distance", max_distance)
-        super().__init__(change_distance, max_distance=max_distance)
+        super().__init__(change_distance)
         self.max_distance = max_distance
+
+    @property
+    def max_distance(self) -> float:
+        """The look-ahead cap d_max [m]."""
+        return float(self._params[3])
+
+    @max_distance.setter
+    def max_distance(self, value: float) -> None:
+        self._params[3] = _positive("max_distance", value)
 
     def __repr__(self) -> str:
         return f"MovingSubgoal(max_distance={self.max_distance})"

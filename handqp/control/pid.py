@@ -189,12 +189,21 @@ class CubePID:
     """
 
     def __init__(self, gains: PIDGains = SEED_SIM_GAINS) -> None:
-        if not isinstance(gains, PIDGains):
-            raise InvalidInput(f"gains must be a PIDGains, got {type(gains).__name__}")
         self.gains = gains
-        self._gains = _gain_array(gains)
         self._state = np.zeros(move_kernel.PID_SIZE)
         self.reset()
+
+    @property
+    def gains(self) -> PIDGains:
+        """The gains and schedule (the compiled law reads them packed, as set here)."""
+        return self._gain_values
+
+    @gains.setter
+    def gains(self, gains: PIDGains) -> None:
+        if not isinstance(gains, PIDGains):
+            raise InvalidInput(f"gains must be a PIDGains, got {type(gains).__name__}")
+        self._gain_values = gains
+        self._gains = _gain_array(gains)
 
     @property
     def k_p(self) -> float:
