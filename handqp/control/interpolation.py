@@ -186,9 +186,7 @@ class LinearInterpolation(_CompiledInterpolator):
     @max_steps_per_point.setter
     def max_steps_per_point(self, value: int | None) -> None:
         if value is not None and (not isinstance(value, int) or value < 1):
-            raise InvalidInput(
-                f"max_steps_per_point must be None or an int >= 1, got {value!r}"
-            )
+            raise InvalidInput(f"max_steps_per_point must be None or an int >= 1, got {value!r}")
         self._params[2] = -1.0 if value is None else float(value)
 
     def __repr__(self) -> str:

@@ -42,6 +42,9 @@ from handqp.hand_state import HandState
 from handqp.solvers.backend import QPBackend
 from handqp.solvers.block_qp import BlockQP
 from handqp.solvers.build_qp import QPWorkspace, build_qp
+from handqp.solvers.goldfarb_idnani import OPTIMAL as GI_OPTIMAL
+from handqp.solvers.goldfarb_idnani import STATUS as GI_STATUS
+from handqp.solvers.goldfarb_idnani import GoldfarbIdnaniBackend
 from handqp.solvers.qp_result import QPResult
 from handqp.solvers.registry import get_backend
 from handqp.tasks.contact_force_task import ContactForceTask
@@ -220,7 +223,8 @@ class QPInnerMap:
         self.closed_form_first = bool(closed_form_first)
         self.grasp_term = bool(grasp_term)
         self.workspace = QPWorkspace()
-        self.last_result: QPResult | None = None
+        self._last_raw = None
+        self._last_result: QPResult | None = None
         self.stats = {"steps": 0, "qp_solves": 0, "fallbacks": 0, "final_clips": 0}
         self._finger_sets: dict[int, np.ndarray] = {}  # contact mask -> fingers
         self.block: BlockQP | None = None
@@ -237,6 +241,8 @@ class QPInnerMap:
             _clipped_command(hand.tau_max, -hand.tau_max, hand.tau_max)  # compiled now
         _contact_mask(np.zeros((hand.n_fingers, 3)))
         self._forces_shape = (hand.n_fingers, 3)
+        self._torque_shape = (hand.nv,)
+        self._last_raw: tuple | None = None
 
     @property
     def tasks(self) -> list[Task]:
@@ -350,8 +356,105 @@ class QPInnerMap:
             tau=tau, status=f"fallback: {reason}", clipped=bool(np.any(tau != raw)), fallback=True
         )
 
+    @property
+    def _fast(self) -> bool:
+        """Whether a step may take :meth:`_fast_torque`: the compiled solver on the
+        block path with the default tasks and constraints."""
+        return (
+            type(self.backend) is GoldfarbIdnaniBackend
+            and self.block is not None
+            and not self.closed_form_first
+            and not self.extra_tasks
+            and not self.extra_constraints
+        )
+
+    @property
+    def last_result(self) -> QPResult | None:
+        """The backend's :class:`~handqp.solvers.qp_result.QPResult` of the last step,
+        or None when the closed form was returned (built when read, on the compiled
+        step's path)."""
+        raw = self._last_raw
+        if raw is not None:
+            x, status, iterations, objective, slack, solve_time = raw
+            self._last_result = QPResult._make(
+                True, x, self.hand.nv, status, self.backend.name, objective, slack,
+                iterations, 0.0, solve_time,
+            )  # fmt: skip
+            self._last_raw = None
+        return self._last_result
+
+    @last_result.setter
+    def last_result(self, result: QPResult | None) -> None:
+        self._last_raw = None
+        self._last_result = result
+
+    def _fast_torque(self, state: HandState, command: CartesianCommand) -> TorqueResult | None:
+        """The step of the default set with the compiled solver, in one compiled call
+        (:meth:`BlockQP.solve_step`); None when the step needs the general path (other
+        tasks or constraints, inputs of other types, a partial contact set, ...), which
+        then also names what was wrong."""
+        forces = command.forces
+        if (
+            type(forces) is not np.ndarray
+            or forces.dtype != np.float64
+            or forces.shape != self._forces_shape
+            or not forces.flags.c_contiguous
+        ):
+            return None
+        normals = None
+        if self.grasp_term and command.grasp_held:
+            normals = command.contact_normals
+            if normals is not None:
+                if (
+                    type(normals) is not np.ndarray
+                    or normals.dtype != np.float64
+                    or normals.shape != self._forces_shape
+                    or not normals.flags.c_contiguous
+                    or self._coupled(command, True)
+                ):
+                    return None
+        torque = None
+        if self.joint_limit.measured_forces:
+            torque = command.contact_torque
+            if (
+                type(torque) is not np.ndarray
+                or torque.dtype != np.float64
+                or torque.shape != self._torque_shape
+            ):
+                return None
+        start = time.perf_counter()
+        step = self.block.solve_step(state, forces, normals, torque, self.backend)  # type: ignore[union-attr]
+        if step is None:
+            return None
+        solve_time = time.perf_counter() - start
+        stats = self.stats
+        stats["steps"] += 1
+        stats["qp_solves"] += 1
+        x, tau, code, iterations, objective, slack, excess = step
+        status = GI_STATUS[code]
+        if code != GI_OPTIMAL:
+            self.last_result = QPResult(
+                False, np.full(x.shape[0], np.nan), self.hand.nv, status, self.backend.name,
+                iterations=iterations, solve_time=solve_time,
+            )  # fmt: skip
+            return self._fallback(state, command, f"{self.backend.name}: {status}")
+        self._last_raw = (x, status, iterations, objective, slack, solve_time)
+        if not excess <= 1e-9:
+            if not math.isfinite(excess):
+                return self._fallback(state, command, "non-finite torque")
+            stats["final_clips"] += 1
+            return TorqueResult._make(tau, "clipped", True, False, slack, solve_time)
+        return TorqueResult._make(tau, "ok", False, False, slack, solve_time)
+
     def torque(self, state: HandState, command: CartesianCommand) -> TorqueResult:
         """Map the command to a torque; never raises (failures fall back, see the class)."""
+        if self._fast:
+            try:
+                result = self._fast_torque(state, command)
+            except Exception:  # the general path below then names the failure
+                result = None
+            if result is not None:
+                return result
         stats = self.stats
         stats["steps"] += 1
         self.last_result = None

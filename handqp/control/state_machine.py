@@ -400,9 +400,7 @@ class GraspStateMachine:
         actual tips."""
         cfg = self.config
         return bool(
-            grasp_matches(
-                tips, expected, cfg.drop_centroid_tolerance, cfg.drop_frobenius_tolerance
-            )
+            grasp_matches(tips, expected, cfg.drop_centroid_tolerance, cfg.drop_frobenius_tolerance)
         )
 
     def _refresh_targets(

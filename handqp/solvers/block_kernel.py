@@ -36,11 +36,22 @@ from handqp.constraints.friction_cone import pyramid_rows
 from handqp.constraints.joint_limit import acceleration_bounds
 from handqp.linalg import cholesky as _cholesky
 from handqp.linalg import cholesky_solve as _cholesky_solve
+from handqp.solvers.goldfarb_idnani import solve_dense
 
-__all__ = ["NOT_POSITIVE_DEFINITE", "OK", "assemble", "pack_parameters"]
+__all__ = [
+    "CONTACTS_CHANGED",
+    "NOT_FINITE_INPUT",
+    "NOT_POSITIVE_DEFINITE",
+    "OK",
+    "assemble",
+    "pack_parameters",
+    "solve_step",
+]
 
 OK = 0
 NOT_POSITIVE_DEFINITE = 1
+NOT_FINITE_INPUT = 2
+CONTACTS_CHANGED = 3
 
 
 def pack_parameters(
@@ -275,3 +286,126 @@ def assemble(
                 G[base + r, j] = c0 * D[0, j] + c1 * D[1, j] + c2 * D[2, j]
             h[base + r] = friction_rhs[r]
     return OK
+
+
+@njit(cache=True)
+def solve_step(
+    state: np.ndarray,
+    offsets: np.ndarray,
+    forces: np.ndarray,
+    normals: np.ndarray,
+    external_torque: np.ndarray,
+    extra_rhs: np.ndarray,
+    params: np.ndarray,
+    n_faces: int,
+    fingers: np.ndarray,
+    qp: np.ndarray,
+    n: int,
+    out: np.ndarray,
+    work: np.ndarray,
+    iwork: np.ndarray,
+    tol: float,
+    max_iter: int,
+):
+    """One whole QP step: checks, :func:`assemble`,
+    :func:`~handqp.solvers.goldfarb_idnani.solve_dense` and the clipped command.
+
+    Args:
+        state: a HandState's flat array (q, dq, h, g, tips, J, M; ``offsets`` the
+            starts of dq, h, g, tips, J, M, :meth:`HandModel._state_offsets`);
+        forces (m, 3); normals: the command's contact normals (m, 3), or (0, 3) when
+            no grasp is held; external_torque (nv,); extra_rhs: the posture term (nv,);
+        params, n_faces: as :func:`assemble`;
+        fingers: the fingers in contact that the QP's arrays are laid out for (k,);
+        qp: the QP's arrays, flat: P (n, n), q (n), G (r, n), h (r), lb (n), ub (n);
+        out: (n + nv,): x, then the torque tau = clip(h + u);
+        work, iwork: the solver's workspace.
+
+    Returns:
+        (status, solver status, iterations, objective, largest slack, torque excess):
+        status OK, NOT_POSITIVE_DEFINITE, NOT_FINITE_INPUT (forces or external torque)
+        or CONTACTS_CHANGED (the normals' valid rows are not ``fingers``: the caller
+        needs the QP of another contact set); the rest as
+        :func:`~handqp.solvers.goldfarb_idnani.solve_dense`, the excess
+        max(|h + u| - tau_max) [N m] (the solver's figures are 0 and NaN unless OK).
+    """
+    nv = extra_rhs.shape[0]
+    m = forces.shape[0]
+    total = 0.0
+    for i in range(m):
+        total += forces[i, 0] + forces[i, 1] + forces[i, 2]
+    for j in range(nv):
+        total += external_torque[j]
+    if not np.isfinite(total):
+        return NOT_FINITE_INPUT, 0, 0, np.nan, np.nan, np.nan
+    # the contact set: rows of the normals that are finite and longer than 1e-9
+    k = fingers.shape[0]
+    expected = 0
+    for c in range(k):
+        expected |= 1 << fingers[c]
+    mask = 0
+    for i in range(normals.shape[0]):
+        x_ = normals[i, 0]
+        y_ = normals[i, 1]
+        z_ = normals[i, 2]
+        length_sq = x_ * x_ + y_ * y_ + z_ * z_
+        if length_sq > 1e-18 and np.isfinite(length_sq):
+            mask |= 1 << i
+    if mask != expected:
+        return CONTACTS_CHANGED, 0, 0, np.nan, np.nan, np.nan
+    contact_normals = np.empty((k, 3))
+    for c in range(k):
+        for a in range(3):
+            contact_normals[c, a] = normals[fingers[c], a]
+    s_dq, s_h, s_g, s_tips, s_jac, s_m = offsets
+    J = state[s_jac:s_m].reshape((3 * m, nv))
+    M = state[s_m : s_m + nv * nv].reshape((nv, nv))
+    r = 2 * nv + k * (n_faces + 2)
+    P = qp[: n * n].reshape((n, n))
+    o = n * n
+    qvec = qp[o : o + n]
+    G = qp[o + n : o + n + r * n].reshape((r, n))
+    o += n + r * n
+    h = qp[o : o + r]
+    lb = qp[o + r : o + r + n]
+    ub = qp[o + r + n : o + r + 2 * n]
+    status = assemble(
+        J,
+        M,
+        state[s_h:s_g],
+        state[:s_dq],
+        state[s_dq:s_h],
+        forces,
+        extra_rhs,
+        external_torque,
+        fingers,
+        contact_normals,
+        params,
+        n_faces,
+        P[:nv, :nv],
+        qvec[:nv],
+        G[:, :nv],
+        h,
+        lb[:nv],
+        ub[:nv],
+    )
+    if status != OK:
+        return status, 0, 0, np.nan, np.nan, np.nan
+    x = out[:n]
+    solved, iterations, objective = solve_dense(
+        P, qvec, G, h, lb, ub, x, work, iwork, tol, max_iter
+    )
+    slack = 0.0
+    for a in range(nv, n):
+        slack = max(slack, x[a])
+    # the command tau = clip(h + u, -tau_max, tau_max) and by how much it was clipped
+    o = m + nv + 5 + 3 * nv  # tau_max's place in params (pack_parameters' order)
+    excess = -np.inf
+    for j in range(nv):
+        raw = state[s_h + j] + x[j]
+        limit = params[o + j]
+        excess = max(excess, abs(raw) - limit)
+        out[n + j] = min(max(raw, -limit), limit)
+    if not np.isfinite(excess):
+        excess = np.nan
+    return OK, solved, iterations, objective, slack, excess

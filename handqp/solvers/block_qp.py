@@ -39,7 +39,8 @@ import numpy as np
 
 from handqp.errors import InvalidInput
 from handqp.linalg import spd_solve
-from handqp.solvers.block_kernel import OK, assemble, pack_parameters
+from handqp.solvers.block_kernel import OK, assemble, pack_parameters, solve_step
+from handqp.solvers.goldfarb_idnani import workspace as goldfarb_idnani_workspace
 from handqp.solvers.qp_problem import QPProblem
 
 if TYPE_CHECKING:
@@ -47,6 +48,7 @@ if TYPE_CHECKING:
     from handqp.constraints.joint_limit import JointLimit
     from handqp.hand_model import HandModel
     from handqp.hand_state import HandState
+    from handqp.solvers.goldfarb_idnani import GoldfarbIdnaniBackend
     from handqp.tasks.damping_task import DampingTask
     from handqp.tasks.fingertip_task import FingertipTask
     from handqp.tasks.posture_task import PostureTask
@@ -57,16 +59,25 @@ __all__ = ["BlockQP"]
 class _Shape:
     """Preallocated arrays for one set of fingers in contact."""
 
-    def __init__(self, nv: int, m: int, joint_group: np.ndarray, k: int, n_rows: int) -> None:
+    def __init__(
+        self, nv: int, m: int, joint_group: np.ndarray, fingers: tuple[int, ...], n_rows: int
+    ) -> None:
+        k = len(fingers)
         n = nv + m + k
         r = 2 * nv + k * n_rows
         self.n, self.r = n, r
-        self.P = np.zeros((n, n))
-        self.q = np.zeros(n)
-        self.G = np.zeros((r, n))
-        self.h = np.zeros(r)
-        self.lb = np.zeros(n)
-        self.ub = np.full(n, np.inf)
+        self.fingers = np.array(fingers, dtype=np.int64)
+        # one flat array (the compiled step takes it whole): P, q, G, h, lb, ub
+        self.buffer = np.zeros(n * n + n + r * n + r + 2 * n)
+        o = n * n
+        self.P = self.buffer[:o].reshape(n, n)
+        self.q = self.buffer[o : o + n]
+        self.G = self.buffer[o + n : o + n + r * n].reshape(r, n)
+        o += n + r * n
+        self.h = self.buffer[o : o + r]
+        self.lb = self.buffer[o + r : o + r + n]
+        self.ub = self.buffer[o + r + n :]
+        self.ub[:] = np.inf
         # slack columns: one joint slack per finger, one friction slack per contact
         rows = np.arange(2 * nv)
         self.G[rows, nv + np.concatenate([joint_group, joint_group])] = -1.0
@@ -75,6 +86,7 @@ class _Shape:
             self.G[friction_rows, nv + m + np.repeat(np.arange(k), n_rows)] = -1.0
         self.slack_diag = np.arange(nv, n) * (n + 1)
         self.slack_weights: tuple[float, float] | None = None
+        self.solver_work: tuple[np.ndarray, np.ndarray] | None = None  # solve_step's
         layout = {"1:JointLimit": slice(nv, nv + m)}
         if k:
             layout["2:FrictionCone"] = slice(nv + m, n)
@@ -137,6 +149,9 @@ class BlockQP:
         self._no_fingers = np.zeros(0, dtype=np.int64)
         self._no_normals = np.zeros((0, 3))
         self._shapes: dict[tuple[tuple[int, ...], int], _Shape] = {}
+        self._all_fingers = tuple(range(self.m))
+        self._state_shape = (hand._state_size,)
+        self._state_offsets = np.array(hand._state_offsets, dtype=np.int64)
         self._contact_key: tuple | None = None  # (fingers given, as int64, as tuple)
         self._shape: _Shape | None = None  # the step's, set by prepare()
         self._warm_up(hand)
@@ -211,7 +226,7 @@ class BlockQP:
         key = (fingers, n_rows)
         shape = self._shapes.get(key)
         if shape is None:
-            shape = _Shape(self.nv, self.m, self.joint_group, len(fingers), n_rows)
+            shape = _Shape(self.nv, self.m, self.joint_group, fingers, n_rows)
             self._shapes[key] = shape
         weights = (self.joint_limit.slack_weight, self.friction_cone.slack_weight)
         if shape.slack_weights != weights:
@@ -290,6 +305,71 @@ class BlockQP:
         if status != OK:
             raise InvalidInput("M or a tip's J J^T is not numerically positive definite")
         self._shape = shape
+
+    def solve_step(
+        self,
+        state: HandState,
+        forces: np.ndarray,
+        normals: np.ndarray | None,
+        external_torque: np.ndarray | None,
+        backend: GoldfarbIdnaniBackend,
+    ) -> tuple | None:
+        """The whole step in one compiled call (:func:`~handqp.solvers.block_kernel.
+        solve_step`): assembly, the solve by ``backend`` and the clipped command, with
+        no Python between them; :meth:`build` then gives the step's QP as usual.
+
+        Args:
+            state: from :meth:`HandState.compute` (its one flat array is passed whole).
+            forces: (m, 3) float64, C-contiguous; normals: the command's contact normals
+                (m, 3) float64, C-contiguous, while a grasp is held, else None: the
+                fingers in contact are those with a valid row (all of them, or the step
+                is not taken); external_torque: (nv,) float64 or None.
+
+        Returns:
+            None when the step needs the general path (a state not from
+            ``HandState.compute``, non-finite forces or torque, a partial contact set,
+            M or a Gram matrix not positive definite: :meth:`prepare` then says which),
+            else (x, tau, solver status code, iterations, objective, largest slack,
+            torque excess [N m]), x and tau new arrays.
+        """
+        buffer = state.q.base
+        if buffer is None or buffer.shape != self._state_shape or state.M.base is not buffer:
+            return None
+        self._shape = None
+        contacts = self._all_fingers if normals is not None else ()
+        shape = self._get_shape(contacts, self.friction_cone.n_faces + 2)
+        if normals is None:
+            normals = self._no_normals
+        extra = self._zero_rhs
+        if self.posture_task.weight > 0:
+            extra = self.posture_task.weight * self.posture_task.compute_error(state, None)
+        work = shape.solver_work
+        if work is None:
+            work = shape.solver_work = goldfarb_idnani_workspace(shape.n, shape.r)
+        n = shape.n
+        out = np.empty(n + self.nv)
+        status, solved, iterations, objective, slack, excess = solve_step(
+            buffer,
+            self._state_offsets,
+            forces,
+            normals,
+            self._zero_rhs if external_torque is None else external_torque,
+            extra,
+            self._packed_parameters(),
+            self.friction_cone.n_faces,
+            shape.fingers,
+            shape.buffer,
+            n,
+            out,
+            work[0],
+            work[1],
+            backend.tol,
+            backend.max_iter,
+        )
+        if status != OK:
+            return None
+        self._shape = shape
+        return out[:n], out[n:], solved, iterations, objective, slack, excess
 
     def _current(self) -> _Shape:
         if self._shape is None:

@@ -1,4 +1,5 @@
-"""Backends by name: "daqp", "proxsuite", "osqp" natively, any other qpsolvers name."""
+"""Backends by name: handqp's own "goldfarb-idnani", "daqp", "proxsuite", "osqp"
+natively, any other qpsolvers name."""
 
 from __future__ import annotations
 
@@ -9,14 +10,21 @@ from handqp.solvers.backend import QPBackend
 
 __all__ = ["NATIVE_BACKENDS", "available_backends", "get_backend"]
 
-NATIVE_BACKENDS = {"daqp": "daqp", "osqp": "osqp", "proxsuite": "proxsuite"}
-"""Native backend name -> Python package it needs."""
+NATIVE_BACKENDS = {
+    "goldfarb-idnani": "numba",
+    "daqp": "daqp",
+    "osqp": "osqp",
+    "proxsuite": "proxsuite",
+}
+"""Native backend name -> Python package it needs ("goldfarb-idnani" is handqp's own,
+compiled by numba, a dependency of handqp)."""
 
 _PIP_NAMES = {
     "clarabel": "clarabel",
     "cvxopt": "cvxopt",
     "daqp": "daqp",
     "ecos": "ecos",
+    "goldfarb-idnani": "numba",
     "gurobi": "gurobipy",
     "highs": "highspy",
     "hpipm": "hpipm_python",
@@ -78,6 +86,10 @@ def get_backend(name: str, **settings: object) -> QPBackend:
             raise SolverNotFound(
                 f"QP solver {name!r} is not installed: pip install {_PIP_NAMES[name]}"
             )
+        if name == "goldfarb-idnani":
+            from handqp.solvers.goldfarb_idnani import GoldfarbIdnaniBackend
+
+            return GoldfarbIdnaniBackend(**settings)  # type: ignore[arg-type]
         if name == "daqp":
             from handqp.solvers.daqp_backend import DaqpBackend
 

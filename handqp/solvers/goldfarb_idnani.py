@@ -1,0 +1,359 @@
+r"""GoldfarbIdnaniBackend: a compiled dense dual active-set QP solver.
+
+The dual method of Goldfarb and Idnani (Math. Programming 27, 1983) for a strictly
+convex QP, written for the small dense problems of a hand and compiled by numba:
+
+.. math::
+
+    \min_x \tfrac12 x^T P x + q^T x \quad \text{s.t.} \quad G x \le h,
+    \quad lb \le x \le ub,
+
+with P symmetric positive definite. It starts at the unconstrained minimiser
+:math:`-P^{-1} q` and adds the most violated constraint at each step, dropping active
+ones whose multiplier would turn negative; the factorisation :math:`J^T N = [R; 0]`
+(:math:`J = L^{-T}`, :math:`P = L L^T`, N the active constraints' normals) is updated
+by Givens rotations, so an iteration costs O(n^2) plus one pass over the rows. Every
+iterate is dual feasible and the last one primal feasible, so the answer is exact up to
+rounding: an inactive row is violated by at most ``tol``, an active one by rounding
+only. Bounds are constraints of their own (one pass over x, no row of G), infinite
+bounds are skipped.
+
+Why a solver of its own: on the closed-loop problems of the TriFingerPro (15
+variables, 48 rows, 24 bounds) the whole solve costs about what passing the arrays to a
+solver's Python API costs (benchmarks/step_timing.py), and as a compiled function it
+can be called from other compiled code with no Python in between. There is no warm
+start: each solve starts from the unconstrained minimiser.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from handqp.errors import InvalidInput
+from handqp.linalg import cholesky as _cholesky
+from handqp.solvers.backend import QPBackend, RawSolution
+from handqp.solvers.qp_problem import QPProblem
+
+__all__ = [
+    "INFEASIBLE",
+    "ITERATION_LIMIT",
+    "NOT_FINITE",
+    "NOT_POSITIVE_DEFINITE",
+    "OPTIMAL",
+    "STATUS",
+    "GoldfarbIdnaniBackend",
+    "solve_dense",
+    "workspace",
+]
+
+OPTIMAL = 1
+INFEASIBLE = -1
+ITERATION_LIMIT = -2
+NOT_POSITIVE_DEFINITE = -3
+NOT_FINITE = -4
+
+STATUS = {
+    OPTIMAL: "optimal",
+    INFEASIBLE: "infeasible",
+    ITERATION_LIMIT: "iteration limit",
+    NOT_POSITIVE_DEFINITE: "P is not positive definite",
+    NOT_FINITE: "non-finite data",
+}
+"""Status code of :func:`solve_dense` -> status string."""
+
+
+@njit(cache=True, inline="always")
+def _slack(G, h, lb, ub, k, x) -> float:
+    """Constraint k's slack at x: >= 0 when it holds. k < r: row k of G (h - G x);
+    r <= k < r + n: upper bound of x[k - r]; then lower bounds."""
+    r = h.shape[0]
+    n = x.shape[0]
+    if k < r:
+        s = h[k]
+        for a in range(n):
+            s -= G[k, a] * x[a]
+        return s
+    if k < r + n:
+        return ub[k - r] - x[k - r]
+    return x[k - r - n] - lb[k - r - n]
+
+
+@njit(cache=True, inline="always")
+def _rotate_rows(T, a, b, cs, sn) -> None:
+    """Rows (a, b) of T <- (cs T_a + sn T_b, -sn T_a + cs T_b)."""
+    for i in range(T.shape[1]):
+        ta = T[a, i]
+        tb = T[b, i]
+        T[a, i] = cs * ta + sn * tb
+        T[b, i] = -sn * ta + cs * tb
+
+
+@njit(cache=True)
+def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
+    """Solve the QP of the module into x (n,); returns (status, iterations, objective).
+
+    Args:
+        P (n, n) symmetric positive definite (its lower triangle is read), q (n,),
+        G (r, n), h (r,), lb, ub (n,) (infinite entries: no bound);
+        x: output (n,); work, iwork: the workspace of :func:`workspace` for (n, r);
+        tol: largest violation an inactive constraint may keep;
+        max_iter: iteration cap (0: 10 (n + r + 2 n)).
+
+    Returns:
+        OPTIMAL, INFEASIBLE (a violated constraint no step can reach: the set is empty),
+        ITERATION_LIMIT, NOT_POSITIVE_DEFINITE or NOT_FINITE; the iterations (added or
+        dropped constraints); the objective at x (NaN unless OPTIMAL).
+    """
+    n = q.shape[0]
+    r = h.shape[0]
+    m = r + 2 * n
+    if max_iter <= 0:
+        max_iter = 10 * (n + m)
+    # finite data (a sum is finite iff every term is, or it overflows: equally bad);
+    # h may hold +inf (a row that never binds), bounds may be infinite, not NaN
+    total = 0.0
+    for a in range(n):
+        total += q[a]
+        for b in range(a + 1):
+            total += P[a, b]
+        if np.isnan(lb[a]) or np.isnan(ub[a]) or lb[a] > ub[a]:
+            return NOT_FINITE, 0, np.nan
+    for k in range(r):
+        if np.isnan(h[k]) or h[k] == -np.inf:
+            return NOT_FINITE, 0, np.nan
+        for a in range(n):
+            total += G[k, a]
+    if not np.isfinite(total):
+        return NOT_FINITE, 0, np.nan
+    L = work[: n * n].reshape((n, n))
+    # T = J^T with J = L^-T, so T = L^-1 (lower triangular) and T^T T = P^-1; row i
+    # of T is column i of J, kept in rows so that every loop below runs over
+    # contiguous memory
+    T = work[n * n : 2 * n * n].reshape((n, n))
+    R = work[2 * n * n : 3 * n * n].reshape((n, n))
+    o = 3 * n * n
+    d = work[o : o + n]
+    z = work[o + n : o + 2 * n]
+    step = work[o + 2 * n : o + 3 * n]
+    u = work[o + 3 * n : o + 4 * n]  # multipliers of the active constraints
+    active = iwork[:n]
+    is_active = iwork[n : n + m]
+    # a diagonal P (the joint metric's) needs no factorisation
+    diagonal = True
+    for a in range(n):
+        for b in range(a):
+            if P[a, b] != 0.0:
+                diagonal = False
+    T[:, :] = 0.0
+    if diagonal:
+        for a in range(n):
+            if not P[a, a] > 0.0:
+                return NOT_POSITIVE_DEFINITE, 0, np.nan
+            T[a, a] = 1.0 / np.sqrt(P[a, a])
+    else:
+        if not _cholesky(P, L):
+            return NOT_POSITIVE_DEFINITE, 0, np.nan
+        for c in range(n):
+            T[c, c] = 1.0 / L[c, c]
+            for i in range(c + 1, n):
+                t = 0.0
+                for k in range(c, i):
+                    t -= L[i, k] * T[k, c]
+                T[i, c] = t / L[i, i]
+    # unconstrained minimiser x = -T^T T q
+    for a in range(n):
+        x[a] = 0.0
+    for i in range(n):
+        s = 0.0
+        for a in range(n):
+            s += T[i, a] * q[a]
+        for a in range(n):
+            x[a] -= s * T[i, a]
+    R[:, :] = 0.0
+    is_active[:] = 0
+    n_active = 0
+    iterations = 0
+    while True:
+        # the most violated constraint
+        p = -1
+        worst = -tol
+        for k in range(r):
+            if not is_active[k]:
+                s = h[k]
+                for a in range(n):
+                    s -= G[k, a] * x[a]
+                if s < worst:
+                    worst = s
+                    p = k
+        for j in range(n):
+            if not is_active[r + j] and ub[j] < np.inf:
+                s = ub[j] - x[j]
+                if s < worst:
+                    worst = s
+                    p = r + j
+            if not is_active[r + n + j] and lb[j] > -np.inf:
+                s = x[j] - lb[j]
+                if s < worst:
+                    worst = s
+                    p = r + n + j
+        if p < 0:
+            break
+        u_p = 0.0
+        while True:
+            iterations += 1
+            if iterations > max_iter:
+                return ITERATION_LIMIT, iterations, np.nan
+            # d = J^T c_p with c_p the inward normal (-G[p], -e_j for an upper bound,
+            # e_j for a lower one); primal direction z = J2 d2, dual one R^-1 d1
+            if p < r:
+                for i in range(n):
+                    s = 0.0
+                    for a in range(n):
+                        s -= T[i, a] * G[p, a]
+                    d[i] = s
+            elif p < r + n:
+                for i in range(n):
+                    d[i] = -T[i, p - r]
+            else:
+                for i in range(n):
+                    d[i] = T[i, p - r - n]
+            for a in range(n):
+                z[a] = 0.0
+            for i in range(n_active, n):
+                di = d[i]
+                if di != 0.0:
+                    for a in range(n):
+                        z[a] += di * T[i, a]
+            for i in range(n_active - 1, -1, -1):
+                s = d[i]
+                for k in range(i + 1, n_active):
+                    s -= R[i, k] * step[k]
+                step[i] = s / R[i, i]
+            # partial (dual) step: the first active multiplier to reach zero
+            t1 = np.inf
+            drop = -1
+            for i in range(n_active):
+                if step[i] > 0.0:
+                    ratio = u[i] / step[i]
+                    if ratio < t1:
+                        t1 = ratio
+                        drop = i
+            # full step: the one that makes constraint p hold with equality
+            zz = 0.0
+            dd = 0.0
+            for i in range(n):
+                dd += d[i] * d[i]
+                if i >= n_active:
+                    zz += d[i] * d[i]
+            t2 = np.inf
+            if zz > 1e-14 * dd:
+                t2 = max(0.0, -_slack(G, h, lb, ub, p, x) / zz)
+            t = min(t1, t2)
+            if t == np.inf:
+                return INFEASIBLE, iterations, np.nan
+            if t2 < np.inf:
+                for a in range(n):
+                    x[a] += t * z[a]
+            for i in range(n_active):
+                u[i] -= t * step[i]
+            u_p += t
+            if t2 <= t1:
+                # add p: rotate d[n_active + 1:] into d[n_active], J's columns with it
+                for i in range(n - 1, n_active, -1):
+                    b = d[i]
+                    if b == 0.0:
+                        continue
+                    a_ = d[i - 1]
+                    rho = np.sqrt(a_ * a_ + b * b)
+                    cs = a_ / rho
+                    sn = b / rho
+                    d[i - 1] = rho
+                    d[i] = 0.0
+                    _rotate_rows(T, i - 1, i, cs, sn)
+                for i in range(n_active + 1):
+                    R[i, n_active] = d[i]
+                active[n_active] = p
+                u[n_active] = u_p
+                is_active[p] = 1
+                n_active += 1
+                break
+            # drop the blocking constraint: delete its column of R and restore the
+            # triangle by rotations on rows (and J's columns)
+            is_active[active[drop]] = 0
+            for c in range(drop, n_active - 1):
+                active[c] = active[c + 1]
+                u[c] = u[c + 1]
+                for i in range(n_active):
+                    R[i, c] = R[i, c + 1]
+            for i in range(n_active):
+                R[i, n_active - 1] = 0.0
+            n_active -= 1
+            for c in range(drop, n_active):
+                a_ = R[c, c]
+                b = R[c + 1, c]
+                if b == 0.0:
+                    continue
+                rho = np.sqrt(a_ * a_ + b * b)
+                cs = a_ / rho
+                sn = b / rho
+                for k in range(c, n_active):
+                    ra = R[c, k]
+                    rb = R[c + 1, k]
+                    R[c, k] = cs * ra + sn * rb
+                    R[c + 1, k] = -sn * ra + cs * rb
+                _rotate_rows(T, c, c + 1, cs, sn)
+    objective = 0.0
+    for a in range(n):
+        s = 0.5 * P[a, a] * x[a]
+        for b in range(a):
+            s += P[a, b] * x[b]
+        objective += x[a] * (s + q[a])
+    return OPTIMAL, iterations, objective
+
+
+def workspace(n: int, r: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (work, iwork) arrays :func:`solve_dense` needs for n variables and r rows."""
+    return np.empty(3 * n * n + 4 * n), np.empty(3 * n + r, dtype=np.int64)
+
+
+class GoldfarbIdnaniBackend(QPBackend):
+    """The compiled Goldfarb-Idnani solver of this module as a backend, name
+    ``"goldfarb-idnani"``; needs nothing beyond handqp's own dependencies.
+
+    Args:
+        tol: largest violation an inactive constraint may keep (default 1e-12).
+        max_iter: iteration cap (0: 10 (n + rows + 2 n)).
+    """
+
+    name = "goldfarb-idnani"
+
+    def __init__(self, tol: float = 1e-12, max_iter: int = 0) -> None:
+        if not (np.isfinite(tol) and tol > 0):
+            raise InvalidInput(f"tol must be finite and > 0, got {tol}")
+        if int(max_iter) != max_iter or max_iter < 0:
+            raise InvalidInput(f"max_iter must be an integer >= 0 (0: automatic), got {max_iter}")
+        self.tol = float(tol)
+        self.max_iter = int(max_iter)
+        self._workspaces: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+    def _solve(self, problem: QPProblem) -> RawSolution:
+        key = problem.G.shape
+        work = self._workspaces.get(key)
+        if work is None:
+            work = self._workspaces.setdefault(key, workspace(*key[::-1]))
+        x = np.empty(problem.q.shape[0])
+        status, iterations, objective = solve_dense(
+            problem.P,
+            problem.q,
+            problem.G,
+            problem.h,
+            problem.lb,
+            problem.ub,
+            x,
+            work[0],
+            work[1],
+            self.tol,
+            self.max_iter,
+        )
+        return RawSolution(x, status == OPTIMAL, STATUS[status], iterations, 0.0, 0.0, objective)
