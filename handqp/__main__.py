@@ -126,7 +126,9 @@ def _episode_options(
     parser.add_argument("--controller", choices=INNER_MAPS, default=controller)
     parser.add_argument("--grasp", choices=GRASPS, default="triangle")
     parser.add_argument("--interpolation", choices=INTERPOLATIONS, default="linear")
-    parser.add_argument("--solver", default="daqp", help="QP backend (with --controller qp)")
+    parser.add_argument(
+        "--solver", default="goldfarb-idnani", help="QP backend (with --controller qp)"
+    )
     parser.add_argument("--trajectory", help="RRC trajectory JSON instead of a sampled one")
 
 

@@ -198,7 +198,7 @@ def make_controller(
     interpolation: str = "linear",
     yaw_aware: bool = False,
     gains: PIDGains = SEED_SIM_GAINS,
-    solver: str = "daqp",
+    solver: str = "goldfarb-idnani",
     **inner_options: object,
 ) -> HandController:
     """Build a controller by names: the seed's (``inner="pinv"``) or the QP's.

@@ -95,8 +95,11 @@ class QPInnerMap:
 
     Args:
         hand: the hand (limits, finger joints).
-        solver: backend name ("daqp", "proxsuite", "osqp" or a qpsolvers name) or a
-            :class:`~handqp.solvers.backend.QPBackend`.
+        solver: backend name ("goldfarb-idnani", handqp's compiled solver and the
+            default, by benchmarks/step_timing.py; "daqp", "proxsuite", "osqp" or a
+            qpsolvers name) or a :class:`~handqp.solvers.backend.QPBackend`. With
+            "goldfarb-idnani" on the block path a step is one compiled call (assembly,
+            solve, clipped command; :meth:`BlockQP.solve_step`).
         damping: the seed's lambda (1e-6): in the pseudo-inverse of the joint-metric
             fingertip tasks, or the weight of the :class:`~handqp.tasks.DampingTask`
             with the Cartesian metric.
@@ -153,7 +156,7 @@ class QPInnerMap:
     def __init__(
         self,
         hand: HandModel,
-        solver: str | QPBackend = "daqp",
+        solver: str | QPBackend = "goldfarb-idnani",
         *,
         damping: float = 1e-6,
         metric: str = "joint",

@@ -7,7 +7,8 @@ Over x = [u; s] (torque offset u [N m], slacks s >= 0):
     \min_x \tfrac12 x^T P x + q^T x \quad \text{s.t.} \quad G x \le h, \quad lb \le x \le ub.
 
 :func:`build_qp` returns the :class:`QPProblem`; a :class:`QPBackend` (by name through
-:func:`get_backend`: "daqp", "proxsuite", "osqp" natively, any other qpsolvers name)
+:func:`get_backend`: handqp's own compiled "goldfarb-idnani" (the default), "daqp",
+"proxsuite", "osqp" natively, any other qpsolvers name)
 returns a :class:`QPResult`. Build and solve are separate steps.
 """
 

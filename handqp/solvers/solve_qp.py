@@ -11,7 +11,7 @@ from handqp.solvers.registry import get_backend
 __all__ = ["solve_qp"]
 
 
-def solve_qp(problem: QPProblem, solver: str | QPBackend = "daqp") -> QPResult:
+def solve_qp(problem: QPProblem, solver: str | QPBackend = "goldfarb-idnani") -> QPResult:
     """Solve ``problem``; raise :class:`~handqp.errors.NoSolutionFound` (carrying it) if
     the backend finds no solution.
 

@@ -1,0 +1,174 @@
+"""The compiled Goldfarb-Idnani solver and the QP step that calls it from compiled code."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from qp_cases import random_case
+
+from handqp.control.qp_controller import QPInnerMap
+from handqp.errors import InvalidInput
+from handqp.solvers import QPProblem, get_backend
+from handqp.solvers.goldfarb_idnani import (
+    INFEASIBLE,
+    ITERATION_LIMIT,
+    NOT_FINITE,
+    NOT_POSITIVE_DEFINITE,
+    OPTIMAL,
+    GoldfarbIdnaniBackend,
+    solve_dense,
+    workspace,
+)
+
+
+def _random_qp(rng: np.random.Generator, n: int, r: int, diagonal: bool) -> QPProblem:
+    """A strictly convex QP whose feasible set holds a known point (x0), with rows
+    that cut the unconstrained minimiser away and some infinite bounds."""
+    if diagonal:
+        P = np.diag(rng.uniform(0.1, 10.0, n))
+    else:
+        A = rng.normal(size=(n, n))
+        P = A @ A.T + 0.1 * np.eye(n)
+    q = rng.normal(0.0, 3.0, n)
+    G = rng.normal(size=(r, n))
+    x0 = rng.normal(0.0, 0.3, n)
+    h = G @ x0 + rng.uniform(0.0, 0.5, r)
+    lb = np.where(rng.random(n) < 0.3, -np.inf, x0 - rng.uniform(0.0, 1.0, n))
+    ub = np.where(rng.random(n) < 0.3, np.inf, x0 + rng.uniform(0.0, 1.0, n))
+    return QPProblem(P, q, G, h, lb, ub, n_u=n)
+
+
+def _solve(problem: QPProblem, **kw) -> tuple[int, int, float, np.ndarray]:
+    x = np.empty(problem.n)
+    work, iwork = workspace(problem.n, problem.n_rows)
+    status, iterations, objective = solve_dense(
+        problem.P, problem.q, problem.G, problem.h, problem.lb, problem.ub, x, work, iwork,
+        kw.get("tol", 1e-12), kw.get("max_iter", 0),
+    )  # fmt: skip
+    return status, iterations, objective, x
+
+
+@pytest.mark.parametrize("diagonal", [True, False], ids=["diagonal", "dense"])
+def test_random_qps_match_daqp_and_satisfy_the_kkt_conditions(diagonal):
+    rng = np.random.default_rng(5)
+    daqp = get_backend("daqp", warm_start=False)
+    active_total = 0
+    for _ in range(100):
+        problem = _random_qp(rng, int(rng.integers(2, 16)), int(rng.integers(0, 40)), diagonal)
+        status, iterations, objective, x = _solve(problem)
+        assert status == OPTIMAL
+        reference = daqp.solve(problem)
+        assert reference.found
+        np.testing.assert_allclose(x, reference.x, atol=1e-8)
+        assert objective == pytest.approx(problem.objective(x), rel=1e-10, abs=1e-12)
+        assert problem.max_violation(x) <= 1e-10
+        # KKT: P x + q = -A^T lambda with lambda >= 0 on the active rows and bounds only
+        rows = np.flatnonzero(problem.G @ x - problem.h > -1e-9)
+        upper = np.flatnonzero(x - problem.ub > -1e-9)
+        lower = np.flatnonzero(problem.lb - x > -1e-9)
+        normals = np.vstack([problem.G[rows], np.eye(problem.n)[upper], -np.eye(problem.n)[lower]])
+        gradient = problem.P @ x + problem.q
+        if normals.shape[0]:
+            multipliers = np.linalg.lstsq(normals.T, -gradient, rcond=None)[0]
+            assert np.all(multipliers >= -1e-7)
+            gradient = gradient + normals.T @ multipliers
+        assert np.max(np.abs(gradient)) <= 1e-7
+        active_total += normals.shape[0]
+        assert iterations >= normals.shape[0]  # every active constraint was added once
+    assert active_total > 200  # the table exercises the active set
+
+
+def test_duplicate_rows_are_harmless():
+    rng = np.random.default_rng(8)
+    problem = _random_qp(rng, 6, 10, diagonal=False)
+    doubled = replace(
+        problem, G=np.vstack([problem.G, problem.G]), h=np.concatenate([problem.h] * 2)
+    )
+    status, _, objective, x = _solve(problem)
+    status2, _, objective2, x2 = _solve(doubled)
+    assert status == status2 == OPTIMAL
+    np.testing.assert_allclose(x2, x, atol=1e-10)
+
+
+def test_failures_have_a_status():
+    one = np.eye(1)
+    # x <= -1 and x >= 0: no point
+    infeasible = QPProblem(one, np.zeros(1), one, -np.ones(1), np.zeros(1), np.full(1, np.inf), 1)
+    assert _solve(infeasible)[0] == INFEASIBLE
+    indefinite = replace(infeasible, P=-one, h=np.ones(1))
+    assert _solve(indefinite)[0] == NOT_POSITIVE_DEFINITE
+    dense_indefinite = replace(
+        indefinite, P=np.array([[1.0, 2.0], [2.0, 1.0]]), q=np.zeros(2), G=np.zeros((1, 2)),
+        lb=np.full(2, -np.inf), ub=np.full(2, np.inf),
+    )  # fmt: skip
+    assert _solve(dense_indefinite)[0] == NOT_POSITIVE_DEFINITE
+    assert _solve(replace(infeasible, G=np.full((1, 1), np.nan)))[0] == NOT_FINITE
+    assert _solve(replace(infeasible, lb=np.ones(1), ub=np.zeros(1)))[0] == NOT_FINITE
+    assert _solve(replace(infeasible, q=np.full(1, np.inf)))[0] == NOT_FINITE
+    rng = np.random.default_rng(1)
+    problem = _random_qp(rng, 8, 30, diagonal=True)
+    status, iterations, *_ = _solve(problem)
+    assert status == OPTIMAL and iterations >= 2
+    assert _solve(problem, max_iter=1)[0] == ITERATION_LIMIT
+    backend = GoldfarbIdnaniBackend()
+    result = backend.solve(infeasible)
+    assert not result.found and result.status == "infeasible" and np.all(np.isnan(result.x))
+
+
+def test_bad_settings_raise():
+    with pytest.raises(InvalidInput, match="tol"):
+        GoldfarbIdnaniBackend(tol=0.0)
+    with pytest.raises(InvalidInput, match="max_iter"):
+        GoldfarbIdnaniBackend(max_iter=-1)
+
+
+def test_compiled_step_equals_the_general_path_bit_for_bit(pro):
+    """QPInnerMap's compiled step (assembly, solve and clip in one call) against the
+    same solver through the general path (BlockQP.prepare, build, backend.solve),
+    which the step takes when the forces are not a float64 array."""
+    rng = np.random.default_rng(21)
+    fast, general = QPInnerMap(pro), QPInnerMap(pro)
+    assert isinstance(fast.backend, GoldfarbIdnaniBackend)
+    partial = compiled = 0
+    for k in range(120):
+        state, command = random_case(pro, rng, grasp=k % 3 != 0, scale=(0.3, 1.0, 3.0)[k % 3])
+        command = replace(command, contact_torque=rng.normal(0.0, 0.1, pro.nv))
+        if k % 5 == 4:  # one finger off the cube: another contact set
+            normals = command.contact_normals.copy()
+            normals[k % 3] = 0.0
+            command = replace(command, contact_normals=normals)
+            partial += command.grasp_held
+        result = fast.torque(state, command)
+        compiled += fast._last_raw is not None  # set by the compiled step only
+        problem = fast.block.build(state).copy()
+        expected = general.torque(state, replace(command, forces=command.forces.tolist()))
+        assert not result.fallback and result.status == expected.status
+        np.testing.assert_array_equal(result.tau, expected.tau)
+        np.testing.assert_array_equal(fast.last_result.x, general.last_result.x)
+        assert fast.last_result.iterations == general.last_result.iterations
+        assert fast.last_result.max_slack == general.last_result.max_slack
+        assert fast.last_result.objective == pytest.approx(problem.objective(fast.last_result.x))
+        # the step's QP is the one the general path assembles
+        np.testing.assert_array_equal(problem.G, general.block.build(state).G)
+    assert partial > 0 and compiled == 120 - partial
+    assert fast.stats == general.stats
+
+
+def test_compiled_step_failures_fall_back_with_a_status(pro):
+    rng = np.random.default_rng(4)
+    state, command = random_case(pro, rng, grasp=True, scale=3.0)
+    qp = QPInnerMap(pro, GoldfarbIdnaniBackend(max_iter=1))
+    result = qp.torque(state, command)
+    assert result.fallback and result.status == "fallback: goldfarb-idnani: iteration limit"
+    assert np.all(np.isfinite(result.tau)) and np.all(np.abs(result.tau) <= pro.tau_max)
+    assert not qp.last_result.found
+    qp = QPInnerMap(pro)
+    bad = command.forces.copy()
+    bad[1, 2] = np.nan
+    result = qp.torque(state, replace(command, forces=bad))
+    assert result.fallback and result.status == "fallback: invalid command"
+    torque = np.full(pro.nv, np.inf)
+    result = qp.torque(state, replace(command, contact_torque=torque))
+    assert result.fallback and "contact_torque" in result.status
