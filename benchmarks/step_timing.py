@@ -29,6 +29,7 @@ from handqp.control.qp_controller import QPInnerMap
 from handqp.solvers import available_backends
 from handqp.solvers.proxsuite_backend import ProxsuiteBackend
 
+DEFAULT = "goldfarb-idnani"  # QPInnerMap's default solver
 
 def trajectory(
     hand: handqp.HandModel, steps: int, rng: np.random.Generator, max_error: float
@@ -88,13 +89,14 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     cases = trajectory(hand, args.steps, rng, args.error)
     maps: dict[str, object] = {"pinv": PseudoInverseController(hand)}
-    for name in args.solvers.split(","):
+    for name in dict.fromkeys([DEFAULT, *args.solvers.split(",")]):
         maps[f"qp:{name}"] = QPInnerMap(hand, name)
     if "proxsuite" in args.solvers.split(","):
         maps["qp:proxsuite-warm"] = QPInnerMap(hand, ProxsuiteBackend(warm_start=True))
-    maps["qp:daqp-shortcut"] = QPInnerMap(hand, "daqp", closed_form_first=True)
-    maps["qp:daqp-cartesian"] = QPInnerMap(hand, "daqp", metric="cartesian", n_faces=4)
-    maps["qp:daqp-generic"] = QPInnerMap(hand, "daqp", block_structure=False)
+    # variants of the default QP (DEFAULT's solver)
+    maps["qp:shortcut"] = QPInnerMap(hand, DEFAULT, closed_form_first=True)
+    maps["qp:cartesian"] = QPInnerMap(hand, DEFAULT, metric="cartesian", n_faces=4)
+    maps["qp:generic"] = QPInnerMap(hand, DEFAULT, block_structure=False)
     names = list(maps)
     times = {n: np.zeros(len(cases)) for n in names}
     taus = {n: np.zeros((len(cases), hand.nv)) for n in names}
@@ -126,11 +128,11 @@ def main() -> None:
         print(f"\n{label} ({mask.sum()} steps)")
         print(
             f"{'map':24s} {'median':>8s} {'p99':>8s} {'ratio':>6s} {'fallb':>6s}"
-            f" {'|tau-daqp|':>10s}"
+            f" {'|tau-def|':>10s}"
         )
         for n in names:
             t = times[n][mask] * 1e6
-            diff = np.max(np.abs(taus[n][mask] - taus["qp:daqp"][mask])) if "qp:daqp" in taus else 0
+            diff = np.max(np.abs(taus[n][mask] - taus[f"qp:{DEFAULT}"][mask]))
             print(
                 f"{n:24s} {np.median(t):8.1f} {np.percentile(t, 99):8.1f} "
                 f"{np.median(t) / (base * 1e6):6.2f} {fallbacks[n]:6d} {diff:10.1e}"

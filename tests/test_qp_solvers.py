@@ -1,4 +1,5 @@
-"""QP assembly and backends: every installed backend agrees on one table of problems."""
+"""QP assembly and backends: every installed backend agrees on two tables of problems
+(random realistic states, and closed-loop steps recorded in MuJoCo)."""
 
 from __future__ import annotations
 
@@ -10,8 +11,12 @@ import pytest
 from qp_cases import random_case
 
 import handqp
+from handqp.bench.configs import VARIANTS
+from handqp.control.controller import make_controller
 from handqp.control.qp_controller import QPInnerMap
 from handqp.errors import NoSolutionFound, SolverNotFound
+from handqp.rrc import sample_trajectory
+from handqp.sim import Simulator
 from handqp.solvers import (
     QPProblem,
     QPWorkspace,
@@ -24,8 +29,11 @@ from handqp.solvers import (
 
 BACKENDS = available_backends()
 N_PROBLEMS = 240
-# proxsuite's real-time iteration cap (1e4) falls back on one problem of the table
+# proxsuite's real-time iteration cap (1e3) falls back on problems of both tables; at
+# its eps_abs of 1e-9 one closed-loop problem needs more than 1e5 iterations, at 1e-8
+# none (while on the random table 1e-8 leaves u 1.1e-6 off)
 SETTINGS = {"proxsuite": {"max_iter": 100_000}}
+CLOSED_LOOP_SETTINGS = {"proxsuite": {"max_iter": 100_000, "eps_abs": 1e-8}}
 
 
 def _problem_table() -> list[QPProblem]:
@@ -67,6 +75,53 @@ def test_problem_table_has_active_constraints():
     assert active_rows >= N_PROBLEMS // 5
     assert with_slack >= 5
     assert any(p.n_rows > 2 * 9 for p in PROBLEMS)  # friction rows present
+
+
+def _closed_loop_table() -> list[QPProblem]:
+    """QPs of two closed-loop QP-triangle episodes in MuJoCo (approach, squeeze, lift
+    and carry): every 30th of the first 4500 steps with the real torque limits, every
+    40th of the first 6000 with 60 % of them (where the limits and the slack bind)."""
+    problems = []
+    for variant, steps, every in (("nominal", 4500, 30), ("torque-0.6", 6000, 40)):
+        hand = VARIANTS[variant].hand()
+        controller = make_controller(hand, inner="qp", grasp="triangle")
+        sim = Simulator(hand)
+        observation = sim.reset()
+        controller.reset(sample_trajectory(np.random.default_rng(3)))
+        for k in range(steps):
+            tau = controller.step(observation)
+            if k % every == 0:
+                problems.append(controller.inner.block.build(None).copy())
+            observation = sim.step(tau)
+    return problems
+
+
+CLOSED_LOOP = _closed_loop_table()
+_CLOSED_LOOP_REFERENCE = [get_backend("daqp", warm_start=False).solve(p) for p in CLOSED_LOOP]
+
+
+def test_closed_loop_table_holds_grasps_and_active_constraints():
+    assert len(CLOSED_LOOP) == 300 and all(r.found for r in _CLOSED_LOOP_REFERENCE)
+    grasped = sum(p.n_rows > 2 * 9 for p in CLOSED_LOOP)
+    active = sum(
+        bool(np.any(p.G @ r.x - p.h > -1e-9) or np.any(np.isclose(r.u, p.ub[:9], atol=1e-9)))
+        for p, r in zip(CLOSED_LOOP, _CLOSED_LOOP_REFERENCE, strict=True)
+    )
+    with_slack = sum(r.max_slack > 1e-6 for r in _CLOSED_LOOP_REFERENCE)
+    assert grasped >= 150 and active >= 80 and with_slack >= 20, (grasped, active, with_slack)
+
+
+@pytest.mark.parametrize("solver", BACKENDS)
+def test_backends_agree_on_the_closed_loop_table(solver):
+    backend = get_backend(solver, **CLOSED_LOOP_SETTINGS.get(solver, {}))
+    worst = 0.0
+    for index, problem in enumerate(CLOSED_LOOP):
+        result = backend.solve(problem)
+        assert result.found, f"{solver} problem {index}: {result.status}"
+        reference = _CLOSED_LOOP_REFERENCE[index]
+        worst = max(worst, float(np.max(np.abs(result.u - reference.u))))
+        assert problem.max_violation(result.x) <= 1e-6
+    assert worst <= 1e-6, f"{solver}: max |u - u_daqp| = {worst:.2e}"
 
 
 @pytest.mark.parametrize("solver", BACKENDS)

@@ -25,7 +25,7 @@ def compare(scale: float, steps: int = 1) -> tuple[np.ndarray, np.ndarray]:
     command = CartesianCommand(forces=scale * rng.normal(size=(hand.n_fingers, 3)))
     pinv = PseudoInverseController(hand)
     # the default: every step is solved by the backend (closed_form_first=False)
-    qp = QPInnerMap(hand, "daqp")
+    qp = QPInnerMap(hand)
     for _ in range(steps):
         tau_pinv = pinv.torque(state, command).tau
         tau_qp = qp.torque(state, command).tau

@@ -15,7 +15,7 @@ from handqp.control.qp_controller import QPInnerMap
 def main(steps: int = 1) -> np.ndarray:
     """Compute ``steps`` QP torques at the default pose and return the last one [N m]."""
     hand = handqp.trifingerpro()  # Pinocchio model from the URDF, real limits
-    qp = QPInnerMap(hand, solver="daqp")
+    qp = QPInnerMap(hand)  # default solver: "goldfarb-idnani" (compiled, in handqp)
     q = hand.q_default
     dq = np.zeros(hand.nv)
     tau = np.zeros(hand.nv)

@@ -142,7 +142,7 @@ class QPInnerMap:
         closed_form_first: first compute the unconstrained minimiser and return it
             when it is feasible (exact). Off by default: in closed loop the seed's
             commands violate a limit on ~98 % of steps, so the check rarely saves the
-            solve (benchmarks/step_timing.py, ``qp:daqp`` vs ``qp:daqp-shortcut``).
+            solve (benchmarks/step_timing.py, ``qp:goldfarb-idnani`` vs ``qp:shortcut``).
         block_structure: use the per-finger :class:`~handqp.solvers.block_qp.BlockQP`
             path when the hand allows it (False: generic :func:`build_qp` always).
         tasks, constraints: extra tasks and constraints added to the defaults.
