@@ -140,9 +140,11 @@ class QPInnerMap:
             first 4000 steps).
         contact_damping: epsilon [m^2] of the contact map D.
         closed_form_first: first compute the unconstrained minimiser and return it
-            when it is feasible (exact). Off by default: in closed loop the seed's
-            commands violate a limit on ~98 % of steps, so the check rarely saves the
-            solve (benchmarks/step_timing.py, ``qp:goldfarb-idnani`` vs ``qp:shortcut``).
+            when it is feasible (exact). Off by default: the unconstrained minimiser
+            violates a constraint on 69 % of closed-loop steps (QP-triangle, seed 0,
+            first 30 s) and the default solver starts from it anyway, so the check only
+            adds its cost (benchmarks/step_timing.py, ``qp:goldfarb-idnani`` vs
+            ``qp:shortcut``).
         block_structure: use the per-finger :class:`~handqp.solvers.block_qp.BlockQP`
             path when the hand allows it (False: generic :func:`build_qp` always).
         tasks, constraints: extra tasks and constraints added to the defaults.
