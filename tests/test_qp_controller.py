@@ -36,14 +36,15 @@ def test_unconstrained_qp_equals_the_seed_pseudo_inverse(pro, solver, closed_for
     assert qp.stats["qp_solves"] == (0 if closed_form_first else 15)
 
 
+@pytest.mark.parametrize("solver", ["goldfarb-idnani", "daqp"])
 @pytest.mark.parametrize("metric", ["cartesian", "joint"])
 @pytest.mark.parametrize("hand_name", ["edu", "four"])
-def test_other_hands(hand_name, metric, edu):
+def test_other_hands(hand_name, metric, solver, edu):
     hand = edu if hand_name == "edu" else four_finger_hand()
     rng = np.random.default_rng(2)
     horizon = 0.05 if hand_name == "edu" else 0.01  # the synthetic fingers are light
-    qp = QPInnerMap(hand, "daqp", horizon=horizon, metric=metric, closed_form_first=True)
-    forced = QPInnerMap(hand, "daqp", horizon=horizon, metric=metric)
+    qp = QPInnerMap(hand, solver, horizon=horizon, metric=metric, closed_form_first=True)
+    forced = QPInnerMap(hand, solver, horizon=horizon, metric=metric)
     seed = PseudoInverseController(hand)
     for state, command in _quiet_cases(hand, 5, seed=3):
         expected = seed.torque(state, command).tau
