@@ -18,9 +18,9 @@ from handqp.control.pseudo_inverse import (
     PseudoInverseController,
     damped_command,
 )
-from handqp.control.qp_controller import _contact_mask
 from handqp.hand_state import HandState
 from handqp.linalg import cholesky, cholesky_solve
+from handqp.solvers.block_kernel import contact_mask
 from handqp.solvers.qp_result import QPResult
 
 
@@ -167,7 +167,7 @@ def test_contact_mask_is_the_python_rule() -> None:
         length_sq = x * x + y * y + z * z
         if length_sq > 1e-18 and np.isfinite(length_sq):
             want |= 1 << i
-    assert _contact_mask(normals) == want == 0b11000001
+    assert contact_mask(normals) == want == 0b11000001
 
 
 def test_fast_constructors_equal_the_dataclasses() -> None:

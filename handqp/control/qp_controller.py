@@ -40,6 +40,7 @@ from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
 from handqp.solvers.backend import QPBackend
+from handqp.solvers.block_kernel import contact_mask
 from handqp.solvers.block_qp import BlockQP
 from handqp.solvers.build_qp import QPWorkspace, build_qp
 from handqp.solvers.goldfarb_idnani import OPTIMAL as GI_OPTIMAL
@@ -73,21 +74,6 @@ def _clipped_command(bias: np.ndarray, u: np.ndarray, tau_max: np.ndarray):
         excess = max(excess, abs(raw) - limit)
         tau[j] = min(max(raw, -limit), limit)
     return tau, excess
-
-
-@njit(cache=True)
-def _contact_mask(normals: np.ndarray) -> int:
-    """Bit i set when row i of ``normals`` (m, 3) is a contact normal: finite and longer
-    than 1e-9 (x x + y y + z z > 1e-18 and finite, evaluated as in Python)."""
-    mask = 0
-    for i in range(normals.shape[0]):
-        x = normals[i, 0]
-        y = normals[i, 1]
-        z = normals[i, 2]
-        length_sq = x * x + y * y + z * z
-        if length_sq > 1e-18 and np.isfinite(length_sq):
-            mask |= 1 << i
-    return mask
 
 
 class QPInnerMap:
@@ -244,7 +230,7 @@ class QPInnerMap:
                 contact_options=(self.contact_damping, 0.02, 1e-4),
             )
             _clipped_command(hand.tau_max, -hand.tau_max, hand.tau_max)  # compiled now
-        _contact_mask(np.zeros((hand.n_fingers, 3)))
+        contact_mask(np.zeros((hand.n_fingers, 3)))
         self._forces_shape = (hand.n_fingers, 3)
         self._torque_shape = (hand.nv,)
         self._last_raw: tuple | None = None
@@ -281,7 +267,7 @@ class QPInnerMap:
             normals = np.ascontiguousarray(normals)
         # one compiled pass over the rows: the normals change every step in closed loop,
         # and at this size numpy's norm and mask calls cost more than the loop
-        mask = _contact_mask(normals)
+        mask = contact_mask(normals)
         if not mask:
             return None
         fingers = self._finger_sets.get(mask)

@@ -44,6 +44,7 @@ __all__ = [
     "NOT_POSITIVE_DEFINITE",
     "OK",
     "assemble",
+    "contact_mask",
     "pack_parameters",
     "solve_step",
 ]
@@ -289,6 +290,21 @@ def assemble(
 
 
 @njit(cache=True)
+def contact_mask(normals: np.ndarray) -> int:
+    """Bit i set when row i of ``normals`` (m, 3) is a contact normal: finite and longer
+    than 1e-9 (x x + y y + z z > 1e-18 and finite, evaluated as in Python)."""
+    mask = 0
+    for i in range(normals.shape[0]):
+        x = normals[i, 0]
+        y = normals[i, 1]
+        z = normals[i, 2]
+        length_sq = x * x + y * y + z * z
+        if length_sq > 1e-18 and np.isfinite(length_sq):
+            mask |= 1 << i
+    return mask
+
+
+@njit(cache=True)
 def solve_step(
     state: np.ndarray,
     offsets: np.ndarray,
@@ -343,15 +359,7 @@ def solve_step(
     expected = 0
     for c in range(k):
         expected |= 1 << fingers[c]
-    mask = 0
-    for i in range(normals.shape[0]):
-        x_ = normals[i, 0]
-        y_ = normals[i, 1]
-        z_ = normals[i, 2]
-        length_sq = x_ * x_ + y_ * y_ + z_ * z_
-        if length_sq > 1e-18 and np.isfinite(length_sq):
-            mask |= 1 << i
-    if mask != expected:
+    if contact_mask(normals) != expected:
         return CONTACTS_CHANGED, 0, 0, np.nan, np.nan, np.nan
     contact_normals = np.empty((k, 3))
     for c in range(k):
