@@ -172,3 +172,20 @@ def test_compiled_step_failures_fall_back_with_a_status(pro):
     torque = np.full(pro.nv, np.inf)
     result = qp.torque(state, replace(command, contact_torque=torque))
     assert result.fallback and "contact_torque" in result.status
+
+
+def test_construction_loads_the_compiled_step(pro):
+    """QPInnerMap compiles (or loads) its step when built, so that no control step,
+    with or without a grasp, compiles a new specialisation."""
+    from handqp.solvers.block_kernel import solve_step
+
+    qp = QPInnerMap(pro)
+    known = len(solve_step.signatures)
+    assert known >= 1  # loaded by the constructor
+    rng = np.random.default_rng(9)
+    for grasp in (True, False):
+        state, command = random_case(pro, rng, grasp=grasp)
+        command = replace(command, contact_torque=np.zeros(pro.nv))
+        qp.torque(state, command)
+        assert qp._last_raw is not None  # the compiled step ran
+    assert len(solve_step.signatures) == known

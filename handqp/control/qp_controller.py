@@ -214,7 +214,6 @@ class QPInnerMap:
         self.closed_form_first = bool(closed_form_first)
         self.grasp_term = bool(grasp_term)
         self.workspace = QPWorkspace()
-        self._last_raw = None
         self._last_result: QPResult | None = None
         self.stats = {"steps": 0, "qp_solves": 0, "fallbacks": 0, "final_clips": 0}
         self._finger_sets: dict[int, np.ndarray] = {}  # contact mask -> fingers
@@ -234,6 +233,20 @@ class QPInnerMap:
         self._forces_shape = (hand.n_fingers, 3)
         self._torque_shape = (hand.nv,)
         self._last_raw: tuple | None = None
+        if self._fast:
+            self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Load (or compile, the first time after installation) the compiled step now,
+        at the default pose with and without contacts, rather than inside the first
+        control steps."""
+        hand = self.hand
+        state = hand.state(hand.q_default, np.zeros(hand.nv))
+        forces = np.zeros(self._forces_shape)
+        normals = np.tile([0.0, 0.0, 1.0], (hand.n_fingers, 1))
+        for contact in (normals, None):
+            self.block.solve_step(state, forces, contact, np.zeros(hand.nv), self.backend)  # type: ignore[union-attr]
+        self.block._shape = None  # type: ignore[union-attr]
 
     @property
     def tasks(self) -> list[Task]:

@@ -336,6 +336,11 @@ class GoldfarbIdnaniBackend(QPBackend):
         self.tol = float(tol)
         self.max_iter = int(max_iter)
         self._workspaces: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        # load (or compile, the first time after installation) the solver now, not in
+        # a control step
+        one = np.ones(1)
+        self._solve(QPProblem(np.eye(1), one, np.ones((1, 1)), one, -one, one, n_u=1))
+        self._workspaces.clear()
 
     def _solve(self, problem: QPProblem) -> RawSolution:
         key = problem.G.shape
