@@ -94,10 +94,14 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
     """Solve the QP of the module into x (n,); returns (status, iterations, objective).
 
     Args:
-        P (n, n) symmetric positive definite (its lower triangle is read), q (n,),
-        G (r, n), h (r,), lb, ub (n,) (infinite entries: no bound);
-        x: output (n,); work, iwork: the workspace of :func:`workspace` for (n, r);
-        tol: largest violation an inactive constraint may keep;
+        P: (n, n), symmetric positive definite (its lower triangle is read).
+        q: (n,).
+        G: (r, n).
+        h: (r,).
+        lb, ub: (n,); infinite entries are no bound.
+        x: output, (n,).
+        work, iwork: the workspace of :func:`workspace` for (n, r).
+        tol: largest violation an inactive constraint may keep.
         max_iter: iteration cap (0: 10 (n + r + 2 n)).
 
     Returns:
