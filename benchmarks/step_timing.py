@@ -11,7 +11,7 @@ contact normals fixed per segment as the state machine would.
 
 Usage::
 
-    python benchmarks/step_timing.py [--steps 4000] [--seed 0] [--solvers daqp,osqp]
+    python benchmarks/step_timing.py [--steps 4000] [--seed 0] [--solvers daqp,osqp] [--pair]
 """
 
 from __future__ import annotations
@@ -84,19 +84,26 @@ def main() -> None:
         "--error", type=float, default=0.05, help="max cube error in the command [m]"
     )
     parser.add_argument("--solvers", default=",".join(available_backends()))
+    parser.add_argument(
+        "--pair",
+        action="store_true",
+        help="only the pseudo-inverse and the default QP, alternating (no other map between)",
+    )
     args = parser.parse_args()
     hand = handqp.trifingerpro()
     rng = np.random.default_rng(args.seed)
     cases = trajectory(hand, args.steps, rng, args.error)
     maps: dict[str, object] = {"pinv": PseudoInverseController(hand)}
-    for name in dict.fromkeys([DEFAULT, *args.solvers.split(",")]):
+    solvers = [DEFAULT] if args.pair else [DEFAULT, *args.solvers.split(",")]
+    for name in dict.fromkeys(solvers):
         maps[f"qp:{name}"] = QPInnerMap(hand, name)
-    if "proxsuite" in args.solvers.split(","):
-        maps["qp:proxsuite-warm"] = QPInnerMap(hand, ProxsuiteBackend(warm_start=True))
-    # variants of the default QP (DEFAULT's solver)
-    maps["qp:shortcut"] = QPInnerMap(hand, DEFAULT, closed_form_first=True)
-    maps["qp:cartesian"] = QPInnerMap(hand, DEFAULT, metric="cartesian", n_faces=4)
-    maps["qp:generic"] = QPInnerMap(hand, DEFAULT, block_structure=False)
+    if not args.pair:
+        if "proxsuite" in args.solvers.split(","):
+            maps["qp:proxsuite-warm"] = QPInnerMap(hand, ProxsuiteBackend(warm_start=True))
+        # variants of the default QP (DEFAULT's solver)
+        maps["qp:shortcut"] = QPInnerMap(hand, DEFAULT, closed_form_first=True)
+        maps["qp:cartesian"] = QPInnerMap(hand, DEFAULT, metric="cartesian", n_faces=4)
+        maps["qp:generic"] = QPInnerMap(hand, DEFAULT, block_structure=False)
     names = list(maps)
     times = {n: np.zeros(len(cases)) for n in names}
     taus = {n: np.zeros((len(cases), hand.nv)) for n in names}
