@@ -120,8 +120,9 @@ def test_failures_have_a_status():
 def test_bad_settings_raise():
     with pytest.raises(InvalidInput, match="tol"):
         GoldfarbIdnaniBackend(tol=0.0)
-    with pytest.raises(InvalidInput, match="max_iter"):
-        GoldfarbIdnaniBackend(max_iter=-1)
+    for bad in (-1, 2.5, float("nan")):
+        with pytest.raises(InvalidInput, match="max_iter"):
+            GoldfarbIdnaniBackend(max_iter=bad)
 
 
 def test_compiled_step_equals_the_general_path_bit_for_bit(pro):

@@ -58,7 +58,7 @@ STATUS = {
     INFEASIBLE: "infeasible",
     ITERATION_LIMIT: "iteration limit",
     NOT_POSITIVE_DEFINITE: "P is not positive definite",
-    NOT_FINITE: "non-finite data",
+    NOT_FINITE: "non-finite data or lb > ub",
 }
 """Status code of :func:`solve_dense` -> status string."""
 
@@ -106,8 +106,9 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
 
     Returns:
         OPTIMAL, INFEASIBLE (a violated constraint no step can reach: the set is empty),
-        ITERATION_LIMIT, NOT_POSITIVE_DEFINITE or NOT_FINITE; the iterations (added or
-        dropped constraints); the objective at x (NaN unless OPTIMAL).
+        ITERATION_LIMIT, NOT_POSITIVE_DEFINITE or NOT_FINITE (also for lb > ub); the
+        iterations (added or dropped constraints); the objective at x (NaN unless
+        OPTIMAL).
     """
     n = q.shape[0]
     r = h.shape[0]
@@ -335,8 +336,8 @@ class GoldfarbIdnaniBackend(QPBackend):
     def __init__(self, tol: float = 1e-12, max_iter: int = 0) -> None:
         if not (np.isfinite(tol) and tol > 0):
             raise InvalidInput(f"tol must be finite and > 0, got {tol}")
-        if int(max_iter) != max_iter or max_iter < 0:
-            raise InvalidInput(f"max_iter must be an integer >= 0 (0: automatic), got {max_iter}")
+        if not isinstance(max_iter, (int, np.integer)) or max_iter < 0:
+            raise InvalidInput(f"max_iter must be an integer >= 0 (0: automatic), got {max_iter!r}")
         self.tol = float(tol)
         self.max_iter = int(max_iter)
         self._workspaces: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
