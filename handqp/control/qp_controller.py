@@ -27,7 +27,6 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
-from numba import njit
 
 from handqp.constraints.constraint import Constraint
 from handqp.constraints.friction_cone import FrictionCone
@@ -40,7 +39,7 @@ from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
 from handqp.solvers.backend import QPBackend
-from handqp.solvers.block_kernel import contact_mask
+from handqp.solvers.block_kernel import clip_command, contact_mask
 from handqp.solvers.block_qp import BlockQP
 from handqp.solvers.build_qp import QPWorkspace, build_qp
 from handqp.solvers.goldfarb_idnani import OPTIMAL as GI_OPTIMAL
@@ -57,23 +56,6 @@ from handqp.tasks.posture_task import PostureTask
 from handqp.tasks.task import Task, check_weight
 
 __all__ = ["QPInnerMap"]
-
-
-@njit(cache=True)
-def _clipped_command(bias: np.ndarray, u: np.ndarray, tau_max: np.ndarray):
-    """(tau, excess): tau = clip(bias + u) to +-tau_max, excess = max(|bias + u| - tau_max)
-    [N m] (NaN when bias + u is not finite; tau is then meaningless)."""
-    n = bias.shape[0]
-    tau = np.empty(n)
-    excess = -np.inf
-    for j in range(n):
-        raw = bias[j] + u[j]
-        if not np.isfinite(raw):
-            return tau, np.nan
-        limit = tau_max[j]
-        excess = max(excess, abs(raw) - limit)
-        tau[j] = min(max(raw, -limit), limit)
-    return tau, excess
 
 
 class QPInnerMap:
@@ -228,7 +210,9 @@ class QPInnerMap:
                 self.friction_cone,
                 contact_options=(self.contact_damping, 0.02, 1e-4),
             )
-            _clipped_command(hand.tau_max, -hand.tau_max, hand.tau_max)  # compiled now
+            clip_command(
+                hand.tau_max, -hand.tau_max, hand.tau_max, np.empty(hand.nv)
+            )  # compiled now
         contact_mask(np.zeros((hand.n_fingers, 3)))
         self._forces_shape = (hand.n_fingers, 3)
         self._torque_shape = (hand.nv,)
@@ -512,7 +496,8 @@ class QPInnerMap:
                     return self._fallback(state, command, f"{self.backend.name}: {result.status}")
                 u = result.x[: result.n_u]
                 slack = result.max_slack
-            tau, excess = _clipped_command(state.h, u, self.hand.tau_max)
+            tau = np.empty(self.hand.nv)
+            excess = clip_command(state.h, u, self.hand.tau_max, tau)
             if not math.isfinite(excess):
                 return self._fallback(state, command, "non-finite torque")
             if excess > 1e-9:

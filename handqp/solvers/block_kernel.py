@@ -44,6 +44,7 @@ __all__ = [
     "NOT_POSITIVE_DEFINITE",
     "OK",
     "assemble",
+    "clip_command",
     "contact_mask",
     "pack_parameters",
     "solve_step",
@@ -290,6 +291,22 @@ def assemble(
 
 
 @njit(cache=True)
+def clip_command(bias: np.ndarray, u: np.ndarray, tau_max: np.ndarray, tau: np.ndarray) -> float:
+    """tau = clip(bias + u) to +-tau_max (the first nv entries of u), written into tau;
+    returns the excess max(|bias + u| - tau_max) [N m], NaN when bias + u is not finite
+    (tau is then meaningless)."""
+    excess = -np.inf
+    for j in range(bias.shape[0]):
+        raw = bias[j] + u[j]
+        if not np.isfinite(raw):
+            return np.nan
+        limit = tau_max[j]
+        excess = max(excess, abs(raw) - limit)
+        tau[j] = min(max(raw, -limit), limit)
+    return excess
+
+
+@njit(cache=True)
 def contact_mask(normals: np.ndarray) -> int:
     """Bit i set when row i of ``normals`` (m, 3) is a contact normal: finite and longer
     than 1e-9 (x x + y y + z z > 1e-18 and finite, evaluated as in Python)."""
@@ -406,14 +423,6 @@ def solve_step(
     slack = 0.0
     for a in range(nv, n):
         slack = max(slack, x[a])
-    # the command tau = clip(h + u, -tau_max, tau_max) and by how much it was clipped
     o = m + nv + 5 + 3 * nv  # tau_max's place in params (pack_parameters' order)
-    excess = -np.inf
-    for j in range(nv):
-        raw = state[s_h + j] + x[j]
-        limit = params[o + j]
-        excess = max(excess, abs(raw) - limit)
-        out[n + j] = min(max(raw, -limit), limit)
-    if not np.isfinite(excess):
-        excess = np.nan
+    excess = clip_command(state[s_h:s_g], x, params[o : o + nv], out[n:])
     return OK, solved, iterations, objective, slack, excess
