@@ -3,8 +3,8 @@
 One step is ``hand.state(q, dq)`` (Pinocchio kinematics and dynamics) followed by the
 inner map's ``torque(state, command)``; the garbage collector is off while timing (as
 in ``timeit``). All controllers run interleaved on the same
-states in one run (the machine is shared and noisy), in a rotating order, so the
-ratios are side by side. The states follow a smooth closed-loop-like trajectory of the
+states in one run (the machine is shared and noisy), in a new random order at each
+step, so the ratios are side by side. The states follow a smooth closed-loop-like trajectory of the
 TriFingerPro around its default pose, with seed-like Cartesian commands (a squeeze
 ``k_into n`` plus a PID-like term); the grasp is held on alternate segments, with
 contact normals fixed per segment as the state machine would.
@@ -30,6 +30,7 @@ from handqp.solvers import available_backends
 from handqp.solvers.proxsuite_backend import ProxsuiteBackend
 
 DEFAULT = "goldfarb-idnani"  # QPInnerMap's default solver
+
 
 def trajectory(
     hand: handqp.HandModel, steps: int, rng: np.random.Generator, max_error: float
@@ -115,9 +116,12 @@ def main() -> None:
     # like timeit: no garbage-collector pauses inside the timed calls
     gc.collect()
     gc.disable()
+    # a new random order at every step: each map follows every other equally often (a
+    # fixed cyclic order would always put the same map before it, and a step run after
+    # a heavy one finds colder caches)
+    orders = [list(order) for order in rng.permuted(np.tile(names, (len(cases), 1)), axis=1)]
     for k, (q, dq, command) in enumerate(cases):
-        shift = k % len(names)
-        for n in names[shift:] + names[:shift]:
+        for n in orders[k]:
             inner = maps[n]
             start = time.perf_counter()
             result = inner.torque(hand.state(q, dq), command)
@@ -134,8 +138,7 @@ def main() -> None:
         base = np.median(times["pinv"][mask])
         print(f"\n{label} ({mask.sum()} steps)")
         print(
-            f"{'map':24s} {'median':>8s} {'p99':>8s} {'ratio':>6s} {'fallb':>6s}"
-            f" {'|tau-def|':>10s}"
+            f"{'map':24s} {'median':>8s} {'p99':>8s} {'ratio':>6s} {'fallb':>6s} {'|tau-def|':>10s}"
         )
         for n in names:
             t = times[n][mask] * 1e6

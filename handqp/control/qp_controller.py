@@ -215,7 +215,6 @@ class QPInnerMap:
             )  # compiled now
         contact_mask(np.zeros((hand.n_fingers, 3)))
         self._forces_shape = (hand.n_fingers, 3)
-        self._torque_shape = (hand.nv,)
         self._last_raw: tuple | None = None
         if self._fast:
             self._warm_up()
@@ -381,37 +380,20 @@ class QPInnerMap:
         (:meth:`BlockQP.solve_step`); None when the step needs the general path (other
         tasks or constraints, inputs of other types, a partial contact set, ...), which
         then also names what was wrong."""
-        forces = command.forces
-        if (
-            type(forces) is not np.ndarray
-            or forces.dtype != np.float64
-            or forces.shape != self._forces_shape
-            or not forces.flags.c_contiguous
-        ):
-            return None
+        # the compiled step checks types (its one signature) and shapes, the contact
+        # set and finiteness, and declines what it does not take
         normals = None
         if self.grasp_term and command.grasp_held:
             normals = command.contact_normals
-            if normals is not None:
-                if (
-                    type(normals) is not np.ndarray
-                    or normals.dtype != np.float64
-                    or normals.shape != self._forces_shape
-                    or not normals.flags.c_contiguous
-                    or self._coupled(command, True)
-                ):
-                    return None
+            if normals is not None and self._coupled(command, True):
+                return None
         torque = None
         if self.joint_limit.measured_forces:
             torque = command.contact_torque
-            if (
-                type(torque) is not np.ndarray
-                or torque.dtype != np.float64
-                or torque.shape != self._torque_shape
-            ):
+            if torque is None:  # J^T tip_forces, or no measurement: the general path
                 return None
         start = time.perf_counter()
-        step = self.block.solve_step(state, forces, normals, torque, self.backend)  # type: ignore[union-attr]
+        step = self.block.solve_step(state, command.forces, normals, torque, self.backend)  # type: ignore[union-attr]
         if step is None:
             return None
         solve_time = time.perf_counter() - start

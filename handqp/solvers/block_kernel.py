@@ -36,10 +36,11 @@ from handqp.constraints.friction_cone import pyramid_rows
 from handqp.constraints.joint_limit import acceleration_bounds
 from handqp.linalg import cholesky as _cholesky
 from handqp.linalg import cholesky_solve as _cholesky_solve
-from handqp.solvers.goldfarb_idnani import solve_dense
+from handqp.solvers.goldfarb_idnani import solve_dense, workspace
 
 __all__ = [
     "CONTACTS_CHANGED",
+    "INVALID_SHAPE",
     "NOT_FINITE_INPUT",
     "NOT_POSITIVE_DEFINITE",
     "OK",
@@ -47,13 +48,16 @@ __all__ = [
     "clip_command",
     "contact_mask",
     "pack_parameters",
+    "qp_size",
     "solve_step",
+    "step_layout",
 ]
 
 OK = 0
 NOT_POSITIVE_DEFINITE = 1
 NOT_FINITE_INPUT = 2
 CONTACTS_CHANGED = 3
+INVALID_SHAPE = 4
 
 
 def pack_parameters(
@@ -119,6 +123,62 @@ def _tip_gram(J: np.ndarray, row: int, eps: float, out: np.ndarray) -> None:
 
 
 @njit(cache=True)
+def _inertia_inverse(M: np.ndarray, group: np.ndarray, out: np.ndarray) -> bool:
+    """out = M^-1 by Cholesky, one block per finger when M is block diagonal by
+    ``group`` (the finger of each joint; exact zeros between fingers, as for fingers
+    on a fixed base), else the dense factor; False if M is not numerically SPD.
+
+    The blocks' factors have the values of the dense factor (which only adds exact
+    zeros to them) at a ninth of its cost on three fingers.
+    """
+    nv = M.shape[0]
+    out[:, :] = 0.0
+    blocks = True
+    n_groups = 0
+    for a in range(nv):
+        n_groups = max(n_groups, group[a] + 1)
+        for b in range(a):
+            if group[a] != group[b] and M[a, b] != 0.0:
+                blocks = False
+    if not blocks:
+        L = np.empty((nv, nv))
+        if not _cholesky(M, L):
+            return False
+        for a in range(nv):
+            out[a, a] = 1.0
+        _cholesky_solve(L, out)
+        return True
+    joints = np.empty(nv, dtype=np.int64)
+    block = np.empty((nv, nv))
+    factor = np.empty((nv, nv))
+    inverse = np.empty((nv, nv))
+    for g in range(n_groups):
+        size = 0
+        for a in range(nv):
+            if group[a] == g:
+                joints[size] = a
+                size += 1
+        if size == 0:
+            continue
+        sub = block[:size, :size]
+        for i in range(size):
+            for j in range(size):
+                sub[i, j] = M[joints[i], joints[j]]
+        L = factor[:size, :size]
+        if not _cholesky(sub, L):
+            return False
+        X = inverse[:size, :size]
+        X[:, :] = 0.0
+        for i in range(size):
+            X[i, i] = 1.0
+        _cholesky_solve(L, X)
+        for i in range(size):
+            for j in range(size):
+                out[joints[i], joints[j]] = X[i, j]
+    return True
+
+
+@njit(cache=True)
 def assemble(
     J: np.ndarray,
     M: np.ndarray,
@@ -130,6 +190,7 @@ def assemble(
     external_torque: np.ndarray,
     contact_fingers: np.ndarray,
     contact_normals: np.ndarray,
+    joint_group: np.ndarray,
     params: np.ndarray,
     n_faces: int,
     P: np.ndarray,
@@ -147,6 +208,7 @@ def assemble(
         forces: tip forces F (m, 3); extra_rhs: the posture term r (nv,);
         external_torque: measured joint torque of the contacts tau_ext (nv,) [N m];
         contact_fingers: fingers in contact (k,), contact_normals: their normals (k, 3);
+        joint_group: the finger of each joint (nv,) (M^-1 per finger where M allows);
         params: the step's constant parameters, packed by :func:`pack_parameters`
             (one array: each numba argument costs about 50 ns to pass);
         n_faces: faces of the friction pyramid.
@@ -217,13 +279,9 @@ def assemble(
                 for b in range(nv):
                     P[a, b] += w2 * (ja0 * J[row, b] + ja1 * J[row + 1, b] + ja2 * J[row + 2, b])
     # joint limits: [S M^-1; -S M^-1] u <= [S a_up; -S a_low]
-    L = np.empty((nv, nv))
-    if not _cholesky(M, L):
+    m_inv = np.empty((nv, nv))
+    if not _inertia_inverse(M, joint_group, m_inv):
         return NOT_POSITIVE_DEFINITE
-    m_inv = np.zeros((nv, nv))
-    for a in range(nv):
-        m_inv[a, a] = 1.0
-    _cholesky_solve(L, m_inv)
     lower, upper = acceleration_bounds(q, dq, limit_constants, upper_pos, lower_pos, v_over_T)
     for a in range(nv):
         scale = M[a, a]
@@ -321,22 +379,58 @@ def contact_mask(normals: np.ndarray) -> int:
     return mask
 
 
-@njit(cache=True)
+# the one type signature of solve_step: compiled when this module is imported (then
+# loaded from numba's cache), never inside a control step; arguments of other types
+# (a list, float32, a non-contiguous array) raise TypeError instead of compiling
+_STEP_SIGNATURE = (
+    "Tuple((int64, int64, int64, float64, float64, float64))("
+    "float64[::1], float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], "
+    "float64[::1], int64[::1], float64[::1], float64[::1], float64, int64)"
+)
+
+
+def step_layout(
+    offsets: np.ndarray, n_faces: int, fingers: np.ndarray, joint_group: np.ndarray, m: int
+) -> tuple[np.ndarray, int, int]:
+    """The integer array :func:`solve_step` reads its sizes from, and (n, r).
+
+    Args:
+        offsets: :meth:`HandModel._state_offsets` (6,); n_faces: faces of the pyramid;
+        fingers: the fingers in contact (k,); joint_group: the finger of each joint
+        (nv,); m: fingers.
+
+    Returns:
+        (ints, n, r): ``ints`` = offsets, n_faces, n, k, fingers, joint_group, then room
+        for the solver's integer workspace; n = nv + m + k variables, r = 2 nv + k (n_faces + 2)
+        rows. The float array of the same step holds the QP's arrays, flat (P, q, G, h,
+        lb, ub: :func:`qp_size` entries), then the solver's workspace.
+    """
+    k = fingers.shape[0]
+    nv = joint_group.shape[0]
+    n = nv + m + k
+    r = 2 * nv + k * (n_faces + 2)
+    head = np.concatenate(
+        [np.asarray(offsets, dtype=np.int64), [n_faces, n, k], fingers, joint_group]
+    )
+    return np.concatenate([head, workspace(n, r)[1]]).astype(np.int64), n, r
+
+
+def qp_size(n: int, r: int) -> int:
+    """Entries of the flat QP arrays P (n, n), q (n), G (r, n), h (r), lb (n), ub (n)."""
+    return n * n + n + r * n + r + 2 * n
+
+
+@njit(_STEP_SIGNATURE, cache=True)
 def solve_step(
     state: np.ndarray,
-    offsets: np.ndarray,
     forces: np.ndarray,
     normals: np.ndarray,
     external_torque: np.ndarray,
     extra_rhs: np.ndarray,
     params: np.ndarray,
-    n_faces: int,
-    fingers: np.ndarray,
-    qp: np.ndarray,
-    n: int,
+    ints: np.ndarray,
+    floats: np.ndarray,
     out: np.ndarray,
-    work: np.ndarray,
-    iwork: np.ndarray,
     tol: float,
     max_iter: int,
 ):
@@ -344,26 +438,48 @@ def solve_step(
     :func:`~handqp.solvers.goldfarb_idnani.solve_dense` and the clipped command.
 
     Args:
-        state: a HandState's flat array (q, dq, h, g, tips, J, M; ``offsets`` the
-            starts of dq, h, g, tips, J, M, :meth:`HandModel._state_offsets`);
+        state: a HandState's flat array (q, dq, h, g, tips, J, M at the offsets in
+            ``ints``);
         forces (m, 3); normals: the command's contact normals (m, 3), or (0, 3) when
             no grasp is held; external_torque (nv,); extra_rhs: the posture term (nv,);
-        params, n_faces: as :func:`assemble`;
-        fingers: the fingers in contact that the QP's arrays are laid out for (k,);
-        qp: the QP's arrays, flat: P (n, n), q (n), G (r, n), h (r), lb (n), ub (n);
+        params: as :func:`assemble`;
+        ints, floats: the step's layout (:func:`step_layout`: sizes, the fingers in
+            contact k the QP's arrays are laid out for, the solver's integer workspace)
+            and the QP's arrays followed by the solver's float workspace;
         out: (n + nv,): x, then the torque tau = clip(h + u);
-        work, iwork: the solver's workspace.
+        tol, max_iter: the solver's settings.
 
     Returns:
         (status, solver status, iterations, objective, largest slack, torque excess):
-        status OK, NOT_POSITIVE_DEFINITE, NOT_FINITE_INPUT (forces or external torque)
-        or CONTACTS_CHANGED (the normals' valid rows are not ``fingers``: the caller
-        needs the QP of another contact set); the rest as
+        status OK, NOT_POSITIVE_DEFINITE, NOT_FINITE_INPUT (forces or external torque),
+        INVALID_SHAPE (an argument's shape does not fit the layout) or CONTACTS_CHANGED
+        (the normals' valid rows are not the layout's fingers: the caller needs the QP
+        of another contact set); the rest as
         :func:`~handqp.solvers.goldfarb_idnani.solve_dense`, the excess
         max(|h + u| - tau_max) [N m] (the solver's figures are 0 and NaN unless OK).
     """
     nv = extra_rhs.shape[0]
-    m = forces.shape[0]
+    s_dq, s_h, s_g, s_jac, s_m = ints[0], ints[1], ints[2], ints[4], ints[5]  # ints[3]: tips
+    n_faces, n, k = ints[6], ints[7], ints[8]
+    m = (s_m - s_jac) // (3 * nv)
+    r = 2 * nv + k * (n_faces + 2)
+    o = n * n + n + r * n + r + 2 * n  # qp_size
+    if (
+        forces.shape[0] != m
+        or forces.shape[1] != 3
+        or normals.shape[1] != 3
+        or (normals.shape[0] != m and normals.shape[0] != 0)
+        or external_torque.shape[0] != nv
+        or state.shape[0] < s_m + nv * nv
+        or out.shape[0] != n + nv
+        or ints.shape[0] < 9 + k + nv + 3 * n + r
+        or floats.shape[0] < o + 3 * n * n + 5 * n + r
+    ):
+        return INVALID_SHAPE, 0, 0, np.nan, np.nan, np.nan
+    fingers = ints[9 : 9 + k]
+    joint_group = ints[9 + k : 9 + k + nv]
+    iwork = ints[9 + k + nv :]
+    work = floats[o:]
     total = 0.0
     for i in range(m):
         total += forces[i, 0] + forces[i, 1] + forces[i, 2]
@@ -372,7 +488,6 @@ def solve_step(
     if not np.isfinite(total):
         return NOT_FINITE_INPUT, 0, 0, np.nan, np.nan, np.nan
     # the contact set: rows of the normals that are finite and longer than 1e-9
-    k = fingers.shape[0]
     expected = 0
     for c in range(k):
         expected |= 1 << fingers[c]
@@ -382,18 +497,16 @@ def solve_step(
     for c in range(k):
         for a in range(3):
             contact_normals[c, a] = normals[fingers[c], a]
-    s_dq, s_h, s_g, s_tips, s_jac, s_m = offsets
     J = state[s_jac:s_m].reshape((3 * m, nv))
     M = state[s_m : s_m + nv * nv].reshape((nv, nv))
-    r = 2 * nv + k * (n_faces + 2)
-    P = qp[: n * n].reshape((n, n))
+    P = floats[: n * n].reshape((n, n))
     o = n * n
-    qvec = qp[o : o + n]
-    G = qp[o + n : o + n + r * n].reshape((r, n))
+    qvec = floats[o : o + n]
+    G = floats[o + n : o + n + r * n].reshape((r, n))
     o += n + r * n
-    h = qp[o : o + r]
-    lb = qp[o + r : o + r + n]
-    ub = qp[o + r + n : o + r + 2 * n]
+    h = floats[o : o + r]
+    lb = floats[o + r : o + r + n]
+    ub = floats[o + r + n : o + r + 2 * n]
     status = assemble(
         J,
         M,
@@ -405,6 +518,7 @@ def solve_step(
         external_torque,
         fingers,
         contact_normals,
+        joint_group,
         params,
         n_faces,
         P[:nv, :nv],

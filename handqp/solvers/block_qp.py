@@ -39,7 +39,15 @@ import numpy as np
 
 from handqp.errors import InvalidInput
 from handqp.linalg import spd_solve
-from handqp.solvers.block_kernel import OK, assemble, pack_parameters, solve_step
+from handqp.revision import revision
+from handqp.solvers.block_kernel import (
+    OK,
+    assemble,
+    pack_parameters,
+    qp_size,
+    solve_step,
+    step_layout,
+)
 from handqp.solvers.goldfarb_idnani import workspace as goldfarb_idnani_workspace
 from handqp.solvers.qp_problem import QPProblem
 
@@ -60,15 +68,23 @@ class _Shape:
     """Preallocated arrays for one set of fingers in contact."""
 
     def __init__(
-        self, nv: int, m: int, joint_group: np.ndarray, fingers: tuple[int, ...], n_rows: int
+        self,
+        nv: int,
+        m: int,
+        joint_group: np.ndarray,
+        fingers: tuple[int, ...],
+        n_rows: int,
+        offsets: np.ndarray,
     ) -> None:
         k = len(fingers)
-        n = nv + m + k
-        r = 2 * nv + k * n_rows
-        self.n, self.r = n, r
         self.fingers = np.array(fingers, dtype=np.int64)
-        # one flat array (the compiled step takes it whole): P, q, G, h, lb, ub
-        self.buffer = np.zeros(n * n + n + r * n + r + 2 * n)
+        # the compiled step's layout: its sizes and integer workspace in one array, the
+        # QP's arrays (P, q, G, h, lb, ub) and the solver's workspace in another
+        self.ints, n, r = step_layout(offsets, n_rows - 2, self.fingers, joint_group, m)
+        self.n, self.r = n, r
+        size = qp_size(n, r)
+        self.floats = np.zeros(size + goldfarb_idnani_workspace(n, r)[0].shape[0])
+        self.buffer = self.floats[:size]
         o = n * n
         self.P = self.buffer[:o].reshape(n, n)
         self.q = self.buffer[o : o + n]
@@ -86,7 +102,6 @@ class _Shape:
             self.G[friction_rows, nv + m + np.repeat(np.arange(k), n_rows)] = -1.0
         self.slack_diag = np.arange(nv, n) * (n + 1)
         self.slack_weights: tuple[float, float] | None = None
-        self.solver_work: tuple[np.ndarray, np.ndarray] | None = None  # solve_step's
         layout = {"1:JointLimit": slice(nv, nv + m)}
         if k:
             layout["2:FrictionCone"] = slice(nv + m, n)
@@ -133,7 +148,7 @@ class BlockQP:
         self.m = hand.n_fingers
         self._forces_shape = (self.m, 3)
         self.finger_joints = [np.asarray(j) for j in hand.finger_joints]
-        self.joint_group = np.empty(self.nv, dtype=int)
+        self.joint_group = np.empty(self.nv, dtype=np.int64)
         for i, joints in enumerate(hand.finger_joints):
             self.joint_group[joints] = i
         self.tau_max = hand.tau_max.copy()
@@ -154,6 +169,11 @@ class BlockQP:
         self._state_offsets = np.array(hand._state_offsets, dtype=np.int64)
         self._contact_key: tuple | None = None  # (fingers given, as int64, as tuple)
         self._shape: _Shape | None = None  # the step's, set by prepare()
+        # solve_step's settings, refreshed when revision() moves
+        self._step_revision = -1
+        self._step_params = np.zeros(0)
+        self._step_shapes: tuple[_Shape, _Shape] | None = None
+        self._step_posture = False
         self._warm_up(hand)
 
     def _warm_up(self, hand: HandModel) -> None:
@@ -226,7 +246,7 @@ class BlockQP:
         key = (fingers, n_rows)
         shape = self._shapes.get(key)
         if shape is None:
-            shape = _Shape(self.nv, self.m, self.joint_group, fingers, n_rows)
+            shape = _Shape(self.nv, self.m, self.joint_group, fingers, n_rows, self._state_offsets)
             self._shapes[key] = shape
         weights = (self.joint_limit.slack_weight, self.friction_cone.slack_weight)
         if shape.slack_weights != weights:
@@ -293,6 +313,7 @@ class BlockQP:
             self._zero_rhs if external_torque is None else external_torque,
             fingers,
             normals,
+            self.joint_group,
             params,
             self.friction_cone.n_faces,
             shape.P_uu,
@@ -336,33 +357,37 @@ class BlockQP:
         if buffer is None or buffer.shape != self._state_shape or state.M.base is not buffer:
             return None
         self._shape = None
-        contacts = self._all_fingers if normals is not None else ()
-        shape = self._get_shape(contacts, self.friction_cone.n_faces + 2)
+        if self._step_revision != revision():
+            # a setting changed (or the first step): repack, and the two shapes of the
+            # step with their slack weights
+            self._step_params = self._packed_parameters()
+            n_rows = self.friction_cone.n_faces + 2
+            self._step_shapes = (
+                self._get_shape((), n_rows),
+                self._get_shape(self._all_fingers, n_rows),
+            )
+            self._step_posture = self.posture_task.weight > 0
+            self._step_revision = revision()
         if normals is None:
+            shape = self._step_shapes[0]
             normals = self._no_normals
+        else:
+            shape = self._step_shapes[1]
         extra = self._zero_rhs
-        if self.posture_task.weight > 0:
+        if self._step_posture:
             extra = self.posture_task.weight * self.posture_task.compute_error(state, None)
-        work = shape.solver_work
-        if work is None:
-            work = shape.solver_work = goldfarb_idnani_workspace(shape.n, shape.r)
         n = shape.n
         out = np.empty(n + self.nv)
         status, solved, iterations, objective, slack, excess = solve_step(
             buffer,
-            self._state_offsets,
             forces,
             normals,
             self._zero_rhs if external_torque is None else external_torque,
             extra,
-            self._packed_parameters(),
-            self.friction_cone.n_faces,
-            shape.fingers,
-            shape.buffer,
-            n,
+            self._step_params,
+            shape.ints,
+            shape.floats,
             out,
-            work[0],
-            work[1],
             backend.tol,
             backend.max_iter,
         )

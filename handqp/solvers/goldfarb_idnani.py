@@ -89,6 +89,38 @@ def _rotate_rows(T, a, b, cs, sn) -> None:
         T[b, i] = -sn * ta + cs * tb
 
 
+@njit(cache=True, inline="always")
+def _residuals(c, A, v, out) -> None:
+    """out[i] = c[i] - A[i] . v, the products subtracted in column order, four rows at
+    a time: four independent sums where one would wait on each subtraction, with the
+    bits of the row-by-row loop."""
+    rows = A.shape[0]
+    n = v.shape[0]
+    i = 0
+    while i + 4 <= rows:
+        s0 = c[i]
+        s1 = c[i + 1]
+        s2 = c[i + 2]
+        s3 = c[i + 3]
+        for a in range(n):
+            va = v[a]
+            s0 -= A[i, a] * va
+            s1 -= A[i + 1, a] * va
+            s2 -= A[i + 2, a] * va
+            s3 -= A[i + 3, a] * va
+        out[i] = s0
+        out[i + 1] = s1
+        out[i + 2] = s2
+        out[i + 3] = s3
+        i += 4
+    while i < rows:
+        s = c[i]
+        for a in range(n):
+            s -= A[i, a] * v[a]
+        out[i] = s
+        i += 1
+
+
 @njit(cache=True)
 def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
     """Solve the QP of the module into x (n,); returns (status, iterations, objective).
@@ -117,19 +149,40 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
         max_iter = 10 * (n + m)
     # finite data (a sum is finite iff every term is, or it overflows: equally bad);
     # h may hold +inf (a row that never binds), bounds may be infinite, not NaN
+    # (and whether P is diagonal, the joint metric's: then it needs no factorisation)
     total = 0.0
+    diagonal = True
     for a in range(n):
         total += q[a]
-        for b in range(a + 1):
-            total += P[a, b]
+        for b in range(a):
+            value = P[a, b]
+            total += value
+            if value != 0.0:
+                diagonal = False
+        total += P[a, a]
         if np.isnan(lb[a]) or np.isnan(ub[a]) or lb[a] > ub[a]:
             return NOT_FINITE, 0, np.nan
     for k in range(r):
         if np.isnan(h[k]) or h[k] == -np.inf:
             return NOT_FINITE, 0, np.nan
+    # G's sum in four partial sums (one chain of r n additions waits on each)
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    g3 = 0.0
+    k = 0
+    while k + 4 <= r:
         for a in range(n):
-            total += G[k, a]
-    if not np.isfinite(total):
+            g0 += G[k, a]
+            g1 += G[k + 1, a]
+            g2 += G[k + 2, a]
+            g3 += G[k + 3, a]
+        k += 4
+    while k < r:
+        for a in range(n):
+            g0 += G[k, a]
+        k += 1
+    if not np.isfinite(total + ((g0 + g1) + (g2 + g3))):
         return NOT_FINITE, 0, np.nan
     L = work[: n * n].reshape((n, n))
     # T = J^T with J = L^-T, so T = L^-1 (lower triangular) and T^T T = P^-1; row i
@@ -142,14 +195,11 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
     z = work[o + n : o + 2 * n]
     step = work[o + 2 * n : o + 3 * n]
     u = work[o + 3 * n : o + 4 * n]  # multipliers of the active constraints
+    zeros = work[o + 4 * n : o + 5 * n]
+    zeros[:] = 0.0
+    slacks = work[o + 5 * n : o + 5 * n + r]  # h - G x
     active = iwork[:n]
     is_active = iwork[n : n + m]
-    # a diagonal P (the joint metric's) needs no factorisation
-    diagonal = True
-    for a in range(n):
-        for b in range(a):
-            if P[a, b] != 0.0:
-                diagonal = False
     T[:, :] = 0.0
     if diagonal:
         for a in range(n):
@@ -167,14 +217,18 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
                     t -= L[i, k] * T[k, c]
                 T[i, c] = t / L[i, i]
     # unconstrained minimiser x = -T^T T q
-    for a in range(n):
-        x[a] = 0.0
-    for i in range(n):
-        s = 0.0
+    if diagonal:
         for a in range(n):
-            s += T[i, a] * q[a]
+            x[a] = 0.0 - (T[a, a] * q[a]) * T[a, a]
+    else:
         for a in range(n):
-            x[a] -= s * T[i, a]
+            x[a] = 0.0
+        for i in range(n):
+            s = 0.0
+            for a in range(n):
+                s += T[i, a] * q[a]
+            for a in range(n):
+                x[a] -= s * T[i, a]
     R[:, :] = 0.0
     is_active[:] = 0
     n_active = 0
@@ -183,14 +237,11 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
         # the most violated constraint
         p = -1
         worst = -tol
+        _residuals(h, G, x, slacks)
         for k in range(r):
-            if not is_active[k]:
-                s = h[k]
-                for a in range(n):
-                    s -= G[k, a] * x[a]
-                if s < worst:
-                    worst = s
-                    p = k
+            if slacks[k] < worst and not is_active[k]:
+                worst = slacks[k]
+                p = k
         for j in range(n):
             if not is_active[r + j] and ub[j] < np.inf:
                 s = ub[j] - x[j]
@@ -212,11 +263,7 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
             # d = J^T c_p with c_p the inward normal (-G[p], -e_j for an upper bound,
             # e_j for a lower one); primal direction z = J2 d2, dual one R^-1 d1
             if p < r:
-                for i in range(n):
-                    s = 0.0
-                    for a in range(n):
-                        s -= T[i, a] * G[p, a]
-                    d[i] = s
+                _residuals(zeros, T, G[p], d)
             elif p < r + n:
                 for i in range(n):
                     d[i] = -T[i, p - r]
@@ -319,7 +366,7 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
 
 def workspace(n: int, r: int) -> tuple[np.ndarray, np.ndarray]:
     """The (work, iwork) arrays :func:`solve_dense` needs for n variables and r rows."""
-    return np.empty(3 * n * n + 4 * n), np.empty(3 * n + r, dtype=np.int64)
+    return np.empty(3 * n * n + 5 * n + r), np.empty(3 * n + r, dtype=np.int64)
 
 
 class GoldfarbIdnaniBackend(QPBackend):
