@@ -190,3 +190,97 @@ def test_construction_loads_the_compiled_step(pro):
         qp.torque(state, command)
         assert qp._last_raw is not None  # the compiled step ran
     assert len(solve_step.signatures) == known
+
+
+def test_compiled_step_declines_other_types_and_shapes(pro):
+    """Forces of another dtype, order or shape leave the compiled step (its one type
+    signature raises TypeError, its shape check declines) for the general path, which
+    converts or names them; nothing compiles a new specialisation."""
+    from handqp.solvers.block_kernel import solve_step
+
+    rng = np.random.default_rng(5)
+    state, command = random_case(pro, rng, grasp=True)
+    command = replace(command, contact_torque=np.zeros(pro.nv))
+    qp = QPInnerMap(pro)
+    reference = qp.torque(state, command)
+    assert qp._last_raw is not None
+    for forces in (
+        command.forces.astype(np.float32),
+        np.asfortranarray(command.forces),
+        command.forces.tolist(),
+    ):
+        result = qp.torque(state, replace(command, forces=forces))
+        assert qp._last_raw is None  # the general path ran
+        np.testing.assert_allclose(result.tau, reference.tau, rtol=0, atol=1e-6)
+    result = qp.torque(state, replace(command, forces=np.zeros((pro.n_fingers, 4))))
+    assert qp._last_raw is None
+    assert result.fallback and result.status == "fallback: invalid command"
+    result = qp.torque(state, replace(command, contact_torque=np.zeros(pro.nv + 1)))
+    assert qp._last_raw is None and result.fallback and "contact_torque" in result.status
+    assert np.all(np.abs(result.tau) <= pro.tau_max)
+    assert solve_step.signatures == [solve_step.signatures[0]]
+
+
+def test_setting_changes_reach_the_compiled_step(pro):
+    """Tasks and constraints are read through handqp.revision: a weight, a slack
+    weight, a friction coefficient or a posture weight set between two steps changes
+    the compiled step's torque exactly as it changes the general path's."""
+    rng = np.random.default_rng(9)
+    fast, general = QPInnerMap(pro), QPInnerMap(pro)
+    state, command = random_case(pro, rng, grasp=True, scale=1.0)
+    command = replace(command, contact_torque=np.zeros(pro.nv))
+    listed = replace(command, forces=command.forces.tolist())
+    changes = [
+        lambda qp: setattr(qp.fingertip_tasks[1], "weight", 4.0),
+        lambda qp: setattr(qp.friction_cone, "friction", 0.3),
+        lambda qp: setattr(qp.friction_cone, "slack_weight", 10.0),
+        lambda qp: setattr(qp.posture_task, "weight", 0.5),
+    ]
+    fast.torque(state, command)
+    before = fast.last_result.x
+    for change in changes:
+        change(fast)
+        change(general)
+        result = fast.torque(state, command)
+        assert fast._last_raw is not None
+        np.testing.assert_array_equal(result.tau, general.torque(state, listed).tau)
+        np.testing.assert_array_equal(fast.last_result.x, general.last_result.x)
+        assert not np.array_equal(fast.last_result.x, before)  # the change changed the QP
+        before = fast.last_result.x
+
+
+def test_revision_moves_with_public_settings_only():
+    from handqp.revision import revision
+    from handqp.tasks import DampingTask
+
+    task = DampingTask(1.0)
+    start = revision()
+    task._cache = None
+    assert revision() == start
+    task.weight = 2.0
+    assert revision() > start
+
+
+def test_inertia_inverse_by_blocks_and_dense():
+    """M^-1 per finger block (groups in any order) and, when fingers are coupled,
+    by the dense factor; both equal numpy's inverse; not SPD gives False."""
+    from handqp.solvers.block_kernel import _inertia_inverse
+
+    rng = np.random.default_rng(2)
+    group = np.array([1, 0, 2, 1, 0, 2, 1, 0], dtype=np.int64)
+    M = np.zeros((8, 8))
+    for g in range(3):
+        joints = np.flatnonzero(group == g)
+        A = rng.normal(size=(joints.size, joints.size))
+        M[np.ix_(joints, joints)] = A @ A.T + 0.5 * np.eye(joints.size)
+    out = np.empty((8, 8))
+    assert _inertia_inverse(M, group, out)
+    np.testing.assert_allclose(out, np.linalg.inv(M), rtol=0, atol=1e-10)
+    assert np.all(out[group[:, None] != group[None, :]] == 0.0)
+    coupled = M.copy()
+    coupled[0, 1] = coupled[1, 0] = 0.1
+    assert _inertia_inverse(coupled, group, out)
+    np.testing.assert_allclose(out, np.linalg.inv(coupled), rtol=0, atol=1e-10)
+    bad = M.copy()
+    bad[3, 3] = -1.0
+    assert not _inertia_inverse(bad, group, out)
