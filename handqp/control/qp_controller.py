@@ -23,8 +23,8 @@ failing backend gives the clipped closed form with ``fallback=True``.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Sequence
+from time import perf_counter
 
 import numpy as np
 
@@ -362,9 +362,9 @@ class QPInnerMap:
         step's path)."""
         raw = self._last_raw
         if raw is not None:
-            x, status, iterations, objective, slack, solve_time = raw
+            x, code, iterations, objective, slack, solve_time = raw
             self._last_result = QPResult._make(
-                True, x, self.hand.nv, status, self.backend.name, objective, slack,
+                True, x, self.hand.nv, GI_STATUS[code], self.backend.name, objective, slack,
                 iterations, 0.0, solve_time,
             )  # fmt: skip
             self._last_raw = None
@@ -383,7 +383,7 @@ class QPInnerMap:
         # the compiled step checks types (its one signature) and shapes, the contact
         # set and finiteness, and declines what it does not take
         normals = None
-        if self.grasp_term and command.grasp_held:
+        if command.grasp_held and self.grasp_term:
             normals = command.contact_normals
             if normals is not None and self._coupled(command, True):
                 return None
@@ -392,23 +392,24 @@ class QPInnerMap:
             torque = command.contact_torque
             if torque is None:  # J^T tip_forces, or no measurement: the general path
                 return None
-        start = time.perf_counter()
-        step = self.block.solve_step(state, command.forces, normals, torque, self.backend)  # type: ignore[union-attr]
+        backend = self.backend
+        start = perf_counter()
+        step = self.block.solve_step(state, command.forces, normals, torque, backend)  # type: ignore[union-attr]
         if step is None:
             return None
-        solve_time = time.perf_counter() - start
+        solve_time = perf_counter() - start
         stats = self.stats
         stats["steps"] += 1
         stats["qp_solves"] += 1
         x, tau, code, iterations, objective, slack, excess = step
-        status = GI_STATUS[code]
         if code != GI_OPTIMAL:
+            status = GI_STATUS[code]
             self.last_result = QPResult(
                 False, np.full(x.shape[0], np.nan), self.hand.nv, status, self.backend.name,
                 iterations=iterations, solve_time=solve_time,
             )  # fmt: skip
             return self._fallback(state, command, f"{self.backend.name}: {status}")
-        self._last_raw = (x, status, iterations, objective, slack, solve_time)
+        self._last_raw = (x, code, iterations, objective, slack, solve_time)
         if not excess <= 1e-9:
             if not math.isfinite(excess):
                 return self._fallback(state, command, "non-finite torque")
@@ -454,7 +455,7 @@ class QPInnerMap:
                     if np.isfinite(u0).all() and block.is_feasible(state, u0):
                         u = u0
                 if u is None:
-                    start = time.perf_counter()
+                    start = perf_counter()
                     problem = block.build(state)
             else:
                 contacts = self.contact_map(state, command) if self.grasp_term else None
@@ -465,14 +466,14 @@ class QPInnerMap:
                     ):
                         u = u0
                 if u is None:
-                    start = time.perf_counter()
+                    start = perf_counter()
                     problem = build_qp(
                         state, command, self.tasks, self.constraints, contacts, self.workspace
                     )
             if u is None:
                 stats["qp_solves"] += 1
                 result = self.backend.solve(problem)
-                solve_time = time.perf_counter() - start
+                solve_time = perf_counter() - start
                 self.last_result = result
                 if not result.found:
                     return self._fallback(state, command, f"{self.backend.name}: {result.status}")

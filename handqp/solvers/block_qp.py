@@ -169,11 +169,7 @@ class BlockQP:
         self._state_offsets = np.array(hand._state_offsets, dtype=np.int64)
         self._contact_key: tuple | None = None  # (fingers given, as int64, as tuple)
         self._shape: _Shape | None = None  # the step's, set by prepare()
-        # solve_step's settings, refreshed when revision() moves
-        self._step_revision = -1
-        self._step_params = np.zeros(0)
-        self._step_shapes: tuple[_Shape, _Shape] | None = None
-        self._step_posture = False
+        self._plan: tuple = (-1,)  # solve_step's, see _refresh_plan
         self._warm_up(hand)
 
     def _warm_up(self, hand: HandModel) -> None:
@@ -353,48 +349,63 @@ class BlockQP:
             else (x, tau, solver status code, iterations, objective, largest slack,
             torque excess [N m]), x and tau new arrays.
         """
+        plan = self._plan
+        if plan[0] != revision():
+            plan = self._refresh_plan()
+        _, state_shape, free, grasp, params, posture, zeros, no_normals, nv = plan
         buffer = state.q.base
-        if buffer is None or buffer.shape != self._state_shape or state.M.base is not buffer:
+        if buffer is None or buffer.shape != state_shape or state.M.base is not buffer:
+            self._shape = None
             return None
-        self._shape = None
-        if self._step_revision != revision():
-            # a setting changed (or the first step): repack, and the two shapes of the
-            # step with their slack weights
-            self._step_params = self._packed_parameters()
-            n_rows = self.friction_cone.n_faces + 2
-            self._step_shapes = (
-                self._get_shape((), n_rows),
-                self._get_shape(self._all_fingers, n_rows),
-            )
-            self._step_posture = self.posture_task.weight > 0
-            self._step_revision = revision()
         if normals is None:
-            shape = self._step_shapes[0]
-            normals = self._no_normals
+            shape, n, ints, floats = free
+            normals = no_normals
         else:
-            shape = self._step_shapes[1]
-        extra = self._zero_rhs
-        if self._step_posture:
+            shape, n, ints, floats = grasp
+        extra = zeros
+        if posture:
             extra = self.posture_task.weight * self.posture_task.compute_error(state, None)
-        n = shape.n
-        out = np.empty(n + self.nv)
+        out = np.empty(n + nv)
         status, solved, iterations, objective, slack, excess = solve_step(
             buffer,
             forces,
             normals,
-            self._zero_rhs if external_torque is None else external_torque,
+            zeros if external_torque is None else external_torque,
             extra,
-            self._step_params,
-            shape.ints,
-            shape.floats,
+            params,
+            ints,
+            floats,
             out,
             backend.tol,
             backend.max_iter,
         )
         if status != OK:
+            self._shape = None
             return None
         self._shape = shape
         return out[:n], out[n:], solved, iterations, objective, slack, excess
+
+    def _refresh_plan(self) -> tuple:
+        """What :meth:`solve_step` reads, in one tuple, rebuilt when a setting of the
+        tasks or constraints changed (:func:`~handqp.revision.revision`): the packed
+        parameters and the step's two shapes (no contact, every finger) with their slack
+        weights."""
+        current = revision()
+        n_rows = self.friction_cone.n_faces + 2
+        free = self._get_shape((), n_rows)
+        grasp = self._get_shape(self._all_fingers, n_rows)
+        self._plan = (
+            current,
+            self._state_shape,
+            (free, free.n, free.ints, free.floats),
+            (grasp, grasp.n, grasp.ints, grasp.floats),
+            self._packed_parameters(),
+            self.posture_task.weight > 0,
+            self._zero_rhs,
+            self._no_normals,
+            self.nv,
+        )
+        return self._plan
 
     def _current(self) -> _Shape:
         if self._shape is None:
