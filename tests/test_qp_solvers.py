@@ -207,7 +207,7 @@ def test_nan_solution_is_not_found(monkeypatch):
 def test_proxsuite_warm_start_detects_bad_warm_starts():
     from handqp.solvers.proxsuite_backend import ProxsuiteBackend
 
-    backend = ProxsuiteBackend(warm_start=True, max_iter=100_000)
+    backend = ProxsuiteBackend(warm_start=True, max_iter=100_000, eps_abs=1e-10)
     for index, problem in enumerate(PROBLEMS[:120]):
         result = backend.solve(problem)
         assert result.found

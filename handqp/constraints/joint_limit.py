@@ -24,16 +24,20 @@ __all__ = ["JointLimit", "acceleration_bounds"]
 def acceleration_bounds(
     q: np.ndarray,
     dq: np.ndarray,
+    m_diag: np.ndarray,
     constants: np.ndarray,
     upper_pos: np.ndarray,
     lower_pos: np.ndarray,
     v_over_T: np.ndarray,
+    brake_torque: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """JointLimit's (lower, upper) acceleration bounds [rad/s^2] from its constants.
 
-    ``constants`` = (2 / T^2, 2 / T), ``upper_pos`` = 2 q_max / T^2, ``lower_pos`` =
-    2 q_min / T^2, ``v_over_T`` = v_max / T (see :class:`JointLimit`); compiled, so the
-    QP assembly (:mod:`handqp.solvers.block_kernel`) shares it.
+    ``m_diag`` = diag(M(q)); ``constants`` = (2 / T^2, 2 / T), ``upper_pos`` = 2 q_max /
+    T^2, ``lower_pos`` = 2 q_min / T^2 (q_max, q_min with the margin), ``v_over_T`` =
+    v_max / T, ``brake_torque`` = the torque counted on for braking [N m] (see
+    :class:`JointLimit`); compiled, so the QP assembly
+    (:mod:`handqp.solvers.block_kernel`) shares it.
     """
     c_pos = constants[0]
     c_vel = constants[1]
@@ -44,8 +48,18 @@ def acceleration_bounds(
         # 2 (q_lim - q - dq T) / T^2 = 2 q_lim / T^2 - (2 q / T^2 + 2 dq / T)
         drift = q[j] * c_pos + dq[j] * c_vel
         dq_over_T = dq[j] * (0.5 * c_vel)
-        up = min(upper_pos[j] - drift, v_over_T[j] - dq_over_T)
-        low = max(lower_pos[j] - drift, -v_over_T[j] - dq_over_T)
+        span_up = upper_pos[j] - drift
+        span_low = lower_pos[j] - drift
+        up = min(span_up, v_over_T[j] - dq_over_T)
+        low = max(span_low, -v_over_T[j] - dq_over_T)
+        # braking: the speed at T stays within what the braking deceleration stops in
+        # the distance left, (dq + a T)^2 <= 2 a_b (q_lim - q - dq T)
+        a_brake = brake_torque[j] / m_diag[j]
+        if a_brake < np.inf:
+            reach_up = np.sqrt(2.0 * a_brake * max(span_up, 0.0) / c_pos)
+            reach_low = np.sqrt(2.0 * a_brake * max(-span_low, 0.0) / c_pos)
+            up = min(up, (reach_up - dq[j]) * (0.5 * c_vel))
+            low = max(low, (-reach_low - dq[j]) * (0.5 * c_vel))
         upper[j] = up
         lower[j] = min(low, up)  # never an empty set
     return lower, upper
@@ -70,7 +84,13 @@ class JointLimit(Constraint):
                                       \frac{v_{max} - \dot q}{T}\Big),
         \qquad
         \ddot q \ge \underline a = \max\Big(\frac{2 (q_{min} - q - \dot q T)}{T^2},
-                                            \frac{-v_{max} - \dot q}{T}\Big).
+                                            \frac{-v_{max} - \dot q}{T}\Big),
+
+    and, so that a joint running at its limit can still stop, the speed at T within
+    what a braking deceleration :math:`a_b = \beta \tau_{max} / M_{jj}` stops in the
+    distance left, :math:`\dot q + \ddot q T \le \sqrt{2 a_b (q_{max} - q - \dot q T)}`
+    (and the mirror bound at q_min): without it a 5 ms horizon starts braking a joint at
+    3 rad/s about 15 mrad before its limit, where it needs some 20 mrad at full torque.
 
     The set is never empty: where :math:`\underline a > \bar a` (a state already outside
     its limits, or moving too fast) the lower bound is replaced by
@@ -92,6 +112,9 @@ class JointLimit(Constraint):
         slack_weight: penalty on the slack [1/(N m)^2].
         measured_forces: predict with the measured joint torque of the contacts (see
             above).
+        braking: beta, the fraction of the torque limit the braking bound counts on
+            (> 0, default 0.5: the rest is left to gravity, the other joints of the
+            finger and the measured contacts; ``inf`` turns the bound off).
         margin: keep the positions this far inside their limits [rad], a scalar or one
             value per joint, >= 0 and below half of every joint's range: the rows
             then bound q(T) by q_min + margin and q_max - margin. The prediction
@@ -109,8 +132,12 @@ class JointLimit(Constraint):
         slack_weight: float = 1e5,
         measured_forces: bool = True,
         margin: float | np.ndarray = 0.0,
+        braking: float = 0.5,
     ) -> None:
         super().__init__(soft=soft, slack_weight=slack_weight)
+        braking = float(braking)
+        if not braking > 0:  # NaN too
+            raise InvalidInput(f"braking must be > 0 (inf: off), got {braking}")
         self.measured_forces = bool(measured_forces)
         self._n_fingers = hand.n_fingers
         horizon = float(horizon)
@@ -142,7 +169,9 @@ class JointLimit(Constraint):
             c_pos * (self.q_max - margins),
             c_pos * (self.q_min + margins),
             self.v_max / horizon,
+            braking * hand.tau_max,
         )
+        self._braking = braking
         # One slack per finger (a joint belongs to the first finger that moves it).
         group = np.full(nv, -1, dtype=int)
         for i, joints in enumerate(hand.finger_joints):
@@ -169,10 +198,16 @@ class JointLimit(Constraint):
 
     def acceleration_bounds(self, state: HandState) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper joint acceleration bounds [rad/s^2], lower <= upper always."""
-        return acceleration_bounds(state.q, state.dq, *self._constants)
+        return acceleration_bounds(state.q, state.dq, np.diag(state.M), *self._constants)
 
     @property
-    def constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def braking(self) -> float:
+        """beta, the fraction of the torque limit counted on for braking (fixed at
+        construction, as the horizon)."""
+        return self._braking
+
+    @property
+    def constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The bounds' precomputed constants, as :func:`acceleration_bounds` takes them."""
         return self._constants
 

@@ -95,6 +95,9 @@ class QPInnerMap:
             previous step's contact torque does not predict (or the torque limits
             cannot hold) took a QP-triangle joint up to 1.8 mrad past its limit on one
             of 20 episodes (seeds 0-19); with it, at most 0.1 mrad.
+        joint_braking: the fraction of the torque limit the JointLimit rows count on to
+            brake a joint before its limit (:class:`~handqp.constraints.JointLimit`
+            ``braking``; ``inf``: no braking bound).
         measured_forces: the joint-limit rows predict the joint accelerations with the
             measured joint torque of the contacts (``command.contact_torque``, else J^T
             ``command.tip_forces``) as well as the torque; False: contact-free
@@ -143,6 +146,7 @@ class QPInnerMap:
         horizon: float = 0.005,
         measured_forces: bool = True,
         joint_margin: float = 0.002,
+        joint_braking: float = 0.5,
         slack_weight: float = 1e5,
         friction_slack_weight: float = 1e2,
         contact_damping: float = 1e-10,
@@ -181,6 +185,7 @@ class QPInnerMap:
             slack_weight=slack_weight,
             measured_forces=measured_forces,
             margin=joint_margin,
+            braking=joint_braking,
         )
         self.friction_cone = FrictionCone(
             friction=friction,

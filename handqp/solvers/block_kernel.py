@@ -70,6 +70,7 @@ def pack_parameters(
     upper_pos: np.ndarray,
     lower_pos: np.ndarray,
     v_over_T: np.ndarray,
+    brake_torque: np.ndarray,
     tau_max: np.ndarray,
     face_cos: np.ndarray,
     face_sin: np.ndarray,
@@ -83,7 +84,8 @@ def pack_parameters(
         tip_weights: w_i per finger (m,); joint_weights: w of each joint's finger (nv,);
         diagonal: damping task plus posture weight d; damping: lambda of the joint
         metric; joint_metric: the fingertip tasks' metric (stored as 1.0 or 0.0);
-        limit_constants, upper_pos, lower_pos, v_over_T: JointLimit's constants;
+        limit_constants, upper_pos, lower_pos, v_over_T, brake_torque: JointLimit's
+        constants;
         tau_max: torque limits (nv,);
         face_cos, face_sin, friction_slope, friction_rhs: FrictionCone's face angles,
         slope and per-contact right-hand side (:meth:`FrictionCone.bounds`);
@@ -98,6 +100,7 @@ def pack_parameters(
             np.asarray(upper_pos, dtype=float),
             np.asarray(lower_pos, dtype=float),
             np.asarray(v_over_T, dtype=float),
+            np.asarray(brake_torque, dtype=float),
             np.asarray(tau_max, dtype=float),
             np.asarray(face_cos, dtype=float),
             np.asarray(face_sin, dtype=float),
@@ -232,8 +235,9 @@ def assemble(
     upper_pos = params[o : o + nv]
     lower_pos = params[o + nv : o + 2 * nv]
     v_over_T = params[o + 2 * nv : o + 3 * nv]
-    tau_max = params[o + 3 * nv : o + 4 * nv]
-    o += 4 * nv
+    brake_torque = params[o + 3 * nv : o + 4 * nv]
+    tau_max = params[o + 4 * nv : o + 5 * nv]
+    o += 5 * nv
     face_cos = params[o : o + n_faces]
     face_sin = params[o + n_faces : o + 2 * n_faces]
     o += 2 * n_faces
@@ -282,7 +286,12 @@ def assemble(
     m_inv = np.empty((nv, nv))
     if not _inertia_inverse(M, joint_group, m_inv):
         return NOT_POSITIVE_DEFINITE
-    lower, upper = acceleration_bounds(q, dq, limit_constants, upper_pos, lower_pos, v_over_T)
+    m_diag = np.empty(nv)
+    for a in range(nv):
+        m_diag[a] = M[a, a]
+    lower, upper = acceleration_bounds(
+        q, dq, m_diag, limit_constants, upper_pos, lower_pos, v_over_T, brake_torque
+    )
     for a in range(nv):
         scale = M[a, a]
         shift = 0.0
@@ -537,6 +546,6 @@ def solve_step(
     slack = 0.0
     for a in range(nv, n):
         slack = max(slack, x[a])
-    o = m + nv + 5 + 3 * nv  # tau_max's place in params (pack_parameters' order)
+    o = m + nv + 5 + 4 * nv  # tau_max's place in params (pack_parameters' order)
     excess = clip_command(state[s_h:s_g], x, params[o : o + nv], out[n:])
     return OK, solved, iterations, objective, slack, excess
