@@ -152,6 +152,36 @@ def test_joint_limit_margin_is_the_limits_moved_inward(pro):
     assert JointLimit(pro).acceleration_bounds(state)[1][0] == pytest.approx(0.0, abs=1e-6)
 
 
+def test_joint_limit_braking_stops_a_fast_joint_before_its_limit(pro):
+    """A joint running at 3 rad/s toward its upper limit, driven at the largest
+    acceleration the rows allow but braked at most by beta tau_max (M^-1)_jj: with the
+    braking bound it stops inside the limit; with the 5 ms horizon alone it overshoots
+    by millimetres (the held-out QP episodes' case)."""
+    j, dt = 4, 1e-3
+
+    def worst_excess(limit: JointLimit) -> float:
+        q = pro.q_default.copy()
+        q[j] = pro.q_max[j] - 0.1
+        dq = np.zeros(pro.nv)
+        dq[j] = 3.0
+        worst = -np.inf
+        for _ in range(200):
+            state = pro.state(q, dq)
+            brake = 0.5 * pro.tau_max[j] * np.linalg.inv(state.M)[j, j]
+            a = max(limit.acceleration_bounds(state)[1][j], -brake)
+            dq[j] += a * dt
+            q[j] += dq[j] * dt
+            worst = max(worst, q[j] - pro.q_max[j])
+        return worst
+
+    assert worst_excess(JointLimit(pro)) <= 1e-4
+    assert worst_excess(JointLimit(pro, braking=np.inf)) > 2e-3
+    assert JointLimit(pro).braking == 0.5
+    for bad in (0.0, -1.0, np.nan):
+        with pytest.raises(InvalidInput, match="braking"):
+            JointLimit(pro, braking=bad)
+
+
 @pytest.mark.parametrize("margin", [-0.001, np.nan, 10.0, [0.001, 0.002]])
 def test_joint_limit_rejects_bad_margin(pro, margin):
     with pytest.raises(InvalidInput, match="margin"):

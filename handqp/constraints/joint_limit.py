@@ -24,7 +24,7 @@ __all__ = ["JointLimit", "acceleration_bounds"]
 def acceleration_bounds(
     q: np.ndarray,
     dq: np.ndarray,
-    m_diag: np.ndarray,
+    mobility: np.ndarray,
     constants: np.ndarray,
     upper_pos: np.ndarray,
     lower_pos: np.ndarray,
@@ -33,7 +33,7 @@ def acceleration_bounds(
 ) -> tuple[np.ndarray, np.ndarray]:
     """JointLimit's (lower, upper) acceleration bounds [rad/s^2] from its constants.
 
-    ``m_diag`` = diag(M(q)); ``constants`` = (2 / T^2, 2 / T), ``upper_pos`` = 2 q_max /
+    ``mobility`` = diag(M(q)^-1); ``constants`` = (2 / T^2, 2 / T), ``upper_pos`` = 2 q_max /
     T^2, ``lower_pos`` = 2 q_min / T^2 (q_max, q_min with the margin), ``v_over_T`` =
     v_max / T, ``brake_torque`` = the torque counted on for braking [N m] (see
     :class:`JointLimit`); compiled, so the QP assembly
@@ -54,7 +54,7 @@ def acceleration_bounds(
         low = max(span_low, -v_over_T[j] - dq_over_T)
         # braking: the speed at T stays within what the braking deceleration stops in
         # the distance left, (dq + a T)^2 <= 2 a_b (q_lim - q - dq T)
-        a_brake = brake_torque[j] / m_diag[j]
+        a_brake = brake_torque[j] * mobility[j]
         if a_brake < np.inf:
             reach_up = np.sqrt(2.0 * a_brake * max(span_up, 0.0) / c_pos)
             reach_low = np.sqrt(2.0 * a_brake * max(-span_low, 0.0) / c_pos)
@@ -87,7 +87,7 @@ class JointLimit(Constraint):
                                             \frac{-v_{max} - \dot q}{T}\Big),
 
     and, so that a joint running at its limit can still stop, the speed at T within
-    what a braking deceleration :math:`a_b = \beta \tau_{max} / M_{jj}` stops in the
+    what a braking deceleration :math:`a_b = \beta \tau_{max} (M^{-1})_{jj}` stops in the
     distance left, :math:`\dot q + \ddot q T \le \sqrt{2 a_b (q_{max} - q - \dot q T)}`
     (and the mirror bound at q_min): without it a 5 ms horizon starts braking a joint at
     3 rad/s about 15 mrad before its limit, where it needs some 20 mrad at full torque.
@@ -198,7 +198,8 @@ class JointLimit(Constraint):
 
     def acceleration_bounds(self, state: HandState) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper joint acceleration bounds [rad/s^2], lower <= upper always."""
-        return acceleration_bounds(state.q, state.dq, np.diag(state.M), *self._constants)
+        mobility = np.diag(np.linalg.inv(state.M))
+        return acceleration_bounds(state.q, state.dq, mobility, *self._constants)
 
     @property
     def braking(self) -> float:

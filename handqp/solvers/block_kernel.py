@@ -286,11 +286,11 @@ def assemble(
     m_inv = np.empty((nv, nv))
     if not _inertia_inverse(M, joint_group, m_inv):
         return NOT_POSITIVE_DEFINITE
-    m_diag = np.empty(nv)
+    mobility = np.empty(nv)
     for a in range(nv):
-        m_diag[a] = M[a, a]
+        mobility[a] = m_inv[a, a]
     lower, upper = acceleration_bounds(
-        q, dq, m_diag, limit_constants, upper_pos, lower_pos, v_over_T, brake_torque
+        q, dq, mobility, limit_constants, upper_pos, lower_pos, v_over_T, brake_torque
     )
     for a in range(nv):
         scale = M[a, a]
