@@ -44,6 +44,7 @@ def soak(episodes: int, steps: int, seed: int = 0, out=sys.stdout) -> list[dict[
     """Run the episodes; return per-episode rows (reward, fallbacks, RSS, wall time)."""
     hand = trifingerpro()
     controller = make_controller(hand, inner="qp")
+    print(f"solver: {controller.inner.backend.name}", file=out)
     sim = Simulator(hand)
     rows = []
     for k in range(episodes):
@@ -79,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=EPISODE_LENGTH, help="steps per episode")
     parser.add_argument("--seed", type=int, default=0, help="trajectory seed of episode 0")
     args = parser.parse_args(argv)
-    print(f"soak: {args.episodes} episodes x {args.steps} steps, QP controller (daqp)")
+    print(f"soak: {args.episodes} episodes x {args.steps} steps, QP controller (default solver)")
     rows = soak(args.episodes, args.steps, args.seed)
     growth = rows[-1]["rss_mb"] - rows[0]["rss_mb"]
     peak = max(r["rss_mb"] for r in rows) - rows[0]["rss_mb"]

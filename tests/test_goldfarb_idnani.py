@@ -284,3 +284,34 @@ def test_inertia_inverse_by_blocks_and_dense():
     bad = M.copy()
     bad[3, 3] = -1.0
     assert not _inertia_inverse(bad, group, out)
+
+
+def test_inner_map_settings_switch_the_compiled_step(pro):
+    """Setting the backend, closed_form_first or extra tasks of a QPInnerMap takes
+    effect at the next step (the compiled step's plan is rebuilt); extra tasks and
+    constraints are tuples, so no in-place change can go unseen."""
+    from handqp.tasks import PostureTask
+
+    rng = np.random.default_rng(3)
+    state, command = random_case(pro, rng, grasp=True)
+    command = replace(command, contact_torque=np.zeros(pro.nv))
+    qp = QPInnerMap(pro)
+    qp.torque(state, command)
+    assert qp._last_raw is not None
+    changes = [
+        ("closed_form_first", True),
+        ("backend", get_backend("daqp")),
+        ("extra_tasks", [PostureTask(pro.q_default, weight=0.1)]),
+    ]
+    for name, value in changes:
+        qp = QPInnerMap(pro)
+        qp.torque(state, command)
+        setattr(qp, name, value)
+        result = qp.torque(state, command)
+        assert qp._last_raw is None and not result.fallback  # the general path ran
+    assert isinstance(qp.extra_tasks, tuple)
+    with pytest.raises(AttributeError):
+        qp.extra_tasks.append(None)
+    qp.extra_tasks = ()
+    qp.torque(state, command)
+    assert qp._last_raw is not None

@@ -38,6 +38,7 @@ from handqp.control.pseudo_inverse import damped_pseudo_inverse_torque
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
+from handqp.revision import revision
 from handqp.solvers.backend import QPBackend
 from handqp.solvers.block_kernel import clip_command, contact_mask
 from handqp.solvers.block_qp import BlockQP
@@ -56,6 +57,27 @@ from handqp.tasks.posture_task import PostureTask
 from handqp.tasks.task import Task, check_weight
 
 __all__ = ["QPInnerMap"]
+
+_STALE = (-1,)  # a plan that revision() never matches
+
+
+class _PlanSetting:
+    """An attribute of QPInnerMap that the compiled step's plan depends on: setting it
+    marks the plan stale, so the next step rebuilds it."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.slot = "_" + name
+
+    def __get__(self, obj: object, owner: type | None = None) -> object:
+        if obj is None:
+            return self
+        return obj.__dict__[self.slot]
+
+    def __set__(self, obj: object, value: object) -> None:
+        if self.slot in ("_extra_tasks", "_extra_constraints"):
+            value = tuple(value)  # no in-place changes the plan would not see
+        obj.__dict__[self.slot] = value
+        obj.__dict__["_plan"] = _STALE
 
 
 class QPInnerMap:
@@ -177,7 +199,8 @@ class QPInnerMap:
         self.posture_task = PostureTask(q_ref, weight=posture_weight)
         self.wrench_task = ObjectWrenchTask(wrench_weight, object_mass=object_mass)
         self.contact_force_task = ContactForceTask(contact_force_weight)
-        self.extra_tasks = list(tasks)
+        self._plan: tuple = _STALE  # the compiled step's settings, see _refresh_plan
+        self.extra_tasks = tuple(tasks)
         self.torque_limit = TorqueLimit(hand)
         self.joint_limit = JointLimit(
             hand,
@@ -194,7 +217,7 @@ class QPInnerMap:
             f_max=f_max,
             slack_weight=friction_slack_weight,
         )
-        self.extra_constraints = list(constraints)
+        self.extra_constraints = tuple(constraints)
         if not np.isfinite(contact_damping) or contact_damping < 0:
             raise InvalidInput(f"contact_damping must be finite and >= 0, got {contact_damping}")
         self.contact_damping = float(contact_damping)
@@ -221,7 +244,7 @@ class QPInnerMap:
         contact_mask(np.zeros((hand.n_fingers, 3)))
         self._forces_shape = (hand.n_fingers, 3)
         self._last_raw: tuple | None = None
-        if self._fast:
+        if self._refresh_plan()[1]:
             self._warm_up()
 
     def _warm_up(self) -> None:
@@ -348,17 +371,44 @@ class QPInnerMap:
             tau=tau, status=f"fallback: {reason}", clipped=bool(np.any(tau != raw)), fallback=True
         )
 
-    @property
-    def _fast(self) -> bool:
-        """Whether a step may take :meth:`_fast_torque`: the compiled solver on the
-        block path with the default tasks and constraints."""
-        return (
-            type(self.backend) is GoldfarbIdnaniBackend
+    # settings the compiled step's plan depends on: setting one makes the plan stale
+    # (the tasks' and constraints' settings move handqp.revision instead)
+    backend = _PlanSetting()
+    closed_form_first = _PlanSetting()
+    grasp_term = _PlanSetting()
+    extra_tasks = _PlanSetting()
+    extra_constraints = _PlanSetting()
+
+    def _refresh_plan(self) -> tuple:
+        """What a step reads before the compiled call, in one tuple: (revision, the
+        compiled step's availability, the grasp mode, the wrench task's state, whether
+        the joint-limit rows take the measured contact torque, backend, block).
+
+        Available with the compiled solver on the block path with the default tasks
+        and constraints; grasp mode 0: no friction rows (grasp term off), 1: the
+        compiled step takes grasp steps, 2: a contact-force task couples the fingers,
+        grasp steps go the general path.
+        """
+        current = revision()
+        backend = self.backend
+        available = (
+            type(backend) is GoldfarbIdnaniBackend
             and self.block is not None
             and not self.closed_form_first
             and not self.extra_tasks
             and not self.extra_constraints
         )
+        mode = 0 if not self.grasp_term else (2 if self.contact_force_task.weight > 0 else 1)
+        self._plan = (
+            current,
+            available,
+            mode,
+            self.wrench_task.weight > 0,
+            self.joint_limit.measured_forces,
+            backend,
+            self.block,
+        )
+        return self._plan
 
     @property
     def last_result(self) -> QPResult | None:
@@ -380,26 +430,30 @@ class QPInnerMap:
         self._last_raw = None
         self._last_result = result
 
-    def _fast_torque(self, state: HandState, command: CartesianCommand) -> TorqueResult | None:
+    def _fast_torque(
+        self, state: HandState, command: CartesianCommand, plan: tuple
+    ) -> TorqueResult | None:
         """The step of the default set with the compiled solver, in one compiled call
         (:meth:`BlockQP.solve_step`); None when the step needs the general path (other
         tasks or constraints, inputs of other types, a partial contact set, ...), which
         then also names what was wrong."""
         # the compiled step checks types (its one signature) and shapes, the contact
         # set and finiteness, and declines what it does not take
+        _, _, mode, wrench, measured, backend, block = plan
         normals = None
-        if command.grasp_held and self.grasp_term:
+        if mode and command.grasp_held:
             normals = command.contact_normals
-            if normals is not None and self._coupled(command, True):
-                return None
+            if normals is not None and (
+                mode == 2 or (wrench and command.cube_position is not None)
+            ):
+                return None  # a task couples the fingers in contact
         torque = None
-        if self.joint_limit.measured_forces:
+        if measured:
             torque = command.contact_torque
             if torque is None:  # J^T tip_forces, or no measurement: the general path
                 return None
-        backend = self.backend
         start = perf_counter()
-        step = self.block.solve_step(state, command.forces, normals, torque, backend)  # type: ignore[union-attr]
+        step = block.solve_step(state, command.forces, normals, torque, backend)
         if step is None:
             return None
         solve_time = perf_counter() - start
@@ -410,10 +464,10 @@ class QPInnerMap:
         if code != GI_OPTIMAL:
             status = GI_STATUS[code]
             self.last_result = QPResult(
-                False, np.full(x.shape[0], np.nan), self.hand.nv, status, self.backend.name,
+                False, np.full(x.shape[0], np.nan), self.hand.nv, status, backend.name,
                 iterations=iterations, solve_time=solve_time,
             )  # fmt: skip
-            return self._fallback(state, command, f"{self.backend.name}: {status}")
+            return self._fallback(state, command, f"{backend.name}: {status}")
         self._last_raw = (x, code, iterations, objective, slack, solve_time)
         if not excess <= 1e-9:
             if not math.isfinite(excess):
@@ -424,9 +478,12 @@ class QPInnerMap:
 
     def torque(self, state: HandState, command: CartesianCommand) -> TorqueResult:
         """Map the command to a torque; never raises (failures fall back, see the class)."""
-        if self._fast:
+        plan = self._plan
+        if plan[0] != revision():
+            plan = self._refresh_plan()
+        if plan[1]:
             try:
-                result = self._fast_torque(state, command)
+                result = self._fast_torque(state, command, plan)
             except Exception:  # the general path below then names the failure
                 result = None
             if result is not None:

@@ -344,10 +344,15 @@ class BlockQP:
 
         Returns:
             None when the step needs the general path (a state not from
-            ``HandState.compute``, non-finite forces or torque, a partial contact set,
-            M or a Gram matrix not positive definite: :meth:`prepare` then says which),
-            else (x, tau, solver status code, iterations, objective, largest slack,
-            torque excess [N m]), x and tau new arrays.
+            ``HandState.compute``, arrays of the wrong shape, non-finite forces or
+            torque, a partial contact set, M or a Gram matrix not positive definite:
+            :meth:`prepare` then says which), else (x, tau, solver status code,
+            iterations, objective, largest slack, torque excess [N m]), x and tau new
+            arrays.
+
+        Raises:
+            TypeError: an argument is not of the compiled step's one type signature
+                (float64, C-contiguous, writeable arrays); nothing is compiled.
         """
         plan = self._plan
         if plan[0] != revision():
