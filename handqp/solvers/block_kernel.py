@@ -85,7 +85,7 @@ def pack_parameters(
         diagonal: damping task plus posture weight d; damping: lambda of the joint
         metric; joint_metric: the fingertip tasks' metric (stored as 1.0 or 0.0);
         limit_constants, upper_pos, lower_pos, v_over_T, brake_torque: JointLimit's
-        constants;
+            constants (:attr:`JointLimit.constants`);
         tau_max: torque limits (nv,);
         face_cos, face_sin, friction_slope, friction_rhs: FrictionCone's face angles,
         slope and per-contact right-hand side (:meth:`FrictionCone.bounds`);
