@@ -424,6 +424,7 @@ def step_layout(
     return np.concatenate([head, workspace(n, r)[1]]).astype(np.int64), n, r
 
 
+@njit(cache=True)
 def qp_size(n: int, r: int) -> int:
     """Entries of the flat QP arrays P (n, n), q (n), G (r, n), h (r), lb (n), ub (n)."""
     return n * n + n + r * n + r + 2 * n
@@ -472,7 +473,7 @@ def solve_step(
     n_faces, n, k = ints[6], ints[7], ints[8]
     m = (s_m - s_jac) // (3 * nv)
     r = 2 * nv + k * (n_faces + 2)
-    o = n * n + n + r * n + r + 2 * n  # qp_size
+    o = qp_size(n, r)
     if (
         forces.shape[0] != m
         or forces.shape[1] != 3
