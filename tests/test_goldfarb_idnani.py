@@ -107,6 +107,11 @@ def test_failures_have_a_status():
     assert _solve(replace(infeasible, G=np.full((1, 1), np.nan)))[0] == NOT_FINITE
     assert _solve(replace(infeasible, lb=np.ones(1), ub=np.zeros(1)))[0] == NOT_FINITE
     assert _solve(replace(infeasible, q=np.full(1, np.inf)))[0] == NOT_FINITE
+    wide = _random_qp(np.random.default_rng(6), 8, 30, diagonal=False)
+    for row, bad in ((5, np.inf), (29, np.nan)):  # in a block of four rows, in the tail
+        G = wide.G.copy()
+        G[row, 2] = bad
+        assert _solve(replace(wide, G=G))[0] == NOT_FINITE
     rng = np.random.default_rng(1)
     problem = _random_qp(rng, 8, 30, diagonal=True)
     status, iterations, *_ = _solve(problem)

@@ -165,25 +165,6 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
     for k in range(r):
         if np.isnan(h[k]) or h[k] == -np.inf:
             return NOT_FINITE, 0, np.nan
-    # G's sum in four partial sums (one chain of r n additions waits on each)
-    g0 = 0.0
-    g1 = 0.0
-    g2 = 0.0
-    g3 = 0.0
-    k = 0
-    while k + 4 <= r:
-        for a in range(n):
-            g0 += G[k, a]
-            g1 += G[k + 1, a]
-            g2 += G[k + 2, a]
-            g3 += G[k + 3, a]
-        k += 4
-    while k < r:
-        for a in range(n):
-            g0 += G[k, a]
-        k += 1
-    if not np.isfinite(total + ((g0 + g1) + (g2 + g3))):
-        return NOT_FINITE, 0, np.nan
     L = work[: n * n].reshape((n, n))
     # T = J^T with J = L^-T, so T = L^-1 (lower triangular) and T^T T = P^-1; row i
     # of T is column i of J, kept in rows so that every loop below runs over
@@ -200,6 +181,14 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
     slacks = work[o + 5 * n : o + 5 * n + r]  # h - G x
     active = iwork[:n]
     is_active = iwork[n : n + m]
+    # G's row sums (minus), by the scan's own loop: finite iff every entry is
+    z[:] = 1.0
+    slacks[:] = 0.0
+    _residuals(slacks, G, z, slacks)
+    for k in range(r):
+        total += slacks[k]
+    if not np.isfinite(total):
+        return NOT_FINITE, 0, np.nan
     T[:, :] = 0.0
     if diagonal:
         for a in range(n):
