@@ -320,3 +320,21 @@ def test_inner_map_settings_switch_the_compiled_step(pro):
     qp.extra_tasks = ()
     qp.torque(state, command)
     assert qp._last_raw is not None
+
+
+def test_coupling_tasks_send_grasp_steps_to_the_general_path(pro):
+    """A contact-force task, or an object-wrench task with the cube known, couples the
+    fingers in contact: those grasp steps leave the compiled step; steps without a
+    grasp keep it."""
+    rng = np.random.default_rng(12)
+    state, command = random_case(pro, rng, grasp=True)
+    command = replace(command, contact_torque=np.zeros(pro.nv))
+    for kwargs in ({"contact_force_weight": 1e-3}, {"wrench_weight": 1.0}):
+        qp = QPInnerMap(pro, **kwargs)
+        result = qp.torque(state, command)
+        assert qp._last_raw is None and not result.fallback
+        qp.torque(state, replace(command, grasp_held=False))
+        assert qp._last_raw is not None
+    qp = QPInnerMap(pro, wrench_weight=1.0)
+    qp.torque(state, replace(command, cube_position=None))
+    assert qp._last_raw is not None  # no cube pose: the wrench task is off

@@ -61,6 +61,13 @@ __all__ = ["QPInnerMap"]
 _STALE = (-1,)  # a plan that revision() never matches
 
 
+def _couples_contacts(mode: int, wrench: bool, command: CartesianCommand) -> bool:
+    """Whether a task couples the fingers in contact, so that a grasp step cannot take
+    the block path: a contact-force task (plan mode 2) or an object-wrench task while
+    the cube's position is known (``wrench``: its weight is > 0)."""
+    return mode == 2 or (wrench and command.cube_position is not None)
+
+
 class _PlanSetting:
     """An attribute of QPInnerMap that the compiled step's plan depends on: setting it
     marks the plan stale, so the next step rebuilds it."""
@@ -443,10 +450,8 @@ class QPInnerMap:
         normals = None
         if mode and command.grasp_held:
             normals = command.contact_normals
-            if normals is not None and (
-                mode == 2 or (wrench and command.cube_position is not None)
-            ):
-                return None  # a task couples the fingers in contact
+            if normals is not None and _couples_contacts(mode, wrench, command):
+                return None
         torque = None
         if measured:
             torque = command.contact_torque
@@ -508,7 +513,7 @@ class QPInnerMap:
             solve_time = 0.0
             if block is not None and not (
                 (self.extra_tasks or self.extra_constraints)
-                or (found is not None and self._coupled(command, True))
+                or (found is not None and _couples_contacts(plan[2], plan[3], command))
             ):
                 measured = self.joint_limit.external_torque(state, command)
                 block.prepare(state, forces, found, measured)
