@@ -9,19 +9,25 @@ import pinocchio as pin
 import pytest
 
 import handqp
+from handqp.compiled import kernel
 from handqp.control.command import CartesianCommand
 from handqp.control.inner_map import TorqueResult
 from handqp.control.pseudo_inverse import (
     CLIPPED,
+    INVALID_WORKSPACE,
     NOT_POSITIVE_DEFINITE,
     UNCLIPPED,
     PseudoInverseController,
     damped_command,
 )
 from handqp.hand_state import HandState
-from handqp.linalg import cholesky, cholesky_solve
+from handqp.linalg import cholesky, cholesky_solve, smallest_eigenvalue_3x3
+from handqp.solvers import block_kernel
 from handqp.solvers.block_kernel import contact_mask
+from handqp.solvers.goldfarb_idnani import solve_dense
 from handqp.solvers.qp_result import QPResult
+
+WORK = np.empty(2 * 9 * 9 + 9)  # damped_command's workspace for three fingers
 
 
 def random_states(hand: handqp.HandModel, n: int, seed: int) -> list[HandState]:
@@ -44,11 +50,11 @@ def test_damped_command_is_the_numpy_formula(pro: handqp.HandModel) -> None:
             A = J @ J.T + damping * np.eye(9)
             raw = state.h + J.T @ np.linalg.solve(A, forces.ravel())
             tau = np.empty(9)
-            status = damped_command(J, forces, state.h, damping, pro.tau_max, tau)
+            status = damped_command(J, forces, state.h, damping, pro.tau_max, tau, WORK)
             want = np.clip(raw, -pro.tau_max, pro.tau_max)
             # the pseudo-inverse term alone, unclipped
             u = np.empty(9)
-            damped_command(J, forces, np.zeros(9), damping, np.full(9, np.inf), u)
+            damped_command(J, forces, np.zeros(9), damping, np.full(9, np.inf), u, WORK)
             error = float(np.max(np.abs(u - (raw - state.h))) / np.max(np.abs(u)))
             cond = np.linalg.cond(A)
             assert error <= 50 * np.finfo(float).eps * cond
@@ -63,20 +69,27 @@ def test_damped_command_reports_a_failed_factorisation() -> None:
     tau = np.full(9, 7.0)
     singular = np.full((9, 9), 0.1)
     forces = np.ones((3, 3))
-    assert damped_command(singular, forces, np.zeros(9), 0.0, np.ones(9), tau) == (
+    assert damped_command(singular, forces, np.zeros(9), 0.0, np.ones(9), tau, WORK) == (
         NOT_POSITIVE_DEFINITE
     )
     nan_jacobian = np.eye(9)
     nan_jacobian[4, 4] = np.nan
-    assert damped_command(nan_jacobian, forces, np.zeros(9), 1e-6, np.ones(9), tau) == (
+    assert damped_command(nan_jacobian, forces, np.zeros(9), 1e-6, np.ones(9), tau, WORK) == (
         NOT_POSITIVE_DEFINITE
     )
     assert np.all(tau == 7.0)  # not written
     # a NaN bias propagates and counts as clipped, as np.clip and the list comparison did
-    status = damped_command(np.eye(9), forces, np.full(9, np.nan), 1e-6, np.ones(9), tau)
+    status = damped_command(np.eye(9), forces, np.full(9, np.nan), 1e-6, np.ones(9), tau, WORK)
     assert status == CLIPPED and np.isnan(tau).all()
-    status = damped_command(np.eye(9), forces, np.full(9, np.inf), 1e-6, np.ones(9), tau)
+    status = damped_command(np.eye(9), forces, np.full(9, np.inf), 1e-6, np.ones(9), tau, WORK)
     assert status == CLIPPED and np.all(tau == 1.0)
+    # a workspace one entry short (2 n^2 + n = 171 for n = 9) is refused, nothing written
+    tau[:] = 7.0
+    short = np.empty(170)
+    assert damped_command(np.eye(9), forces, np.zeros(9), 1e-6, np.ones(9), tau, short) == (
+        INVALID_WORKSPACE
+    )
+    assert np.all(tau == 7.0)
 
 
 def test_pseudo_inverse_falls_back_to_numpy_where_the_factorisation_fails(
@@ -112,6 +125,88 @@ def test_cholesky_solves_like_numpy() -> None:
         np.testing.assert_allclose(X, np.linalg.solve(A, B), rtol=1e-10, atol=1e-12)
     assert not cholesky(-np.eye(3), np.empty((3, 3)))
     assert not cholesky(np.full((3, 3), np.nan), np.empty((3, 3)))
+
+
+def test_smallest_eigenvalue_3x3_is_lapacks(pro: handqp.HandModel) -> None:
+    """The closed form against LAPACK (numpy's eigvalsh) to a few ulps of the largest
+    eigenvalue: random symmetric matrices, rank-deficient and near-singular Gram
+    matrices (a stretched finger), diagonal ones, repeated eigenvalues."""
+    rng = np.random.default_rng(8)
+    cases = [rng.normal(size=(3, 3)) for _ in range(300)]
+    cases = [A + A.T for A in cases]
+    cases += [np.outer(v, v) for v in rng.normal(size=(50, 3))]  # rank 1
+    cases += [np.diag(d) for d in rng.uniform(-1, 1, (20, 3))]
+    cases += [2.0 * np.eye(3), np.zeros((3, 3)), np.diag([1.0, 1.0, 1e-12])]
+    q = pro.q_default.copy()
+    for bend in np.linspace(0.0, 0.3, 16):  # finger 0 from stretched to bent
+        q[0:3] = bend
+        J = pro.state(q).tip_jacobians[0]
+        cases.append(J @ J.T)
+    for A in cases:
+        want = np.linalg.eigvalsh(A)
+        scale = max(np.abs(want).max(), 1e-300)
+        assert abs(smallest_eigenvalue_3x3(A) - want[0]) <= 8 * np.finfo(float).eps * scale
+
+
+def _compiled_callees(function: object) -> set:
+    """The numba dispatchers a compiled function calls, directly or through others."""
+    from numba.core.registry import CPUDispatcher
+
+    found: set = set()
+    todo = [function]
+    while todo:
+        py_func = todo.pop().py_func
+        codes = [py_func.__code__]
+        names = set()
+        while codes:  # names of the function and of any nested code
+            code = codes.pop()
+            names.update(code.co_names)
+            codes.extend(c for c in code.co_consts if hasattr(c, "co_names"))
+        for name in names:
+            value = py_func.__globals__.get(name)
+            if isinstance(value, CPUDispatcher) and value not in found:
+                found.add(value)
+                todo.append(value)
+    return found
+
+
+def test_step_kernels_run_without_numba_runtime() -> None:
+    """Every compiled function of the QP step and of the pseudo-inverse step, down to
+    the last callee, is a kernel (numba's runtime off: no reference counting, no
+    allocation); a plain njit callee would make it depend on the order of calls."""
+    roots = [block_kernel.solve_step, block_kernel.assemble, solve_dense, damped_command]
+    callees = set().union(*(_compiled_callees(root) for root in roots))
+    names = {f.py_func.__name__ for f in callees}
+    assert {"assemble", "solve_dense", "cholesky", "acceleration_bounds", "pyramid_rows"} <= names
+    for function in [*roots, *callees]:
+        assert function.targetoptions.get("_nrt") is False, function.py_func.__name__
+
+
+def test_kernels_cannot_allocate() -> None:
+    def allocating(n):
+        return np.empty(n)[0]
+
+    with pytest.raises(Exception, match="(?i)nrt|allocat|runtime"):
+        kernel(allocating)(3)
+    assert kernel(lambda a: a[0] + 1.0)(np.ones(2)) == 2.0
+
+
+def test_assemble_refuses_a_short_workspace(pro: handqp.HandModel) -> None:
+    """A scratch one entry short returns INVALID_SHAPE before anything is written."""
+    state = pro.state(pro.q_default)
+    nv, k, n_faces = 9, 3, 4
+    size = block_kernel.scratch_size(nv, k, n_faces)
+    P = np.full((nv, nv), 7.0)
+    args = (
+        state.jacobian, state.M, state.h, state.q, state.dq, np.ones((3, 3)), np.zeros(nv),
+        np.zeros(nv), np.arange(3), np.tile([0.0, 0.0, 1.0], (3, 1)), np.repeat(np.arange(3), 3),
+        np.ones(200), n_faces, P, np.zeros(nv), np.zeros((2 * nv + 18, nv)),
+        np.zeros(2 * nv + 18), np.zeros(nv), np.zeros(nv),
+    )  # fmt: skip
+    joints = np.empty(nv, dtype=np.int64)
+    status = block_kernel.assemble(*args, np.empty(size - 1), joints)
+    assert status == block_kernel.INVALID_SHAPE and np.all(P == 7.0)
+    assert block_kernel.assemble(*args, np.empty(size), joints) == block_kernel.OK
 
 
 def test_state_matches_pinocchio_bit_for_bit(pro: handqp.HandModel) -> None:

@@ -279,16 +279,17 @@ def test_inertia_inverse_by_blocks_and_dense():
         A = rng.normal(size=(joints.size, joints.size))
         M[np.ix_(joints, joints)] = A @ A.T + 0.5 * np.eye(joints.size)
     out = np.empty((8, 8))
-    assert _inertia_inverse(M, group, out)
+    work, joints = np.empty(3 * 64), np.empty(8, dtype=np.int64)
+    assert _inertia_inverse(M, group, out, work, joints)
     np.testing.assert_allclose(out, np.linalg.inv(M), rtol=0, atol=1e-10)
     assert np.all(out[group[:, None] != group[None, :]] == 0.0)
     coupled = M.copy()
     coupled[0, 1] = coupled[1, 0] = 0.1
-    assert _inertia_inverse(coupled, group, out)
+    assert _inertia_inverse(coupled, group, out, work, joints)
     np.testing.assert_allclose(out, np.linalg.inv(coupled), rtol=0, atol=1e-10)
     bad = M.copy()
     bad[3, 3] = -1.0
-    assert not _inertia_inverse(bad, group, out)
+    assert not _inertia_inverse(bad, group, out, work, joints)
 
 
 def test_inner_map_settings_switch_the_compiled_step(pro):

@@ -12,6 +12,7 @@ from qp_cases import random_case
 
 import handqp
 from handqp.bench.configs import VARIANTS
+from handqp.control.command import CartesianCommand
 from handqp.control.controller import make_controller
 from handqp.control.qp_controller import QPInnerMap
 from handqp.errors import NoSolutionFound, SolverNotFound
@@ -241,6 +242,40 @@ def test_block_assembly_equals_the_generic_build(pro, metric, friction_slack_wei
             np.testing.assert_allclose(
                 getattr(block, name), getattr(generic, name), rtol=1e-12, atol=1e-12, err_msg=name
             )
+
+
+def test_block_assembly_equals_the_generic_build_at_a_singular_finger(pro):
+    """A finger stretched toward its singularity while in contact: the contact map's
+    variable damping (the smallest eigenvalue of J J^T, computed by LAPACK in the
+    generic build and by Jacobi rotations in the compiled assembly) agrees to 1e-12."""
+    qp = QPInnerMap(pro)
+    q = pro.q_default.copy()
+    damped = 0
+    for bend in (0.0, 1e-4, 0.003, 0.01, 0.03):
+        q[0:3] = bend
+        state = pro.state(q)
+        normals = np.tile([0.0, 0.0, -1.0], (3, 1))
+        command = CartesianCommand(
+            forces=np.full((3, 3), 0.3),
+            grasp_held=True,
+            contact_points=state.tip_positions,
+            contact_normals=normals,
+            cube_position=state.tip_positions.mean(axis=0),
+        )
+        J0 = state.tip_jacobians[0]
+        damped += np.linalg.eigvalsh(J0 @ J0.T)[0] < 0.02**2  # the variable damping is on
+        contacts = qp.contact_map(state, command)
+        generic = build_qp(state, command, qp.tasks, qp.constraints, contacts)
+        qp.block.prepare(state, command.forces, (np.arange(3), normals), None)
+        block = qp.block.build(state)
+        for name in ("P", "G", "h", "lb", "ub"):
+            np.testing.assert_allclose(
+                getattr(block, name), getattr(generic, name), rtol=1e-12, atol=1e-12, err_msg=name
+            )
+        # q holds J^T (J J^T + 1e-6 I)^-1 F, whose condition number here is ~1e5: the
+        # two Cholesky codes agree to rounding times that
+        np.testing.assert_allclose(block.q, generic.q, rtol=1e-10, atol=1e-10)
+    assert damped >= 3
 
 
 def test_daqp_failed_warm_start_is_repeated_cold():

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
+from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint, LinearConstraint
 from handqp.errors import InvalidInput
 
@@ -40,7 +41,7 @@ def tangent_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return basis[0], basis[1]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(error_model="numpy")
 def _duff_tangents(x: float, y: float, z: float) -> tuple:
     """t1 and t2 of the unit normal (x, y, z) (Duff et al. 2017), as two 3-tuples."""
     sign = math.copysign(1.0, z)
@@ -61,7 +62,7 @@ def _tangents(n: np.ndarray) -> np.ndarray:
     return basis
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(error_model="numpy")
 def pyramid_rows(
     normals: np.ndarray, cos: np.ndarray, sin: np.ndarray, slope: float, out: np.ndarray
 ) -> None:

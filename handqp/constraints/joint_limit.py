@@ -6,9 +6,9 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit
 
 from handqp.checks import finite_array
+from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint, LinearConstraint
 from handqp.errors import InvalidInput
 
@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 __all__ = ["JointLimit", "acceleration_bounds"]
 
 
-@njit(cache=True)
+@kernel
 def acceleration_bounds(
     q: np.ndarray,
     dq: np.ndarray,
@@ -30,21 +30,21 @@ def acceleration_bounds(
     lower_pos: np.ndarray,
     v_over_T: np.ndarray,
     brake_torque: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """JointLimit's (lower, upper) acceleration bounds [rad/s^2] from its constants.
+    lower: np.ndarray,
+    upper: np.ndarray,
+) -> None:
+    """JointLimit's lower and upper acceleration bounds [rad/s^2] from its constants,
+    written into ``lower`` and ``upper`` (nv,).
 
     ``mobility`` = diag(M(q)^-1); ``constants`` = (2 / T^2, 2 / T), ``upper_pos`` = 2 q_max /
     T^2, ``lower_pos`` = 2 q_min / T^2 (q_max, q_min with the margin), ``v_over_T`` =
     v_max / T, ``brake_torque`` = the torque counted on for braking [N m] (see
-    :class:`JointLimit`); compiled, so the QP assembly
+    :class:`JointLimit`); a compiled kernel, so the QP assembly
     (:mod:`handqp.solvers.block_kernel`) shares it.
     """
     c_pos = constants[0]
     c_vel = constants[1]
-    n = q.shape[0]
-    lower = np.empty(n)
-    upper = np.empty(n)
-    for j in range(n):
+    for j in range(q.shape[0]):
         # 2 (q_lim - q - dq T) / T^2 = 2 q_lim / T^2 - (2 q / T^2 + 2 dq / T)
         drift = q[j] * c_pos + dq[j] * c_vel
         dq_over_T = dq[j] * (0.5 * c_vel)
@@ -62,7 +62,6 @@ def acceleration_bounds(
             low = max(low, (-reach_low - dq[j]) * (0.5 * c_vel))
         upper[j] = up
         lower[j] = min(low, up)  # never an empty set
-    return lower, upper
 
 
 class JointLimit(Constraint):
@@ -198,8 +197,11 @@ class JointLimit(Constraint):
 
     def acceleration_bounds(self, state: HandState) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper joint acceleration bounds [rad/s^2], lower <= upper always."""
-        mobility = np.diag(np.linalg.inv(state.M))
-        return acceleration_bounds(state.q, state.dq, mobility, *self._constants)
+        mobility = np.diag(np.linalg.inv(state.M)).copy()
+        lower = np.empty(state.q.shape[0])
+        upper = np.empty(state.q.shape[0])
+        acceleration_bounds(state.q, state.dq, mobility, *self._constants, lower, upper)
+        return lower, upper
 
     @property
     def braking(self) -> float:

@@ -8,8 +8,8 @@
 with J the stacked fingertip Jacobians, F the stacked Cartesian commands and h the
 nonlinear effects (gravity and Coriolis).
 
-The controller evaluates this in one numba-compiled function
-(:func:`damped_command`: J J^T, its Cholesky factorisation, the two triangular
+The controller evaluates this in one compiled kernel (:mod:`handqp.compiled`;
+:func:`damped_command`: J J^T, its Cholesky factorisation, the two triangular
 solves, J^T, the sum and the clip), since at 9 x 9 each numpy or LAPACK call costs more
 than its arithmetic. It agrees with the numpy/LAPACK formula
 (:func:`damped_pseudo_inverse_torque`, LU) to rounding (relative 1e-15 over
@@ -21,9 +21,9 @@ controller evaluates the numpy formula instead, with its results and its LinAlgE
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from handqp.checks import all_finite
+from handqp.compiled import kernel
 from handqp.control.command import CartesianCommand
 from handqp.control.inner_map import TorqueResult
 from handqp.errors import InvalidInput
@@ -40,6 +40,8 @@ CLIPPED = 1
 NOT_POSITIVE_DEFINITE = 2
 """Status of :func:`damped_command`: J J^T + lambda I not numerically positive definite
 (or not finite); tau not written."""
+INVALID_WORKSPACE = 3
+"""Status of :func:`damped_command`: ``work`` is shorter than 2 n^2 + n; nothing written."""
 
 try:  # the LAPACK gesv gufunc that np.linalg.solve calls for an (n,) right-hand side
     from numpy.linalg._umath_linalg import solve1 as _gesv
@@ -76,7 +78,7 @@ def damped_pseudo_inverse_torque(
     return jacobian.T @ np.linalg.solve(jjt, rhs)
 
 
-@njit(cache=True)
+@kernel
 def damped_command(
     jacobian: np.ndarray,
     forces: np.ndarray,
@@ -84,6 +86,7 @@ def damped_command(
     damping: float,
     tau_max: np.ndarray,
     tau: np.ndarray,
+    work: np.ndarray,
 ) -> int:
     """Write tau = clip(bias + J^T (J J^T + damping I)^-1 F, -tau_max, tau_max); a status.
 
@@ -94,16 +97,19 @@ def damped_command(
         damping: lambda >= 0.
         tau_max: torque limits, shape (nv,) [N m].
         tau: output, shape (nv,) [N m].
+        work: workspace, at least 2 n^2 + n floats for n = 3 m.
 
     Returns:
         UNCLIPPED or CLIPPED (whether the clip changed an entry; a NaN entry of
         bias + u stays NaN and counts as clipped, as with np.clip), or
         NOT_POSITIVE_DEFINITE when the Cholesky factorisation of J J^T + damping I
         fails (a pivot <= 0 or NaN) or its solution is not finite; tau is then not
-        written and the caller evaluates the numpy formula.
+        written and the caller evaluates the numpy formula; INVALID_WORKSPACE.
     """
     n, nv = jacobian.shape
-    gram = np.empty((n, n))
+    if work.shape[0] < 2 * n * n + n:
+        return INVALID_WORKSPACE
+    gram = work[: n * n].reshape((n, n))
     for a in range(n):
         for b in range(a + 1):
             s = 0.0
@@ -111,10 +117,10 @@ def damped_command(
                 s += jacobian[a, j] * jacobian[b, j]
             gram[a, b] = s
         gram[a, a] += damping
-    factor = np.empty((n, n))
+    factor = work[n * n : 2 * n * n].reshape((n, n))
     if not cholesky(gram, factor):
         return NOT_POSITIVE_DEFINITE
-    x = np.empty((n, 1))
+    x = work[2 * n * n : 2 * n * n + n].reshape((n, 1))
     for a in range(n):
         x[a, 0] = forces[a // 3, a % 3]
     cholesky_solve(factor, x)
@@ -155,6 +161,8 @@ class PseudoInverseController:
         self.damping = float(damping)
         self._shape = (hand.n_fingers, 3)
         self._tau_max = hand.tau_max
+        n = 3 * hand.n_fingers
+        self._work = np.empty(2 * n * n + n)  # damped_command's workspace
         # load (or compile, the first time after installation) the compiled map now,
         # not inside the first control step
         damped_command(
@@ -164,6 +172,7 @@ class PseudoInverseController:
             1.0,
             self._tau_max,
             np.empty(hand.nv),
+            self._work,
         )
 
     def torque(self, state: HandState, command: CartesianCommand) -> TorqueResult:
@@ -183,8 +192,10 @@ class PseudoInverseController:
             and jacobian.shape == (forces.size, h.shape[0])
             and h.dtype == np.float64
         ):
-            status = damped_command(jacobian, forces, h, self.damping, self._tau_max, tau)
-        if status == NOT_POSITIVE_DEFINITE:
+            status = damped_command(
+                jacobian, forces, h, self.damping, self._tau_max, tau, self._work
+            )
+        if status != UNCLIPPED and status != CLIPPED:
             # the numpy formula: its result, or its LinAlgError for a singular system
             raw = h + damped_pseudo_inverse_torque(jacobian, forces, self.damping)
             tau = self.hand.clip_torque(raw)

@@ -30,12 +30,13 @@ its joints), so nothing here assumes where a finger's joints are.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from handqp.compiled import kernel
 from handqp.constraints.friction_cone import pyramid_rows
 from handqp.constraints.joint_limit import acceleration_bounds
 from handqp.linalg import cholesky as _cholesky
 from handqp.linalg import cholesky_solve as _cholesky_solve
+from handqp.linalg import smallest_eigenvalue_3x3
 from handqp.solvers.goldfarb_idnani import solve_dense, workspace
 
 __all__ = [
@@ -49,6 +50,7 @@ __all__ = [
     "contact_mask",
     "pack_parameters",
     "qp_size",
+    "scratch_size",
     "solve_step",
     "step_layout",
 ]
@@ -111,7 +113,7 @@ def pack_parameters(
     )
 
 
-@njit(cache=True)
+@kernel
 def _tip_gram(J: np.ndarray, row: int, eps: float, out: np.ndarray) -> None:
     """out = J_r J_r^T + eps I for the 3 rows of J starting at ``row``."""
     nv = J.shape[1]
@@ -125,14 +127,17 @@ def _tip_gram(J: np.ndarray, row: int, eps: float, out: np.ndarray) -> None:
         out[a, a] += eps
 
 
-@njit(cache=True)
-def _inertia_inverse(M: np.ndarray, group: np.ndarray, out: np.ndarray) -> bool:
+@kernel
+def _inertia_inverse(
+    M: np.ndarray, group: np.ndarray, out: np.ndarray, work: np.ndarray, joints: np.ndarray
+) -> bool:
     """out = M^-1 by Cholesky, one block per finger when M is block diagonal by
     ``group`` (the finger of each joint; exact zeros between fingers, as for fingers
     on a fixed base), else the dense factor; False if M is not numerically SPD.
 
-    The blocks' factors have the values of the dense factor (which only adds exact
-    zeros to them) at a ninth of its cost on three fingers.
+    ``work`` (>= 3 nv^2 floats) and ``joints`` (nv ints) are scratch. The blocks'
+    factors have the values of the dense factor (which only adds exact zeros to them)
+    at a ninth of its cost on three fingers.
     """
     nv = M.shape[0]
     out[:, :] = 0.0
@@ -144,17 +149,13 @@ def _inertia_inverse(M: np.ndarray, group: np.ndarray, out: np.ndarray) -> bool:
             if group[a] != group[b] and M[a, b] != 0.0:
                 blocks = False
     if not blocks:
-        L = np.empty((nv, nv))
+        L = work[: nv * nv].reshape((nv, nv))
         if not _cholesky(M, L):
             return False
         for a in range(nv):
             out[a, a] = 1.0
         _cholesky_solve(L, out)
         return True
-    joints = np.empty(nv, dtype=np.int64)
-    block = np.empty((nv, nv))
-    factor = np.empty((nv, nv))
-    inverse = np.empty((nv, nv))
     for g in range(n_groups):
         size = 0
         for a in range(nv):
@@ -163,14 +164,15 @@ def _inertia_inverse(M: np.ndarray, group: np.ndarray, out: np.ndarray) -> bool:
                 size += 1
         if size == 0:
             continue
-        sub = block[:size, :size]
+        sq = size * size
+        sub = work[:sq].reshape((size, size))
         for i in range(size):
             for j in range(size):
                 sub[i, j] = M[joints[i], joints[j]]
-        L = factor[:size, :size]
+        L = work[sq : 2 * sq].reshape((size, size))
         if not _cholesky(sub, L):
             return False
-        X = inverse[:size, :size]
+        X = work[2 * sq : 3 * sq].reshape((size, size))
         X[:, :] = 0.0
         for i in range(size):
             X[i, i] = 1.0
@@ -181,7 +183,13 @@ def _inertia_inverse(M: np.ndarray, group: np.ndarray, out: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True)
+@kernel
+def scratch_size(nv: int, k: int, n_faces: int) -> int:
+    """Entries of :func:`assemble`'s float scratch for nv joints and k contacts."""
+    return 30 + 4 * nv * nv + 6 * nv + 3 * k * (n_faces + 2)
+
+
+@kernel
 def assemble(
     J: np.ndarray,
     M: np.ndarray,
@@ -202,6 +210,8 @@ def assemble(
     h: np.ndarray,
     lb: np.ndarray,
     ub: np.ndarray,
+    scratch: np.ndarray,
+    joints: np.ndarray,
 ) -> int:
     """Write the step's QP into P, qvec, G, h, lb, ub (their u parts); a status code.
 
@@ -214,11 +224,13 @@ def assemble(
         joint_group: the finger of each joint (nv,) (M^-1 per finger where M allows);
         params: the step's constant parameters, packed by :func:`pack_parameters`
             (one array: each numba argument costs about 50 ns to pass);
-        n_faces: faces of the friction pyramid.
+        n_faces: faces of the friction pyramid;
+        scratch: :func:`scratch_size` floats, joints: nv ints, both workspace.
 
     Returns:
-        OK, or NOT_POSITIVE_DEFINITE when M or a 3 x 3 solve is not numerically SPD
-        (then the arrays are partly written and must not be used).
+        OK, NOT_POSITIVE_DEFINITE when M or a 3 x 3 solve is not numerically SPD
+        (then the arrays are partly written and must not be used), or INVALID_SHAPE
+        when the workspace is too small (nothing written).
     """
     nv = J.shape[1]
     m = J.shape[0] // 3
@@ -244,9 +256,26 @@ def assemble(
     friction_slope = params[o]
     friction_rhs = params[o + 1 : o + n_faces + 3]
     contact_options = params[o + n_faces + 3 : o + n_faces + 6]
-    gram = np.empty((3, 3))
-    factor = np.empty((3, 3))
-    rhs3 = np.empty((3, 1))
+    k = contact_fingers.shape[0]
+    n_rows = n_faces + 2
+    if scratch.shape[0] < scratch_size(nv, k, n_faces) or joints.shape[0] < nv:
+        return INVALID_SHAPE
+    # workspace (scratch_size's layout)
+    gram = scratch[:9].reshape((3, 3))
+    factor = scratch[9:18].reshape((3, 3))
+    rhs3 = scratch[18:21].reshape((3, 1))
+    inverse = scratch[21:30].reshape((3, 3))
+    o = 30
+    m_inv = scratch[o : o + nv * nv].reshape((nv, nv))
+    o += nv * nv
+    mobility = scratch[o : o + nv]
+    lower = scratch[o + nv : o + 2 * nv]
+    upper = scratch[o + 2 * nv : o + 3 * nv]
+    D = scratch[o + 3 * nv : o + 6 * nv].reshape((3, nv))
+    o += 6 * nv
+    friction_rows = scratch[o : o + 3 * k * n_rows].reshape((k, n_rows, 3))
+    o += 3 * k * n_rows
+    inertia_work = scratch[o : o + 3 * nv * nv]
     # objective
     for a in range(nv):
         for b in range(nv):
@@ -283,15 +312,14 @@ def assemble(
                 for b in range(nv):
                     P[a, b] += w2 * (ja0 * J[row, b] + ja1 * J[row + 1, b] + ja2 * J[row + 2, b])
     # joint limits: [S M^-1; -S M^-1] u <= [S a_up; -S a_low]
-    m_inv = np.empty((nv, nv))
-    if not _inertia_inverse(M, joint_group, m_inv):
+    if not _inertia_inverse(M, joint_group, m_inv, inertia_work, joints):
         return NOT_POSITIVE_DEFINITE
-    mobility = np.empty(nv)
     for a in range(nv):
         mobility[a] = m_inv[a, a]
-    lower, upper = acceleration_bounds(
-        q, dq, mobility, limit_constants, upper_pos, lower_pos, v_over_T, brake_torque
-    )
+    acceleration_bounds(
+        q, dq, mobility, limit_constants, upper_pos, lower_pos, v_over_T, brake_torque,
+        lower, upper,
+    )  # fmt: skip
     for a in range(nv):
         scale = M[a, a]
         shift = 0.0
@@ -308,16 +336,13 @@ def assemble(
     eps0 = contact_options[0]
     sigma0_sq = contact_options[1] * contact_options[1]
     eps_sing = contact_options[2]
-    n_rows = n_faces + 2
-    friction_rows = np.empty((contact_fingers.shape[0], n_rows, 3))
     pyramid_rows(contact_normals, face_cos, face_sin, friction_slope, friction_rows)
-    D = np.empty((3, nv))
-    for c in range(contact_fingers.shape[0]):
+    for c in range(k):
         row = 3 * contact_fingers[c]
         _tip_gram(J, row, eps0, gram)
         if not _cholesky(gram, factor):
             return NOT_POSITIVE_DEFINITE
-        inverse = np.zeros((3, 3))
+        inverse[:, :] = 0.0
         for a in range(3):
             inverse[a, a] = 1.0
         _cholesky_solve(factor, inverse)
@@ -329,7 +354,7 @@ def assemble(
                 norm_sq += inverse[a, b] * inverse[a, b]
         if norm_sq * sigma0_sq * sigma0_sq > 1.0:
             _tip_gram(J, row, 0.0, gram)
-            smallest = np.linalg.eigvalsh(gram)[0]
+            smallest = smallest_eigenvalue_3x3(gram)
             extra = max(0.0, 1.0 - smallest / sigma0_sq) * eps_sing
             for a in range(3):
                 gram[a, a] += eps0 + extra
@@ -357,7 +382,7 @@ def assemble(
     return OK
 
 
-@njit(cache=True)
+@kernel
 def clip_command(bias: np.ndarray, u: np.ndarray, tau_max: np.ndarray, tau: np.ndarray) -> float:
     """tau = clip(bias + u) to +-tau_max (the first nv entries of u), written into tau;
     returns the excess max(|bias + u| - tau_max) [N m], NaN when bias + u is not finite
@@ -373,7 +398,7 @@ def clip_command(bias: np.ndarray, u: np.ndarray, tau_max: np.ndarray, tau: np.n
     return excess
 
 
-@njit(cache=True)
+@kernel
 def contact_mask(normals: np.ndarray) -> int:
     """Bit i set when row i of ``normals`` (m, 3) is a contact normal: finite and longer
     than 1e-9 (x x + y y + z z > 1e-18 and finite, evaluated as in Python)."""
@@ -400,8 +425,9 @@ _STEP_SIGNATURE = (
 
 def step_layout(
     offsets: np.ndarray, n_faces: int, fingers: np.ndarray, joint_group: np.ndarray, m: int
-) -> tuple[np.ndarray, int, int]:
-    """The integer array :func:`solve_step` reads its sizes from, and (n, r).
+) -> tuple[np.ndarray, int, int, int]:
+    """The integer array :func:`solve_step` reads its sizes from, (n, r) and the length of
+    its float array.
 
     Args:
         offsets: :meth:`HandModel._state_offsets` (6,); n_faces: faces of the pyramid;
@@ -409,10 +435,12 @@ def step_layout(
         (nv,); m: fingers.
 
     Returns:
-        (ints, n, r): ``ints`` = offsets, n_faces, n, k, fingers, joint_group, then room
-        for the solver's integer workspace; n = nv + m + k variables, r = 2 nv + k (n_faces + 2)
-        rows. The float array of the same step holds the QP's arrays, flat (P, q, G, h,
-        lb, ub: :func:`qp_size` entries), then the solver's workspace.
+        (ints, n, r, size): ``ints`` = offsets, n_faces, n, k, fingers, joint_group,
+        then room for the solver's integer workspace and :func:`assemble`'s (nv);
+        n = nv + m + k variables, r = 2 nv + k (n_faces + 2) rows. The float array of
+        the same step (``size`` entries) holds the QP's arrays, flat (P, q, G, h, lb,
+        ub: :func:`qp_size` entries), the solver's workspace, the contact normals (k, 3)
+        and :func:`assemble`'s scratch (:func:`scratch_size`).
     """
     k = fingers.shape[0]
     nv = joint_group.shape[0]
@@ -421,16 +449,19 @@ def step_layout(
     head = np.concatenate(
         [np.asarray(offsets, dtype=np.int64), [n_faces, n, k], fingers, joint_group]
     )
-    return np.concatenate([head, workspace(n, r)[1]]).astype(np.int64), n, r
+    work, iwork = workspace(n, r)
+    ints = np.concatenate([head, iwork, np.zeros(nv)]).astype(np.int64)
+    size = qp_size(n, r) + work.shape[0] + 3 * k + scratch_size(nv, k, n_faces)
+    return ints, n, r, size
 
 
-@njit(cache=True)
+@kernel
 def qp_size(n: int, r: int) -> int:
     """Entries of the flat QP arrays P (n, n), q (n), G (r, n), h (r), lb (n), ub (n)."""
     return n * n + n + r * n + r + 2 * n
 
 
-@njit(_STEP_SIGNATURE, cache=True)
+@kernel(_STEP_SIGNATURE)
 def solve_step(
     state: np.ndarray,
     forces: np.ndarray,
@@ -454,8 +485,8 @@ def solve_step(
             no grasp is held; external_torque (nv,); extra_rhs: the posture term (nv,);
         params: as :func:`assemble`;
         ints, floats: the step's layout (:func:`step_layout`: sizes, the fingers in
-            contact k the QP's arrays are laid out for, the solver's integer workspace)
-            and the QP's arrays followed by the solver's float workspace;
+            contact k the QP's arrays are laid out for, integer workspace) and the QP's
+            arrays followed by the float workspace;
         out: (n + nv,): x, then the torque tau = clip(h + u);
         tol, max_iter: the solver's settings.
 
@@ -474,6 +505,8 @@ def solve_step(
     m = (s_m - s_jac) // (3 * nv)
     r = 2 * nv + k * (n_faces + 2)
     o = qp_size(n, r)
+    n_work = 3 * n * n + 5 * n + r  # the solver's workspace
+    i_work = 9 + k + nv  # where its integer workspace starts
     if (
         forces.shape[0] != m
         or forces.shape[1] != 3
@@ -482,14 +515,17 @@ def solve_step(
         or external_torque.shape[0] != nv
         or state.shape[0] < s_m + nv * nv
         or out.shape[0] != n + nv
-        or ints.shape[0] < 9 + k + nv + 3 * n + r
-        or floats.shape[0] < o + 3 * n * n + 5 * n + r
+        or ints.shape[0] < i_work + 3 * n + r + nv
+        or floats.shape[0] < o + n_work + 3 * k + scratch_size(nv, k, n_faces)
     ):
         return INVALID_SHAPE, 0, 0, np.nan, np.nan, np.nan
     fingers = ints[9 : 9 + k]
-    joint_group = ints[9 + k : 9 + k + nv]
-    iwork = ints[9 + k + nv :]
-    work = floats[o:]
+    joint_group = ints[9 + k : i_work]
+    iwork = ints[i_work : i_work + 3 * n + r]
+    joints = ints[i_work + 3 * n + r : i_work + 3 * n + r + nv]
+    work = floats[o : o + n_work]
+    contact_normals = floats[o + n_work : o + n_work + 3 * k].reshape((k, 3))
+    scratch = floats[o + n_work + 3 * k :]
     total = 0.0
     for i in range(m):
         total += forces[i, 0] + forces[i, 1] + forces[i, 2]
@@ -503,7 +539,6 @@ def solve_step(
         expected |= 1 << fingers[c]
     if contact_mask(normals) != expected:
         return CONTACTS_CHANGED, 0, 0, np.nan, np.nan, np.nan
-    contact_normals = np.empty((k, 3))
     for c in range(k):
         for a in range(3):
             contact_normals[c, a] = normals[fingers[c], a]
@@ -537,6 +572,8 @@ def solve_step(
         h,
         lb[:nv],
         ub[:nv],
+        scratch,
+        joints,
     )
     if status != OK:
         return status, 0, 0, np.nan, np.nan, np.nan

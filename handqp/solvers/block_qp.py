@@ -41,6 +41,7 @@ from handqp.errors import InvalidInput
 from handqp.linalg import spd_solve
 from handqp.revision import revision
 from handqp.solvers.block_kernel import (
+    INVALID_SHAPE,
     OK,
     assemble,
     pack_parameters,
@@ -80,11 +81,14 @@ class _Shape:
         self.fingers = np.array(fingers, dtype=np.int64)
         # the compiled step's layout: its sizes and integer workspace in one array, the
         # QP's arrays (P, q, G, h, lb, ub) and the solver's workspace in another
-        self.ints, n, r = step_layout(offsets, n_rows - 2, self.fingers, joint_group, m)
+        self.ints, n, r, total = step_layout(offsets, n_rows - 2, self.fingers, joint_group, m)
         self.n, self.r = n, r
         size = qp_size(n, r)
-        self.floats = np.zeros(size + goldfarb_idnani_workspace(n, r)[0].shape[0])
+        self.floats = np.zeros(total)
         self.buffer = self.floats[:size]
+        # assemble's workspace, where the compiled step keeps it (step_layout's order)
+        self.scratch = self.floats[size + goldfarb_idnani_workspace(n, r)[0].shape[0] + 3 * k :]
+        self.joints = self.ints[-nv:]
         o = n * n
         self.P = self.buffer[:o].reshape(n, n)
         self.q = self.buffer[o : o + n]
@@ -318,8 +322,12 @@ class BlockQP:
             shape.h,
             shape.lb_u,
             shape.ub_u,
+            shape.scratch,
+            shape.joints,
         )
         if status != OK:
+            if status == INVALID_SHAPE:  # not from a user's input: this class's own bug
+                raise RuntimeError("BlockQP's assembly workspace is too small")
             raise InvalidInput("M or a tip's J J^T is not numerically positive definite")
         self._shape = shape
 

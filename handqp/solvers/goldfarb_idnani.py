@@ -28,8 +28,8 @@ start: each solve starts from the unconstrained minimiser.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from handqp.compiled import kernel
 from handqp.errors import InvalidInput
 from handqp.linalg import cholesky as _cholesky
 from handqp.solvers.backend import QPBackend, RawSolution
@@ -63,7 +63,7 @@ STATUS = {
 """Status code of :func:`solve_dense` -> status string."""
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _slack(G, h, lb, ub, k, x) -> float:
     """Constraint k's slack at x: >= 0 when it holds. k < r: row k of G (h - G x);
     r <= k < r + n: upper bound of x[k - r]; then lower bounds."""
@@ -79,7 +79,7 @@ def _slack(G, h, lb, ub, k, x) -> float:
     return x[k - r - n] - lb[k - r - n]
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _rotate_rows(T, a, b, cs, sn) -> None:
     """Rows (a, b) of T <- (cs T_a + sn T_b, -sn T_a + cs T_b)."""
     for i in range(T.shape[1]):
@@ -89,7 +89,7 @@ def _rotate_rows(T, a, b, cs, sn) -> None:
         T[b, i] = -sn * ta + cs * tb
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _residuals(c, A, v, out) -> None:
     """out[i] = c[i] - A[i] . v, the products subtracted in column order, four rows at
     a time: four independent sums where one would wait on each subtraction, with the
@@ -121,7 +121,7 @@ def _residuals(c, A, v, out) -> None:
         i += 1
 
 
-@njit(cache=True)
+@kernel
 def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
     """Solve the QP of the module into x (n,); returns (status, iterations, objective).
 
