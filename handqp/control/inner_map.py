@@ -52,17 +52,16 @@ class TorqueResult:
 
         The generated ``__init__`` of a frozen dataclass sets each field through
         ``object.__setattr__``; an inner map returns one result per control step, so it
-        fills the instance dictionary at once instead (a fraction of the cost).
+        fills the instance dictionary directly instead (a fraction of the cost).
         """
         result = object.__new__(cls)
-        result.__dict__.update(
-            tau=tau,
-            status=status,
-            clipped=clipped,
-            fallback=fallback,
-            slack=slack,
-            solve_time=solve_time,
-        )
+        fields = result.__dict__
+        fields["tau"] = tau
+        fields["status"] = status
+        fields["clipped"] = clipped
+        fields["fallback"] = fallback
+        fields["slack"] = slack
+        fields["solve_time"] = solve_time
         return result
 
 

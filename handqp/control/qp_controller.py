@@ -389,7 +389,8 @@ class QPInnerMap:
     def _refresh_plan(self) -> tuple:
         """What a step reads before the compiled call, in one tuple: (revision, the
         compiled step's availability, the grasp mode, the wrench task's state, whether
-        the joint-limit rows take the measured contact torque, backend, block).
+        the joint-limit rows take the measured contact torque, backend, block, whether
+        a task can couple the fingers in contact).
 
         Available with the compiled solver on the block path with the default tasks
         and constraints; grasp mode 0: no friction rows (grasp term off), 1: the
@@ -406,14 +407,16 @@ class QPInnerMap:
             and not self.extra_constraints
         )
         mode = 0 if not self.grasp_term else (2 if self.contact_force_task.weight > 0 else 1)
+        wrench = self.wrench_task.weight > 0
         self._plan = (
             current,
             available,
             mode,
-            self.wrench_task.weight > 0,
+            wrench,
             self.joint_limit.measured_forces,
             backend,
             self.block,
+            mode == 2 or wrench,  # whether _couples_contacts can hold
         )
         return self._plan
 
@@ -437,62 +440,51 @@ class QPInnerMap:
         self._last_raw = None
         self._last_result = result
 
-    def _fast_torque(
-        self, state: HandState, command: CartesianCommand, plan: tuple
-    ) -> TorqueResult | None:
-        """The step of the default set with the compiled solver, in one compiled call
-        (:meth:`BlockQP.solve_step`); None when the step needs the general path (other
-        tasks or constraints, inputs of other types, a partial contact set, ...), which
-        then also names what was wrong."""
-        # the compiled step checks types (its one signature) and shapes, the contact
-        # set and finiteness, and declines what it does not take
-        _, _, mode, wrench, measured, backend, block = plan
-        normals = None
-        if mode and command.grasp_held:
-            normals = command.contact_normals
-            if normals is not None and _couples_contacts(mode, wrench, command):
-                return None
-        torque = None
-        if measured:
-            torque = command.contact_torque
-            if torque is None:  # J^T tip_forces, or no measurement: the general path
-                return None
-        start = perf_counter()
-        step = block.solve_step(state, command.forces, normals, torque, backend)
-        if step is None:
-            return None
-        solve_time = perf_counter() - start
-        stats = self.stats
-        stats["steps"] += 1
-        stats["qp_solves"] += 1
-        x, tau, code, iterations, objective, slack, excess = step
-        if code != GI_OPTIMAL:
-            status = GI_STATUS[code]
-            self.last_result = QPResult(
-                False, np.full(x.shape[0], np.nan), self.hand.nv, status, backend.name,
-                iterations=iterations, solve_time=solve_time,
-            )  # fmt: skip
-            return self._fallback(state, command, f"{backend.name}: {status}")
-        self._last_raw = (x, code, iterations, objective, slack, solve_time)
-        if not excess <= 1e-9:
-            if not math.isfinite(excess):
-                return self._fallback(state, command, "non-finite torque")
-            stats["final_clips"] += 1
-            return TorqueResult._make(tau, "clipped", True, False, slack, solve_time)
-        return TorqueResult._make(tau, "ok", False, False, slack, solve_time)
-
     def torque(self, state: HandState, command: CartesianCommand) -> TorqueResult:
         """Map the command to a torque; never raises (failures fall back, see the class)."""
         plan = self._plan
         if plan[0] != revision():
             plan = self._refresh_plan()
         if plan[1]:
-            try:
-                result = self._fast_torque(state, command, plan)
-            except Exception:  # the general path below then names the failure
-                result = None
-            if result is not None:
-                return result
+            # the compiled step of the default set (BlockQP.solve_step: checks, assembly,
+            # solve and clip in one compiled call); it checks types (its one signature),
+            # shapes, the contact set and finiteness and declines what it does not take,
+            # as does this for other tasks or a measurement it lacks: the general path
+            # below then takes the step and names what was wrong
+            _, _, mode, wrench, measured, backend, block, may_couple = plan
+            normals = command.contact_normals if mode and command.grasp_held else None
+            torque = command.contact_torque if measured else None
+            if not (
+                (measured and torque is None)  # J^T tip_forces, or no measurement
+                or (normals is not None and may_couple and _couples_contacts(mode, wrench, command))
+            ):
+                start = perf_counter()
+                try:
+                    step = block.solve_step(state, command.forces, normals, torque, backend)
+                except Exception:
+                    step = None
+                if step is not None:
+                    solve_time = perf_counter() - start
+                    stats = self.stats
+                    stats["steps"] += 1
+                    stats["qp_solves"] += 1
+                    x, tau, code, iterations, objective, slack, excess = step
+                    if code == GI_OPTIMAL:
+                        self._last_raw = (x, code, iterations, objective, slack, solve_time)
+                        if excess <= 1e-9:
+                            return TorqueResult._make(tau, "ok", False, False, slack, solve_time)
+                        if math.isfinite(excess):
+                            stats["final_clips"] += 1
+                            return TorqueResult._make(
+                                tau, "clipped", True, False, slack, solve_time
+                            )
+                        return self._fallback(state, command, "non-finite torque")
+                    status = GI_STATUS[code]
+                    self.last_result = QPResult(
+                        False, np.full(x.shape[0], np.nan), self.hand.nv, status, backend.name,
+                        iterations=iterations, solve_time=solve_time,
+                    )  # fmt: skip
+                    return self._fallback(state, command, f"{backend.name}: {status}")
         stats = self.stats
         stats["steps"] += 1
         self.last_result = None
