@@ -40,7 +40,8 @@ from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
 from handqp.revision import revision
 from handqp.solvers.backend import QPBackend
-from handqp.solvers.block_kernel import clip_command, contact_mask
+from handqp.solvers.block_kernel import OK as BLOCK_OK
+from handqp.solvers.block_kernel import clip_command, contact_mask, solve_step
 from handqp.solvers.block_qp import BlockQP
 from handqp.solvers.build_qp import QPWorkspace, build_qp
 from handqp.solvers.goldfarb_idnani import OPTIMAL as GI_OPTIMAL
@@ -260,11 +261,17 @@ class QPInnerMap:
         control steps."""
         hand = self.hand
         state = hand.state(hand.q_default, np.zeros(hand.nv))
-        forces = np.zeros(self._forces_shape)
         normals = np.tile([0.0, 0.0, 1.0], (hand.n_fingers, 1))
-        for contact in (normals, None):
-            self.block.solve_step(state, forces, contact, np.zeros(hand.nv), self.backend)  # type: ignore[union-attr]
-        self.block._shape = None  # type: ignore[union-attr]
+        for grasp in (True, False):
+            command = CartesianCommand(
+                forces=np.zeros(self._forces_shape),
+                grasp_held=grasp,
+                contact_normals=normals,
+                contact_torque=np.zeros(hand.nv),
+            )
+            self.torque(state, command)
+        self.stats.update(steps=0, qp_solves=0, fallbacks=0, final_clips=0)
+        self.last_result = None
 
     @property
     def tasks(self) -> list[Task]:
@@ -390,7 +397,7 @@ class QPInnerMap:
         """What a step reads before the compiled call, in one tuple: (revision, the
         compiled step's availability, the grasp mode, the wrench task's state, whether
         the joint-limit rows take the measured contact torque, backend, block, whether
-        a task can couple the fingers in contact).
+        a task can couple the fingers in contact, then :meth:`BlockQP.step_plan`).
 
         Available with the compiled solver on the block path with the default tasks
         and constraints; grasp mode 0: no friction rows (grasp term off), 1: the
@@ -417,6 +424,7 @@ class QPInnerMap:
             backend,
             self.block,
             mode == 2 or wrench,  # whether _couples_contacts can hold
+            *(self.block.step_plan() if available else (None,) * 8),  # type: ignore[union-attr]
         )
         return self._plan
 
@@ -427,10 +435,10 @@ class QPInnerMap:
         step's path)."""
         raw = self._last_raw
         if raw is not None:
-            x, code, iterations, objective, slack, solve_time = raw
+            out, n, code, iterations, objective, slack, solve_time = raw
             self._last_result = QPResult._make(
-                True, x, self.hand.nv, GI_STATUS[code], self.backend.name, objective, slack,
-                iterations, 0.0, solve_time,
+                True, out[:n], self.hand.nv, GI_STATUS[code], self.backend.name, objective,
+                slack, iterations, 0.0, solve_time,
             )  # fmt: skip
             self._last_raw = None
         return self._last_result
@@ -446,31 +454,52 @@ class QPInnerMap:
         if plan[0] != revision():
             plan = self._refresh_plan()
         if plan[1]:
-            # the compiled step of the default set (BlockQP.solve_step: checks, assembly,
-            # solve and clip in one compiled call); it checks types (its one signature),
-            # shapes, the contact set and finiteness and declines what it does not take,
-            # as does this for other tasks or a measurement it lacks: the general path
-            # below then takes the step and names what was wrong
-            _, _, mode, wrench, measured, backend, block, may_couple = plan
+            # the compiled step of the default set (block_kernel.solve_step: checks,
+            # assembly, solve and clip in one call, with BlockQP's arrays); it checks
+            # types (its one signature), shapes, the contact set and finiteness and
+            # declines what it does not take, as does this for a state not from
+            # HandState.compute, a measurement it lacks or tasks that couple the fingers
+            # in contact: the general path below then takes the step and names what was
+            # wrong
+            (
+                _, _, mode, wrench, measured, backend, block, may_couple,
+                state_shape, free, grasp, params, posture, zeros, no_normals, nv,
+            ) = plan  # fmt: skip
             normals = command.contact_normals if mode and command.grasp_held else None
-            torque = command.contact_torque if measured else None
+            torque = command.contact_torque if measured else zeros
+            buffer = state.q.base  # the state's one flat array, which the step reads
             if not (
-                (measured and torque is None)  # J^T tip_forces, or no measurement
+                torque is None  # measured: J^T tip_forces, or no measurement
+                or buffer is None
+                or buffer.shape != state_shape
+                or state.M.base is not buffer
                 or (normals is not None and may_couple and _couples_contacts(mode, wrench, command))
             ):
+                if normals is None:
+                    layout, n, ints, floats = free
+                    normals = no_normals
+                else:
+                    layout, n, ints, floats = grasp
+                extra = block.posture_term(state) if posture else zeros
+                out = np.empty(n + nv)  # x, then the torque
                 start = perf_counter()
                 try:
-                    step = block.solve_step(state, command.forces, normals, torque, backend)
-                except Exception:
-                    step = None
-                if step is not None:
-                    solve_time = perf_counter() - start
+                    status, code, iterations, objective, slack, excess = solve_step(
+                        buffer, command.forces, normals, torque, extra, params, ints, floats,
+                        out, backend.tol, backend.max_iter,
+                    )  # fmt: skip
+                except Exception:  # TypeError: not of the step's type signature
+                    status = None
+                solve_time = perf_counter() - start
+                ok = status == BLOCK_OK
+                block.stepped(layout if ok else None)  # the QP BlockQP.build then gives
+                if ok:
                     stats = self.stats
                     stats["steps"] += 1
                     stats["qp_solves"] += 1
-                    x, tau, code, iterations, objective, slack, excess = step
+                    tau = out[n:]
                     if code == GI_OPTIMAL:
-                        self._last_raw = (x, code, iterations, objective, slack, solve_time)
+                        self._last_raw = (out, n, code, iterations, objective, slack, solve_time)
                         if excess <= 1e-9:
                             return TorqueResult._make(tau, "ok", False, False, slack, solve_time)
                         if math.isfinite(excess):
@@ -481,10 +510,17 @@ class QPInnerMap:
                         return self._fallback(state, command, "non-finite torque")
                     status = GI_STATUS[code]
                     self.last_result = QPResult(
-                        False, np.full(x.shape[0], np.nan), self.hand.nv, status, backend.name,
+                        False, np.full(n, np.nan), nv, status, backend.name,
                         iterations=iterations, solve_time=solve_time,
                     )  # fmt: skip
                     return self._fallback(state, command, f"{backend.name}: {status}")
+        return self._general_torque(state, command, plan)
+
+    def _general_torque(
+        self, state: HandState, command: CartesianCommand, plan: tuple
+    ) -> TorqueResult:
+        """:meth:`torque` by the assembly of the tasks and constraints and the backend's
+        solve, for every step the compiled step does not take."""
         stats = self.stats
         stats["steps"] += 1
         self.last_result = None

@@ -26,6 +26,10 @@ one compiled function (:func:`~handqp.solvers.block_kernel.assemble`). Per step:
    minimiser, which is the QP optimum when it meets every constraint;
 3. :meth:`build`: the :class:`QPProblem` over those arrays.
 
+With the compiled solver the three are one compiled call instead
+(:func:`~handqp.solvers.block_kernel.solve_step`, which
+:class:`~handqp.control.qp_controller.QPInnerMap` makes with :meth:`step_plan`).
+
 Measured (benchmarks/step_timing.py): the generic, task-by-task build costs about 6x
 this path; a numpy assembly of the same stacked products (this module's previous
 version, some 40 numpy and LAPACK calls) cost about 4x the compiled one.
@@ -39,14 +43,12 @@ import numpy as np
 
 from handqp.errors import InvalidInput
 from handqp.linalg import spd_solve
-from handqp.revision import revision
 from handqp.solvers.block_kernel import (
     INVALID_SHAPE,
     OK,
     assemble,
     pack_parameters,
     qp_size,
-    solve_step,
     step_layout,
 )
 from handqp.solvers.goldfarb_idnani import workspace as goldfarb_idnani_workspace
@@ -57,7 +59,6 @@ if TYPE_CHECKING:
     from handqp.constraints.joint_limit import JointLimit
     from handqp.hand_model import HandModel
     from handqp.hand_state import HandState
-    from handqp.solvers.goldfarb_idnani import GoldfarbIdnaniBackend
     from handqp.tasks.damping_task import DampingTask
     from handqp.tasks.fingertip_task import FingertipTask
     from handqp.tasks.posture_task import PostureTask
@@ -173,7 +174,6 @@ class BlockQP:
         self._state_offsets = np.array(hand._state_offsets, dtype=np.int64)
         self._contact_key: tuple | None = None  # (fingers given, as int64, as tuple)
         self._shape: _Shape | None = None  # the step's, set by prepare()
-        self._plan: tuple = (-1,)  # solve_step's, see _refresh_plan
         self._warm_up(hand)
 
     def _warm_up(self, hand: HandModel) -> None:
@@ -290,9 +290,7 @@ class BlockQP:
                 raise InvalidInput(f"need one normal per finger in contact, got {normals.shape}")
         params = self._packed_parameters()
         shape = self._get_shape(key, n_rows)
-        extra = self._zero_rhs
-        if self.posture_task.weight > 0:
-            extra = self.posture_task.weight * self.posture_task.compute_error(state, None)
+        extra = self.posture_term(state) if self.posture_task.weight > 0 else self._zero_rhs
         if (
             type(forces) is not np.ndarray
             or forces.dtype != np.float64
@@ -331,84 +329,20 @@ class BlockQP:
             raise InvalidInput("M or a tip's J J^T is not numerically positive definite")
         self._shape = shape
 
-    def solve_step(
-        self,
-        state: HandState,
-        forces: np.ndarray,
-        normals: np.ndarray | None,
-        external_torque: np.ndarray | None,
-        backend: GoldfarbIdnaniBackend,
-    ) -> tuple | None:
-        """The whole step in one compiled call (:func:`~handqp.solvers.block_kernel.
-        solve_step`): assembly, the solve by ``backend`` and the clipped command, with
-        no Python between them; :meth:`build` then gives the step's QP as usual.
-
-        Args:
-            state: from :meth:`HandState.compute` (its one flat array is passed whole).
-            forces: (m, 3) float64, C-contiguous; normals: the command's contact normals
-                (m, 3) float64, C-contiguous, while a grasp is held, else None: the
-                fingers in contact are those with a valid row (all of them, or the step
-                is not taken); external_torque: (nv,) float64 or None.
-
-        Returns:
-            None when the step needs the general path (a state not from
-            ``HandState.compute``, arrays of the wrong shape, non-finite forces or
-            torque, a partial contact set, M or a Gram matrix not positive definite:
-            :meth:`prepare` then says which), else (x, tau, solver status code,
-            iterations, objective, largest slack, torque excess [N m]), x and tau new
-            arrays.
-
-        Raises:
-            TypeError: an argument is not of the compiled step's one type signature
-                (float64, C-contiguous, writeable arrays); nothing is compiled.
-        """
-        plan = self._plan
-        if plan[0] != revision():
-            plan = self._refresh_plan()
-        _, state_shape, free, grasp, params, posture, zeros, no_normals, nv = plan
-        buffer = state.q.base
-        if buffer is None or buffer.shape != state_shape or state.M.base is not buffer:
-            self._shape = None
-            return None
-        if normals is None:
-            shape, n, ints, floats = free
-            normals = no_normals
-        else:
-            shape, n, ints, floats = grasp
-        extra = zeros
-        if posture:
-            extra = self.posture_task.weight * self.posture_task.compute_error(state, None)
-        out = np.empty(n + nv)
-        status, solved, iterations, objective, slack, excess = solve_step(
-            buffer,
-            forces,
-            normals,
-            zeros if external_torque is None else external_torque,
-            extra,
-            params,
-            ints,
-            floats,
-            out,
-            backend.tol,
-            backend.max_iter,
-        )
-        if status != OK:
-            self._shape = None
-            return None
-        self._shape = shape
-        return out[:n], out[n:], solved, iterations, objective, slack, excess
-
-    def _refresh_plan(self) -> tuple:
-        """What :meth:`solve_step` reads, in one tuple, rebuilt when a setting of the
-        tasks or constraints changed (:func:`~handqp.revision.revision`): the packed
-        parameters and the step's two shapes (no contact, every finger) with their slack
-        weights."""
-        current = revision()
+    def step_plan(self) -> tuple:
+        """What the compiled step (:func:`~handqp.solvers.block_kernel.solve_step`:
+        assembly, solve and clipped command in one call) reads besides the step's own
+        inputs, in one tuple, valid while :func:`~handqp.revision.revision` stays put:
+        (the shape of a HandState's flat array, (layout, n, ints, floats) with no
+        finger in contact and with every finger in contact, the packed parameters,
+        whether the posture task is on (then its term is :meth:`posture_term`), zeros
+        (nv,), an empty (0, 3) array of normals, nv). The step's x has n entries; it
+        writes its QP into the layout's arrays, which :meth:`build` gives once the
+        caller calls :meth:`stepped` with that layout."""
         n_rows = self.friction_cone.n_faces + 2
         free = self._get_shape((), n_rows)
         grasp = self._get_shape(self._all_fingers, n_rows)
-        self._plan = (
-            current,
+        return (
             self._state_shape,
             (free, free.n, free.ints, free.floats),
             (grasp, grasp.n, grasp.ints, grasp.floats),
@@ -418,7 +352,15 @@ class BlockQP:
             self._no_normals,
             self.nv,
         )
-        return self._plan
+
+    def stepped(self, layout: _Shape | None) -> None:
+        """Record that the compiled step wrote its QP into ``layout`` (None: it did
+        not), so that :meth:`build` gives that QP."""
+        self._shape = layout
+
+    def posture_term(self, state: HandState) -> np.ndarray:
+        """The posture task's term r = w_p e of the objective (nv,)."""
+        return self.posture_task.weight * self.posture_task.compute_error(state, None)
 
     def _current(self) -> _Shape:
         if self._shape is None:
