@@ -339,3 +339,67 @@ def test_coupling_tasks_send_grasp_steps_to_the_general_path(pro):
     qp = QPInnerMap(pro, wrench_weight=1.0)
     qp.torque(state, replace(command, cube_position=None))
     assert qp._last_raw is not None  # no cube pose: the wrench task is off
+
+
+@pytest.mark.parametrize("metric", ["joint", "cartesian"])
+def test_separable_solve_is_the_dense_solve_bit_for_bit(pro, metric):
+    """On the block layout (M block diagonal by finger) the finger-by-finger solve
+    gives the dense solve's x and iterations bit for bit, with and without contacts,
+    with active torque bounds, joint rows and friction rows, and a failed finger's
+    status (here: infeasible) where the dense solve fails too."""
+    from handqp.solvers.block_kernel import separable_size, solve_separable
+
+    rng = np.random.default_rng(31)
+    qp = QPInnerMap(pro, metric=metric, n_faces=4 if metric == "cartesian" else 8)
+    n_rows = qp.friction_cone.n_faces + 2
+    group = qp.block.joint_group
+    work = np.empty(separable_size(pro.nv, n_rows)[0])
+    iwork = np.empty(separable_size(pro.nv, n_rows)[1], dtype=np.int64)
+    active = 0
+    for k in range(120):
+        state, command = random_case(pro, rng, grasp=k % 2 == 0, scale=1.5, speed=1.0)
+        contacts = qp._contacts(command)
+        qp.block.prepare(state, command.forces, contacts, None)
+        problem = qp.block.build(state)
+        if k % 10 == 9:  # an infeasible row: its finger's solve fails, as the dense one
+            problem = problem.copy()
+            problem.G[0, :] = 0.0
+            problem.h[0] = -1.0
+        fingers = np.zeros(0, np.int64) if contacts is None else contacts[0]
+        n, r = problem.q.shape[0], problem.h.shape[0]
+        arrays = (problem.P, problem.q, problem.G, problem.h, problem.lb, problem.ub)
+        x_dense, x_split = np.empty(n), np.full(n, np.nan)
+        dense = solve_dense(*arrays, x_dense, *workspace(n, r), 1e-12, 0)
+        split = solve_separable(
+            *arrays, x_split, group, fingers, pro.n_fingers, n_rows, work, iwork, 1e-12, 0
+        )
+        assert split[0] == dense[0]
+        if dense[0] == OPTIMAL:
+            assert np.array_equal(x_split, x_dense)
+            assert split[1] == dense[1]
+            assert split[2] == pytest.approx(dense[2], rel=1e-12, abs=1e-12)
+            active += dense[1] > 0
+        else:
+            assert dense[0] == INFEASIBLE and np.isnan(split[2])
+    assert active > 60
+
+
+def test_compiled_step_solves_densely_when_the_inertia_couples_fingers(pro):
+    """With M coupled between two fingers (entries the block path never sees on a
+    fixed-base hand), the compiled step solves the whole QP at once and agrees with
+    the general path, which takes M as given."""
+    rng = np.random.default_rng(4)
+    _, command = random_case(pro, rng, grasp=True, scale=1.0)
+    command = replace(command, contact_torque=np.zeros(pro.nv))
+    # near the upper limits and moving toward them: the joint-limit rows, which hold M,
+    # are active
+    state = pro.state(pro.q_max - 0.01, np.full(pro.nv, 2.0))
+    M = state.M.copy()
+    M[0, 3] = M[3, 0] = 0.2 * np.sqrt(M[0, 0] * M[3, 3])
+    coupled = pro.state(state.q, state.dq)
+    coupled.M[:] = M  # the state's own flat array: the compiled step reads it
+    fast, general = QPInnerMap(pro), QPInnerMap(pro, block_structure=False)
+    tau = fast.torque(coupled, command).tau
+    assert fast._last_raw is not None  # the compiled step took it
+    np.testing.assert_allclose(tau, general.torque(coupled, command).tau, rtol=0, atol=1e-9)
+    assert not np.allclose(tau, fast.torque(state, command).tau, atol=1e-6)  # M mattered

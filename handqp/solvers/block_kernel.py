@@ -37,7 +37,7 @@ from handqp.constraints.joint_limit import acceleration_bounds
 from handqp.linalg import cholesky as _cholesky
 from handqp.linalg import cholesky_solve as _cholesky_solve
 from handqp.linalg import smallest_eigenvalue_3x3
-from handqp.solvers.goldfarb_idnani import solve_dense, workspace
+from handqp.solvers.goldfarb_idnani import OPTIMAL, solve_dense, workspace
 
 __all__ = [
     "CONTACTS_CHANGED",
@@ -51,6 +51,8 @@ __all__ = [
     "pack_parameters",
     "qp_size",
     "scratch_size",
+    "separable_size",
+    "solve_separable",
     "solve_step",
     "step_layout",
 ]
@@ -128,6 +130,16 @@ def _tip_gram(J: np.ndarray, row: int, eps: float, out: np.ndarray) -> None:
 
 
 @kernel
+def _block_diagonal(M: np.ndarray, group: np.ndarray) -> bool:
+    """Whether M is block diagonal by ``group`` (exact zeros between groups)."""
+    for a in range(M.shape[0]):
+        for b in range(a):
+            if group[a] != group[b] and M[a, b] != 0.0:
+                return False
+    return True
+
+
+@kernel
 def _inertia_inverse(
     M: np.ndarray, group: np.ndarray, out: np.ndarray, work: np.ndarray, joints: np.ndarray
 ) -> bool:
@@ -141,14 +153,10 @@ def _inertia_inverse(
     """
     nv = M.shape[0]
     out[:, :] = 0.0
-    blocks = True
     n_groups = 0
     for a in range(nv):
         n_groups = max(n_groups, group[a] + 1)
-        for b in range(a):
-            if group[a] != group[b] and M[a, b] != 0.0:
-                blocks = False
-    if not blocks:
+    if not _block_diagonal(M, group):
         L = work[: nv * nv].reshape((nv, nv))
         if not _cholesky(M, L):
             return False
@@ -181,6 +189,136 @@ def _inertia_inverse(
             for j in range(size):
                 out[joints[i], joints[j]] = X[i, j]
     return True
+
+
+@kernel
+def separable_size(nv: int, n_rows: int) -> tuple[int, int]:
+    """(floats, ints) of :func:`solve_separable`'s workspace for nv joints and n_rows
+    friction rows per contact (room for a finger with every joint)."""
+    ns = nv + 2
+    rs = 2 * nv + n_rows
+    return ns * ns + 4 * ns + rs * ns + rs + 3 * ns * ns + 5 * ns + rs, ns + rs + 3 * ns + rs
+
+
+@kernel
+def solve_separable(
+    P: np.ndarray,
+    qvec: np.ndarray,
+    G: np.ndarray,
+    h: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    x: np.ndarray,
+    joint_group: np.ndarray,
+    fingers: np.ndarray,
+    m: int,
+    n_rows: int,
+    work: np.ndarray,
+    iwork: np.ndarray,
+    tol: float,
+    max_iter: int,
+) -> tuple[int, int, float]:
+    """Solve the step's QP finger by finger, as :func:`~handqp.solvers.goldfarb_idnani.
+    solve_dense` would solve it whole, when it is separable: M block diagonal by the
+    fingers' joints, so that every row and every block of P involves one finger's
+    variables only (its joints' torques, its joint-limit slack, its friction slack).
+
+    Finger g's QP takes those columns and the rows that hold them (its joints' upper
+    and lower joint-limit rows, its contact's friction rows), in their order in the
+    whole QP; each solve is the dense solver's on a fifth of the rows and a third of the
+    columns of the TriFingerPro's grasp step, about half its cost. The solution is the
+    whole QP's (strictly convex: one optimum), and since the whole QP's products with
+    the other fingers' variables only add exact zeros, the iterates are the same
+    numbers (equal bit for bit on the closed-loop states of benchmarks/step_timing.py).
+
+    Args:
+        P, qvec, G, h, lb, ub: the whole QP (:func:`solve_step`'s layout: nv torques,
+            m joint slacks, k friction slacks; 2 nv joint rows, then n_rows per
+            contact); x: its solution, written;
+        joint_group: the finger of each joint (nv,); fingers: the fingers in contact
+            (k,); m: fingers; n_rows: friction rows per contact;
+        work, iwork: :func:`separable_size` floats and ints; tol, max_iter: the solver's.
+
+    Returns:
+        (status, iterations, objective) as ``solve_dense``'s: the first finger's status
+        that is not OPTIMAL, else OPTIMAL; iterations and objective summed over fingers.
+    """
+    nv = joint_group.shape[0]
+    k = fingers.shape[0]
+    ns_max = nv + 2
+    rs_max = 2 * nv + n_rows
+    cols = iwork[:ns_max]
+    rows = iwork[ns_max : ns_max + rs_max]
+    sub_iwork = iwork[ns_max + rs_max :]
+    status = OPTIMAL
+    iterations = 0
+    objective = 0.0
+    for g in range(m):
+        ns = 0
+        for a in range(nv):
+            if joint_group[a] == g:
+                cols[ns] = a
+                ns += 1
+        if ns == 0:
+            continue
+        joints = ns
+        contact = -1
+        for c in range(k):
+            if fingers[c] == g:
+                contact = c
+        cols[ns] = nv + g  # its joint-limit slack
+        ns += 1
+        if contact >= 0:
+            cols[ns] = nv + m + contact  # its friction slack
+            ns += 1
+        rs = 0
+        for half in range(2):
+            for i in range(joints):
+                rows[rs] = half * nv + cols[i]
+                rs += 1
+        if contact >= 0:
+            for r in range(n_rows):
+                rows[rs] = 2 * nv + contact * n_rows + r
+                rs += 1
+        o = 0
+        sub_P = work[o : o + ns * ns].reshape((ns, ns))
+        o += ns * ns
+        sub_q = work[o : o + ns]
+        sub_lb = work[o + ns : o + 2 * ns]
+        sub_ub = work[o + 2 * ns : o + 3 * ns]
+        sub_x = work[o + 3 * ns : o + 4 * ns]
+        o += 4 * ns
+        sub_G = work[o : o + rs * ns].reshape((rs, ns))
+        o += rs * ns
+        sub_h = work[o : o + rs]
+        o += rs
+        for i in range(ns):
+            ci = cols[i]
+            for j in range(ns):
+                sub_P[i, j] = P[ci, cols[j]]
+            sub_q[i] = qvec[ci]
+            sub_lb[i] = lb[ci]
+            sub_ub[i] = ub[ci]
+        for r in range(rs):
+            row = rows[r]
+            for j in range(ns):
+                sub_G[r, j] = G[row, cols[j]]
+            sub_h[r] = h[row]
+        solved, its, value = solve_dense(
+            sub_P, sub_q, sub_G, sub_h, sub_lb, sub_ub, sub_x, work[o:], sub_iwork, tol, max_iter
+        )
+        iterations += its
+        if solved != OPTIMAL:
+            if status == OPTIMAL:
+                status = solved
+            objective = np.nan
+            continue
+        objective += value
+        for i in range(ns):
+            x[cols[i]] = sub_x[i]
+    if status != OPTIMAL:
+        objective = np.nan
+    return status, iterations, objective
 
 
 @kernel
@@ -436,11 +574,12 @@ def step_layout(
 
     Returns:
         (ints, n, r, size): ``ints`` = offsets, n_faces, n, k, fingers, joint_group,
-        then room for the solver's integer workspace and :func:`assemble`'s (nv);
-        n = nv + m + k variables, r = 2 nv + k (n_faces + 2) rows. The float array of
-        the same step (``size`` entries) holds the QP's arrays, flat (P, q, G, h, lb,
-        ub: :func:`qp_size` entries), the solver's workspace, the contact normals (k, 3)
-        and :func:`assemble`'s scratch (:func:`scratch_size`).
+        then room for the solver's integer workspace, :func:`assemble`'s (nv) and
+        :func:`solve_separable`'s; n = nv + m + k variables, r = 2 nv + k (n_faces + 2)
+        rows. The float array of the same step (``size`` entries) holds the QP's arrays,
+        flat (P, q, G, h, lb, ub: :func:`qp_size` entries), the solver's workspace, the
+        contact normals (k, 3), :func:`assemble`'s scratch (:func:`scratch_size`) and
+        :func:`solve_separable`'s (:func:`separable_size`).
     """
     k = fingers.shape[0]
     nv = joint_group.shape[0]
@@ -450,9 +589,10 @@ def step_layout(
         [np.asarray(offsets, dtype=np.int64), [n_faces, n, k], fingers, joint_group]
     )
     work, iwork = workspace(n, r)
-    ints = np.concatenate([head, iwork, np.zeros(nv)]).astype(np.int64)
+    separable_floats, separable_ints = separable_size(nv, n_faces + 2)
+    ints = np.concatenate([head, iwork, np.zeros(nv + separable_ints)]).astype(np.int64)
     size = qp_size(n, r) + work.shape[0] + 3 * k + scratch_size(nv, k, n_faces)
-    return ints, n, r, size
+    return ints, n, r, size + separable_floats
 
 
 @kernel
@@ -507,6 +647,8 @@ def solve_step(
     o = qp_size(n, r)
     n_work = 3 * n * n + 5 * n + r  # the solver's workspace
     i_work = 9 + k + nv  # where its integer workspace starts
+    n_scratch = scratch_size(nv, k, n_faces)
+    separable_floats, separable_ints = separable_size(nv, n_faces + 2)
     if (
         forces.shape[0] != m
         or forces.shape[1] != 3
@@ -515,17 +657,21 @@ def solve_step(
         or external_torque.shape[0] != nv
         or state.shape[0] < s_m + nv * nv
         or out.shape[0] != n + nv
-        or ints.shape[0] < i_work + 3 * n + r + nv
-        or floats.shape[0] < o + n_work + 3 * k + scratch_size(nv, k, n_faces)
+        or ints.shape[0] < i_work + 3 * n + r + nv + separable_ints
+        or floats.shape[0] < o + n_work + 3 * k + n_scratch + separable_floats
     ):
         return INVALID_SHAPE, 0, 0, np.nan, np.nan, np.nan
     fingers = ints[9 : 9 + k]
     joint_group = ints[9 + k : i_work]
     iwork = ints[i_work : i_work + 3 * n + r]
     joints = ints[i_work + 3 * n + r : i_work + 3 * n + r + nv]
+    separable_iwork = ints[i_work + 3 * n + r + nv :]
     work = floats[o : o + n_work]
-    contact_normals = floats[o + n_work : o + n_work + 3 * k].reshape((k, 3))
-    scratch = floats[o + n_work + 3 * k :]
+    o += n_work
+    contact_normals = floats[o : o + 3 * k].reshape((k, 3))
+    o += 3 * k
+    scratch = floats[o : o + n_scratch]
+    separable_work = floats[o + n_scratch :]
     total = 0.0
     for i in range(m):
         total += forces[i, 0] + forces[i, 1] + forces[i, 2]
@@ -578,9 +724,15 @@ def solve_step(
     if status != OK:
         return status, 0, 0, np.nan, np.nan, np.nan
     x = out[:n]
-    solved, iterations, objective = solve_dense(
-        P, qvec, G, h, lb, ub, x, work, iwork, tol, max_iter
-    )
+    if _block_diagonal(M, joint_group):  # one QP per finger (solve_separable)
+        solved, iterations, objective = solve_separable(
+            P, qvec, G, h, lb, ub, x, joint_group, fingers, m, n_faces + 2,
+            separable_work, separable_iwork, tol, max_iter,
+        )  # fmt: skip
+    else:
+        solved, iterations, objective = solve_dense(
+            P, qvec, G, h, lb, ub, x, work, iwork, tol, max_iter
+        )
     slack = 0.0
     for a in range(nv, n):
         slack = max(slack, x[a])

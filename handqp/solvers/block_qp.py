@@ -49,6 +49,7 @@ from handqp.solvers.block_kernel import (
     assemble,
     pack_parameters,
     qp_size,
+    scratch_size,
     step_layout,
 )
 from handqp.solvers.goldfarb_idnani import workspace as goldfarb_idnani_workspace
@@ -88,8 +89,11 @@ class _Shape:
         self.floats = np.zeros(total)
         self.buffer = self.floats[:size]
         # assemble's workspace, where the compiled step keeps it (step_layout's order)
-        self.scratch = self.floats[size + goldfarb_idnani_workspace(n, r)[0].shape[0] + 3 * k :]
-        self.joints = self.ints[-nv:]
+        work, iwork = goldfarb_idnani_workspace(n, r)
+        start = size + work.shape[0] + 3 * k
+        self.scratch = self.floats[start : start + scratch_size(nv, k, n_rows - 2)]
+        start = 9 + k + nv + iwork.shape[0]
+        self.joints = self.ints[start : start + nv]
         o = n * n
         self.P = self.buffer[:o].reshape(n, n)
         self.q = self.buffer[o : o + n]
