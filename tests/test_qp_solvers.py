@@ -31,9 +31,9 @@ from handqp.solvers import (
 BACKENDS = available_backends()
 N_PROBLEMS = 240
 # proxsuite's real-time iteration cap (1e3) falls back on problems of both tables; at
-# its eps_abs of 1e-9 one closed-loop problem needs more than 1e5 iterations, at 1e-8
-# none (while on the random table 1e-8 leaves u 1.1e-6 off)
-SETTINGS = {"proxsuite": {"max_iter": 100_000}}
+# its eps_abs of 1e-9 one problem of each table needs more than 1e5 iterations, at 1e-8
+# none (u within 1.4e-7 of DAQP's on the random table)
+SETTINGS = {"proxsuite": {"max_iter": 100_000, "eps_abs": 1e-8}}
 CLOSED_LOOP_SETTINGS = {"proxsuite": {"max_iter": 100_000, "eps_abs": 1e-8}}
 
 
@@ -80,12 +80,17 @@ def test_problem_table_has_active_constraints():
 
 def _closed_loop_table() -> list[QPProblem]:
     """QPs of two closed-loop QP-triangle episodes in MuJoCo (approach, squeeze, lift
-    and carry): every 30th of the first 4500 steps with the real torque limits, every
-    40th of the first 6000 with 60 % of them (where the limits and the slack bind)."""
+    and carry): every 30th of the first 4500 steps with the real torque limits and the
+    default (soft) friction rows, every 40th of the first 6000 with 60 % of the torque
+    limits and nearly hard friction rows (where the limits and the slack bind)."""
     problems = []
-    for variant, steps, every in (("nominal", 4500, 30), ("torque-0.6", 6000, 40)):
+    for variant, steps, every, weight in (
+        ("nominal", 4500, 30, None),
+        ("torque-0.6", 6000, 40, 1e2),
+    ):
         hand = VARIANTS[variant].hand()
-        controller = make_controller(hand, inner="qp", grasp="triangle")
+        options = {} if weight is None else {"friction_slack_weight": weight}
+        controller = make_controller(hand, inner="qp", grasp="triangle", **options)
         sim = Simulator(hand)
         observation = sim.reset()
         controller.reset(sample_trajectory(np.random.default_rng(3)))

@@ -56,7 +56,7 @@ CONFIGS: dict[str, ControllerConfig] = {
         ControllerConfig("qp-chuck", "qp", "chuck", "linear"),
         # ablations of the QP: DESIGN.md 3.2's Cartesian metric with a 4-face pyramid
         # and equal slack weights (the first QP shipped), the Cartesian metric with the
-        # default pyramid and weights, the QP without its grasp term, and with soft grasp
+        # default pyramid and weights, the QP without its grasp term, and with hard grasp
         # rows
         ControllerConfig(
             "qp-triangle-cartesian",
@@ -69,10 +69,10 @@ CONFIGS: dict[str, ControllerConfig] = {
             "qp-triangle-cartesian8", "qp", "triangle", "linear", {"metric": "cartesian"}
         ),
         ControllerConfig("qp-triangle-nograsp", "qp", "triangle", "linear", {"grasp_term": False}),
-        # the friction and normal-force rows as a soft preference: 1 N of violation costs
-        # what 0.1 N m of torque change does (defaults: 1e2, all but hard)
+        # the friction and normal-force rows nearly hard (the former default:
+        # 1 N of violation costs what 10 N m of torque change does; default 1e-2, soft)
         ControllerConfig(
-            "qp-triangle-softgrasp", "qp", "triangle", "linear", {"friction_slack_weight": 0.01}
+            "qp-triangle-hardgrasp", "qp", "triangle", "linear", {"friction_slack_weight": 1e2}
         ),
     )
 }

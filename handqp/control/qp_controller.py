@@ -134,11 +134,14 @@ class QPInnerMap:
             prediction (see :class:`~handqp.constraints.JointLimit`).
         slack_weight: penalty weight of the joint-limit rows' slack [1/(N m)^2].
         friction_slack_weight: penalty weight of the friction and normal-force rows'
-            slack [1/N^2]. The joint limits weigh far more (1e5 against 1e2): where the
-            two conflict the QP gives up squeeze, not joint range (on benchmark seed 5
-            equal weights of 1e5 let the QP push a joint 7.4 mrad past its limit at
-            full torque to hold a normal force; these weights: 0.5 mrad over the same
-            first 4000 steps).
+            slack [1/N^2]: soft rows by default, 1 N of violation costing what 0.1 N m
+            of torque change costs. Harder rows (1e2) cost reward: over 150 benchmark
+            seeds (10-159) they trailed the pseudo-inverse by 648-1006 on average and
+            dropped the cube more often, the soft rows by 77-240 (even within the
+            paired 95 % intervals on seeds 60-159), with every joint within 1e-3 rad of
+            its limits either way; the slack reports how far a step leaves the
+            pyramid. The joint limits weigh far more (1e5): where the two conflict the
+            QP gives up squeeze, not joint range.
         contact_damping: epsilon [m^2] of the contact map D.
         closed_form_first: first compute the unconstrained minimiser and return it
             when it is feasible (exact). Off by default: the unconstrained minimiser
@@ -178,7 +181,7 @@ class QPInnerMap:
         joint_margin: float = 0.002,
         joint_braking: float = 0.5,
         slack_weight: float = 1e5,
-        friction_slack_weight: float = 1e2,
+        friction_slack_weight: float = 1e-2,
         contact_damping: float = 1e-10,
         grasp_term: bool = True,
         closed_form_first: bool = False,

@@ -225,11 +225,12 @@ def solve_separable(
 
     Finger g's QP takes those columns and the rows that hold them (its joints' upper
     and lower joint-limit rows, its contact's friction rows), in their order in the
-    whole QP; each solve is the dense solver's on a fifth of the rows and a third of the
-    columns of the TriFingerPro's grasp step, about half its cost. The solution is the
-    whole QP's (strictly convex: one optimum), and since the whole QP's products with
-    the other fingers' variables only add exact zeros, the iterates are the same
-    numbers (equal bit for bit on the closed-loop states of benchmarks/step_timing.py).
+    whole QP; on the TriFingerPro's grasp step each is the dense solver on a third of
+    the rows and of the columns, and the three cost about half the whole solve. The
+    solution is the whole QP's (strictly convex: one optimum), and the iterates are the
+    same numbers: in the whole solve the other fingers' entries only add exact zeros,
+    and its Givens rotations against a zero entry are exact swaps (x equal bit for bit
+    on the 4000 states of benchmarks/step_timing.py and in the tests).
 
     Args:
         P, qvec, G, h, lb, ub: the whole QP (:func:`solve_step`'s layout: nv torques,
