@@ -7,7 +7,9 @@ states in one run (the machine is shared and noisy), in a new random order at ea
 step, so the ratios are side by side. The states follow a smooth closed-loop-like trajectory of the
 TriFingerPro around its default pose, with seed-like Cartesian commands (a squeeze
 ``k_into n`` plus a PID-like term); the grasp is held on alternate segments, with
-contact normals fixed per segment as the state machine would.
+contact normals fixed per segment as the state machine would. After the run it counts
+the machine's own hiccups (clock gaps over 100 us per second in a loop that only reads
+the clock), which set a floor under any p99 of a step this short.
 
 Usage::
 
@@ -77,6 +79,20 @@ def trajectory(
     return cases
 
 
+def clock_gaps(seconds: float = 1.0, threshold: float = 100e-6) -> float:
+    """Gaps longer than ``threshold`` [s] per second in a loop that only reads the
+    clock: the machine's own hiccups (preemption, interrupts, the hypervisor), which set
+    a floor under any p99 of a step a few tens of microseconds long."""
+    gaps = 0
+    now = time.perf_counter()
+    end = now + seconds
+    while now < end:
+        last = now
+        now = time.perf_counter()
+        gaps += now - last > threshold
+    return gaps / seconds
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=4000)
@@ -129,11 +145,13 @@ def main() -> None:
             taus[n][k] = result.tau
             fallbacks[n] += result.fallback
     gc.enable()
+    noise = clock_gaps()
     grasp = np.array([c[2].grasp_held for c in cases])
     print(
         f"TriFingerPro, {len(cases)} steps, cube error <= {args.error} m, "
         "one step = hand.state + inner map [us]"
     )
+    print(f"machine noise after the run: {noise:.0f} clock gaps > 100 us per second")
     for label, mask in (("grasp off", ~grasp), ("grasp on", grasp), ("all", grasp | ~grasp)):
         base = np.median(times["pinv"][mask])
         print(f"\n{label} ({mask.sum()} steps)")
