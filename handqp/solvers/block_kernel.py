@@ -140,6 +140,18 @@ def _block_diagonal(M: np.ndarray, group: np.ndarray) -> bool:
 
 
 @kernel
+def _joints_of(group: np.ndarray, g: int, out: np.ndarray) -> int:
+    """Write the joints of finger g (those with ``group`` == g) into out, in order;
+    returns how many."""
+    size = 0
+    for a in range(group.shape[0]):
+        if group[a] == g:
+            out[size] = a
+            size += 1
+    return size
+
+
+@kernel
 def _inertia_inverse(
     M: np.ndarray, group: np.ndarray, out: np.ndarray, work: np.ndarray, joints: np.ndarray
 ) -> bool:
@@ -165,11 +177,7 @@ def _inertia_inverse(
         _cholesky_solve(L, out)
         return True
     for g in range(n_groups):
-        size = 0
-        for a in range(nv):
-            if group[a] == g:
-                joints[size] = a
-                size += 1
+        size = _joints_of(group, g, joints)
         if size == 0:
             continue
         sq = size * size
@@ -255,11 +263,7 @@ def solve_separable(
     iterations = 0
     objective = 0.0
     for g in range(m):
-        ns = 0
-        for a in range(nv):
-            if joint_group[a] == g:
-                cols[ns] = a
-                ns += 1
+        ns = _joints_of(joint_group, g, cols)
         if ns == 0:
             continue
         joints = ns
