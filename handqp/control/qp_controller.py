@@ -135,13 +135,13 @@ class QPInnerMap:
         slack_weight: penalty weight of the joint-limit rows' slack [1/(N m)^2].
         friction_slack_weight: penalty weight of the friction and normal-force rows'
             slack [1/N^2]: soft rows by default, 1 N of violation costing what 0.1 N m
-            of torque change costs. Harder rows (1e2) cost reward: over 150 benchmark
-            seeds (10-159) they trailed the pseudo-inverse by 648-1006 on average and
-            dropped the cube more often, the soft rows by 77-240 (even within the
-            paired 95 % intervals on seeds 60-159), with every joint within 1e-3 rad of
-            its limits either way; the slack reports how far a step leaves the
-            pyramid. The joint limits weigh far more (1e5): where the two conflict the
-            QP gives up squeeze, not joint range.
+            of torque change costs. Harder rows (1e2) cost reward: on three sets of 50
+            benchmark seeds (10-159) they trailed the pseudo-inverse by 647-1006 on
+            average, the soft rows by 106-240 (even within the paired 95 % intervals
+            on all three) with fewer drops, every joint within 1e-3 rad of its limits
+            in 150 of 150 episodes (hard rows 149); the slack reports how far a step
+            leaves the pyramid. The joint limits weigh far more (1e5): where the two
+            conflict the QP gives up squeeze, not joint range.
         contact_damping: epsilon [m^2] of the contact map D.
         closed_form_first: first compute the unconstrained minimiser and return it
             when it is feasible (exact). Off by default: the unconstrained minimiser

@@ -568,9 +568,9 @@ _STEP_SIGNATURE = (
 
 def step_layout(
     offsets: np.ndarray, n_faces: int, fingers: np.ndarray, joint_group: np.ndarray, m: int
-) -> tuple[np.ndarray, int, int, int]:
-    """The integer array :func:`solve_step` reads its sizes from, (n, r) and the length of
-    its float array.
+) -> tuple[np.ndarray, int, int, int, slice, slice]:
+    """The integer array :func:`solve_step` reads its sizes from, (n, r), the length of
+    its float array and where :func:`assemble`'s workspace lies in the two.
 
     Args:
         offsets: :meth:`HandModel._state_offsets` (6,); n_faces: faces of the pyramid;
@@ -578,13 +578,15 @@ def step_layout(
         (nv,); m: fingers.
 
     Returns:
-        (ints, n, r, size): ``ints`` = offsets, n_faces, n, k, fingers, joint_group,
-        then room for the solver's integer workspace, :func:`assemble`'s (nv) and
-        :func:`solve_separable`'s; n = nv + m + k variables, r = 2 nv + k (n_faces + 2)
-        rows. The float array of the same step (``size`` entries) holds the QP's arrays,
-        flat (P, q, G, h, lb, ub: :func:`qp_size` entries), the solver's workspace, the
-        contact normals (k, 3), :func:`assemble`'s scratch (:func:`scratch_size`) and
-        :func:`solve_separable`'s (:func:`separable_size`).
+        (ints, n, r, size, scratch, joints): ``ints`` = offsets, n_faces, n, k, fingers,
+        joint_group, then room for the solver's integer workspace, :func:`assemble`'s
+        (nv: ``ints[joints]``) and :func:`solve_separable`'s; n = nv + m + k variables,
+        r = 2 nv + k (n_faces + 2) rows. The float array of the same step (``size``
+        entries) holds the QP's arrays, flat (P, q, G, h, lb, ub: :func:`qp_size`
+        entries), the solver's workspace, the contact normals (k, 3), :func:`assemble`'s
+        scratch (:func:`scratch_size` entries: ``floats[scratch]``) and
+        :func:`solve_separable`'s (:func:`separable_size`), in this order, as
+        :func:`solve_step` reads them.
     """
     k = fingers.shape[0]
     nv = joint_group.shape[0]
@@ -596,8 +598,10 @@ def step_layout(
     work, iwork = workspace(n, r)
     separable_floats, separable_ints = separable_size(nv, n_faces + 2)
     ints = np.concatenate([head, iwork, np.zeros(nv + separable_ints)]).astype(np.int64)
-    size = qp_size(n, r) + work.shape[0] + 3 * k + scratch_size(nv, k, n_faces)
-    return ints, n, r, size + separable_floats
+    start = qp_size(n, r) + work.shape[0] + 3 * k
+    scratch = slice(start, start + scratch_size(nv, k, n_faces))
+    joints = slice(head.shape[0] + iwork.shape[0], head.shape[0] + iwork.shape[0] + nv)
+    return ints, n, r, scratch.stop + separable_floats, scratch, joints
 
 
 @kernel

@@ -49,10 +49,8 @@ from handqp.solvers.block_kernel import (
     assemble,
     pack_parameters,
     qp_size,
-    scratch_size,
     step_layout,
 )
-from handqp.solvers.goldfarb_idnani import workspace as goldfarb_idnani_workspace
 from handqp.solvers.qp_problem import QPProblem
 
 if TYPE_CHECKING:
@@ -83,17 +81,16 @@ class _Shape:
         self.fingers = np.array(fingers, dtype=np.int64)
         # the compiled step's layout: its sizes and integer workspace in one array, the
         # QP's arrays (P, q, G, h, lb, ub) and the solver's workspace in another
-        self.ints, n, r, total = step_layout(offsets, n_rows - 2, self.fingers, joint_group, m)
+        self.ints, n, r, total, scratch, joints = step_layout(
+            offsets, n_rows - 2, self.fingers, joint_group, m
+        )
         self.n, self.r = n, r
         size = qp_size(n, r)
         self.floats = np.zeros(total)
         self.buffer = self.floats[:size]
-        # assemble's workspace, where the compiled step keeps it (step_layout's order)
-        work, iwork = goldfarb_idnani_workspace(n, r)
-        start = size + work.shape[0] + 3 * k
-        self.scratch = self.floats[start : start + scratch_size(nv, k, n_rows - 2)]
-        start = 9 + k + nv + iwork.shape[0]
-        self.joints = self.ints[start : start + nv]
+        # assemble's workspace, where the compiled step keeps it
+        self.scratch = self.floats[scratch]
+        self.joints = self.ints[joints]
         o = n * n
         self.P = self.buffer[:o].reshape(n, n)
         self.q = self.buffer[o : o + n]
