@@ -43,6 +43,18 @@ def random_case(
     return state, command
 
 
+def tips_command(state: object, grasp: bool) -> CartesianCommand:
+    """0.3 N along every axis at each tip, contacts at the tips with normals straight
+    down (the command of the singular-configuration tests)."""
+    return CartesianCommand(
+        forces=np.full((3, 3), 0.3),
+        grasp_held=grasp,
+        contact_points=state.tip_positions,
+        contact_normals=np.tile([0.0, 0.0, -1.0], (3, 1)),
+        cube_position=state.tip_positions.mean(axis=0),
+    )
+
+
 def four_finger_hand() -> HandModel:
     """A synthetic hand: four fingers of 4 revolute joints (abduction + 3 flexion)."""
     model = pin.Model()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from qp_cases import four_finger_hand, random_case
+from qp_cases import four_finger_hand, random_case, tips_command
 
 from handqp.control.command import CartesianCommand
 from handqp.control.pseudo_inverse import PseudoInverseController
@@ -96,15 +96,8 @@ def test_singular_configuration(pro):
     q = pro.q_default.copy()
     q[0:3] = 0.0  # finger 0 stretched: its Jacobian loses rank
     state = pro.state(q)
-    normals = np.tile([0.0, 0.0, -1.0], (3, 1))
     for grasp in (False, True):
-        command = CartesianCommand(
-            forces=np.full((3, 3), 0.3),
-            grasp_held=grasp,
-            contact_points=state.tip_positions,
-            contact_normals=normals,
-            cube_position=state.tip_positions.mean(axis=0),
-        )
+        command = tips_command(state, grasp)
         for solver in BACKENDS:
             result = QPInnerMap(pro, solver).torque(state, command)
             assert np.all(np.isfinite(result.tau)) and np.all(np.abs(result.tau) <= pro.tau_max)

@@ -8,11 +8,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from qp_cases import random_case
+from qp_cases import random_case, tips_command
 
 import handqp
 from handqp.bench.configs import VARIANTS
-from handqp.control.command import CartesianCommand
 from handqp.control.controller import make_controller
 from handqp.control.qp_controller import QPInnerMap
 from handqp.errors import NoSolutionFound, SolverNotFound
@@ -259,14 +258,8 @@ def test_block_assembly_equals_the_generic_build_at_a_singular_finger(pro):
     for bend in (0.0, 1e-4, 0.003, 0.01, 0.03):
         q[0:3] = bend
         state = pro.state(q)
-        normals = np.tile([0.0, 0.0, -1.0], (3, 1))
-        command = CartesianCommand(
-            forces=np.full((3, 3), 0.3),
-            grasp_held=True,
-            contact_points=state.tip_positions,
-            contact_normals=normals,
-            cube_position=state.tip_positions.mean(axis=0),
-        )
+        command = tips_command(state, grasp=True)
+        normals = command.contact_normals
         J0 = state.tip_jacobians[0]
         damped += np.linalg.eigvalsh(J0 @ J0.T)[0] < 0.02**2  # the variable damping is on
         contacts = qp.contact_map(state, command)
