@@ -6,6 +6,8 @@ strict: true
 
 theme:
   name: material
+  # the site ships its own fonts (the system's): no request leaves the page
+  font: false
   features:
     - content.code.copy
     - navigation.sections
@@ -35,6 +37,7 @@ nav:
 
 hooks:
   - docs/hooks.py
+  - docs/math_hook.py
 
 markdown_extensions:
   - admonition
@@ -48,9 +51,6 @@ markdown_extensions:
       base_path: [".", "docs/examples"]
       check_paths: true
 
-extra_javascript:
-  - javascripts/mathjax.js
-  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
 
 plugins:
   - search
