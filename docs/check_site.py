@@ -33,9 +33,9 @@ class _Page(HTMLParser):
         if tag == "math":
             self.math += 1
         link = values.get("src") if tag == "script" else None
-        if tag == "link" and (values.get("rel") or "") in ("stylesheet", "preload", "modulepreload"):
+        if tag == "link" and values.get("rel") in ("stylesheet", "preload", "modulepreload"):
             link = values.get("href")
-        if link and (link.startswith(("http:", "https:", "//"))):
+        if link and link.startswith(("http:", "https:", "//")):
             self.external.append(f"<{tag}> {link}")
         if tag in _HIDDEN:
             self._hidden += 1
@@ -61,10 +61,18 @@ def rendered_dom(page: Path) -> str:
     if browser is None:
         raise SystemExit("check_site: chromium not found (Debian package 'chromium')")
     command = [
-        browser, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync",
-        "--host-resolver-rules=MAP * ~NOTFOUND", "--virtual-time-budget=5000",
-        "--dump-dom", page.resolve().as_uri(),
+        browser,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--host-resolver-rules=MAP * ~NOTFOUND",
+        "--virtual-time-budget=5000",
+        "--dump-dom",
+        page.resolve().as_uri(),
     ]
     done = subprocess.run(command, capture_output=True, text=True, timeout=120, check=False)
     if done.returncode != 0 or "<html" not in done.stdout:
@@ -86,7 +94,7 @@ def problems(site: Path) -> list[str]:
     for delimiter in ("\\(", "\\["):
         if delimiter in text:
             k = text.index(delimiter)
-            found.append(f"{MATH_PAGE}: raw LaTeX in the rendered text: {text[k:k + 40]!r}")
+            found.append(f"{MATH_PAGE}: raw LaTeX in the rendered text: {text[k : k + 40]!r}")
     if dom.math == 0:
         found.append(f"{MATH_PAGE}: no rendered math (no <math> element)")
     return found

@@ -25,7 +25,8 @@ def render_math(page_html: str) -> str:
         return convert(html.unescape(match.group(1)), display="inline")
 
     def display(match: re.Match[str]) -> str:
-        return f'<div class="math-display">{convert(html.unescape(match.group(1)), display="block")}</div>'
+        mathml = convert(html.unescape(match.group(1)), display="block")
+        return f'<div class="math-display">{mathml}</div>'
 
     return _INLINE.sub(inline, _DISPLAY.sub(display, page_html))
 
