@@ -77,3 +77,23 @@ class NoSolutionFound(HandQPError):
         self.problem = problem
         self.status = status
         super().__init__(message)
+
+
+class OutputError(HandQPError):
+    """An output file or folder cannot be written (missing, a file, read-only, disk full)."""
+
+
+class InvalidLogFile(HandQPError):
+    """An episode log file (``.npz``) is missing, damaged, or has wrong keys, shapes or dtypes."""
+
+
+class DamagedEpisodeFile(HandQPError):
+    """A stored benchmark episode (``seed<N>.json``) cannot be read or is incomplete."""
+
+
+class FolderLocked(HandQPError):
+    """Another ``handqp bench`` holds the lock on the output folder."""
+
+
+class BenchmarkInterrupted(HandQPError):
+    """The benchmark was interrupted (Ctrl-C); the finished episodes are kept."""

@@ -18,7 +18,11 @@ import pinocchio as pin
 from handqp.errors import InvalidFrame, InvalidInput, InvalidLimits
 from handqp.hand_state import HandState
 
-__all__ = ["HandModel"]
+__all__ = ["ABSURD_SPEED_FACTOR", "HandModel"]
+
+ABSURD_SPEED_FACTOR = 10.0
+"""A joint speed above this multiple of the joint's ``v_max`` is refused by
+:meth:`HandModel.state` (the controller counts it as an invalid observation)."""
 
 
 def _limit_vector(value: float | Sequence[float] | np.ndarray, n: int, name: str) -> np.ndarray:
@@ -64,10 +68,30 @@ class HandModel:
                 f"HandModel needs a fixed-base hand with one-DoF joints (nq == nv), "
                 f"got nq={model.nq}, nv={model.nv}"
             )
-        if isinstance(tip_frames, str) or len(tip_frames) == 0:
+        if model.nv < 1:
+            raise InvalidInput(
+                f"HandModel needs at least one joint, the model {model.name!r} has none"
+            )
+        if (
+            isinstance(tip_frames, str)
+            or not isinstance(tip_frames, Sequence)
+            or len(tip_frames) == 0
+            or not all(isinstance(f, str) for f in tip_frames)
+        ):
             raise InvalidInput(
                 f"tip_frames must be a non-empty sequence of frame names, got {tip_frames!r}"
             )
+        repeated = sorted({f for f in tip_frames if list(tip_frames).count(f) > 1})
+        if repeated:
+            raise InvalidInput(
+                f"tip_frames must name each fingertip once, {', '.join(repeated)} repeats"
+            )
+        if isinstance(tip_radius, bool) or not isinstance(
+            tip_radius, int | float | np.integer | np.floating
+        ):
+            raise InvalidInput(f"tip_radius must be a number [m], got {tip_radius!r}")
+        if not (math.isfinite(float(tip_radius)) and 0 <= tip_radius <= 1):
+            raise InvalidInput(f"tip_radius must be in [0, 1] m, got {tip_radius}")
         self.model = model
         self.data = model.createData()
         self._nv = int(model.nv)
@@ -98,6 +122,9 @@ class HandModel:
             raise InvalidLimits(
                 f"v_max and tau_max must be positive, got {self.v_max} and {self.tau_max}"
             )
+        # a joint speed beyond this is no measurement (see state())
+        self._speed_bound = ABSURD_SPEED_FACTOR * self.v_max
+        self._speed_bound_min = float(self._speed_bound.min())
         self.lower_triangle = np.tril_indices(nv, -1)
         self.joint_names = [model.names[j] for j in range(1, model.njoints)]
         # Velocity indices of the joints that move each fingertip (its kinematic support).
@@ -171,9 +198,17 @@ class HandModel:
     ) -> HandModel:
         """Build a hand from a URDF file; keyword arguments as for :class:`HandModel`."""
         path = Path(urdf_path)
+        if path.is_dir():
+            raise InvalidInput(f"URDF path {str(path)!r} is a folder; give the .urdf file")
         if not path.is_file():
             raise InvalidInput(f"URDF file {str(path)!r} does not exist")
-        model = pin.buildModelFromUrdf(str(path))
+        try:
+            model = pin.buildModelFromUrdf(str(path))
+        except (ValueError, RuntimeError) as err:
+            reason = " ".join(str(err).split())[:200]
+            raise InvalidInput(
+                f"URDF file {str(path)!r} cannot be parsed as a robot model: {reason}"
+            ) from err
         return cls(model, tip_frames, urdf_path=path, **kwargs)  # type: ignore[arg-type]
 
     @property
@@ -213,10 +248,30 @@ class HandModel:
     def state(
         self, q: Sequence[float] | np.ndarray, dq: Sequence[float] | np.ndarray | None = None
     ) -> HandState:
-        """Compute everything a controller needs at (q, dq), once: see :class:`HandState`."""
+        """Compute everything a controller needs at (q, dq), once: see :class:`HandState`.
+
+        Raises:
+            InvalidInput: ``q`` or ``dq`` is not a finite vector of shape (nv,), or a
+                joint speed exceeds :data:`ABSURD_SPEED_FACTOR` times its ``v_max``.
+        """
         q = self.check_vector(q, "q")
-        dq = np.zeros(self._nv) if dq is None else self.check_vector(dq, "dq")
+        if dq is None:
+            dq = np.zeros(self._nv)
+        else:
+            dq = self.check_vector(dq, "dq")
+            # one scalar test against the smallest bound; per joint only beyond it
+            if max(map(abs, dq.tolist())) > self._speed_bound_min:
+                self._check_speeds(dq)
         return HandState.compute(self, q, dq)
+
+    def _check_speeds(self, dq: np.ndarray) -> None:
+        over = np.flatnonzero(np.abs(dq) > self._speed_bound)
+        if over.size:
+            j = int(over[0])
+            raise InvalidInput(
+                f"dq[{j}] = {dq[j]:.3g} rad/s is more than {ABSURD_SPEED_FACTOR:g} x the "
+                f"joint's speed limit ({self.v_max[j]:g} rad/s): not a usable measurement"
+            )
 
     def tip_positions(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
         """Fingertip positions in the world frame, shape (n_fingers, 3) [m]."""

@@ -6,11 +6,36 @@ MuJoCo, a robot driver can fill it from the real hand.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Observation"]
+from handqp.errors import InvalidInput
+
+__all__ = ["Observation", "check_step"]
+
+
+def check_step(step: object) -> int:
+    """``step`` as the control step index it must be: an integer >= 0.
+
+    An integral float (``5.0``) counts as an integer.
+
+    Raises:
+        InvalidInput: ``step`` is not a non-negative integer (NaN, inf, 2.5, -1, None).
+    """
+    if type(step) is int and step >= 0:
+        return step
+    if isinstance(step, int | np.integer) and not isinstance(step, bool) and step >= 0:
+        return int(step)
+    if (
+        isinstance(step, float | np.floating)
+        and math.isfinite(step)
+        and step >= 0
+        and float(step).is_integer()
+    ):
+        return int(step)
+    raise InvalidInput(f"observation.step must be an integer >= 0, got {step!r}")
 
 
 @dataclass(frozen=True)

@@ -67,9 +67,9 @@ def plot_tip_forces(
 
 
 def plot_torques(ax: Axes, log: EpisodeLog, tau_max: np.ndarray | float | None = None) -> None:
-    """Torque command of every joint [N m] over time, with the limits +-tau_max dashed."""
-    for j in range(log.tau.shape[1]):
-        ax.plot(log.t, log.tau[:, j], lw=0.5)
+    """Applied torque of every joint [N m] over time, with the limits +-tau_max dashed."""
+    for j in range(log.tau_applied.shape[1]):
+        ax.plot(log.t, log.tau_applied[:, j], lw=0.5)
     if tau_max is not None:
         limits = np.unique(np.broadcast_to(np.asarray(tau_max, dtype=float), log.tau.shape[1:]))
         for limit in limits.tolist():
@@ -77,7 +77,7 @@ def plot_torques(ax: Axes, log: EpisodeLog, tau_max: np.ndarray | float | None =
             ax.axhline(-limit, color="r", lw=0.8, ls="--")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("tau [N m]")
-    ax.set_title("joint torques (limits dashed)")
+    ax.set_title("applied joint torques (limits dashed)")
 
 
 def plot_cube_path(ax: Axes, log: EpisodeLog, label: str | None = None) -> None:
@@ -149,28 +149,38 @@ def write_episode_plot(
     out: str | Path | None = None,
     tau_max: np.ndarray | float | None = None,
     force_bounds: tuple[float, float] | None = None,
+    log: EpisodeLog | None = None,
 ) -> Path:
-    """Load an episode log (``.npz``) and save :func:`plot_episode` as a PNG.
+    """Load an episode log (``.npz``) and save :func:`plot_episode` as a figure.
 
     Args:
         log_path: the ``.npz`` written by ``handqp run --log``.
-        out: PNG path (default: the log's path with ``.png``).
+        out: figure path; its suffix gives the format (default: the log's path with
+            ``.png``). Written atomically (:func:`handqp.files.write_atomic_with`).
         tau_max: torque limits to draw [N m].
         force_bounds: (f_min, f_max) normal-force bounds to draw [N].
+        log: the log already loaded from ``log_path`` (None: load it).
 
     Returns:
-        The PNG path.
+        The figure's path.
+
+    Raises:
+        InvalidLogFile: the log is missing, damaged or not an episode log.
+        OutputError: the figure cannot be written.
     """
     import matplotlib.pyplot as plt
 
+    from handqp.files import write_atomic_with
     from handqp.sim.episode import EpisodeLog
 
     log_path = Path(log_path)
-    if not log_path.is_file():
-        raise InvalidInput(f"episode log {str(log_path)!r} does not exist")
-    log = EpisodeLog.load(log_path)
+    if log is None:
+        log = EpisodeLog.load(log_path)
     out = log_path.with_suffix(".png") if out is None else Path(out)
     fig = plot_episode(log, tau_max=tau_max, title=log_path.name, force_bounds=force_bounds)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
+    file_format = out.suffix.lstrip(".").lower() or "png"
+    try:
+        write_atomic_with(out, lambda handle: fig.savefig(handle, format=file_format, dpi=90))
+    finally:
+        plt.close(fig)
     return out

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from handqp.bench.comparison import paired_comparisons
+from handqp.errors import InvalidLogFile
+from handqp.files import strict_json, write_atomic, write_atomic_with
 
 __all__ = ["SEED_PAPER_ROWS", "markdown_table", "paired_table", "write_plots", "write_report"]
 
@@ -95,10 +96,21 @@ def paired_table(paired: dict[str, dict[str, dict[str, float]]]) -> str:
     return "\n".join(lines)
 
 
+def _save_figure(fig: object, path: Path) -> Path:
+    return write_atomic_with(path, lambda handle: fig.savefig(handle, format="png", dpi=110))  # type: ignore[attr-defined]
+
+
 def write_plots(
-    out: Path, episodes: Sequence[dict[str, object]], table: dict[str, dict[str, dict[str, object]]]
+    out: Path,
+    episodes: Sequence[dict[str, object]],
+    table: dict[str, dict[str, dict[str, object]]],
+    on_message: Callable[[str], None] | None = None,
 ) -> list[Path]:
-    """Reward per configuration, cost over time and cube path of one episode (PNG)."""
+    """Reward per configuration, cost over time and cube path of one episode (PNG).
+
+    An episode log under ``out/logs`` that cannot be read is named through
+    ``on_message`` and left out of the plot.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -126,8 +138,7 @@ def write_plots(
         ax.set_ylabel("cumulative reward")
         ax.set_title(f"RRC 2021 cumulative reward per configuration ({variant})")
         fig.tight_layout()
-        path = plots / f"reward_{variant}.png"
-        fig.savefig(path, dpi=110)
+        path = _save_figure(fig, plots / f"reward_{variant}.png")
         plt.close(fig)
         paths.append(path)
     logs = sorted((out / "logs").glob("*.npz")) if (out / "logs").is_dir() else []
@@ -137,7 +148,12 @@ def write_plots(
     for variant, files in by_variant.items():
         fig, (ax_cost, ax_path) = plt.subplots(1, 2, figsize=(12, 4.5))
         for p in files:
-            log = EpisodeLog.load(p)
+            try:
+                log = EpisodeLog.load(p)
+            except InvalidLogFile as err:
+                if on_message is not None:
+                    on_message(f"{err}; left out of the plots")
+                continue
             label = p.stem.split("_", 1)[1]
             plot_cost(ax_cost, log, label=label)
             plot_cube_path(ax_path, log, label=label)
@@ -145,8 +161,7 @@ def write_plots(
         ax_cost.legend(fontsize=7)
         ax_path.set_title("cube path (top view) against goals")
         fig.tight_layout()
-        path = plots / f"episode_{variant}.png"
-        fig.savefig(path, dpi=110)
+        path = _save_figure(fig, plots / f"episode_{variant}.png")
         plt.close(fig)
         paths.append(path)
     return paths
@@ -158,22 +173,29 @@ def write_report(
     table: dict[str, dict[str, dict[str, object]]],
     command: str,
     plots: bool = True,
+    on_message: Callable[[str], None] | None = None,
 ) -> dict[str, Path]:
-    """Write ``results.md``, ``results.json`` and the plots into ``out``."""
+    """Write ``results.md``, ``results.json`` (strict JSON, missing values as
+    ``null``) and the plots into ``out``, each file atomically.
+
+    Raises:
+        OutputError: a file cannot be written.
+    """
     out.mkdir(parents=True, exist_ok=True)
     paired = paired_comparisons(episodes)
-    md = out / "results.md"
-    md.write_text(f"Command: `{command}`\n\n" + markdown_table(table) + "\n" + paired_table(paired))
-    js = out / "results.json"
-    js.write_text(
-        json.dumps(
-            {"command": command, "summary": table, "paired": paired, "episodes": list(episodes)},
-            indent=1,
-            default=float,
+    md = write_atomic(
+        out / "results.md",
+        f"Command: `{command}`\n\n" + markdown_table(table) + "\n" + paired_table(paired),
+    )
+    js = write_atomic(
+        out / "results.json",
+        strict_json(
+            {"command": command, "summary": table, "paired": paired, "episodes": list(episodes)}
         )
+        + "\n",
     )
     written = {"markdown": md, "json": js}
     if plots:
-        for k, p in enumerate(write_plots(out, episodes, table)):
+        for k, p in enumerate(write_plots(out, episodes, table, on_message)):
             written[f"plot{k}"] = p
     return written

@@ -2,22 +2,36 @@
 
 Each finished episode is written to ``OUT/episodes/<variant>/<config>/seed<N>.json``
 at once (``<variant>+perturb`` for episodes under the default
-:class:`~handqp.sim.perturbation.Perturbation`), so an interrupted run keeps what it
-finished and a rerun with the same arguments resumes (finished episodes are read back, not rerun).
+:class:`~handqp.sim.perturbation.Perturbation`; see
+:mod:`handqp.bench.episode_file`), so an interrupted run keeps what it finished and
+a rerun with the same arguments resumes: finished episodes are read back, not rerun,
+and a damaged file is set aside and its episode rerun. The files are the same
+whichever executor (:mod:`handqp.bench.executors`) computed them, so a sweep can
+move between the process pool and Ray and resume.
+
+Before any episode runs, every argument is checked, ``OUT`` is created and
+test-written, its free space compared with what the run writes, and ``OUT`` locked
+(:class:`~handqp.bench.folder_lock.FolderLock`). Workers compute; only this process
+writes files, each atomically (:mod:`handqp.files`). The run stops at the first
+error or on Ctrl-C, with the episodes finished so far stored.
 """
 
 from __future__ import annotations
 
-import json
 import math
+import shutil
+import warnings
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from handqp.bench.configs import CONFIGS, DEFAULT_CONFIGS, VARIANTS, variant_trajectory
+from handqp.bench.episode_file import read_episode, set_aside, write_episode
+from handqp.bench.executors import EXECUTORS, ray_available, run_jobs
+from handqp.bench.folder_lock import FolderLock
 from handqp.bench.metrics import (
     joint_limit_excess,
     reward_statistics,
@@ -25,14 +39,56 @@ from handqp.bench.metrics import (
     torque_limit_excess,
 )
 from handqp.control.controller import make_controller
-from handqp.errors import InvalidInput
+from handqp.errors import DamagedEpisodeFile, InvalidInput, OutputError
+from handqp.files import check_writable_folder
+from handqp.rrc.trajectory import EPISODE_LENGTH
 
-__all__ = ["EpisodeJob", "aggregate", "perturbation_rng", "run_benchmark", "run_job"]
+__all__ = [
+    "ENGINES",
+    "MAX_EPISODES",
+    "MAX_SEED",
+    "MAX_STEPS",
+    "EpisodeJob",
+    "aggregate",
+    "check_benchmark_arguments",
+    "perturbation_rng",
+    "run_benchmark",
+    "run_job",
+    "stored_episodes",
+]
+
+ENGINES: tuple[str, ...] = ("mujoco",)
+"""Simulation engines an :class:`EpisodeJob` can name."""
+
+MAX_EPISODES = 100_000
+"""Most episodes per configuration and variant in one benchmark."""
+
+MAX_SEED = 2**32 - 1
+"""Largest trajectory seed (``seed + episodes - 1`` must not exceed it)."""
+
+MAX_STEPS = EPISODE_LENGTH
+"""Most steps per benchmark episode: one RRC 2021 episode (120 000 steps, 2 min)."""
+
+LOG_BYTES_PER_STEP = 600
+"""Upper estimate of a compressed episode log's size per step [bytes] (TriFingerPro)."""
+
+EPISODE_FILE_BYTES = 4096
+"""Upper estimate of one episode file plus its share of the report [bytes]."""
 
 
 @dataclass(frozen=True)
 class EpisodeJob:
-    """One episode of the benchmark."""
+    """One episode of the benchmark: everything a worker needs to run it.
+
+    Attributes:
+        config: name in :data:`~handqp.bench.configs.CONFIGS`.
+        variant: name in :data:`~handqp.bench.configs.VARIANTS`.
+        seed: trajectory seed.
+        steps: control steps.
+        save_log: also return the episode log (written to ``OUT/logs``).
+        perturb: run under the default sim-to-real perturbation.
+        engine: simulation engine, one of :data:`ENGINES`.
+    """
 
     config: str
     variant: str
@@ -40,6 +96,7 @@ class EpisodeJob:
     steps: int
     save_log: bool = False
     perturb: bool = False
+    engine: str = "mujoco"
 
     @property
     def variant_key(self) -> str:
@@ -49,6 +106,14 @@ class EpisodeJob:
     def path(self, out: Path) -> Path:
         """Where this episode's result is written."""
         return out / "episodes" / self.variant_key / self.config / f"seed{self.seed}.json"
+
+    def log_path(self, out: Path) -> Path:
+        """Where this episode's log is written (when :attr:`save_log`)."""
+        return out / "logs" / f"{self.variant_key}_{self.config}_seed{self.seed}.npz"
+
+    def matches(self, stored: dict[str, object]) -> bool:
+        """Whether a stored episode's metrics are this job's (steps and engine)."""
+        return stored.get("steps") == self.steps and stored.get("engine", "mujoco") == self.engine
 
 
 def perturbation_rng(seed: int) -> np.random.Generator:
@@ -60,29 +125,43 @@ PERTURBATION_STREAM = 1
 """Second word of the perturbation seed ``[seed, 1]`` (the trajectory uses ``seed``)."""
 
 
-def run_job(job: EpisodeJob, out: Path | None = None) -> dict[str, object]:
-    """Run one episode and return its metrics (and save its log if asked)."""
-    from handqp.sim import Perturbation, SceneConfig, Simulator, run_episode
+def _simulator(job: EpisodeJob, hand: object) -> object:
+    """The simulator of ``job``: its engine, the variant's scene, the perturbation."""
+    from handqp.sim import Perturbation, SceneConfig, Simulator
 
     variant = VARIANTS[job.variant]
-    config = CONFIGS[job.config]
-    hand = variant.hand()
+    if job.engine != "mujoco":
+        raise InvalidInput(f"unknown engine {job.engine!r}; valid: {', '.join(ENGINES)}")
     scene = SceneConfig(cube_mass=variant.cube_mass, cube_friction=variant.cube_friction)
     if job.perturb:
         # the default perturbation, its mass and friction ranges around the variant's
         perturbation = Perturbation.around_cube(variant.cube_mass, variant.cube_friction)
-        sim = Simulator(hand, scene, perturbation, perturbation_rng(job.seed))
-    else:
-        sim = Simulator(hand, scene)
+        return Simulator(hand, scene, perturbation, perturbation_rng(job.seed))  # type: ignore[arg-type]
+    return Simulator(hand, scene)  # type: ignore[arg-type]
+
+
+def run_job(job: EpisodeJob) -> dict[str, object]:
+    """Run one episode and return its metrics, with its log under ``"log"`` if asked.
+
+    The metrics are those :mod:`handqp.bench.episode_file` stores; ``"log"`` (only
+    with ``job.save_log``) is the :class:`~handqp.sim.episode.EpisodeLog`.
+    """
+    from handqp.sim import run_episode
+
+    variant = VARIANTS[job.variant]
+    config = CONFIGS[job.config]
+    hand = variant.hand()
+    sim = _simulator(job, hand)
     controller = make_controller(hand, **config.controller_kwargs())  # type: ignore[arg-type]
     trajectory = variant_trajectory(variant, job.seed)
-    result = run_episode(sim, controller, trajectory, steps=job.steps)
+    result = run_episode(sim, controller, trajectory, steps=job.steps)  # type: ignore[arg-type]
     log, summary, info = result.log, result.summary, result.info
     metrics: dict[str, object] = {
         "config": job.config,
         "variant": job.variant_key,
         "seed": job.seed,
         "perturbed": job.perturb,
+        "engine": job.engine,
         "steps": summary.steps,
         "cumulative_reward": summary.cumulative_reward,
         "time_to_first_goal_s": time_to_first_goal(log.t, log.cube_position, log.goal),
@@ -91,10 +170,8 @@ def run_job(job: EpisodeJob, out: Path | None = None) -> dict[str, object]:
         "real_time_factor": summary.real_time_factor,
         **info,
     }
-    if job.save_log and out is not None:
-        log_dir = out / "logs"
-        log_dir.mkdir(parents=True, exist_ok=True)
-        log.save(log_dir / f"{job.variant_key}_{job.config}_seed{job.seed}.npz")
+    if job.save_log:
+        metrics["log"] = log
     return metrics
 
 
@@ -114,16 +191,6 @@ def _load_compiled_code(inner_maps: set[str]) -> None:
     Simulator(hand).step(hand.clip_torque(hand.state(hand.q_default).h))
 
 
-def _run_and_store(job: EpisodeJob, out: Path) -> dict[str, object]:
-    metrics = run_job(job, out)
-    path = job.path(out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(metrics, indent=1, default=float))
-    tmp.replace(path)
-    return metrics
-
-
 def aggregate(episodes: Sequence[dict[str, object]]) -> dict[str, dict[str, dict[str, object]]]:
     """Per variant and configuration: reward statistics and the other metrics."""
     grouped: dict[tuple[str, str], list[dict[str, object]]] = {}
@@ -134,7 +201,8 @@ def aggregate(episodes: Sequence[dict[str, object]]) -> dict[str, dict[str, dict
         rows = sorted(rows, key=lambda r: int(r["seed"]))  # type: ignore[arg-type]
 
         def column(key: str, rows: list[dict[str, object]] = rows) -> np.ndarray:
-            return np.array([float(r.get(key, math.nan)) for r in rows])  # type: ignore[arg-type]
+            values = [r.get(key) for r in rows]
+            return np.array([math.nan if v is None else float(v) for v in values])  # type: ignore[arg-type]
 
         first = column("time_to_first_goal_s")
         reached = first[np.isfinite(first)]
@@ -157,6 +225,111 @@ def aggregate(episodes: Sequence[dict[str, object]]) -> dict[str, dict[str, dict
     return table
 
 
+def _unique_names(names: Sequence[str], valid: dict[str, object], what: str) -> list[str]:
+    names = list(names)
+    if not names:
+        raise InvalidInput(f"{what}: give at least one name; valid: {', '.join(valid)}")
+    for name in names:
+        if name not in valid:
+            raise InvalidInput(f"{what}: unknown {name!r}; valid: {', '.join(valid)}")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise InvalidInput(
+            f"{what}: {', '.join(repr(n) for n in twice)} given more than once; give each name once"
+        )
+    return names
+
+
+def _whole(value: object, what: str, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise InvalidInput(f"{what} must be an integer in {low}..{high}, got {value!r}")
+    if not low <= int(value) <= high:
+        raise InvalidInput(f"{what} must be in {low}..{high}, got {value}")
+    return int(value)
+
+
+def check_benchmark_arguments(
+    *,
+    configs: Sequence[str],
+    variants: Sequence[str],
+    episodes: int,
+    seed: int,
+    steps: int,
+    workers: int,
+    executor: str = "process",
+    address: str | None = None,
+    engine: str = "mujoco",
+) -> None:
+    """Check the arguments of :func:`run_benchmark` (names, ranges, executor).
+
+    Raises:
+        InvalidInput: the first argument out of its range, an unknown or repeated
+            name, or an executor that is not available; the message names the
+            command-line option and what is valid.
+    """
+    _unique_names(configs, CONFIGS, "--configs")  # type: ignore[arg-type]
+    _unique_names(variants, VARIANTS, "--variant")  # type: ignore[arg-type]
+    _whole(episodes, "--episodes", 1, MAX_EPISODES)
+    _whole(seed, "--seed", 0, MAX_SEED)
+    if seed + episodes - 1 > MAX_SEED:
+        raise InvalidInput(
+            f"--seed + --episodes - 1 must be at most {MAX_SEED}, got {seed + episodes - 1}"
+        )
+    _whole(steps, "--steps", 1, MAX_STEPS)
+    _whole(workers, "--workers", 1, 256)
+    if executor not in EXECUTORS:
+        raise InvalidInput(f"--executor: unknown {executor!r}; valid: {', '.join(EXECUTORS)}")
+    if address is not None and executor != "ray":
+        raise InvalidInput("--address: a Ray cluster address needs --executor ray")
+    if address is not None and not (isinstance(address, str) and address.strip()):
+        raise InvalidInput(f"--address must be a Ray address such as 'auto', got {address!r}")
+    if executor == "ray" and not ray_available():
+        raise InvalidInput("--executor ray needs Ray: pip install 'handqp[ray]'")
+    if engine not in ENGINES:
+        raise InvalidInput(f"--engine: unknown {engine!r}; valid: {', '.join(ENGINES)}")
+
+
+def _check_free_space(out: Path, todo: Sequence[EpisodeJob]) -> None:
+    """Refuse to start when ``out`` cannot hold what the run writes (an estimate)."""
+    need = EPISODE_FILE_BYTES * (len(todo) + 1) + sum(
+        LOG_BYTES_PER_STEP * job.steps for job in todo if job.save_log
+    )
+    free = shutil.disk_usage(out).free
+    if free < need:
+        raise OutputError(
+            f"--out: {str(out)!r} has {free / 1e6:.2f} MB free, the run writes up to "
+            f"{need / 1e6:.2f} MB; free some space or choose another folder"
+        )
+
+
+def _compute(job: EpisodeJob) -> dict[str, object]:
+    """The worker's task: run the episode (a module-level function, for pickling)."""
+    return run_job(job)
+
+
+def _note(on_message: Callable[[str], None] | None, message: str) -> None:
+    if on_message is None:
+        warnings.warn(message, stacklevel=3)
+    else:
+        on_message(message)
+
+
+def _read_stored(
+    job: EpisodeJob, out: Path, on_message: Callable[[str], None] | None
+) -> dict[str, object] | None:
+    """The stored metrics of ``job``, or None (absent, another run's, or damaged)."""
+    path = job.path(out)
+    if not path.is_file():
+        return None
+    try:
+        stored = read_episode(path, job.config, job.variant_key, job.seed)
+    except DamagedEpisodeFile as err:
+        aside = set_aside(path)
+        _note(on_message, f"{err}; moved to {str(aside)!r}, the episode runs again")
+        return None
+    return stored if job.matches(stored) else None
+
+
 def run_benchmark(
     out: Path,
     *,
@@ -168,7 +341,11 @@ def run_benchmark(
     workers: int = 1,
     resume: bool = True,
     perturb: bool = False,
+    executor: str = "process",
+    address: str | None = None,
+    engine: str = "mujoco",
     on_done: Callable[[dict[str, object]], None] | None = None,
+    on_message: Callable[[str], None] | None = None,
 ) -> list[dict[str, object]]:
     """Run (or resume) the benchmark and return every episode's metrics.
 
@@ -177,55 +354,109 @@ def run_benchmark(
     :class:`~handqp.sim.perturbation.Perturbation` (generator
     :func:`perturbation_rng` of the episode seed, so reproducible), stored under the
     variant ``<variant>+perturb`` beside the unperturbed one.
+
+    Args:
+        out: output folder (created; locked for the run).
+        configs, variants: names in :data:`CONFIGS` and :data:`VARIANTS`, each once.
+        episodes: episodes per configuration and variant (1 .. :data:`MAX_EPISODES`).
+        seed: seed of the first episode (0 .. :data:`MAX_SEED`).
+        steps: control steps per episode (1 .. :data:`MAX_STEPS`).
+        workers: worker processes, or the CPUs of a local Ray instance.
+        resume: read finished episodes back instead of rerunning them.
+        perturb: also run every episode under the default perturbation.
+        executor: "process" or "ray" (:mod:`handqp.bench.executors`).
+        address: Ray cluster address (None: a local Ray instance).
+        engine: simulation engine of every episode (:data:`ENGINES`).
+        on_done: called with each episode's metrics as it is stored or read back.
+        on_message: called with each notice (a damaged file set aside); default: a
+            :class:`UserWarning`.
+
+    Raises:
+        InvalidInput: an argument out of range (before anything runs).
+        OutputError: ``out`` is not a writable folder or too full (before anything
+            runs), or a file cannot be written (the run stops there).
+        FolderLocked: another benchmark is writing into ``out``.
+        ControllerError: an episode failed; the run stops at the first one.
     """
-    for name in configs:
-        if name not in CONFIGS:
-            raise InvalidInput(f"unknown configuration {name!r}; valid: {', '.join(CONFIGS)}")
-    for name in variants:
-        if name not in VARIANTS:
-            raise InvalidInput(f"unknown variant {name!r}; valid: {', '.join(VARIANTS)}")
-    if episodes < 1 or steps < 1 or workers < 1:
-        raise InvalidInput(
-            f"episodes, steps and workers must be >= 1, got {episodes}, {steps}, {workers}"
-        )
-    out = Path(out)
+    check_benchmark_arguments(
+        configs=configs,
+        variants=variants,
+        episodes=episodes,
+        seed=seed,
+        steps=steps,
+        workers=workers,
+        executor=executor,
+        address=address,
+        engine=engine,
+    )
+    out = check_writable_folder(out, "--out")
     jobs = [
-        EpisodeJob(c, v, seed + i, steps, save_log=(i == 0), perturb=p)
+        EpisodeJob(c, v, seed + i, steps, save_log=(i == 0), perturb=p, engine=engine)
         for v in variants
         for p in ((False, True) if perturb else (False,))
         for i in range(episodes)
         for c in configs
     ]
     results: list[dict[str, object]] = []
-    todo: list[EpisodeJob] = []
-    for job in jobs:
-        path = job.path(out)
-        if resume and path.is_file():
-            stored = json.loads(path.read_text())
-            if stored.get("steps") == steps:
-                results.append(stored)
-                if on_done:
-                    on_done(stored)
+    with FolderLock(out):
+        todo: list[EpisodeJob] = []
+        for job in jobs:
+            stored = _read_stored(job, out, on_message) if resume else None
+            if stored is None:
+                todo.append(job)
                 continue
-        todo.append(job)
-    if workers == 1:
-        for job in todo:
-            metrics = _run_and_store(job, out)
-            results.append(metrics)
+            results.append(stored)
             if on_done:
-                on_done(metrics)
-    else:
-        _load_compiled_code({CONFIGS[job.config].inner for job in todo})
+                on_done(stored)
+        _check_free_space(out, todo)
+        if todo and executor == "process" and workers > 1:
+            _load_compiled_code({CONFIGS[job.config].inner for job in todo})
         # the slower QP episodes first, so that the last episodes to finish (while the
         # other workers may already idle) are the shorter ones
-        by_cost = sorted(todo, key=lambda job: CONFIGS[job.config].inner != "qp")
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(_run_and_store, job, out) for job in by_cost]
-            for future in as_completed(futures):
-                metrics = future.result()
+        todo.sort(key=lambda job: CONFIGS[job.config].inner != "qp")
+        with closing(
+            run_jobs(todo, _compute, executor=executor, workers=workers, address=address)
+        ) as finished:
+            for job, metrics in finished:
+                log = metrics.pop("log", None)
+                if log is not None:
+                    job.log_path(out).parent.mkdir(parents=True, exist_ok=True)
+                    log.save(job.log_path(out))  # type: ignore[attr-defined]
+                write_episode(job.path(out), metrics)
                 results.append(metrics)
                 if on_done:
                     on_done(metrics)
     order = {(j.variant_key, j.config, j.seed): k for k, j in enumerate(jobs)}
     results.sort(key=lambda r: order[(str(r["variant"]), str(r["config"]), int(r["seed"]))])  # type: ignore[arg-type]
     return results
+
+
+def stored_episodes(
+    out: Path, on_message: Callable[[str], None] | None = None
+) -> list[dict[str, object]]:
+    """Every episode stored under ``out/episodes`` (for ``handqp bench --report``).
+
+    A damaged file is named through ``on_message`` (default: a warning) and skipped;
+    nothing is moved or run.
+
+    Raises:
+        OutputError: ``out`` has no ``episodes`` folder or it holds no episode file.
+    """
+    out = Path(out)
+    folder = out / "episodes"
+    if not folder.is_dir():
+        raise OutputError(
+            f"--report: {str(out)!r} holds no benchmark episodes (no folder "
+            f"{str(folder)!r}); give the --out folder of a handqp bench run"
+        )
+    episodes = []
+    for path in sorted(folder.glob("*/*/seed*.json")):
+        variant, config = path.parent.parent.name, path.parent.name
+        try:
+            episodes.append(read_episode(path, config, variant))
+        except DamagedEpisodeFile as err:
+            _note(on_message, f"{err}; skipped")
+    if not episodes:
+        raise OutputError(f"--report: no readable episode file under {str(folder)!r}")
+    episodes.sort(key=lambda e: (str(e["variant"]), int(e["seed"]), str(e["config"])))  # type: ignore[arg-type]
+    return episodes

@@ -28,7 +28,7 @@ from handqp.control.pid import SEED_SIM_GAINS, PIDGains
 from handqp.control.pseudo_inverse import PseudoInverseController
 from handqp.errors import HandQPError, InvalidInput
 from handqp.hand_model import HandModel
-from handqp.observation import Observation
+from handqp.observation import Observation, check_step
 from handqp.rrc.trajectory import Trajectory
 
 __all__ = ["ControllerStats", "HandController", "make_controller"]
@@ -125,6 +125,7 @@ class HandController:
         except HandQPError as err:
             return self._safe(start, np.zeros(self.hand.nv), f"zero torque ({err})")
         try:
+            check_step(observation.step)
             command = self.outer.command(observation, state)
         except HandQPError as err:
             h = state.h
@@ -190,6 +191,38 @@ def _interpolator(name: str) -> Interpolator:
     raise InvalidInput(f"unknown interpolation {name!r}; valid: {', '.join(INTERPOLATIONS)}")
 
 
+def _check_controller_arguments(hand: object, inner: object, options: dict) -> None:
+    """make_controller's argument checks: the hand's type and the inner map's options."""
+    import inspect
+
+    if not isinstance(hand, HandModel):
+        raise InvalidInput(
+            "make_controller needs a HandModel as its first argument (e.g. "
+            f"handqp.hands.trifingerpro()), got {type(hand).__name__} {hand!r:.60}"
+        )
+    if inner == "pinv":
+        cls: type = PseudoInverseController
+    elif inner == "qp":
+        from handqp.control.qp_controller import QPInnerMap
+
+        cls = QPInnerMap
+    else:
+        raise InvalidInput(f"unknown inner map {inner!r}; valid: {', '.join(INNER_MAPS)}")
+    valid = [
+        name
+        for name, p in inspect.signature(cls).parameters.items()
+        if name not in ("hand", "solver") and p.kind is not p.VAR_KEYWORD
+    ]
+    unknown = sorted(set(options) - set(valid))
+    if unknown:
+        raise InvalidInput(
+            f"make_controller: unknown option(s) {', '.join(unknown)} for inner={inner!r}; "
+            f"valid: grasp, interpolation, yaw_aware, gains"
+            + (", solver" if inner == "qp" else "")
+            + (f", {', '.join(valid)}" if valid else "")
+        )
+
+
 def make_controller(
     hand: HandModel,
     *,
@@ -212,7 +245,13 @@ def make_controller(
         gains: MoveToGoal PID gains.
         solver: QP backend name (only for ``inner="qp"``).
         inner_options: keyword arguments of the inner map.
+
+    Raises:
+        InvalidInput: ``hand`` is not a :class:`HandModel`, a name is unknown, or an
+            inner option is not one the inner map takes (the message lists them).
+        SolverNotFound: an unknown or uninstalled QP backend.
     """
+    _check_controller_arguments(hand, inner, inner_options)
     outer = OuterLoop(
         n_fingers=hand.n_fingers,
         grasp=_grasp(grasp, yaw_aware),

@@ -8,6 +8,8 @@ that step, and the RRC reward of that state).
 from __future__ import annotations
 
 import time
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,12 +17,21 @@ import numpy as np
 
 from handqp.checks import all_finite
 from handqp.controller import Controller
-from handqp.errors import ControllerError, InvalidInput
+from handqp.errors import ControllerError, InvalidInput, InvalidLogFile
+from handqp.files import write_atomic_with
 from handqp.rrc.reward import step_reward
 from handqp.rrc.trajectory import EPISODE_LENGTH, Trajectory
 from handqp.sim.simulator import Simulator
 
-__all__ = ["EpisodeLog", "EpisodeResult", "EpisodeSummary", "run_episode"]
+__all__ = [
+    "LOG_KEYS",
+    "EpisodeLog",
+    "EpisodeResult",
+    "EpisodeSummary",
+    "log_path",
+    "read_log_arrays",
+    "run_episode",
+]
 
 
 @dataclass
@@ -31,6 +42,9 @@ class EpisodeLog:
         t: time after each step [s].
         q, dq: joint positions [rad] and velocities [rad/s] after each step.
         tau: torque command returned by the controller [N m].
+        tau_applied: torque the simulator applied for that command [N m]: the command
+            clipped to the torque limits (and, under a perturbation, delayed and noisy),
+            before the joint damping.
         cube_position: cube centre [m]; cube_orientation: quaternion (x, y, z, w); the
             true pose, also when a perturbed simulator observes a noisy one.
         goal: goal active at each step [m].
@@ -42,6 +56,7 @@ class EpisodeLog:
     q: np.ndarray
     dq: np.ndarray
     tau: np.ndarray
+    tau_applied: np.ndarray
     cube_position: np.ndarray
     cube_orientation: np.ndarray
     goal: np.ndarray
@@ -57,6 +72,7 @@ class EpisodeLog:
             q=np.full((steps, nv), nan),
             dq=np.full((steps, nv), nan),
             tau=np.full((steps, nv), nan),
+            tau_applied=np.full((steps, nv), nan),
             cube_position=np.full((steps, 3), nan),
             cube_orientation=np.full((steps, 4), nan),
             goal=np.full((steps, 3), nan),
@@ -71,15 +87,122 @@ class EpisodeLog:
     def __len__(self) -> int:
         return len(self.t)
 
-    def save(self, path: str | Path) -> None:
-        """Save as a compressed ``.npz`` file."""
-        np.savez_compressed(path, **self.__dict__)
+    def save(self, path: str | Path) -> Path:
+        """Save as a compressed ``.npz`` file and return its path.
+
+        A path without the ``.npz`` suffix gets it appended (as :func:`numpy.savez`
+        does). The file is written atomically (:func:`handqp.files.write_atomic_with`).
+
+        Raises:
+            OutputError: the file cannot be written; nothing is left under its name.
+        """
+        path = log_path(path)
+        arrays = dict(self.__dict__)
+        write_atomic_with(path, lambda handle: np.savez_compressed(handle, **arrays))
+        return path
 
     @classmethod
     def load(cls, path: str | Path) -> EpisodeLog:
-        """Load a log written by :meth:`save`."""
-        with np.load(path) as data:
-            return cls(**{k: data[k] for k in data.files})
+        """Load a log written by :meth:`save`, checking its keys, shapes and dtypes.
+
+        Raises:
+            InvalidLogFile: the file is missing, not an ``.npz`` archive, damaged, or
+                its arrays are not those of an episode log; the message names the file
+                and what is wrong.
+        """
+        return cls(**read_log_arrays(path))
+
+
+LOG_KEYS: tuple[str, ...] = tuple(EpisodeLog.__dataclass_fields__)
+"""The arrays of an episode log file, in :class:`EpisodeLog`'s order."""
+
+# The trailing shape of each array after the step axis: "nv" joints, "m" fingertips.
+_LOG_SHAPES: dict[str, tuple[int | str, ...]] = {
+    "t": (),
+    "q": ("nv",),
+    "dq": ("nv",),
+    "tau": ("nv",),
+    "tau_applied": ("nv",),
+    "cube_position": (3,),
+    "cube_orientation": (4,),
+    "goal": (3,),
+    "reward": (),
+    "tip_forces": ("m", 3),
+}
+
+
+def log_path(path: str | Path) -> Path:
+    """``path`` with the ``.npz`` suffix appended if it has none (numpy's rule)."""
+    path = Path(path)
+    return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+
+
+def read_log_arrays(path: str | Path) -> dict[str, np.ndarray]:
+    """The validated arrays of an episode log file, as float64 (see :meth:`EpisodeLog.load`)."""
+    path = Path(path)
+    name = str(path)
+    if path.is_dir():
+        raise InvalidLogFile(f"episode log {name!r} is a folder, not an .npz file")
+    if not path.is_file():
+        raise InvalidLogFile(f"episode log {name!r} does not exist")
+    arrays: dict[str, np.ndarray] = {}
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if not hasattr(data, "files"):
+                raise InvalidLogFile(
+                    f"episode log {name!r} holds a single array, not an .npz archive of "
+                    f"the arrays {', '.join(LOG_KEYS)}"
+                )
+            missing = [k for k in LOG_KEYS if k not in data.files]
+            unknown = sorted(set(data.files) - set(LOG_KEYS))
+            if missing or unknown:
+                raise InvalidLogFile(
+                    f"episode log {name!r} is not a handqp episode log: "
+                    + (f"missing {', '.join(missing)}" if missing else "")
+                    + ("; " if missing and unknown else "")
+                    + (f"unknown {', '.join(unknown)}" if unknown else "")
+                    + f" (expected the arrays {', '.join(LOG_KEYS)})"
+                )
+            for k in LOG_KEYS:
+                arrays[k] = data[k]
+    except InvalidLogFile:
+        raise
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as err:
+        raise InvalidLogFile(
+            f"episode log {name!r} cannot be read as an .npz archive ({type(err).__name__}: {err})"
+        ) from err
+    return _checked_arrays(name, arrays)
+
+
+def _checked_arrays(name: str, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The arrays as float64, if their dtypes and shapes are those of one log."""
+    sizes: dict[str, int] = {}
+    steps = arrays["t"].shape[0] if arrays["t"].ndim == 1 else -1
+    out: dict[str, np.ndarray] = {}
+    for k in LOG_KEYS:
+        a = arrays[k]
+        if a.dtype.kind not in "fiu":
+            raise InvalidLogFile(
+                f"episode log {name!r}: {k} has dtype {a.dtype}, expected real numbers"
+            )
+        expected = _LOG_SHAPES[k]
+        shape = a.shape
+        ok = len(shape) == 1 + len(expected) and shape[0] == steps
+        if ok:
+            for size, want in zip(shape[1:], expected, strict=True):
+                if isinstance(want, str):
+                    if sizes.setdefault(want, size) != size or size < 1:
+                        ok = False
+                elif size != want:
+                    ok = False
+        if not ok:
+            wanted = ", ".join(["steps", *(str(e) for e in expected)])
+            raise InvalidLogFile(
+                f"episode log {name!r}: {k} has shape {shape}, expected ({wanted}) with "
+                f"steps = len(t) = {steps}" + "".join(f", {s} = {v}" for s, v in sizes.items())
+            )
+        out[k] = a.astype(float, copy=False)
+    return out
 
 
 @dataclass(frozen=True)
@@ -157,7 +280,7 @@ def run_episode(
     # The loop runs millions of times per benchmark: look the log arrays and the
     # bound methods up once.
     set_goal_marker, sim_step, controller_step = sim.set_goal_marker, sim.step, controller.step
-    log_t, log_q, log_dq, log_tau = log.t, log.q, log.dq, log.tau
+    log_t, log_q, log_dq, log_tau, log_applied = log.t, log.q, log.dq, log.tau, log.tau_applied
     log_cube_position, log_cube_orientation, log_tip_forces = (
         log.cube_position,
         log.cube_orientation,
@@ -191,6 +314,7 @@ def run_episode(
         log_q[k] = obs.q
         log_dq[k] = obs.dq
         log_tau[k] = tau
+        log_applied[k] = obs.tau
         if perturbed:
             log_cube_position[k], log_cube_orientation[k] = sim.cube_pose()
         else:

@@ -22,6 +22,7 @@ import ctypes.util
 import importlib
 import os
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -37,6 +38,7 @@ from handqp.sim.episode import EpisodeLog
 from handqp.sim.simulator import Simulator
 
 __all__ = [
+    "MAX_FRAME_SIZE",
     "CameraView",
     "RenderError",
     "frame_steps",
@@ -52,6 +54,10 @@ _SYSTEM_PACKAGES = {
     "egl": "libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1",
     "osmesa": "libosmesa6",
 }
+
+
+MAX_FRAME_SIZE = 4096
+"""Largest frame width or height [pixels] handqp renders."""
 
 
 class RenderError(HandQPError):
@@ -235,8 +241,14 @@ def render_log(
     """Write a video of the episode in ``log`` to ``path`` and return its frame count.
 
     The format follows the suffix: ``.mp4`` (H.264 through imageio-ffmpeg; width and
-    height should be multiples of 16) or ``.gif`` (looping). The frames are the
-    steps :func:`frame_steps` picks for ``fps`` and ``speed``.
+    height even) or ``.gif`` (looping). The frames are the steps :func:`frame_steps`
+    picks for ``fps`` and ``speed``. The video is written to a temporary file beside
+    ``path`` and moved onto it when complete, so a failed render leaves no file.
+
+    Raises:
+        RenderError: a suffix other than .mp4/.gif, a frame size outside
+            16..:data:`MAX_FRAME_SIZE` or odd for .mp4, a missing folder, no OpenGL
+            backend, or a failed write.
     """
     import imageio.v2 as imageio
 
@@ -244,19 +256,41 @@ def render_log(
     suffix = path.suffix.lower()
     if suffix not in (".mp4", ".gif"):
         raise RenderError(f"output must end in .mp4 or .gif, got {str(path)!r}")
+    for name, size in (("width", width), ("height", height)):
+        if isinstance(size, bool) or not isinstance(size, int) or not 16 <= size <= MAX_FRAME_SIZE:
+            raise RenderError(f"{name} must be an integer in 16..{MAX_FRAME_SIZE}, got {size!r}")
+    if suffix == ".mp4" and (width % 2 or height % 2):
+        raise RenderError(f"an .mp4 (H.264) needs an even width and height, got {width} x {height}")
+    if not path.parent.is_dir():
+        raise RenderError(f"the folder of {str(path)!r} does not exist")
     steps = frame_steps(len(log), sim.control_dt, fps, speed)
     frames = render_frames(sim, log, steps, width=width, height=height, camera=camera)
-    if suffix == ".mp4":
-        writer = imageio.get_writer(
-            path, fps=fps, codec="libx264", quality=6, macro_block_size=1, ffmpeg_log_level="error"
-        )
-    else:
-        writer = imageio.get_writer(path, mode="I", duration=1000.0 / fps, loop=0)
+    # the video goes to a temporary file beside the target, moved onto it when complete
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{suffix}")
+    os.close(fd)
+    tmp = Path(name)
     count = 0
-    with writer:
-        for frame in frames:
-            writer.append_data(frame)
-            count += 1
+    try:
+        if suffix == ".mp4":
+            writer = imageio.get_writer(
+                tmp,
+                fps=fps,
+                codec="libx264",
+                quality=6,
+                macro_block_size=1,
+                ffmpeg_log_level="error",
+            )
+        else:
+            writer = imageio.get_writer(tmp, mode="I", duration=1000.0 / fps, loop=0)
+        with writer:
+            for frame in frames:
+                writer.append_data(frame)
+                count += 1
+        os.replace(tmp, path)
+    except OSError as err:
+        raise RenderError(f"cannot write {str(path)!r}: {err}") from err
+    finally:
+        tmp.unlink(missing_ok=True)
     return count
 
 

@@ -1,0 +1,204 @@
+"""Executors: run benchmark jobs in this process, a process pool, or as Ray tasks.
+
+:func:`run_jobs` yields ``(job, result)`` pairs as the jobs finish. Only the caller
+writes files; the workers compute and return. Each executor keeps a bounded window
+of jobs in flight, so that on the first error, on Ctrl-C (``KeyboardInterrupt``) or
+when the caller stops iterating, the jobs not started are cancelled and the running
+ones abandoned at once: within about a second, whatever the episode length.
+
+- ``"process"``: a :class:`~concurrent.futures.ProcessPoolExecutor` of ``workers``
+  processes started with ``spawn`` (``workers == 1``: in this process). Each worker
+  ignores SIGINT (the parent decides), asks Linux to kill it when its parent dies
+  (``prctl(PR_SET_PDEATHSIG, SIGKILL)``) and also watches its parent's process id,
+  so that no worker outlives a killed benchmark.
+- ``"ray"``: Ray tasks (``pip install 'handqp[ray]'``) on a local Ray instance of
+  ``workers`` CPUs started for the run and shut down after it, or on a running
+  cluster given by ``address`` (e.g. ``"auto"`` or ``"ray://head:10001"``), which is
+  left running. When Ray is already initialised in this process, that session is
+  used and left running.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import TypeVar
+
+from handqp.errors import InvalidInput
+
+__all__ = ["EXECUTORS", "ray_available", "run_jobs"]
+
+EXECUTORS: tuple[str, ...] = ("process", "ray")
+"""Executor names accepted by :func:`run_jobs` (``handqp bench --executor``)."""
+
+J = TypeVar("J")
+R = TypeVar("R")
+
+_PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
+_PARENT_POLL_S = 0.5
+
+
+def ray_available() -> bool:
+    """Whether the optional ``ray`` package can be imported."""
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        if os.getppid() != parent:
+            os._exit(1)
+        time.sleep(_PARENT_POLL_S)
+
+
+def _worker_start(parent: int, pids: multiprocessing.SimpleQueue) -> None:
+    """Initialiser of a pool worker: ignore SIGINT and die with the parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    pids.put(os.getpid())
+
+
+def _in_process(jobs: Sequence[J], task: Callable[[J], R]) -> Iterator[tuple[J, R]]:
+    for job in jobs:
+        yield job, task(job)
+
+
+def _process_pool(jobs: Sequence[J], task: Callable[[J], R], workers: int) -> Iterator[tuple[J, R]]:
+    context = multiprocessing.get_context("spawn")
+    pids: multiprocessing.SimpleQueue = context.SimpleQueue()
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=context,
+        initializer=_worker_start,
+        initargs=(os.getpid(), pids),
+    )
+    queue = iter(jobs)
+    running: dict[Future[R], J] = {}
+    finished = False
+
+    def submit() -> None:
+        job = next(queue, None)
+        if job is not None:
+            running[pool.submit(task, job)] = job
+
+    try:
+        for _ in range(workers):
+            submit()
+        while running:
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                job = running.pop(future)
+                result = future.result()  # raises the job's error
+                submit()
+                yield job, result
+        finished = True
+    finally:
+        if finished:
+            pool.shutdown(wait=True)
+        else:
+            _abandon(pool, pids)
+
+
+def _abandon(pool: ProcessPoolExecutor, pids: multiprocessing.SimpleQueue) -> None:
+    """Cancel the queued jobs and kill the pool's workers (running jobs are abandoned)."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    ours: set[int] = set()
+    while not pids.empty():
+        ours.add(pids.get())
+    workers = [p for p in multiprocessing.active_children() if p.pid in ours]
+    for process in workers:
+        process.kill()
+    for process in workers:
+        process.join(timeout=5.0)
+
+
+def _ray_tasks(
+    jobs: Sequence[J], task: Callable[[J], R], workers: int, address: str | None
+) -> Iterator[tuple[J, R]]:
+    try:
+        import ray
+    except ImportError as err:
+        raise InvalidInput("--executor ray needs Ray: pip install 'handqp[ray]'") from err
+    started = not ray.is_initialized()
+    if started:
+        if address is None:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+    remote = ray.remote(num_cpus=1, max_retries=0)(task)
+    queue = iter(jobs)
+    running: dict[object, J] = {}
+    window = max(2 * workers, 2 * int(ray.cluster_resources().get("CPU", workers)))
+    finished = False
+
+    def submit() -> None:
+        job = next(queue, None)
+        if job is not None:
+            running[remote.remote(job)] = job
+
+    try:
+        for _ in range(window):
+            submit()
+        while running:
+            ready, _ = ray.wait(list(running), num_returns=1)
+            job = running.pop(ready[0])
+            result = ray.get(ready[0])  # raises the job's error
+            submit()
+            yield job, result
+        finished = True
+    finally:
+        if not finished:
+            for ref in running:
+                ray.cancel(ref, force=True)
+        if started:
+            ray.shutdown()
+
+
+def run_jobs(
+    jobs: Sequence[J],
+    task: Callable[[J], R],
+    *,
+    executor: str = "process",
+    workers: int = 1,
+    address: str | None = None,
+) -> Iterator[tuple[J, R]]:
+    """Run ``task(job)`` for every job; yield ``(job, result)`` as each one finishes.
+
+    Args:
+        jobs: the jobs (picklable).
+        task: a module-level function (the workers import it by name).
+        executor: "process" or "ray" (see the module docstring).
+        workers: worker processes, or the CPUs of a local Ray instance.
+        address: the Ray cluster's address (``executor="ray"`` only; None: a local
+            instance).
+
+    Raises:
+        InvalidInput: an unknown executor, an address without Ray, Ray not installed.
+        Exception: the first error a job raised; the other jobs are stopped first.
+    """
+    if executor not in EXECUTORS:
+        raise InvalidInput(f"--executor: unknown {executor!r}; valid: {', '.join(EXECUTORS)}")
+    if address is not None and executor != "ray":
+        raise InvalidInput("--address: a Ray cluster address needs --executor ray")
+    if not jobs:
+        return _in_process(jobs, task)
+    if executor == "ray":
+        return _ray_tasks(jobs, task, workers, address)
+    if workers == 1:
+        return _in_process(jobs, task)
+    return _process_pool(jobs, task, min(workers, len(jobs)))
