@@ -104,24 +104,35 @@ def _names(text: str, what: str) -> list[str]:
     return names
 
 
+def _for_option(option: str, load: Callable[[], object]) -> object:
+    """``load()``, with a HandQPError's message prefixed by the option it concerns."""
+    try:
+        return load()
+    except HandQPError as err:
+        raise InvalidInput(f"{option}: {err}") from err
+
+
 def _trajectory(args: argparse.Namespace) -> object:
     import numpy as np
 
     from handqp.rrc.trajectory import Trajectory, sample_trajectory
 
     if args.trajectory:
-        return Trajectory.load_json(args.trajectory)
+        return _for_option("--trajectory", lambda: Trajectory.load_json(args.trajectory))
     return sample_trajectory(np.random.default_rng(args.seed))
 
 
 def _controller(args: argparse.Namespace, hand: object) -> object:
-    return make_controller(
-        hand,  # type: ignore[arg-type]
-        inner=args.controller,
-        grasp=args.grasp,
-        interpolation=args.interpolation,
-        yaw_aware=getattr(args, "yaw_aware", False),
-        **({"solver": args.solver} if args.controller == "qp" else {}),
+    return _for_option(
+        "--solver" if args.controller == "qp" else "--controller",
+        lambda: make_controller(
+            hand,  # type: ignore[arg-type]
+            inner=args.controller,
+            grasp=args.grasp,
+            interpolation=args.interpolation,
+            yaw_aware=getattr(args, "yaw_aware", False),
+            **({"solver": args.solver} if args.controller == "qp" else {}),
+        ),
     )
 
 
@@ -166,7 +177,9 @@ def _render(args: argparse.Namespace) -> int:
     from handqp.sim import EpisodeLog, Simulator, run_episode
     from handqp.sim.render import CameraView, render_log, select_gl_backend
 
-    log = EpisodeLog.load(args.from_log) if args.from_log else None
+    log = (
+        _for_option("--from-log", lambda: EpisodeLog.load(args.from_log)) if args.from_log else None
+    )
     trajectory = None if log is not None else _trajectory(args)
     backend = select_gl_backend()
     hand = trifingerpro()
@@ -245,7 +258,7 @@ def _plot(args: argparse.Namespace) -> int:
     out = _output_file(args.out, "--out", PLOT_SUFFIXES) if args.out else None
     if out is None:
         _output_file(str(log_file.with_suffix(".png")), "--out", PLOT_SUFFIXES)
-    log = EpisodeLog.load(log_file)
+    log = _for_option("log", lambda: EpisodeLog.load(log_file))
     if len(log) == 0:
         raise InvalidInput(f"log: {args.log!r} holds no step; nothing to plot")
     written = write_episode_plot(
@@ -297,35 +310,42 @@ def _bench(args: argparse.Namespace) -> int:
         executor=args.executor,
         address=args.address,
     )
-    total = args.episodes * len(configs) * len(variants) * (2 if args.perturb else 1)
-    with tqdm(total=total, unit="episode", desc="benchmark") as bar:
+    bar = None
 
-        def done(metrics: dict[str, object]) -> None:
+    def start(total: int) -> None:
+        nonlocal bar
+        bar = tqdm(total=total, unit="episode", desc="benchmark")
+
+    def done(metrics: dict[str, object]) -> None:
+        if bar is not None:
             bar.set_postfix_str(f"{metrics['config']}: {float(metrics['cumulative_reward']):.0f}")  # type: ignore[arg-type]
             bar.update()
 
-        try:
-            episodes = run_benchmark(
-                Path(args.out),
-                configs=configs,
-                variants=variants,
-                episodes=args.episodes,
-                seed=args.seed,
-                steps=args.steps,
-                workers=args.workers,
-                resume=not args.no_resume,
-                perturb=args.perturb,
-                executor=args.executor,
-                address=args.address,
-                on_done=done,
-                on_message=note,
-            )
-        except KeyboardInterrupt:
+    try:
+        episodes = run_benchmark(
+            Path(args.out),
+            configs=configs,
+            variants=variants,
+            episodes=args.episodes,
+            seed=args.seed,
+            steps=args.steps,
+            workers=args.workers,
+            resume=not args.no_resume,
+            perturb=args.perturb,
+            executor=args.executor,
+            address=args.address,
+            on_start=start,
+            on_done=done,
+            on_message=note,
+        )
+    except KeyboardInterrupt:
+        kept = 0 if bar is None else bar.n
+        raise KeyboardInterrupt(
+            f"{kept} finished episodes are kept in {args.out!r}; rerun the same command to resume"
+        ) from None
+    finally:
+        if bar is not None:
             bar.close()
-            raise KeyboardInterrupt(
-                f"{bar.n} finished episodes are kept in {args.out!r}; rerun the same "
-                "command to resume"
-            ) from None
     table = aggregate(episodes)
     written = write_report(
         Path(args.out), episodes, table, command.strip(), plots=not args.no_plots, on_message=note

@@ -34,6 +34,11 @@ __all__ = [
     "write_atomic_with",
 ]
 
+# the permissions a new file gets under this process's umask (mkstemp's are 0600)
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+_FILE_MODE = 0o666 & ~_UMASK
+
 TEMPORARY_SUFFIX = ".tmp"
 """Suffix of the temporary files :func:`write_atomic` creates (``.<name>.<random>.tmp``)."""
 
@@ -75,6 +80,7 @@ def _temporary_beside(path: Path) -> Iterator[tuple[IO[bytes], Path]]:
         raise OutputError(f"cannot write {str(path)!r}: {err.strerror or err}") from err
     tmp = Path(name)
     try:
+        os.fchmod(fd, _FILE_MODE)
         with os.fdopen(fd, "wb") as handle:
             yield handle, tmp
             handle.flush()

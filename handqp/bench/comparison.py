@@ -12,7 +12,6 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import stats
 
 from handqp.bench.configs import CONFIGS
 
@@ -42,6 +41,8 @@ def paired_difference(candidate: Sequence[float], baseline: Sequence[float]) -> 
         }
     mean = float(d.mean())
     se = float(d.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    from scipy import stats  # imported here: it costs about 1 s, and workers never need it
+
     half = float(stats.t.ppf(0.975, n - 1)) * se if n > 1 else math.nan
     return {
         "n": n,

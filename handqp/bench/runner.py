@@ -344,6 +344,7 @@ def run_benchmark(
     executor: str = "process",
     address: str | None = None,
     engine: str = "mujoco",
+    on_start: Callable[[int], None] | None = None,
     on_done: Callable[[dict[str, object]], None] | None = None,
     on_message: Callable[[str], None] | None = None,
 ) -> list[dict[str, object]]:
@@ -367,6 +368,8 @@ def run_benchmark(
         executor: "process" or "ray" (:mod:`handqp.bench.executors`).
         address: Ray cluster address (None: a local Ray instance).
         engine: simulation engine of every episode (:data:`ENGINES`).
+        on_start: called with the number of episodes once every check has passed,
+            before the stored episodes are read back and any episode runs.
         on_done: called with each episode's metrics as it is stored or read back.
         on_message: called with each notice (a damaged file set aside); default: a
             :class:`UserWarning`.
@@ -399,16 +402,17 @@ def run_benchmark(
     ]
     results: list[dict[str, object]] = []
     with FolderLock(out):
-        todo: list[EpisodeJob] = []
-        for job in jobs:
-            stored = _read_stored(job, out, on_message) if resume else None
-            if stored is None:
-                todo.append(job)
-                continue
-            results.append(stored)
-            if on_done:
-                on_done(stored)
+        stored = {job: _read_stored(job, out, on_message) if resume else None for job in jobs}
+        todo = [job for job in jobs if stored[job] is None]
         _check_free_space(out, todo)
+        if on_start:
+            on_start(len(jobs))
+        for job in jobs:
+            metrics = stored[job]
+            if metrics is not None:
+                results.append(metrics)
+                if on_done:
+                    on_done(metrics)
         if todo and executor == "process" and workers > 1:
             _load_compiled_code({CONFIGS[job.config].inner for job in todo})
         # the slower QP episodes first, so that the last episodes to finish (while the

@@ -7,6 +7,7 @@ that step, and the RRC reward of that state).
 
 from __future__ import annotations
 
+import math
 import time
 import zipfile
 import zlib
@@ -14,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numpy.lib import format as npy_format
 
 from handqp.checks import all_finite
 from handqp.controller import Controller
@@ -145,16 +147,20 @@ def read_log_arrays(path: str | Path) -> dict[str, np.ndarray]:
         raise InvalidLogFile(f"episode log {name!r} is a folder, not an .npz file")
     if not path.is_file():
         raise InvalidLogFile(f"episode log {name!r} does not exist")
-    arrays: dict[str, np.ndarray] = {}
+    if not zipfile.is_zipfile(path):
+        raise InvalidLogFile(
+            f"episode log {name!r} is not a complete .npz archive (another kind of file, "
+            "or truncated); an episode log is what EpisodeLog.save or handqp run --log write"
+        )
     try:
-        with np.load(path, allow_pickle=False) as data:
-            if not hasattr(data, "files"):
-                raise InvalidLogFile(
-                    f"episode log {name!r} holds a single array, not an .npz archive of "
-                    f"the arrays {', '.join(LOG_KEYS)}"
-                )
-            missing = [k for k in LOG_KEYS if k not in data.files]
-            unknown = sorted(set(data.files) - set(LOG_KEYS))
+        with zipfile.ZipFile(path) as archive:
+            members = {
+                info.filename.removesuffix(".npy"): info
+                for info in archive.infolist()
+                if info.filename.endswith(".npy")
+            }
+            missing = [k for k in LOG_KEYS if k not in members]
+            unknown = sorted(set(members) - set(LOG_KEYS))
             if missing or unknown:
                 raise InvalidLogFile(
                     f"episode log {name!r} is not a handqp episode log: "
@@ -163,15 +169,48 @@ def read_log_arrays(path: str | Path) -> dict[str, np.ndarray]:
                     + (f"unknown {', '.join(unknown)}" if unknown else "")
                     + f" (expected the arrays {', '.join(LOG_KEYS)})"
                 )
-            for k in LOG_KEYS:
-                arrays[k] = data[k]
+            arrays = {k: _read_member(archive, members[k], name, k) for k in LOG_KEYS}
     except InvalidLogFile:
         raise
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as err:
+    except (
+        OSError,
+        ValueError,
+        EOFError,
+        KeyError,
+        SyntaxError,
+        RuntimeError,
+        NotImplementedError,
+        MemoryError,
+        zipfile.BadZipFile,
+        zlib.error,
+    ) as err:
         raise InvalidLogFile(
-            f"episode log {name!r} cannot be read as an .npz archive ({type(err).__name__}: {err})"
+            f"episode log {name!r} is damaged: {type(err).__name__}: {err}"
         ) from err
     return _checked_arrays(name, arrays)
+
+
+def _read_member(
+    archive: zipfile.ZipFile, info: zipfile.ZipInfo, name: str, key: str
+) -> np.ndarray:
+    """One ``.npy`` member, after checking that its header fits the member's size."""
+    with archive.open(info) as member:
+        version = npy_format.read_magic(member)
+        if version == (1, 0):
+            shape, _, dtype = npy_format.read_array_header_1_0(member)
+        elif version in ((2, 0), (3, 0)):
+            shape, _, dtype = npy_format.read_array_header_2_0(member)
+        else:
+            raise InvalidLogFile(f"episode log {name!r}: {key} has .npy version {version}")
+        if dtype.hasobject:
+            raise InvalidLogFile(f"episode log {name!r}: {key} holds Python objects")
+        if math.prod(shape) * dtype.itemsize > info.file_size:
+            raise InvalidLogFile(
+                f"episode log {name!r}: {key} claims shape {shape} of {dtype}, more data "
+                "than the file holds"
+            )
+    with archive.open(info) as member:
+        return npy_format.read_array(member, allow_pickle=False)
 
 
 def _checked_arrays(name: str, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
