@@ -1,0 +1,225 @@
+"""The benchmark under interruption: SIGKILL, SIGINT, a second run, damaged files, a full disk.
+
+``handqp bench`` runs as a real subprocess (two spawned workers) where a signal is
+sent; the reference numbers come from an uninterrupted run in this process.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from fs_faults import small_disk
+
+from handqp.__main__ import main
+from handqp.bench import runner
+from handqp.bench.folder_lock import LOCK_NAME
+from handqp.errors import OutputError
+
+CONFIGS = "pinv-triangle,qp-triangle"
+LONG = ["--episodes", "2", "--steps", "3000", "--configs", CONFIGS, "--no-plots"]
+SHORT = ["--episodes", "1", "--steps", "200", "--configs", "pinv-triangle", "--no-plots"]
+
+
+def rewards(out: Path) -> dict[tuple[str, int], float]:
+    data = json.loads((out / "results.json").read_text())
+    return {(e["config"], e["seed"]): e["cumulative_reward"] for e in data["episodes"]}
+
+
+def episode_files(out: Path) -> list[Path]:
+    return sorted(out.glob("episodes/*/*/seed*.json"))
+
+
+def temporary_files(out: Path) -> list[Path]:
+    return [p for p in out.rglob("*") if p.name.endswith(".tmp") or ".tmp." in p.name]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> dict[tuple[str, int], float]:
+    """Rewards of an uninterrupted run (in this process)."""
+    out = tmp_path_factory.mktemp("reference")
+    assert main(["bench", *LONG, "--workers", "1", "--out", str(out)]) == 0
+    return rewards(out)
+
+
+def start_bench(out: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "handqp", "bench", *LONG, "--workers", "2", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def wait_for(condition, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def children(pid: int) -> list[int]:
+    found = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
+    return [int(p) for p in found.split()]
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != "Z"
+
+
+def test_sigkill_leaves_no_worker_and_the_resume_equals_an_uninterrupted_run(tmp_path, reference):
+    out = tmp_path / "b"
+    bench = start_bench(out)
+    try:
+        assert wait_for(lambda: episode_files(out), 90), bench.stderr
+        workers = children(bench.pid)
+        assert len(workers) >= 2
+        os.kill(bench.pid, signal.SIGKILL)
+        bench.wait(5)
+        assert wait_for(lambda: not any(alive(p) for p in workers), 5), [
+            p for p in workers if alive(p)
+        ]
+    finally:
+        bench.kill()
+        bench.wait()
+        bench.stdout.close()
+        bench.stderr.close()
+    finished = len(episode_files(out))
+    assert 1 <= finished < 4
+    assert main(["bench", *LONG, "--workers", "1", "--out", str(out)]) == 0
+    assert rewards(out) == reference
+    assert temporary_files(out) == []
+
+
+def test_sigint_exits_within_5_s_keeps_finished_episodes_and_no_temporary_files(tmp_path):
+    out = tmp_path / "b"
+    bench = start_bench(out)
+    try:
+        assert wait_for(lambda: episode_files(out), 90)
+        kept = {p: p.read_text() for p in episode_files(out)}
+        bench.send_signal(signal.SIGINT)
+        start = time.monotonic()
+        _, err = bench.communicate(timeout=10)
+        elapsed = time.monotonic() - start
+    finally:
+        bench.kill()
+        bench.wait()
+    assert elapsed < 5.0
+    assert bench.returncode == 130
+    assert "interrupted" in err and "rerun the same command to resume" in err
+    assert "Traceback" not in err
+    assert all(p.read_text() == text for p, text in kept.items())
+    assert temporary_files(out) == []
+    assert len(episode_files(out)) < 4
+
+
+def test_a_second_bench_on_the_same_folder_is_refused(tmp_path, capsys):
+    out = tmp_path / "b"
+    first = start_bench(out)
+    try:
+        assert wait_for(lambda: (out / LOCK_NAME).is_file() and children(first.pid), 30)
+        assert wait_for(lambda: (out / LOCK_NAME).read_text().strip() == str(first.pid), 30)
+        capsys.readouterr()
+        assert main(["bench", *SHORT, "--workers", "1", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert f"is in use by another handqp bench (pid {first.pid})" in err
+    finally:
+        first.kill()
+        first.wait()
+        first.stdout.close()
+        first.stderr.close()
+    # the lock dies with its owner: a third run goes ahead
+    assert main(["bench", *SHORT, "--workers", "1", "--out", str(out)]) == 0
+
+
+@pytest.mark.parametrize(
+    "damage, reason",
+    [
+        (lambda text: text[: len(text) // 2], "is not valid JSON"),
+        (lambda text: "[]", "holds a JSON list, expected an object"),
+        (lambda text: text.replace('"drops"', '"dropz"'), "drops missing"),
+        (
+            lambda text: text.replace('"cumulative_reward": ', '"cumulative_reward": "x", "_": '),
+            "cumulative_reward missing or not a number",
+        ),
+        (lambda text: text.replace("}", ', "seed": NaN}'), "is not valid JSON"),
+    ],
+)
+def test_a_damaged_episode_file_is_named_moved_aside_and_rerun(tmp_path, capsys, damage, reason):
+    out = tmp_path / "b"
+    assert main(["bench", *SHORT, "--workers", "1", "--out", str(out)]) == 0
+    before = rewards(out)
+    (path,) = episode_files(out)
+    good = path.read_text()
+    path.write_text(damage(good))
+    capsys.readouterr()
+    assert main(["bench", *SHORT, "--workers", "1", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert str(path) in err and reason in err and "runs again" in err
+    aside = path.with_name(path.name + ".damaged")
+    assert aside.read_text() == damage(good)
+    assert (
+        json.loads(path.read_text())["cumulative_reward"] == json.loads(good)["cumulative_reward"]
+    )
+    assert rewards(out) == before
+
+
+def test_results_are_strict_json(tmp_path):
+    out = tmp_path / "b"
+    assert main(["bench", *SHORT, "--workers", "1", "--out", str(out)]) == 0
+
+    def refuse(token):
+        raise ValueError(token)
+
+    for path in [out / "results.json", *episode_files(out)]:
+        data = json.loads(path.read_text(), parse_constant=refuse)
+        assert data
+    # no goal reached in 200 steps: the missing time is null, not NaN
+    (episode,) = json.loads((out / "results.json").read_text())["episodes"]
+    assert episode["time_to_first_goal_s"] is None
+
+
+def test_a_full_disk_during_the_run_stops_it_with_nothing_half_written(
+    tmp_path, capsys, monkeypatch
+):
+    """The episode write fails with ENOSPC (a tmpfs filled up after the checks, or a
+    monkeypatched write where none can be mounted): one clear line, exit 2, no file
+    under a final name and no temporary file."""
+    with small_disk(tmp_path, "1m") as disk:
+        folder = disk if disk is not None else tmp_path
+        out = folder / "b"
+        real = runner.write_episode
+
+        def fill_then_write(path, metrics):
+            if disk is not None:  # fill the disk to its last byte, then write for real
+                try:
+                    with (disk / "filler").open("wb") as f:
+                        while True:
+                            f.write(b"\0" * 4096)
+                            f.flush()
+                except OSError:
+                    pass
+                return real(path, metrics)
+            raise OutputError(f"cannot write {str(path)!r}: {os.strerror(errno.ENOSPC)}")
+
+        monkeypatch.setattr(runner, "write_episode", fill_then_write)
+        capsys.readouterr()
+        assert main(["bench", *SHORT, "--workers", "1", "--out", str(out)]) == 2
+        lines = [line for line in capsys.readouterr().err.splitlines() if "error" in line]
+        assert len(lines) == 1 and "No space left on device" in lines[0], lines
+        assert episode_files(out) == []
+        assert temporary_files(out) == []
+        assert not (out / "results.json").exists()
