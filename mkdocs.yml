@@ -20,6 +20,7 @@ nav:
       - Drive another simulator or a robot: guides/other_simulator.md
       - Tune the gains: guides/tuning.md
       - Render, view and plot: guides/render.md
+      - Run a 1 000-seed sweep on Ray: guides/ray_sweep.md
   - Robustness: robustness.md
   - Benchmark results: benchmarks.md
   - API reference:
