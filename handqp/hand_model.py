@@ -259,8 +259,9 @@ class HandModel:
             dq = np.zeros(self._nv)
         else:
             dq = self.check_vector(dq, "dq")
-            # one scalar test against the smallest bound; per joint only beyond it
-            if max(map(abs, dq.tolist())) > self._speed_bound_min:
+            # two scalar tests against the smallest bound; per joint only beyond it
+            speeds, bound = dq.tolist(), self._speed_bound_min
+            if max(speeds) > bound or min(speeds) < -bound:
                 self._check_speeds(dq)
         return HandState.compute(self, q, dq)
 

@@ -175,3 +175,32 @@ def test_cli_two_short_episodes_end_to_end(tmp_path, capsys) -> None:
     assert main([*args, "--no-resume", "--no-plots"]) == 0
     fresh = json.loads((out / "results.json").read_text())["episodes"]
     assert [e["cumulative_reward"] for e in fresh] == [e["cumulative_reward"] for e in episodes]
+
+
+def test_report_aggregates_the_stored_episodes_without_running(tmp_path, capsys, monkeypatch):
+    from handqp.bench import runner
+
+    out = tmp_path / "bench"
+    base = ["--steps", "200", "--workers", "1", "--no-plots", "--configs", "pinv-triangle"]
+    assert main(["bench", "--episodes", "2", *base, "--out", str(out)]) == 0
+    first = json.loads((out / "results.json").read_text())
+    # a second sweep into the same folder with other seeds, then a damaged file
+    assert main(["bench", "--episodes", "1", "--seed", "5", *base, "--out", str(out)]) == 0
+    damaged = out / "episodes" / "nominal" / "pinv-triangle" / "seed1.json"
+    damaged.write_text("{")
+    (out / "results.json").unlink()
+
+    def no_episode(*args, **kwargs):
+        pytest.fail("--report ran an episode")
+
+    monkeypatch.setattr(runner, "run_job", no_episode)
+    capsys.readouterr()
+    assert main(["bench", "--report", str(out), "--no-plots"]) == 0
+    err = capsys.readouterr().err
+    assert str(damaged) in err and "skipped" in err
+    data = json.loads((out / "results.json").read_text())
+    assert [e["seed"] for e in data["episodes"]] == [0, 5]
+    stats = data["summary"]["nominal"]["pinv-triangle"]
+    assert stats["seeds"] == [0, 5] and stats["reward"]["n"] == 2
+    assert data["episodes"][0] == first["episodes"][0]
+    assert damaged.read_text() == "{"  # named, not moved: a report changes no episode
