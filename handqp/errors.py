@@ -95,5 +95,5 @@ class FolderLocked(HandQPError):
     """Another ``handqp bench`` holds the lock on the output folder."""
 
 
-class BenchmarkInterrupted(HandQPError):
-    """The benchmark was interrupted (Ctrl-C); the finished episodes are kept."""
+class WorkerLost(HandQPError):
+    """A benchmark worker process died (killed, out of memory) before returning."""

@@ -223,3 +223,26 @@ def test_a_full_disk_during_the_run_stops_it_with_nothing_half_written(
         assert episode_files(out) == []
         assert temporary_files(out) == []
         assert not (out / "results.json").exists()
+
+
+def test_the_run_stops_at_the_first_failing_episode(tmp_path, capsys, monkeypatch):
+    from handqp.errors import ControllerError
+
+    real = runner.run_job
+    ran = []
+
+    def fail_second(job):
+        ran.append(job)
+        if len(ran) == 2:
+            raise ControllerError("controller raised at step 7: boom", step=7)
+        return real(job)
+
+    monkeypatch.setattr(runner, "run_job", fail_second)
+    out = tmp_path / "b"
+    args = ["--episodes", "3", "--steps", "100", "--configs", "pinv-triangle", "--no-plots"]
+    capsys.readouterr()
+    assert main(["bench", *args, "--workers", "1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "handqp bench: error: controller raised at step 7: boom" in err
+    assert len(ran) == 2  # the third episode never started
+    assert len(episode_files(out)) == 1 and temporary_files(out) == []

@@ -29,9 +29,10 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import TypeVar
 
-from handqp.errors import InvalidInput
+from handqp.errors import InvalidInput, WorkerLost
 
 __all__ = ["EXECUTORS", "ray_available", "run_jobs"]
 
@@ -103,7 +104,13 @@ def _process_pool(jobs: Sequence[J], task: Callable[[J], R], workers: int) -> It
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in done:
                 job = running.pop(future)
-                result = future.result()  # raises the job's error
+                try:
+                    result = future.result()  # raises the job's error
+                except BrokenProcessPool as err:
+                    raise WorkerLost(
+                        f"a worker process died while running {job!r} (killed or out of "
+                        "memory); the finished episodes are kept, rerun to resume"
+                    ) from err
                 submit()
                 yield job, result
         finished = True
@@ -189,6 +196,7 @@ def run_jobs(
 
     Raises:
         InvalidInput: an unknown executor, an address without Ray, Ray not installed.
+        WorkerLost: a worker process died.
         Exception: the first error a job raised; the other jobs are stopped first.
     """
     if executor not in EXECUTORS:
