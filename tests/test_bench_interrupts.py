@@ -246,3 +246,42 @@ def test_the_run_stops_at_the_first_failing_episode(tmp_path, capsys, monkeypatc
     assert "handqp bench: error: controller raised at step 7: boom" in err
     assert len(ran) == 2  # the third episode never started
     assert len(episode_files(out)) == 1 and temporary_files(out) == []
+
+
+def test_temporary_files_of_a_killed_run_are_removed_by_the_next(tmp_path):
+    out = tmp_path / "b"
+    stale = out / "episodes" / "nominal" / "pinv-triangle" / ".seed0.json.k3x9.tmp"
+    stale.parent.mkdir(parents=True)
+    stale.write_text('{"config": "pinv')
+    assert main(["bench", *SHORT, "--workers", "1", "--out", str(out)]) == 0
+    assert not stale.exists() and temporary_files(out) == []
+    assert len(episode_files(out)) == 1
+
+
+def test_a_dead_worker_ends_the_run_in_one_line(tmp_path):
+    """A worker killed from outside (say, by the out-of-memory killer)."""
+    out = tmp_path / "b"
+    bench = start_bench(out)
+    try:
+
+        def workers() -> list[int]:
+            found = []
+            for pid in children(bench.pid):
+                try:
+                    if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                        found.append(pid)
+                except FileNotFoundError:
+                    pass
+            return found
+
+        assert wait_for(lambda: len(workers()) == 2, 60)
+        time.sleep(2.0)  # the workers have started their episodes
+        os.kill(workers()[0], signal.SIGKILL)
+        _, err = bench.communicate(timeout=30)
+    finally:
+        bench.kill()
+        bench.wait()
+    assert bench.returncode == 2
+    lines = [line for line in err.splitlines() if "error" in line]
+    assert len(lines) == 1 and "a worker process died" in lines[0], err
+    assert "Traceback" not in err and temporary_files(out) == []

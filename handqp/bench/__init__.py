@@ -2,8 +2,10 @@
 
 ``handqp bench`` (or ``python benchmarks/pinv_vs_qp.py``) runs seeded episodes of
 every controller configuration (:data:`CONFIGS`) under stress variants
-(:data:`VARIANTS`), stores each finished episode at once (resumable), and writes a
-markdown table, JSON with every number and PNG plots.
+(:data:`VARIANTS`) in a process pool or as Ray tasks, stores each finished episode at
+once (resumable, also across executors), and writes a markdown table, strict JSON
+with every number and PNG plots; ``handqp bench --report DIR`` writes them from the
+stored episodes alone.
 """
 
 from handqp.bench.configs import (
@@ -21,7 +23,14 @@ from handqp.bench.metrics import (
     torque_limit_excess,
 )
 from handqp.bench.report import markdown_table, write_report
-from handqp.bench.runner import EpisodeJob, aggregate, run_benchmark, run_job
+from handqp.bench.runner import (
+    EpisodeJob,
+    aggregate,
+    check_benchmark_arguments,
+    run_benchmark,
+    run_job,
+    stored_episodes,
+)
 
 __all__ = [
     "CONFIGS",
@@ -31,11 +40,13 @@ __all__ = [
     "EpisodeJob",
     "Variant",
     "aggregate",
+    "check_benchmark_arguments",
     "joint_limit_excess",
     "markdown_table",
     "reward_statistics",
     "run_benchmark",
     "run_job",
+    "stored_episodes",
     "time_to_first_goal",
     "torque_limit_excess",
     "variant_trajectory",

@@ -58,7 +58,7 @@ __all__ = [
 ]
 
 ENGINES: tuple[str, ...] = ("mujoco",)
-"""Simulation engines an :class:`EpisodeJob` can name."""
+"""Simulation engines an :class:`EpisodeJob` can name (the first is the default)."""
 
 MAX_EPISODES = 100_000
 """Most episodes per configuration and variant in one benchmark."""
@@ -100,8 +100,10 @@ class EpisodeJob:
 
     @property
     def variant_key(self) -> str:
-        """The variant's name in results: ``<variant>`` or ``<variant>+perturb``."""
-        return f"{self.variant}+perturb" if self.perturb else self.variant
+        """The variant's name in results and paths: ``<variant>``, then ``+perturb``
+        under the perturbation and ``@<engine>`` for an engine other than MuJoCo."""
+        key = f"{self.variant}+perturb" if self.perturb else self.variant
+        return key if self.engine == ENGINES[0] else f"{key}@{self.engine}"
 
     def path(self, out: Path) -> Path:
         """Where this episode's result is written."""

@@ -105,9 +105,11 @@ class HandController:
         torque and counts in ``stats.invalid_observations`` (the reason is in
         ``last_result.status``):
 
-        - joint state unusable (wrong shape or dtype, NaN/inf): zero torque;
-        - time, cube pose, quaternion (zero norm included) or tip forces unusable:
-          the clipped gravity compensation ``h(q, dq)`` (zero if that is not finite).
+        - joint state unusable (wrong shape or dtype, NaN/inf, a joint speed over
+          10 x its limit): zero torque;
+        - time, step index, cube pose, quaternion (zero norm included) or tip forces
+          unusable: the clipped gravity compensation ``h(q, dq)`` (zero if that is not
+          finite).
 
         An inner map whose torque is not finite (e.g. joint speeds so large that
         ``h`` overflows) also gives zero torque, counted in ``stats.fallbacks``.
