@@ -167,12 +167,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _render(args: argparse.Namespace) -> int:
-    out = _output_file(args.out, "--out", (".mp4", ".gif"))
-    if out.suffix.lower() == ".mp4" and (args.width % 2 or args.height % 2):
+    if Path(args.out).suffix.lower() == ".mp4" and (args.width % 2 or args.height % 2):
         raise InvalidInput(
             f"--width and --height must be even for .mp4 (H.264), got {args.width} x "
             f"{args.height}; use even sizes or a .gif"
         )
+    out = _output_file(args.out, "--out", (".mp4", ".gif"))
     from handqp.hands import trifingerpro
     from handqp.sim import EpisodeLog, Simulator, run_episode
     from handqp.sim.render import CameraView, render_log, select_gl_backend

@@ -230,8 +230,14 @@ class HandModel:
     def q_default(self, q: Sequence[float] | np.ndarray) -> None:
         self._q_default = self.check_vector(q, "q_default")
 
-    def check_vector(self, x: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
-        """Return ``x`` as a finite float array of shape (nv,), or raise :class:`InvalidInput`."""
+    def check_vector(
+        self, x: Sequence[float] | np.ndarray, name: str, bound: float | None = None
+    ) -> np.ndarray:
+        """Return ``x`` as a finite float array of shape (nv,), or raise :class:`InvalidInput`.
+
+        With ``bound``, an entry beyond +-``bound`` is passed to :meth:`_beyond_bound`
+        (the joint-speed check of :meth:`state`).
+        """
         try:
             arr = np.asarray(x, dtype=float)
         except (TypeError, ValueError) as err:
@@ -241,8 +247,11 @@ class HandModel:
         # A sum is non-finite iff some entry is NaN/inf (or the values are so huge
         # that they overflow, which is equally invalid input): one cheap reduction,
         # and a Python sum of the few values is cheaper than numpy's.
-        if not math.isfinite(sum(arr.tolist())):
+        values = arr.tolist()
+        if not math.isfinite(sum(values)):
             raise InvalidInput(f"{name} must be finite, got {arr}")
+        if bound is not None and (max(values) > bound or min(values) < -bound):
+            self._beyond_bound(arr)
         return arr
 
     def state(
@@ -255,17 +264,16 @@ class HandModel:
                 joint speed exceeds :data:`ABSURD_SPEED_FACTOR` times its ``v_max``.
         """
         q = self.check_vector(q, "q")
-        if dq is None:
-            dq = np.zeros(self._nv)
-        else:
-            dq = self.check_vector(dq, "dq")
-            # two scalar tests against the smallest bound; per joint only beyond it
-            speeds, bound = dq.tolist(), self._speed_bound_min
-            if max(speeds) > bound or min(speeds) < -bound:
-                self._check_speeds(dq)
+        # the speeds against the smallest bound first; per joint only beyond it
+        dq = (
+            np.zeros(self._nv)
+            if dq is None
+            else self.check_vector(dq, "dq", bound=self._speed_bound_min)
+        )
         return HandState.compute(self, q, dq)
 
-    def _check_speeds(self, dq: np.ndarray) -> None:
+    def _beyond_bound(self, dq: np.ndarray) -> None:
+        """Raise if a joint speed exceeds :data:`ABSURD_SPEED_FACTOR` times its limit."""
         over = np.flatnonzero(np.abs(dq) > self._speed_bound)
         if over.size:
             j = int(over[0])
