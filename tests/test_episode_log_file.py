@@ -154,3 +154,9 @@ def test_mutated_files_load_or_raise_an_invalid_log_file(tmp_path_factory, compr
     nv = log.q.shape[1]
     assert log.tau_applied.shape == (steps, nv) and log.tip_forces.shape[0] == steps
     assert all(getattr(log, k).dtype == np.float64 for k in LOG_KEYS)
+
+
+def test_an_episode_too_long_for_memory_is_refused_before_it_starts(pro):
+    trajectory = Trajectory(np.array([0]), np.array([[0.0, 0.0, 0.05]]))
+    with pytest.raises(handqp.errors.InvalidInput, match="steps=10000000000000: the episode log"):
+        run_episode(Simulator(pro), None, trajectory, steps=10**13)

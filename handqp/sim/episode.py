@@ -299,6 +299,7 @@ def run_episode(
     """Run ``controller`` for ``steps`` control steps (default: a full RRC episode).
 
     Raises:
+        InvalidInput: ``steps`` below 1, or so many that the log does not fit in memory.
         ControllerError: the controller raised or returned a torque of the wrong shape
             or with NaN/inf; the error names the step and carries the log so far.
     """
@@ -306,8 +307,15 @@ def run_episode(
     if steps < 1:
         raise InvalidInput(f"steps must be >= 1, got {steps}")
     nv = sim.hand.nv
-    log = EpisodeLog.allocate(steps, nv, sim.hand.n_fingers)
-    goals = trajectory.goals_for_steps(np.arange(steps))
+    try:
+        log = EpisodeLog.allocate(steps, nv, sim.hand.n_fingers)
+        goals = trajectory.goals_for_steps(np.arange(steps))
+    except MemoryError as err:
+        per_step = 8 * (4 * nv + 3 * sim.hand.n_fingers + 13)
+        raise InvalidInput(
+            f"steps={steps}: the episode log needs {steps * per_step / 1e9:.3g} GB, more "
+            f"memory than there is; run fewer steps (an RRC episode is {EPISODE_LENGTH})"
+        ) from err
     obs = sim.reset(q=q_initial, cube_position=cube_position, cube_yaw=cube_yaw)
     controller.reset(trajectory)
     # a perturbed simulator observes a noisy, delayed cube: log and score the true one
