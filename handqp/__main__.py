@@ -398,7 +398,10 @@ def _parser() -> argparse.ArgumentParser:
         help=f"episodes per configuration, 1..{MAX_EPISODES}",
     )
     bench.add_argument(
-        "--seed", type=_int_in(0, MAX_SEED), default=0, help="seed of the first episode"
+        "--seed",
+        type=_int_in(0, MAX_SEED),
+        default=0,
+        help=f"seed of the first episode, 0..{MAX_SEED}",
     )
     bench.add_argument(
         "--steps",

@@ -118,6 +118,14 @@ def test_bench_bad_option(refused, tmp_path, option, value, expected):
     assert not (tmp_path / "b" / "episodes").exists()
 
 
+def test_bench_ray_without_ray_installed(refused, tmp_path, monkeypatch):
+    monkeypatch.setattr(runner, "ray_available", lambda: False)
+    refused(
+        [*BENCH, "--out", str(tmp_path / "b"), "--executor", "ray"],
+        "--executor ray needs Ray: pip install 'handqp[ray]'",
+    )
+
+
 def test_bench_report_of_a_folder_without_episodes(refused, tmp_path):
     refused(["bench", "--report", str(tmp_path)], "--report", "holds no benchmark episodes")
 
