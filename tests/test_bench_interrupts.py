@@ -24,7 +24,7 @@ from handqp.bench.folder_lock import LOCK_NAME
 from handqp.errors import OutputError
 
 CONFIGS = "pinv-triangle,qp-triangle"
-LONG = ["--episodes", "2", "--steps", "3000", "--configs", CONFIGS, "--no-plots"]
+LONG = ["--episodes", "2", "--steps", "1500", "--configs", CONFIGS, "--no-plots"]
 SHORT = ["--episodes", "1", "--steps", "200", "--configs", "pinv-triangle", "--no-plots"]
 
 
@@ -275,7 +275,7 @@ def test_a_dead_worker_ends_the_run_in_one_line(tmp_path):
             return found
 
         assert wait_for(lambda: len(workers()) == 2, 60)
-        time.sleep(2.0)  # the workers have started their episodes
+        time.sleep(1.0)  # the workers have started their episodes
         os.kill(workers()[0], signal.SIGKILL)
         _, err = bench.communicate(timeout=30)
     finally:
