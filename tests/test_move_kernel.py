@@ -159,7 +159,9 @@ def test_move_step_drop_and_bad_input_leave_the_state_alone():
         mk.MOVE_SLOW_PATH
     )
     zero = np.zeros(4)
-    assert _move_step(pid, interpolator, cube, zero, local, tips, goal, 5)[0] == (mk.MOVE_SLOW_PATH)
+    assert _move_step(pid, interpolator, cube, zero, local, tips, goal, 5)[0] == (
+        mk.MOVE_SLOW_PATH
+    )
     assert np.array_equal(pid._state, pid_state, equal_nan=True)
     assert np.array_equal(interpolator._state, sub_state)
 
