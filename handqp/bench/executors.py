@@ -164,7 +164,18 @@ def _ray_tasks(
         while running:
             ready, _ = ray.wait(list(running), num_returns=1)
             job = running.pop(ready[0])
-            result = ray.get(ready[0])  # raises the job's error
+            try:
+                result = ray.get(ready[0])
+            except ray.exceptions.RayTaskError as err:  # the job's own error
+                cause = getattr(err, "cause", None)
+                if isinstance(cause, Exception):
+                    raise cause from None
+                raise
+            except ray.exceptions.RayError as err:  # a worker or node died
+                raise WorkerLost(
+                    f"a Ray worker died while running {job!r} ({type(err).__name__}); the "
+                    "finished episodes are kept, rerun to resume"
+                ) from err
             submit()
             yield job, result
         finished = True
