@@ -70,7 +70,8 @@ MAX_STEPS = EPISODE_LENGTH
 """Most steps per benchmark episode: one RRC 2021 episode (120 000 steps, 2 min)."""
 
 LOG_BYTES_PER_STEP = 600
-"""Upper estimate of a compressed episode log's size per step [bytes] (TriFingerPro)."""
+"""Upper bound of an episode log's size per step [bytes]: the TriFingerPro's log holds
+66 float64 values per step, 528 bytes before compression."""
 
 EPISODE_FILE_BYTES = 4096
 """Upper estimate of one episode file plus its share of the report [bytes]."""
