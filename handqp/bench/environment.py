@@ -1,4 +1,4 @@
-"""What a benchmark ran with: date, command, Python and the versions of its packages.
+"""What a benchmark ran with: date, Python and the versions of its packages.
 
 Stored in every ``results.json`` (key ``"environment"``) so that a published table
 names the software that produced it and a rerun can be checked against it.
@@ -7,8 +7,6 @@ names the software that produced it and a rerun can be checked against it.
 from __future__ import annotations
 
 import platform
-import sys
-from collections.abc import Sequence
 from datetime import datetime, timezone
 from importlib import metadata
 
@@ -40,22 +38,15 @@ def _version(distribution: str) -> str | None:
         return None
 
 
-def environment(argv: Sequence[str] | None = None) -> dict[str, object]:
-    """The run's environment as a JSON-ready dict.
-
-    Args:
-        argv: the command line to record; ``sys.argv`` when None.
+def environment() -> dict[str, object]:
+    """The running environment as a JSON-ready dict.
 
     Returns:
-        ``{"date": ISO 8601 UTC, "command": str, "python": str, "platform": str,
+        ``{"date": ISO 8601 UTC, "python": str, "platform": str,
         "packages": {distribution: version or None}}``.
     """
-    args = list(sys.argv if argv is None else argv)
-    if args:
-        args[0] = "handqp" if args[0].endswith(("handqp", "__main__.py")) else args[0]
     return {
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "command": " ".join(args),
         "python": platform.python_version(),
         "platform": f"{platform.system()} {platform.machine()}",
         "packages": {name: _version(name) for name in PACKAGES},

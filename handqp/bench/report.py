@@ -7,6 +7,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from handqp.bench.comparison import paired_comparisons
+from handqp.bench.environment import environment
 from handqp.errors import InvalidLogFile
 from handqp.files import strict_json, write_atomic, write_atomic_with
 
@@ -176,7 +177,8 @@ def write_report(
     on_message: Callable[[str], None] | None = None,
 ) -> dict[str, Path]:
     """Write ``results.md``, ``results.json`` (strict JSON, missing values as
-    ``null``) and the plots into ``out``, each file atomically.
+    ``null``, with the :func:`~handqp.bench.environment.environment` it ran in) and
+    the plots into ``out``, each file atomically.
 
     Raises:
         OutputError: a file cannot be written.
@@ -190,7 +192,13 @@ def write_report(
     js = write_atomic(
         out / "results.json",
         strict_json(
-            {"command": command, "summary": table, "paired": paired, "episodes": list(episodes)}
+            {
+                "command": command,
+                "environment": environment(),
+                "summary": table,
+                "paired": paired,
+                "episodes": list(episodes),
+            }
         )
         + "\n",
     )
