@@ -506,8 +506,36 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+EXTRA_OF_MODULE = {
+    "mujoco": "sim",
+    "tqdm": "bench",
+    "matplotlib": "bench",
+    "imageio": "render",
+    "imageio_ffmpeg": "render",
+    "pybullet": "pybullet",
+    "trifinger_simulation": "pybullet",
+    "ray": "ray",
+}
+"""The optional extra (``pip install 'handqp[EXTRA]'``) that installs each module."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``handqp`` console script; returns the exit status."""
+    try:
+        return _main(argv)
+    except ModuleNotFoundError as err:
+        extra = EXTRA_OF_MODULE.get((err.name or "").split(".")[0])
+        if extra is None:
+            raise
+        print(
+            f"handqp: this command needs {err.name}, which is not installed: "
+            f"pip install 'handqp[{extra}]'",
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = _parser()
     try:
         args = parser.parse_args(argv)
