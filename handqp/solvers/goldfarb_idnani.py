@@ -8,21 +8,27 @@ convex QP, written for the small dense problems of a hand and compiled by numba:
     \min_x \tfrac12 x^T P x + q^T x \quad \text{s.t.} \quad G x \le h,
     \quad lb \le x \le ub,
 
-with P symmetric positive definite. It starts at the unconstrained minimiser
-:math:`-P^{-1} q` and adds the most violated constraint at each step, dropping active
-ones whose multiplier would turn negative; the factorisation :math:`J^T N = [R; 0]`
-(:math:`J = L^{-T}`, :math:`P = L L^T`, N the active constraints' normals) is updated
-by Givens rotations, so an iteration costs O(n^2) plus one pass over the rows. Every
-iterate is dual feasible and the last one primal feasible, so the answer is exact up to
-rounding: an inactive row is violated by at most ``tol``, an active one by rounding
-only. Bounds are constraints of their own (one pass over x, no row of G), infinite
-bounds are skipped.
+with P symmetric positive definite. Constraint k is written :math:`c_k^T x \ge b_k`
+(a row: :math:`-G_k, -h_k`; an upper bound: :math:`-e_j, -ub_j`; a lower one:
+:math:`e_j, lb_j`; infinite bounds are skipped). From the unconstrained minimiser
+:math:`-P^{-1} q` it fixes the variables with equal bounds (equalities, never
+dropped), then adds the most violated constraint at each step and drops active ones
+whose multiplier would turn negative, updating :math:`J^T N = [R; 0]`
+(:math:`J = L^{-T}`, :math:`P = L L^T`, N the active normals) by Givens rotations:
+O(n^2) per step plus one pass over the rows. Every iterate is dual feasible, the last
+primal feasible. It allocates nothing (compiled code can call it with a
+:func:`workspace`); there is no warm start.
 
-Why a solver of its own: on the closed-loop problems of the TriFingerPro (15
-variables, 48 rows, 24 bounds) the whole solve costs about what passing the arrays to a
-solver's Python API costs (benchmarks/step_timing.py), and as a compiled function it
-can be called from other compiled code with no Python in between. There is no warm
-start: each solve starts from the unconstrained minimiser.
+One dimensionless tolerance :math:`\epsilon` (``tol``) scales with the terms rounding
+acts on, :math:`\sigma_k = |b_k| + \sum_a |c_{ka} x_a|`:
+
+- constraint k is violated when :math:`c_k^T x - b_k < -\epsilon \sigma_k`;
+- variable j is fixed when :math:`ub_j - lb_j \le \epsilon (|lb_j| + |ub_j|)`;
+- a violated constraint p linearly dependent on the active ones,
+  :math:`c_p = \sum_i r_i c_i`, holds on their face when
+  :math:`b_p - \sum_i r_i b_i \le \epsilon (|b_p| + \sum_i |r_i b_i|)`: it is left out
+  (until a constraint is dropped); otherwise the dual step drops the first active
+  multiplier to reach zero, and with none that can fall the set is empty (INFEASIBLE).
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ __all__ = [
     "STATUS",
     "GoldfarbIdnaniBackend",
     "solve_dense",
+    "solve_dense_duals",
     "workspace",
 ]
 
@@ -62,56 +69,64 @@ STATUS = {
 }
 """Status code of :func:`solve_dense` -> status string."""
 
+TOL = 1e-10
+"""Default relative tolerance of :func:`solve_dense` (see the module)."""
+
+# constraint states (is_active): free, active, active equality, left out as implied by
+# the active set, a fixed variable's other bound (or both, until it is fixed)
+_FREE, _ACTIVE, _EQUALITY, _IMPLIED, _TWIN, _TO_FIX = 0, 1, 2, 3, 4, 5
+
 
 @kernel(inline="always")
 def _slack(G, h, lb, ub, k, x) -> float:
-    """Constraint k's slack at x: >= 0 when it holds. k < r: row k of G (h - G x);
-    r <= k < r + n: upper bound of x[k - r]; then lower bounds."""
-    r = h.shape[0]
-    n = x.shape[0]
-    if k < r:
-        s = h[k]
-        for a in range(n):
-            s -= G[k, a] * x[a]
-        return s
-    if k < r + n:
-        return ub[k - r] - x[k - r]
-    return x[k - r - n] - lb[k - r - n]
+    """Constraint k's slack c_k^T x - b_k at x (>= 0 when it holds)."""
+    r, n = h.shape[0], x.shape[0]
+    if k >= r:
+        return x[k - r - n] - lb[k - r - n] if k >= r + n else ub[k - r] - x[k - r]
+    s = h[k]
+    for a in range(n):
+        s -= G[k, a] * x[a]
+    return s
+
+
+@kernel(inline="always")
+def _rhs(h, lb, ub, k) -> float:
+    """b_k of constraint k (-h_k, -ub_j or lb_j)."""
+    r, n = h.shape[0], lb.shape[0]
+    return -h[k] if k < r else (-ub[k - r] if k < r + n else lb[k - r - n])
 
 
 @kernel(inline="always")
 def _rotate_rows(T, a, b, cs, sn) -> None:
     """Rows (a, b) of T <- (cs T_a + sn T_b, -sn T_a + cs T_b)."""
     for i in range(T.shape[1]):
-        ta = T[a, i]
-        tb = T[b, i]
-        T[a, i] = cs * ta + sn * tb
-        T[b, i] = -sn * ta + cs * tb
+        ta, tb = T[a, i], T[b, i]
+        T[a, i], T[b, i] = cs * ta + sn * tb, -sn * ta + cs * tb
+
+
+@kernel(inline="always")
+def _givens(a, b) -> tuple:
+    """(rho, cos, sin) of the rotation that takes (a, b) to (rho, 0)."""
+    rho = np.sqrt(a * a + b * b)
+    return rho, a / rho, b / rho
 
 
 @kernel(inline="always")
 def _residuals(c, A, v, out) -> None:
     """out[i] = c[i] - A[i] . v, the products subtracted in column order, four rows at
-    a time: four independent sums where one would wait on each subtraction, with the
-    bits of the row-by-row loop."""
+    a time (four independent sums, the bits of the row-by-row loop)."""
     rows = A.shape[0]
     n = v.shape[0]
     i = 0
     while i + 4 <= rows:
-        s0 = c[i]
-        s1 = c[i + 1]
-        s2 = c[i + 2]
-        s3 = c[i + 3]
+        s0, s1, s2, s3 = c[i], c[i + 1], c[i + 2], c[i + 3]
         for a in range(n):
             va = v[a]
             s0 -= A[i, a] * va
             s1 -= A[i + 1, a] * va
             s2 -= A[i + 2, a] * va
             s3 -= A[i + 3, a] * va
-        out[i] = s0
-        out[i + 1] = s1
-        out[i + 2] = s2
-        out[i + 3] = s3
+        out[i], out[i + 1], out[i + 2], out[i + 3] = s0, s1, s2, s3
         i += 4
     while i < rows:
         s = c[i]
@@ -122,53 +137,56 @@ def _residuals(c, A, v, out) -> None:
 
 
 @kernel
-def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
-    """Solve the QP of the module into x (n,); returns (status, iterations, objective).
+def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0):
+    """Solve the QP of the module into x (n,) and, when y has r + n entries, its
+    multipliers into y; returns (status, iterations, objective).
 
     Args:
-        P: (n, n), symmetric positive definite (its lower triangle is read).
-        q: (n,).
-        G: (r, n).
-        h: (r,).
-        lb, ub: (n,); infinite entries are no bound.
+        P, q, G, h, lb, ub: the QP: P (n, n) symmetric positive definite (its lower
+            triangle is read), q (n,), G (r, n), h (r,) (+inf: a row that never binds),
+            lb, ub (n,) (infinite entries: no bound).
         x: output, (n,).
+        y: output, (r + n,): the rows' multipliers (>= 0), then the bounds' (> 0 at
+            an upper bound, < 0 at a lower one), so that P x + q + G^T y[:r] + y[r:] = 0;
+            or an empty array (no multipliers).
         work, iwork: the workspace of :func:`workspace` for (n, r).
-        tol: largest violation an inactive constraint may keep.
-        max_iter: iteration cap (0: 10 (n + r + 2 n)).
+        tol: the relative tolerance of the module (dimensionless).
+        max_iter: cap on added plus dropped constraints (0: 10 (n + r + 2 n)).
 
     Returns:
         OPTIMAL, INFEASIBLE (a violated constraint no step can reach: the set is empty),
-        ITERATION_LIMIT, NOT_POSITIVE_DEFINITE or NOT_FINITE (also for lb > ub); the
-        iterations (added or dropped constraints); the objective at x (NaN unless
-        OPTIMAL).
+        ITERATION_LIMIT, NOT_POSITIVE_DEFINITE or NOT_FINITE (also for lb > ub, lb = +inf
+        or ub = -inf); the iterations (added or dropped constraints); the objective at
+        x (NaN unless OPTIMAL).
     """
-    n = q.shape[0]
-    r = h.shape[0]
+    n, r = q.shape[0], h.shape[0]
     m = r + 2 * n
     if max_iter <= 0:
         max_iter = 10 * (n + m)
-    # finite data (a sum is finite iff every term is, or it overflows: equally bad);
-    # h may hold +inf (a row that never binds), bounds may be infinite, not NaN
-    # (and whether P is diagonal, the joint metric's: then it needs no factorisation)
-    total = 0.0
-    diagonal = True
+    active = iwork[:n]
+    is_active = iwork[n : n + m]
+    is_active[:] = _FREE
+    # finite data (a sum is finite iff every term is, or it overflows: equally bad),
+    # whether P is diagonal (needs no factorisation), the fixed variables
+    total, diagonal = 0.0, True
     for a in range(n):
         total += q[a]
         for b in range(a):
-            value = P[a, b]
-            total += value
-            if value != 0.0:
-                diagonal = False
+            total += P[a, b]
+            diagonal = diagonal and P[a, b] == 0.0
         total += P[a, a]
-        if np.isnan(lb[a]) or np.isnan(ub[a]) or lb[a] > ub[a]:
+        low, high = lb[a], ub[a]
+        if np.isnan(low) or np.isnan(high) or low == np.inf or high == -np.inf:
+            return NOT_FINITE, 0, np.nan
+        if low > -np.inf and high < np.inf and abs(high - low) <= tol * (abs(low) + abs(high)):
+            is_active[r + a], is_active[r + n + a] = _TO_FIX, _TWIN
+        elif low > high:
             return NOT_FINITE, 0, np.nan
     for k in range(r):
         if np.isnan(h[k]) or h[k] == -np.inf:
             return NOT_FINITE, 0, np.nan
     L = work[: n * n].reshape((n, n))
-    # T = J^T with J = L^-T, so T = L^-1 (lower triangular) and T^T T = P^-1; row i
-    # of T is column i of J, kept in rows so that every loop below runs over
-    # contiguous memory
+    # T = J^T = L^-1 (lower triangular, T^T T = P^-1): J's columns in rows, contiguous
     T = work[n * n : 2 * n * n].reshape((n, n))
     R = work[2 * n * n : 3 * n * n].reshape((n, n))
     o = 3 * n * n
@@ -179,11 +197,8 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
     zeros = work[o + 4 * n : o + 5 * n]
     zeros[:] = 0.0
     slacks = work[o + 5 * n : o + 5 * n + r]  # h - G x
-    active = iwork[:n]
-    is_active = iwork[n : n + m]
     # G's row sums (minus), by the scan's own loop: finite iff every entry is
-    z[:] = 1.0
-    slacks[:] = 0.0
+    z[:], slacks[:] = 1.0, 0.0
     _residuals(slacks, G, z, slacks)
     for k in range(r):
         total += slacks[k]
@@ -210,8 +225,7 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
         for a in range(n):
             x[a] = 0.0 - (T[a, a] * q[a]) * T[a, a]
     else:
-        for a in range(n):
-            x[a] = 0.0
+        x[:] = 0.0
         for i in range(n):
             s = 0.0
             for a in range(n):
@@ -219,48 +233,44 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
             for a in range(n):
                 x[a] -= s * T[i, a]
     R[:, :] = 0.0
-    is_active[:] = 0
-    n_active = 0
-    iterations = 0
+    n_active = iterations = 0
     while True:
-        # the most violated constraint
+        # a variable to fix (the bound on x's side), else the most violated constraint
         p = -1
-        worst = -tol
-        _residuals(h, G, x, slacks)
-        for k in range(r):
-            if slacks[k] < worst and not is_active[k]:
-                worst = slacks[k]
-                p = k
         for j in range(n):
-            if not is_active[r + j] and ub[j] < np.inf:
-                s = ub[j] - x[j]
-                if s < worst:
-                    worst = s
-                    p = r + j
-            if not is_active[r + n + j] and lb[j] > -np.inf:
-                s = x[j] - lb[j]
-                if s < worst:
-                    worst = s
-                    p = r + n + j
+            if is_active[r + j] == _TO_FIX:
+                p = r + j if x[j] > ub[j] else r + n + j
+                is_active[r + j] = is_active[r + n + j] = _TWIN
+                break
+        if p < 0:
+            worst = 0.0
+            _residuals(h, G, x, slacks)
+            for k in range(r):
+                if slacks[k] < worst and is_active[k] == _FREE:
+                    size = abs(h[k])
+                    for a in range(n):
+                        size += abs(G[k, a] * x[a])
+                    if slacks[k] < -tol * size:
+                        worst, p = slacks[k], k
+            for k in range(r, m):  # bounds (an infinite one has an infinite slack)
+                s = _slack(G, h, lb, ub, k, x)
+                if s < worst and is_active[k] == _FREE:
+                    if s < -tol * (abs(_rhs(h, lb, ub, k)) + abs(x[(k - r) % n])):
+                        worst, p = s, k
         if p < 0:
             break
-        u_p = 0.0
+        u_p, first = 0.0, True
         while True:
-            iterations += 1
-            if iterations > max_iter:
-                return ITERATION_LIMIT, iterations, np.nan
-            # d = J^T c_p with c_p the inward normal (-G[p], -e_j for an upper bound,
-            # e_j for a lower one); primal direction z = J2 d2, dual one R^-1 d1
+            if iterations >= max_iter:
+                return ITERATION_LIMIT, iterations + 1, np.nan
+            # d = J^T c_p; primal direction z = J2 d2, dual one step = R^-1 d1
             if p < r:
                 _residuals(zeros, T, G[p], d)
-            elif p < r + n:
-                for i in range(n):
-                    d[i] = -T[i, p - r]
             else:
+                sign, j = (-1.0, p - r) if p < r + n else (1.0, p - r - n)
                 for i in range(n):
-                    d[i] = T[i, p - r - n]
-            for a in range(n):
-                z[a] = 0.0
+                    d[i] = sign * T[i, j]
+            z[:] = 0.0
             for i in range(n_active, n):
                 di = d[i]
                 if di != 0.0:
@@ -271,18 +281,8 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
                 for k in range(i + 1, n_active):
                     s -= R[i, k] * step[k]
                 step[i] = s / R[i, i]
-            # partial (dual) step: the first active multiplier to reach zero
-            t1 = np.inf
-            drop = -1
-            for i in range(n_active):
-                if step[i] > 0.0:
-                    ratio = u[i] / step[i]
-                    if ratio < t1:
-                        t1 = ratio
-                        drop = i
             # full step: the one that makes constraint p hold with equality
-            zz = 0.0
-            dd = 0.0
+            zz, dd = 0.0, 0.0
             for i in range(n):
                 dd += d[i] * d[i]
                 if i >= n_active:
@@ -290,9 +290,28 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
             t2 = np.inf
             if zz > 1e-14 * dd:
                 t2 = max(0.0, -_slack(G, h, lb, ub, p, x) / zz)
+            elif first:  # c_p = N step: does p hold on the active set's face?
+                gap = _rhs(h, lb, ub, p)
+                size = abs(gap)
+                for i in range(n_active):
+                    term = step[i] * _rhs(h, lb, ub, active[i])
+                    gap -= term
+                    size += abs(term)
+                if gap <= tol * size:
+                    is_active[p] = _IMPLIED
+                    break
+            first = False
+            # partial (dual) step: the first active inequality's multiplier to reach 0
+            t1, drop = np.inf, -1
+            for i in range(n_active):
+                if step[i] > 0.0 and is_active[active[i]] == _ACTIVE:
+                    ratio = u[i] / step[i]
+                    if ratio < t1:
+                        t1, drop = ratio, i
             t = min(t1, t2)
             if t == np.inf:
                 return INFEASIBLE, iterations, np.nan
+            iterations += 1
             if t2 < np.inf:
                 for a in range(n):
                     x[a] += t * z[a]
@@ -305,45 +324,41 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
                     b = d[i]
                     if b == 0.0:
                         continue
-                    a_ = d[i - 1]
-                    rho = np.sqrt(a_ * a_ + b * b)
-                    cs = a_ / rho
-                    sn = b / rho
-                    d[i - 1] = rho
-                    d[i] = 0.0
+                    rho, cs, sn = _givens(d[i - 1], b)
+                    d[i - 1], d[i] = rho, 0.0
                     _rotate_rows(T, i - 1, i, cs, sn)
                 for i in range(n_active + 1):
                     R[i, n_active] = d[i]
-                active[n_active] = p
-                u[n_active] = u_p
-                is_active[p] = 1
+                active[n_active], u[n_active] = p, u_p
+                is_active[p] = _EQUALITY if is_active[p] == _TWIN else _ACTIVE
                 n_active += 1
                 break
-            # drop the blocking constraint: delete its column of R and restore the
-            # triangle by rotations on rows (and J's columns)
-            is_active[active[drop]] = 0
+            # drop the blocking constraint (and free the implied ones): delete its column
+            # of R, restore the triangle by rotations on rows and on J's columns
+            is_active[active[drop]] = _FREE
+            for k in range(r + 2 * n):
+                if is_active[k] == _IMPLIED:
+                    is_active[k] = _FREE
             for c in range(drop, n_active - 1):
-                active[c] = active[c + 1]
-                u[c] = u[c + 1]
+                active[c], u[c] = active[c + 1], u[c + 1]
                 for i in range(n_active):
                     R[i, c] = R[i, c + 1]
             for i in range(n_active):
                 R[i, n_active - 1] = 0.0
             n_active -= 1
             for c in range(drop, n_active):
-                a_ = R[c, c]
-                b = R[c + 1, c]
-                if b == 0.0:
+                if R[c + 1, c] == 0.0:
                     continue
-                rho = np.sqrt(a_ * a_ + b * b)
-                cs = a_ / rho
-                sn = b / rho
+                _, cs, sn = _givens(R[c, c], R[c + 1, c])
                 for k in range(c, n_active):
-                    ra = R[c, k]
-                    rb = R[c + 1, k]
-                    R[c, k] = cs * ra + sn * rb
-                    R[c + 1, k] = -sn * ra + cs * rb
+                    ra, rb = R[c, k], R[c + 1, k]
+                    R[c, k], R[c + 1, k] = cs * ra + sn * rb, -sn * ra + cs * rb
                 _rotate_rows(T, c, c + 1, cs, sn)
+    if y.shape[0] == r + n:
+        y[:] = 0.0
+        for i in range(n_active):
+            k = active[i]
+            y[k if k < r + n else k - n] = u[i] if k < r + n else -u[i]
     objective = 0.0
     for a in range(n):
         s = 0.5 * P[a, a] * x[a]
@@ -351,6 +366,12 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=1e-12, max_iter=0):
             s += P[a, b] * x[b]
         objective += x[a] * (s + q[a])
     return OPTIMAL, iterations, objective
+
+
+@kernel
+def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=TOL, max_iter=0):
+    """:func:`solve_dense_duals` without the multipliers: the same arguments but y."""
+    return solve_dense_duals(P, q, G, h, lb, ub, x, work[:0], work, iwork, tol, max_iter)
 
 
 def workspace(n: int, r: int) -> tuple[np.ndarray, np.ndarray]:
@@ -363,15 +384,15 @@ class GoldfarbIdnaniBackend(QPBackend):
     ``"goldfarb-idnani"``; needs nothing beyond handqp's own dependencies.
 
     Args:
-        tol: largest violation an inactive constraint may keep (default 1e-12).
-        max_iter: iteration cap (0: 10 (n + rows + 2 n)).
+        tol: the module's relative tolerance (dimensionless, default :data:`TOL`).
+        max_iter: cap on added plus dropped constraints (0: 10 (n + rows + 2 n)).
     """
 
     name = "goldfarb-idnani"
 
-    def __init__(self, tol: float = 1e-12, max_iter: int = 0) -> None:
-        if not (np.isfinite(tol) and tol > 0):
-            raise InvalidInput(f"tol must be finite and > 0, got {tol}")
+    def __init__(self, tol: float = TOL, max_iter: int = 0) -> None:
+        if not (np.isfinite(tol) and 0 < tol < 1):
+            raise InvalidInput(f"tol must be finite, > 0 and < 1, got {tol}")
         if not isinstance(max_iter, (int, np.integer)) or max_iter < 0:
             raise InvalidInput(f"max_iter must be an integer >= 0 (0: automatic), got {max_iter!r}")
         self.tol = float(tol)
@@ -390,16 +411,7 @@ class GoldfarbIdnaniBackend(QPBackend):
             work = self._workspaces.setdefault(key, workspace(*key[::-1]))
         x = np.empty(problem.q.shape[0])
         status, iterations, objective = solve_dense(
-            problem.P,
-            problem.q,
-            problem.G,
-            problem.h,
-            problem.lb,
-            problem.ub,
-            x,
-            work[0],
-            work[1],
-            self.tol,
-            self.max_iter,
-        )
+            problem.P, problem.q, problem.G, problem.h, problem.lb, problem.ub, x, *work,
+            self.tol, self.max_iter,
+        )  # fmt: skip
         return RawSolution(x, status == OPTIMAL, STATUS[status], iterations, 0.0, 0.0, objective)
