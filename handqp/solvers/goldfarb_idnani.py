@@ -1,34 +1,34 @@
 r"""GoldfarbIdnaniBackend: a compiled dense dual active-set QP solver.
 
 The dual method of Goldfarb and Idnani (Math. Programming 27, 1983) for a strictly
-convex QP, written for the small dense problems of a hand and compiled by numba:
+convex QP (P symmetric positive definite), written for the small dense problems of a
+hand and compiled by numba:
 
 .. math::
 
     \min_x \tfrac12 x^T P x + q^T x \quad \text{s.t.} \quad G x \le h,
-    \quad lb \le x \le ub,
+    \quad lb \le x \le ub.
 
-with P symmetric positive definite. Constraint k is written :math:`c_k^T x \ge b_k`
-(a row: :math:`-G_k, -h_k`; an upper bound: :math:`-e_j, -ub_j`; a lower one:
-:math:`e_j, lb_j`; infinite bounds are skipped). From the unconstrained minimiser
-:math:`-P^{-1} q` it fixes the variables with equal bounds (equalities, never
-dropped), then adds the most violated constraint at each step and drops active ones
-whose multiplier would turn negative, updating :math:`J^T N = [R; 0]`
-(:math:`J = L^{-T}`, :math:`P = L L^T`, N the active normals) by Givens rotations:
-O(n^2) per step plus one pass over the rows. Every iterate is dual feasible, the last
-primal feasible. It allocates nothing (compiled code can call it with a
-:func:`workspace`); there is no warm start.
+Constraint k is written :math:`c_k^T x \ge b_k` (a row: :math:`-G_k, -h_k`; an upper
+bound: :math:`-e_j, -ub_j`; a lower one: :math:`e_j, lb_j`; infinite bounds are
+skipped). From the unconstrained minimiser :math:`-P^{-1} q` it fixes the variables
+with equal bounds (equalities, never dropped), then adds the most violated constraint
+at each step and drops active ones whose multiplier would turn negative, updating
+:math:`J^T N = [R; 0]` (:math:`J = L^{-T}`, :math:`P = L L^T`, N the active normals) by
+Givens rotations: O(n^2) per step plus a pass over the rows. Every iterate is dual
+feasible, the last primal feasible. It allocates nothing (compiled code can call it with
+a :func:`workspace`); there is no warm start.
 
 One dimensionless tolerance :math:`\epsilon` (``tol``) scales with the terms rounding
 acts on, :math:`\sigma_k = |b_k| + \sum_a |c_{ka} x_a|`:
 
 - constraint k is violated when :math:`c_k^T x - b_k < -\epsilon \sigma_k`;
-- variable j is fixed when :math:`ub_j - lb_j \le \epsilon (|lb_j| + |ub_j|)`;
-- a violated constraint p linearly dependent on the active ones,
-  :math:`c_p = \sum_i r_i c_i`, holds on their face when
+- variable j is fixed when :math:`|ub_j - lb_j| \le \epsilon (|lb_j| + |ub_j|)`;
+- a violated constraint linearly dependent on the active ones,
+  :math:`c_p = \sum_i r_i c_i`, holds on their face if
   :math:`b_p - \sum_i r_i b_i \le \epsilon (|b_p| + \sum_i |r_i b_i|)`: it is left out
-  (until a constraint is dropped); otherwise the dual step drops the first active
-  multiplier to reach zero, and with none that can fall the set is empty (INFEASIBLE).
+  (until a constraint is dropped); else the dual step drops the first active multiplier
+  to reach zero, and with none that can fall the set is empty (INFEASIBLE).
 """
 
 from __future__ import annotations
@@ -42,38 +42,23 @@ from handqp.solvers.backend import QPBackend, RawSolution
 from handqp.solvers.qp_problem import QPProblem
 
 __all__ = [
-    "INFEASIBLE",
-    "ITERATION_LIMIT",
-    "NOT_FINITE",
-    "NOT_POSITIVE_DEFINITE",
-    "OPTIMAL",
-    "STATUS",
-    "GoldfarbIdnaniBackend",
-    "solve_dense",
-    "solve_dense_duals",
-    "workspace",
-]
+    "INFEASIBLE", "ITERATION_LIMIT", "NOT_FINITE", "NOT_POSITIVE_DEFINITE", "OPTIMAL", "STATUS",
+    "TOL", "GoldfarbIdnaniBackend", "solve_dense", "solve_dense_duals", "workspace",
+]  # fmt: skip
 
-OPTIMAL = 1
-INFEASIBLE = -1
-ITERATION_LIMIT = -2
-NOT_POSITIVE_DEFINITE = -3
-NOT_FINITE = -4
+OPTIMAL, INFEASIBLE, ITERATION_LIMIT, NOT_POSITIVE_DEFINITE, NOT_FINITE = 1, -1, -2, -3, -4
 
 STATUS = {
-    OPTIMAL: "optimal",
-    INFEASIBLE: "infeasible",
-    ITERATION_LIMIT: "iteration limit",
-    NOT_POSITIVE_DEFINITE: "P is not positive definite",
-    NOT_FINITE: "non-finite data or lb > ub",
-}
+    OPTIMAL: "optimal", INFEASIBLE: "infeasible", ITERATION_LIMIT: "iteration limit",
+    NOT_POSITIVE_DEFINITE: "P is not positive definite", NOT_FINITE: "non-finite data or lb > ub",
+}  # fmt: skip
 """Status code of :func:`solve_dense` -> status string."""
 
 TOL = 1e-10
 """Default relative tolerance of :func:`solve_dense` (see the module)."""
 
-# constraint states (is_active): free, active, active equality, left out as implied by
-# the active set, a fixed variable's other bound (or both, until it is fixed)
+# is_active: free, active, active equality, implied by the active set (left out), a fixed
+# variable's bound that is not its equality (both, until it is fixed: the upper _TO_FIX)
 _FREE, _ACTIVE, _EQUALITY, _IMPLIED, _TWIN, _TO_FIX = 0, 1, 2, 3, 4, 5
 
 
@@ -97,9 +82,9 @@ def _rhs(h, lb, ub, k) -> float:
 
 
 @kernel(inline="always")
-def _rotate_rows(T, a, b, cs, sn) -> None:
-    """Rows (a, b) of T <- (cs T_a + sn T_b, -sn T_a + cs T_b)."""
-    for i in range(T.shape[1]):
+def _rotate_rows(T, a, b, cs, sn, start) -> None:
+    """Rows (a, b) of T, from column start on, <- (cs T_a + sn T_b, -sn T_a + cs T_b)."""
+    for i in range(start, T.shape[1]):
         ta, tb = T[a, i], T[b, i]
         T[a, i], T[b, i] = cs * ta + sn * tb, -sn * ta + cs * tb
 
@@ -109,6 +94,16 @@ def _givens(a, b) -> tuple:
     """(rho, cos, sin) of the rotation that takes (a, b) to (rho, 0)."""
     rho = np.sqrt(a * a + b * b)
     return rho, a / rho, b / rho
+
+
+@kernel(inline="always")
+def _back_substitute(R, d, k, out) -> None:
+    """out[:k] = R[:k, :k]^-1 d[:k] (R upper triangular)."""
+    for i in range(k - 1, -1, -1):
+        s = d[i]
+        for j in range(i + 1, k):
+            s -= R[i, j] * out[j]
+        out[i] = s / R[i, i]
 
 
 @kernel(inline="always")
@@ -138,33 +133,26 @@ def _residuals(c, A, v, out) -> None:
 
 @kernel
 def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0):
-    """Solve the QP of the module into x (n,) and, when y has r + n entries, its
-    multipliers into y; returns (status, iterations, objective).
+    """Solve the QP of the module into x (n,) and, if y has r + n entries, y.
 
     Args:
-        P, q, G, h, lb, ub: the QP: P (n, n) symmetric positive definite (its lower
-            triangle is read), q (n,), G (r, n), h (r,) (+inf: a row that never binds),
-            lb, ub (n,) (infinite entries: no bound).
-        x: output, (n,).
-        y: output, (r + n,): the rows' multipliers (>= 0), then the bounds' (> 0 at
-            an upper bound, < 0 at a lower one), so that P x + q + G^T y[:r] + y[r:] = 0;
-            or an empty array (no multipliers).
-        work, iwork: the workspace of :func:`workspace` for (n, r).
-        tol: the relative tolerance of the module (dimensionless).
+        P, q, G, h, lb, ub: P (n, n) symmetric positive definite (its lower triangle is
+            read), q (n,), G (r, n), h (r,) (+inf: no row), lb, ub (n,) (inf: no bound).
+        x, y: outputs: x (n,); y (r + n,) the rows' multipliers (>= 0), then the
+            bounds' (> 0 at an upper bound, < 0 at a lower one), P x + q + G^T y[:r] +
+            y[r:] = 0; or y empty (no multipliers).
+        work, iwork: the :func:`workspace` of (n, r); tol: the module's (relative);
         max_iter: cap on added plus dropped constraints (0: 10 (n + r + 2 n)).
 
     Returns:
-        OPTIMAL, INFEASIBLE (a violated constraint no step can reach: the set is empty),
-        ITERATION_LIMIT, NOT_POSITIVE_DEFINITE or NOT_FINITE (also for lb > ub, lb = +inf
-        or ub = -inf); the iterations (added or dropped constraints); the objective at
-        x (NaN unless OPTIMAL).
+        (status, iterations, objective): OPTIMAL, INFEASIBLE, ITERATION_LIMIT,
+        NOT_POSITIVE_DEFINITE or NOT_FINITE (also lb > ub, lb = +inf, ub = -inf); the
+        added plus dropped constraints; the objective at x (NaN unless OPTIMAL).
     """
     n, r = q.shape[0], h.shape[0]
     m = r + 2 * n
-    if max_iter <= 0:
-        max_iter = 10 * (n + m)
-    active = iwork[:n]
-    is_active = iwork[n : n + m]
+    max_iter = max_iter if max_iter > 0 else 10 * (n + m)
+    active, is_active = iwork[:n], iwork[n : n + m]
     is_active[:] = _FREE
     # finite data (a sum is finite iff every term is, or it overflows: equally bad),
     # whether P is diagonal (needs no factorisation), the fixed variables
@@ -181,9 +169,6 @@ def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0
         if low > -np.inf and high < np.inf and abs(high - low) <= tol * (abs(low) + abs(high)):
             is_active[r + a], is_active[r + n + a] = _TO_FIX, _TWIN
         elif low > high:
-            return NOT_FINITE, 0, np.nan
-    for k in range(r):
-        if np.isnan(h[k]) or h[k] == -np.inf:
             return NOT_FINITE, 0, np.nan
     L = work[: n * n].reshape((n, n))
     # T = J^T = L^-1 (lower triangular, T^T T = P^-1): J's columns in rows, contiguous
@@ -202,17 +187,20 @@ def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0
     _residuals(slacks, G, z, slacks)
     for k in range(r):
         total += slacks[k]
+        if np.isnan(h[k]) or h[k] == -np.inf:
+            return NOT_FINITE, 0, np.nan
     if not np.isfinite(total):
         return NOT_FINITE, 0, np.nan
-    T[:, :] = 0.0
+    T[:, :] = 0.0  # and x = -T^T T q, the unconstrained minimiser
     if diagonal:
         for a in range(n):
             if not P[a, a] > 0.0:
                 return NOT_POSITIVE_DEFINITE, 0, np.nan
             T[a, a] = 1.0 / np.sqrt(P[a, a])
+            x[a] = 0.0 - (T[a, a] * q[a]) * T[a, a]
+    elif not _cholesky(P, L):
+        return NOT_POSITIVE_DEFINITE, 0, np.nan
     else:
-        if not _cholesky(P, L):
-            return NOT_POSITIVE_DEFINITE, 0, np.nan
         for c in range(n):
             T[c, c] = 1.0 / L[c, c]
             for i in range(c + 1, n):
@@ -220,11 +208,6 @@ def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0
                 for k in range(c, i):
                     t -= L[i, k] * T[k, c]
                 T[i, c] = t / L[i, i]
-    # unconstrained minimiser x = -T^T T q
-    if diagonal:
-        for a in range(n):
-            x[a] = 0.0 - (T[a, a] * q[a]) * T[a, a]
-    else:
         x[:] = 0.0
         for i in range(n):
             s = 0.0
@@ -276,13 +259,8 @@ def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0
                 if di != 0.0:
                     for a in range(n):
                         z[a] += di * T[i, a]
-            for i in range(n_active - 1, -1, -1):
-                s = d[i]
-                for k in range(i + 1, n_active):
-                    s -= R[i, k] * step[k]
-                step[i] = s / R[i, i]
-            # full step: the one that makes constraint p hold with equality
-            zz, dd = 0.0, 0.0
+            _back_substitute(R, d, n_active, step)
+            zz, dd = 0.0, 0.0  # t2: the full step, after which p holds with equality
             for i in range(n):
                 dd += d[i] * d[i]
                 if i >= n_active:
@@ -321,20 +299,18 @@ def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0
             if t2 <= t1:
                 # add p: rotate d[n_active + 1:] into d[n_active], J's columns with it
                 for i in range(n - 1, n_active, -1):
-                    b = d[i]
-                    if b == 0.0:
+                    if d[i] == 0.0:
                         continue
-                    rho, cs, sn = _givens(d[i - 1], b)
+                    rho, cs, sn = _givens(d[i - 1], d[i])
                     d[i - 1], d[i] = rho, 0.0
-                    _rotate_rows(T, i - 1, i, cs, sn)
+                    _rotate_rows(T, i - 1, i, cs, sn, 0)
                 for i in range(n_active + 1):
                     R[i, n_active] = d[i]
                 active[n_active], u[n_active] = p, u_p
                 is_active[p] = _EQUALITY if is_active[p] == _TWIN else _ACTIVE
                 n_active += 1
                 break
-            # drop the blocking constraint (and free the implied ones): delete its column
-            # of R, restore the triangle by rotations on rows and on J's columns
+            # drop the blocker, free the implied; R: delete its column, rotate rows back
             is_active[active[drop]] = _FREE
             for k in range(r + 2 * n):
                 if is_active[k] == _IMPLIED:
@@ -350,11 +326,20 @@ def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0
                 if R[c + 1, c] == 0.0:
                     continue
                 _, cs, sn = _givens(R[c, c], R[c + 1, c])
-                for k in range(c, n_active):
-                    ra, rb = R[c, k], R[c + 1, k]
-                    R[c, k], R[c + 1, k] = cs * ra + sn * rb, -sn * ra + cs * rb
-                _rotate_rows(T, c, c + 1, cs, sn)
-    if y.shape[0] == r + n:
+                _rotate_rows(R, c, c + 1, cs, sn, c)  # (R's columns from n_active on are 0)
+                _rotate_rows(T, c, c + 1, cs, sn, 0)
+    for i in range(n_active):  # an active bound holds exactly
+        k = active[i]
+        if k >= r:
+            x[(k - r) % n] = ub[k - r] if k < r + n else lb[k - r - n]
+    if y.shape[0] == r + n:  # the multipliers at x: [R; 0] u = T (P x + q)
+        for a in range(n):
+            s = -q[a]
+            for b in range(n):
+                s -= P[max(a, b), min(a, b)] * x[b]
+            z[a] = s
+        _residuals(zeros, T, z, d)
+        _back_substitute(R, d, n_active, u)
         y[:] = 0.0
         for i in range(n_active):
             k = active[i]
@@ -395,8 +380,7 @@ class GoldfarbIdnaniBackend(QPBackend):
             raise InvalidInput(f"tol must be finite, > 0 and < 1, got {tol}")
         if not isinstance(max_iter, (int, np.integer)) or max_iter < 0:
             raise InvalidInput(f"max_iter must be an integer >= 0 (0: automatic), got {max_iter!r}")
-        self.tol = float(tol)
-        self.max_iter = int(max_iter)
+        self.tol, self.max_iter = float(tol), int(max_iter)
         self._workspaces: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         # load (or compile, the first time after installation) the solver now, not in
         # a control step
@@ -405,10 +389,9 @@ class GoldfarbIdnaniBackend(QPBackend):
         self._workspaces.clear()
 
     def _solve(self, problem: QPProblem) -> RawSolution:
-        key = problem.G.shape
-        work = self._workspaces.get(key)
+        work = self._workspaces.get(problem.G.shape)
         if work is None:
-            work = self._workspaces.setdefault(key, workspace(*key[::-1]))
+            work = self._workspaces.setdefault(problem.G.shape, workspace(*problem.G.shape[::-1]))
         x = np.empty(problem.q.shape[0])
         status, iterations, objective = solve_dense(
             problem.P, problem.q, problem.G, problem.h, problem.lb, problem.ub, x, *work,
