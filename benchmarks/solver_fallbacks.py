@@ -1,9 +1,9 @@
 """Count the closed-loop QP solves that goldfarb-idnani fails, and check each with DAQP.
 
-Runs benchmark episodes (nominal variant) with the QP controller and, at every QP
-solve, checks the answer of handqp's Goldfarb-Idnani solver: a solve it reports
-infeasible (the controller then falls back to the clipped closed form) is solved again
-by DAQP (default settings, cold); if DAQP finds a solution the report was a false
+Runs benchmark episodes (a stress variant, nominal by default) with the QP controller
+and, at every QP solve, checks the answer of handqp's Goldfarb-Idnani solver: a solve it
+reports infeasible (the controller then falls back to the clipped closed form) is solved
+again by DAQP (default settings, cold); if DAQP finds a solution the report was a false
 infeasible. Solves both report optimal are compared too (largest |x - x_daqp|).
 
 The solver runs behind a subclass of its backend, which sends the controller down its
@@ -16,8 +16,8 @@ compiled ``solve_dense`` on a preallocated workspace, DAQP a call of ``daqp.solv
 
 Usage::
 
-    python benchmarks/solver_fallbacks.py [--config qp-triangle] [--seeds 0,1,2]
-        [--steps 20000] [--sample 10] [--repeats 5]
+    python benchmarks/solver_fallbacks.py [--config qp-triangle] [--variant nominal]
+        [--seeds 0,1,2] [--steps 20000] [--sample 10] [--repeats 5]
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import numpy as np
 from handqp.bench.configs import CONFIGS, VARIANTS, variant_trajectory
 from handqp.control.controller import make_controller
 from handqp.sim.episode import run_episode
+from handqp.sim.scene import SceneConfig
 from handqp.sim.simulator import Simulator
 from handqp.solvers.backend import RawSolution
 from handqp.solvers.goldfarb_idnani import GoldfarbIdnaniBackend, solve_dense, workspace
@@ -80,14 +81,17 @@ class CheckedBackend(GoldfarbIdnaniBackend):
         return raw
 
 
-def episode(config: str, seed: int, steps: int, sample: int) -> tuple[CheckedBackend, int]:
+def episode(
+    config: str, variant_name: str, seed: int, steps: int, sample: int
+) -> tuple[CheckedBackend, int]:
     """One episode of ``config`` with the checked solver: (its backend, fallbacks)."""
-    variant = VARIANTS["nominal"]
+    variant = VARIANTS[variant_name]
     hand = variant.hand()
     controller = make_controller(hand, **CONFIGS[config].controller_kwargs())
     backend = CheckedBackend(sample)
     controller.inner.backend = backend
-    run_episode(Simulator(hand), controller, variant_trajectory(variant, seed), steps)
+    scene = SceneConfig(cube_mass=variant.cube_mass, cube_friction=variant.cube_friction)
+    run_episode(Simulator(hand, scene), controller, variant_trajectory(variant, seed), steps)
     return backend, int(controller.stats.fallbacks)
 
 
@@ -115,6 +119,7 @@ def solve_times(problems: list[QPProblem], repeats: int) -> tuple[np.ndarray, np
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="qp-triangle", choices=sorted(CONFIGS))
+    parser.add_argument("--variant", default="nominal", choices=sorted(VARIANTS))
     parser.add_argument("--seeds", default="0,1,2")
     parser.add_argument("--steps", type=int, default=20000)
     parser.add_argument("--sample", type=int, default=10, help="keep every n-th QP for timing")
@@ -123,12 +128,12 @@ def main() -> None:
     if CONFIGS[args.config].inner != "qp":
         parser.error(f"--config must be a QP configuration, got {args.config!r}")
     seeds = [int(s) for s in args.seeds.split(",")]
-    print(f"{args.config}, seeds {seeds}, {args.steps} steps each")
+    print(f"{args.config}, {args.variant}, seeds {seeds}, {args.steps} steps each")
     print("seed  solves  failed (status: count)  false infeasible  fallbacks  max|x - x_daqp|")
     samples: list[QPProblem] = []
     totals = Counter()
     for seed in seeds:
-        backend, fallbacks = episode(args.config, seed, args.steps, args.sample)
+        backend, fallbacks = episode(args.config, args.variant, seed, args.steps, args.sample)
         failed = ", ".join(f"{k}: {v}" for k, v in sorted(backend.failures.items())) or "-"
         print(
             f"{seed:4d}  {backend.solves:6d}  {failed:22s}  {backend.false_infeasible:16d}"

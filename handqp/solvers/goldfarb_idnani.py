@@ -235,10 +235,9 @@ def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0
                         size += abs(G[k, a] * x[a])
                     if slacks[k] < -tol * size:
                         worst, p = slacks[k], k
-            for k in range(r, m):  # bounds (an infinite one has an infinite slack)
-                s = _slack(G, h, lb, ub, k, x)
-                if s < worst and is_active[k] == _FREE:
-                    if s < -tol * (abs(_rhs(h, lb, ub, k)) + abs(x[(k - r) % n])):
+            for j in range(n):  # bounds (an infinite one has an infinite slack)
+                for k, s, bound in ((r + j, ub[j] - x[j], ub[j]), (r + n + j, x[j] - lb[j], lb[j])):
+                    if s < worst and is_active[k] == _FREE and s < -tol * (abs(bound) + abs(x[j])):
                         worst, p = s, k
         if p < 0:
             break
