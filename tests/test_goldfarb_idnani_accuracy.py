@@ -181,3 +181,23 @@ def test_random_qps_agree_with_daqp_on_status_and_solution(case):
         np.testing.assert_allclose(x, x_daqp, rtol=0, atol=1e-6 * size)
     residuals = kkt_residuals(problem, x, y)
     assert max(residuals.values()) <= max(1e-9, 1e-15 * cond), residuals
+
+
+def test_a_tighter_parallel_row_replaces_the_active_one():
+    """A violated row parallel to an active one (c_p = c_i / 2, a positive dual step)
+    really cuts the face: the dual step drops the active row and adds the tighter one,
+    whose multiplier carries the whole push. (The looser row is added first: its raw
+    violation, 9, is the larger; the tighter one's is 4.625.)"""
+    P = np.eye(3)
+    q = np.array([-10.0, 0.0, 0.0])  # minimiser at x0 = 10
+    g = np.array([[1.0, 0.0, 0.0]])
+    G = np.vstack([g, 0.5 * g, np.array([[0.0, 1.0, 1.0]])])
+    h = np.array([1.0, 0.375, 5.0])  # x0 <= 1, then x0 <= 0.75
+    free = np.full(3, np.inf)
+    problem = QPProblem(P, q, G, h, -free, free, n_u=3)
+    x, y = np.empty(3), np.empty(6)
+    status, iterations, _ = solve_dense_duals(P, q, G, h, -free, free, x, y, *workspace(3, 3))
+    assert status == OPTIMAL and iterations == 3  # add row 0, drop it, add row 1
+    np.testing.assert_allclose(x, [0.75, 0.0, 0.0], rtol=0, atol=1e-15)
+    assert y[0] == 0.0 and y[1] == pytest.approx(9.25 / 0.5, rel=1e-14) and y[2] == 0.0
+    assert max(kkt_residuals(problem, x, y).values()) <= 1e-15
