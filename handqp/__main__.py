@@ -518,6 +518,15 @@ EXTRA_OF_MODULE = {
 }
 """The optional extra (``pip install 'handqp[EXTRA]'``) that installs each module."""
 
+EXTRA_OF_COMMAND = {
+    "run": "sim",
+    "view": "sim",
+    "bench": "bench",
+    "plot": "bench",
+    "render": "render",
+}
+"""The extra that installs everything a command needs."""
+
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``handqp`` console script; returns the exit status."""
@@ -527,6 +536,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         extra = EXTRA_OF_MODULE.get((err.name or "").split(".")[0])
         if extra is None:
             raise
+        words = sys.argv[1:] if argv is None else list(argv)
+        command = next((w for w in words if not w.startswith("-")), "")
+        if extra in ("sim", "bench", "render"):
+            extra = EXTRA_OF_COMMAND.get(command, extra)
         print(
             f"handqp: this command needs {err.name}, which is not installed: "
             f"pip install 'handqp[{extra}]'",
