@@ -23,11 +23,17 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, NoReturn, TypeVar
 
 from handqp.bench.runner import MAX_SEED, MAX_STEPS
 from handqp.control.controller import GRASPS, INNER_MAPS, INTERPOLATIONS, make_controller
 from handqp.errors import HandQPError, InvalidInput, OutputError
 from handqp.rrc.trajectory import EPISODE_LENGTH
+
+if TYPE_CHECKING:
+    from handqp.rrc.trajectory import Trajectory
+
+T = TypeVar("T")
 
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 """File types ``handqp plot --out`` writes."""
@@ -43,7 +49,7 @@ class _UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line, without the usage block."""
 
-    def error(self, message: str) -> None:  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         raise _UsageError(f"{self.prog}: error: {message} (see {self.prog} --help)")
 
 
@@ -104,7 +110,7 @@ def _names(text: str, what: str) -> list[str]:
     return names
 
 
-def _for_option(option: str, load: Callable[[], object]) -> object:
+def _for_option(option: str, load: Callable[[], T]) -> T:
     """``load()``, with a HandQPError's message prefixed by the option it concerns."""
     try:
         return load()
@@ -112,7 +118,7 @@ def _for_option(option: str, load: Callable[[], object]) -> object:
         raise InvalidInput(f"{option}: {err}") from err
 
 
-def _trajectory(args: argparse.Namespace) -> object:
+def _trajectory(args: argparse.Namespace) -> Trajectory:
     import numpy as np
 
     from handqp.rrc.trajectory import Trajectory, sample_trajectory
@@ -379,7 +385,7 @@ def _parser() -> argparse.ArgumentParser:
     from handqp.bench.runner import MAX_EPISODES
     from handqp.sim.render import MAX_FRAME_SIZE
 
-    common = argparse.ArgumentParser(add_help=False)
+    common = _Parser(add_help=False)
     common.add_argument(
         "--debug", action="store_true", help="show the traceback of an error (for bug reports)"
     )

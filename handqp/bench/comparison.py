@@ -80,7 +80,8 @@ def paired_comparisons(
     rewards: dict[tuple[str, str], dict[int, float]] = {}
     for e in episodes:
         key = (str(e["variant"]), str(e["config"]))
-        rewards.setdefault(key, {})[int(e["seed"])] = float(e["cumulative_reward"])  # type: ignore[arg-type]
+        seed, reward = e["seed"], e["cumulative_reward"]
+        rewards.setdefault(key, {})[int(seed)] = float(reward)  # type: ignore[call-overload,arg-type]
     result: dict[str, dict[str, dict[str, float]]] = {}
     for (variant, config), by_seed in sorted(rewards.items()):
         baseline = baseline_of(config)

@@ -27,7 +27,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import TypeVar
@@ -74,12 +74,14 @@ def _worker_start(parent: int, pids: multiprocessing.SimpleQueue) -> None:
     pids.put(os.getpid())
 
 
-def _in_process(jobs: Sequence[J], task: Callable[[J], R]) -> Iterator[tuple[J, R]]:
+def _in_process(jobs: Sequence[J], task: Callable[[J], R]) -> Generator[tuple[J, R], None, None]:
     for job in jobs:
         yield job, task(job)
 
 
-def _process_pool(jobs: Sequence[J], task: Callable[[J], R], workers: int) -> Iterator[tuple[J, R]]:
+def _process_pool(
+    jobs: Sequence[J], task: Callable[[J], R], workers: int
+) -> Generator[tuple[J, R], None, None]:
     context = multiprocessing.get_context("spawn")
     pids: multiprocessing.SimpleQueue = context.SimpleQueue()
     pool = ProcessPoolExecutor(
@@ -136,7 +138,7 @@ def _abandon(pool: ProcessPoolExecutor, pids: multiprocessing.SimpleQueue) -> No
 
 def _ray_tasks(
     jobs: Sequence[J], task: Callable[[J], R], workers: int, address: str | None
-) -> Iterator[tuple[J, R]]:
+) -> Generator[tuple[J, R], None, None]:
     try:
         import ray
     except ImportError as err:
@@ -194,7 +196,7 @@ def run_jobs(
     executor: str = "process",
     workers: int = 1,
     address: str | None = None,
-) -> Iterator[tuple[J, R]]:
+) -> Generator[tuple[J, R], None, None]:
     """Run ``task(job)`` for every job; yield ``(job, result)`` as each one finishes.
 
     Args:

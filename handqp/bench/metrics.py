@@ -57,7 +57,7 @@ def torque_limit_excess(tau: np.ndarray, tau_max: np.ndarray) -> float:
     return float(max(0.0, (np.abs(tau) - np.asarray(tau_max)).max()))
 
 
-def reward_statistics(rewards: Sequence[float]) -> dict[str, float]:
+def reward_statistics(rewards: Sequence[float] | np.ndarray) -> dict[str, float]:
     """Mean, median and standard deviation (population, ddof 0) of cumulative rewards."""
     values = np.asarray(rewards, dtype=float)
     if values.size == 0:

@@ -128,8 +128,8 @@ def write_plots(
         names = list(rows)
         data = [
             [
-                float(e["cumulative_reward"])
-                for e in episodes  # type: ignore[arg-type]
+                float(e["cumulative_reward"])  # type: ignore[arg-type]
+                for e in episodes
                 if e["variant"] == variant and e["config"] == name
             ]
             for name in names

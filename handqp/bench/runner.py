@@ -201,7 +201,7 @@ def aggregate(episodes: Sequence[dict[str, object]]) -> dict[str, dict[str, dict
         grouped.setdefault((str(e["variant"]), str(e["config"])), []).append(e)
     table: dict[str, dict[str, dict[str, object]]] = {}
     for (variant, config), rows in sorted(grouped.items()):
-        rows = sorted(rows, key=lambda r: int(r["seed"]))  # type: ignore[arg-type]
+        rows = sorted(rows, key=lambda r: int(r["seed"]))  # type: ignore[call-overload]
 
         def column(key: str, rows: list[dict[str, object]] = rows) -> np.ndarray:
             values = [r.get(key) for r in rows]
@@ -223,7 +223,7 @@ def aggregate(episodes: Sequence[dict[str, object]]) -> dict[str, dict[str, dict
             "step_time_median_us": float(np.median(column("step_time_median_us"))),
             "step_time_p99_us": float(np.median(column("step_time_p99_us"))),
             "real_time_factor": float(np.median(column("real_time_factor"))),
-            "seeds": [int(r["seed"]) for r in rows],  # type: ignore[arg-type]
+            "seeds": [int(r["seed"]) for r in rows],  # type: ignore[call-overload]
         }
     return table
 
@@ -434,7 +434,7 @@ def run_benchmark(
                 if on_done:
                     on_done(metrics)
     order = {(j.variant_key, j.config, j.seed): k for k, j in enumerate(jobs)}
-    results.sort(key=lambda r: order[(str(r["variant"]), str(r["config"]), int(r["seed"]))])  # type: ignore[arg-type]
+    results.sort(key=lambda r: order[(str(r["variant"]), str(r["config"]), int(r["seed"]))])  # type: ignore[call-overload]
     return results
 
 
@@ -465,5 +465,5 @@ def stored_episodes(
             _note(on_message, f"{err}; skipped")
     if not episodes:
         raise OutputError(f"--report: no readable episode file under {str(folder)!r}")
-    episodes.sort(key=lambda e: (str(e["variant"]), int(e["seed"]), str(e["config"])))  # type: ignore[arg-type]
+    episodes.sort(key=lambda e: (str(e["variant"]), int(e["seed"]), str(e["config"])))  # type: ignore[call-overload]
     return episodes
