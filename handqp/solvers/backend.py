@@ -68,15 +68,16 @@ class QPBackend(ABC):
         elapsed = time.perf_counter() - start
         x = raw.x
         n = problem.q.shape[0]
-        found = bool(raw.solved and x is not None)
-        if found:
+        values: list[float] | None = None
+        if raw.solved and x is not None:
             if type(x) is not np.ndarray or x.dtype != np.float64:
                 x = np.asarray(x, dtype=float)
             # a sum is finite iff every entry is (or it overflows: equally invalid); at
             # this size Python's sum of the list costs less than numpy's reduction
             values = x.tolist() if x.shape == (n,) else None
-            found = values is not None and math.isfinite(sum(values))
-        if not found:
+            if values is not None and not math.isfinite(sum(values)):
+                values = None
+        if x is None or values is None:
             return QPResult(
                 found=False,
                 x=np.full(n, np.nan),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from handqp.solvers.backend import QPBackend, RawSolution
@@ -46,7 +48,7 @@ class DaqpBackend(QPBackend):
         self.retries = 0
         self.cold_restarts = 0
         self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
-        self._models: dict[tuple[int, int], object] = {}
+        self._models: dict[tuple[int, int], Any] = {}
         self._hessians: dict[tuple[int, int], bytes] = {}  # P of each model, as bytes
         self._status: dict[int, str] = {}  # exitflag -> status string
 

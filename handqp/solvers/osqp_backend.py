@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -14,7 +16,7 @@ __all__ = ["OsqpBackend"]
 class _OsqpSlot:
     """One OSQP solver for one problem shape, with a full (dense) sparsity pattern."""
 
-    def __init__(self, osqp_module: object, problem: QPProblem, settings: dict) -> None:
+    def __init__(self, osqp_module: Any, problem: QPProblem, settings: dict) -> None:
         n, r = problem.n, problem.n_rows
         self.n, self.r = n, r
         rows, cols = np.triu_indices(n)

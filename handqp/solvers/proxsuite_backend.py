@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from handqp.solvers.backend import QPBackend, RawSolution
@@ -57,10 +59,10 @@ class ProxsuiteBackend(QPBackend):
         self.warm_start = bool(warm_start)
         self.warm_max_iter = int(warm_max_iter)
         self.check_tolerance = float(check_tolerance)
-        self._qps: dict[tuple[int, int], object] = {}
+        self._qps: dict[tuple[int, int], Any] = {}
         self.cold_restarts = 0
 
-    def _cold(self, problem: QPProblem, args: tuple) -> object:
+    def _cold(self, problem: QPProblem, args: tuple) -> Any:
         # a fresh object: init() on a used one keeps stale proximal parameters
         qp = self._proxqp.dense.QP(problem.n, 0, problem.n_rows, True)
         qp.settings.eps_abs = self.eps_abs
@@ -72,7 +74,7 @@ class ProxsuiteBackend(QPBackend):
         qp.solve()
         return qp
 
-    def _check(self, qp: object, problem: QPProblem, budget: int) -> bool:
+    def _check(self, qp: Any, problem: QPProblem, budget: int) -> bool:
         info = qp.results.info
         x = qp.results.x
         return bool(
@@ -107,7 +109,7 @@ class ProxsuiteBackend(QPBackend):
             ok = self._check(qp, problem, self.warm_max_iter)
             if not ok:
                 self.cold_restarts += 1  # bad warm start
-        if not ok:
+        if qp is None or not ok:
             qp = self._cold(problem, args)
             self._qps[key] = qp
             iterations += int(qp.results.info.iter)

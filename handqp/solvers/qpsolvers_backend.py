@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from handqp.solvers.backend import QPBackend, RawSolution
@@ -11,7 +13,7 @@ __all__ = ["QpsolversBackend"]
 
 _BIG = 1e20  # finite stand-in for infinite bounds (some solvers reject inf)
 
-DEFAULT_SETTINGS: dict[str, dict[str, object]] = {
+DEFAULT_SETTINGS: dict[str, dict[str, Any]] = {
     "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 20_000},
     "proxqp": {"eps_abs": 1e-11, "eps_rel": 0.0},
 }
@@ -26,7 +28,7 @@ class QpsolversBackend(QPBackend):
         **settings: passed to ``qpsolvers.solve_problem``, over :data:`DEFAULT_SETTINGS`.
     """
 
-    def __init__(self, solver: str, **settings: object) -> None:
+    def __init__(self, solver: str, **settings: Any) -> None:
         import qpsolvers
 
         self._qpsolvers = qpsolvers
