@@ -11,6 +11,10 @@ class HandQPError(Exception):
     """Root of all handqp errors."""
 
 
+class HandQPWarning(UserWarning):
+    """Root of handqp's warnings: something works, but not as the user may expect."""
+
+
 class InvalidFrame(HandQPError):
     """A frame name is not in the robot model."""
 

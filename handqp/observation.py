@@ -25,11 +25,16 @@ class Observation:
         tau: torque applied at the previous step (after clipping), shape (nv,) [N m].
         cube_position: cube centre in the world frame, shape (3,) [m].
         cube_orientation: cube orientation quaternion (x, y, z, w), shape (4,).
-        tip_forces: contact force exerted on each fingertip, world frame, shape (m, 3) [N].
+        tip_forces: contact force exerted on each fingertip, world frame, shape (m, 3)
+            [N], or None where the source has no force vector (the TriFingerPro's
+            sensor gives a scalar, :attr:`tip_force_sensor`).
         contact_torque: joint torques of every contact force acting on the hand
             (fingertips and links), shape (nv,) [N m], or None where the source cannot
             tell. The simulator gives MuJoCo's exact value; on a robot it is what a
             momentum observer estimates as the external joint torque.
+        tip_force_sensor: the scalar push-sensor reading of each finger, shape (m,),
+            in [0, 1] (:mod:`handqp.tip_sensor`: s = clip(F_n / 5 N + 0.05, 0, 1)), or
+            None without such a sensor. Controllers use it when ``tip_forces`` is None.
     """
 
     t: float
@@ -39,8 +44,9 @@ class Observation:
     tau: np.ndarray
     cube_position: np.ndarray
     cube_orientation: np.ndarray
-    tip_forces: np.ndarray
+    tip_forces: np.ndarray | None
     contact_torque: np.ndarray | None = None
+    tip_force_sensor: np.ndarray | None = None
 
     @classmethod
     def _from_fields(cls, **fields: object) -> Observation:

@@ -30,7 +30,8 @@ def test_same_joint_order(sim: Simulator, pro: handqp.HandModel) -> None:
     names = [sim.model.joint(j).name for j in range(pro.nv)]
     assert names == pro.joint_names
     assert [sim.model.actuator(a).trnid[0] for a in range(pro.nv)] == list(range(pro.nv))
-    np.testing.assert_allclose(sim.model.actuator_ctrlrange[:, 1], pro.tau_max)
+    # the official simulator's clip (SimFinger.max_motor_torque) caps the hand's 0.397
+    np.testing.assert_allclose(sim.model.actuator_ctrlrange[:, 1], np.minimum(pro.tau_max, 0.396))
 
 
 def test_tips_and_gravity_agree_with_pinocchio(sim: Simulator, pro: handqp.HandModel) -> None:
@@ -86,7 +87,7 @@ def test_actuator_torque_never_exceeds_limit(sim: Simulator) -> None:
     for _ in range(500):
         sim.step(rng.uniform(-5, 5, 9))
         worst = max(worst, np.abs(sim.data.actuator_force).max())
-    assert 0.39 < worst <= 0.397
+    assert 0.39 < worst <= 0.396
 
 
 def test_damping_is_applied_after_clipping(sim: Simulator) -> None:

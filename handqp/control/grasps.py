@@ -40,6 +40,7 @@ __all__ = [
     "PerimeterGrasp",
     "ThreeJawChuckGrasp",
     "TriangleGrasp",
+    "TurnedGrasp",
     "cube_yaw",
     "rotation_from_quaternion",
 ]
@@ -345,3 +346,35 @@ class PerimeterGrasp(Grasp):
     def _targets(self, centre: np.ndarray, cube_rotation: np.ndarray) -> GraspTargets:
         chosen = self.outer if math.hypot(centre[0], centre[1]) > self.radius else self.inner
         return chosen._targets(centre, cube_rotation)
+
+
+class TurnedGrasp(Grasp):
+    """``base``'s pattern turned about the vertical by ``angle``: the same contacts on
+    other faces (the grasp state machine plans a turned grasp after a failed attempt).
+
+    Args:
+        base: a grasp with a pattern (not a :class:`PerimeterGrasp`; turn the grasp its
+            ``choose`` returns).
+        angle: turn about the vertical, counter-clockwise seen from above [rad].
+    """
+
+    def __init__(self, base: Grasp, angle: float) -> None:
+        if not isinstance(base, Grasp) or isinstance(base, PerimeterGrasp):
+            raise InvalidInput(f"base must be a Grasp with a pattern, got {base!r}")
+        if not isinstance(angle, (int, float)) or not math.isfinite(angle):
+            raise InvalidInput(f"angle must be a finite number [rad], got {angle!r}")
+        self.base = base
+        self.angle = float(angle)
+        self.name = base.name
+        self.n_fingers = base.n_fingers
+        self.yaw_aware = base.yaw_aware
+        self.half_size = base.half_size
+        self.tip_radius = base.tip_radius
+
+    def __repr__(self) -> str:
+        return f"TurnedGrasp({self.base!r}, angle={self.angle})"
+
+    def _pattern(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        turn = _rotation_z(self.angle).T
+        above, contact, outward = self.base._pattern()
+        return above @ turn, contact @ turn, outward @ turn

@@ -46,6 +46,7 @@ from handqp.control.state_machine import (
 )
 from handqp.errors import InvalidInput
 from handqp.rrc.trajectory import Trajectory
+from handqp.tip_sensor import normal_force
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
@@ -56,6 +57,13 @@ __all__ = ["OuterLoop"]
 
 _FLOAT64 = np.dtype(np.float64)
 _NO_TORQUE = np.zeros(0)  # move_step's contact torque when the observation has none
+
+
+def _sensed_forces(observation: Observation, m: int) -> np.ndarray | None:
+    """The normal force of each finger from ``observation.tip_force_sensor`` [N], or
+    None without a sensor reading."""
+    reading = getattr(observation, "tip_force_sensor", None)
+    return None if reading is None else normal_force(reading, m)
 
 
 def _is_float_array(x: object, shape: tuple[int, ...]) -> TypeGuard[np.ndarray]:
@@ -181,6 +189,12 @@ class OuterLoop:
         cube = observation.cube_position
         quaternion = observation.cube_orientation
         tip_forces = observation.tip_forces
+        # the state machine's force input: the vectors, else the scalar sensor's normal
+        # forces, else None; the command carries zero vectors when none are measured
+        vectors = tip_forces is not None
+        if not vectors:
+            sensed = _sensed_forces(observation, m)
+            tip_forces = np.zeros((m, 3))
         contact_torque = getattr(observation, "contact_torque", None)
         sm = self.state_machine
         if (
@@ -214,13 +228,15 @@ class OuterLoop:
             )
         ):
             cube, quaternion, tip_forces = self._checked_inputs(observation, t, tips)
+        if vectors:
+            sensed = tip_forces
         if contact_torque is not None:
             contact_torque = finite_array(
                 contact_torque, (state.q.shape[0],), "contact_torque", "[N m]"
             )
         rotation = _rotation(quaternion)
         self.goal = goal
-        phase = sm._update(t, tips, cube, quaternion, rotation, tip_forces)
+        phase = sm._update(t, tips, cube, quaternion, rotation, sensed)
         if phase is Phase.MOVE_TO_GOAL:
             if sm.phase_changed:
                 self.pid.reset()

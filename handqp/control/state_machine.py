@@ -7,15 +7,31 @@ the stacked (3 m,) tip error vector, times are simulated time [s]:
 =============  =====================================  ===========================
 phase          exit to the next phase                 failure (back to GoToInit)
 =============  =====================================  ===========================
-GoToInit       tip error to the init tips < 2 cm      (none)
+GoToInit       tip error to the init tips < 2 cm, or  (none)
+               a 5 s timeout (on to Align)
 Align          tip error to the above targets < 2 cm  timeout 5 s
 Lower          tip error to the lowered targets < 1   timeout 5 s
                cm
-Into           every tip force norm above a           timeout 10 s
-               threshold on more than 50 steps
+Into           every tip force above a threshold on   timeout 10 s
+               more than 50 steps (see below)
 MoveToGoal     (stays)                                drop: 5 failing checks in a
                                                       row
 =============  =====================================  ===========================
+
+Tip forces come in three kinds: force vectors (m, 3) [N], one normal force per
+finger (m,) [N] (what the TriFingerPro's scalar sensor gives,
+:func:`handqp.tip_sensor.normal_force`), or None (no sensor). Into closes the grasp
+on force while forces are known and some tip force has been nonzero during the
+phase; with no sensor, or forces that stay exactly zero, it closes on position
+instead: every tip centre within ``into_contact_tolerance`` of touching its planned
+face (the gap (contact - tip) . n - r, n the inward normal, r the tip radius) on more
+than ``into_confirm_steps`` steps. The first such close emits a
+:class:`~handqp.errors.HandQPWarning`.
+
+Fresh plans: each failed attempt (a timeout) turns the next attempt's grasp pattern
+about the vertical (:class:`~handqp.control.grasps.TurnedGrasp`) by 0, 90, -90, 180
+deg in turn, so an attempt that cannot reach its targets (a cube against the arena
+boundary) is not repeated unchanged; a completed grasp starts the cycle again at 0.
 
 Drop check: when the grasp closes (Into -> MoveToGoal) the tip positions are stored
 in the cube frame; each step they are carried with the current cube pose and compared
@@ -28,15 +44,16 @@ attempt.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
 
-from handqp.control.grasps import Grasp, GraspTargets, rotation_from_quaternion
+from handqp.control.grasps import Grasp, GraspTargets, TurnedGrasp, rotation_from_quaternion
 from handqp.control.move_kernel import carry_grasp, grasp_matches
 from handqp.control.vectors import norm as _norm
-from handqp.errors import InvalidInput
+from handqp.errors import HandQPWarning, InvalidInput
 
 __all__ = [
     "TRIFINGERPRO_INIT_TIP_POSITIONS",
@@ -55,6 +72,9 @@ TRIFINGERPRO_INIT_TIP_POSITIONS = np.array(
 """TriFingerPro tip positions at the seed's init pose q = [0.5, 1.2, -2.4] per finger,
 world frame, shape (3, 3) [m] (forward kinematics of the robot-properties-fingers URDF)."""
 
+
+FRESH_PLAN_TURNS = (0.0, 0.5 * math.pi, -0.5 * math.pi, math.pi)
+"""Turns of the grasp pattern [rad] of successive attempts after failures."""
 
 _TIME_EPS = 1e-9
 """Slack on timeouts [s], so that t = k * dt summed in floats times out at k exactly."""
@@ -79,11 +99,15 @@ class StateMachineConfig:
         align_tolerance: Align ends below this stacked tip error [m].
         lower_tolerance: Lower ends below this stacked tip error [m].
         into_force_threshold: a step counts as "squeezing" when every tip contact force
-            norm exceeds this [N]. The seed used 0.04 on the RRC's uncalibrated scalar
-            tip sensor (after subtracting its value at the end of GoToInit); 0.1 N of
+            (norm of a vector, or the normal force) exceeds this [N]. The seed used
+            0.04 on the RRC's uncalibrated scalar tip sensor (after subtracting its value at the end of GoToInit); 0.1 N of
             contact force is this package's choice.
         into_confirm_steps: Into ends after more than this many squeezing steps (not
-            necessarily consecutive, as in the seed).
+            necessarily consecutive, as in the seed), or, without force information,
+            as many touching steps.
+        into_contact_tolerance: without force information, a step counts as
+            "touching" when every tip's gap to its planned face is below this [m].
+        go_to_init_timeout: GoToInit moves on to Align after this long [s].
         align_timeout: Align gives up after this long [s].
         lower_timeout: Lower gives up after this long [s].
         into_timeout: Into gives up after this long [s].
@@ -98,6 +122,8 @@ class StateMachineConfig:
     lower_tolerance: float = 0.01
     into_force_threshold: float = 0.1
     into_confirm_steps: int = 50
+    into_contact_tolerance: float = 0.002
+    go_to_init_timeout: float = 5.0
     align_timeout: float = 5.0
     lower_timeout: float = 5.0
     into_timeout: float = 10.0
@@ -112,6 +138,8 @@ class StateMachineConfig:
             "align_tolerance",
             "lower_tolerance",
             "into_force_threshold",
+            "into_contact_tolerance",
+            "go_to_init_timeout",
             "align_timeout",
             "lower_timeout",
             "into_timeout",
@@ -125,6 +153,16 @@ class StateMachineConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise InvalidInput(f"{name} must be an int >= 1 [steps], got {value!r}")
+
+
+def _forces(value: np.ndarray, m: int) -> np.ndarray:
+    array = np.asarray(value, dtype=float)
+    if array.shape not in ((m, 3), (m,)) or not np.all(np.isfinite(array)):
+        raise InvalidInput(
+            f"tip_forces must be finite with shape ({m}, 3) (vectors) or ({m},) (normal "
+            f"forces) [N], or None, got shape {array.shape}"
+        )
+    return array
 
 
 def _points(name: str, value: np.ndarray, m: int) -> np.ndarray:
@@ -161,6 +199,7 @@ class GraspStateMachine:
         self.n_fingers = grasp.n_fingers
         self.init_tip_positions = _points("init_tip_positions", init_tip_positions, self.n_fingers)
         self.config = config
+        self._warned_blind = False
         self.reset()
 
     def reset(self) -> None:
@@ -172,6 +211,9 @@ class GraspStateMachine:
         self._targets: GraspTargets | None = None
         self._tip_targets: np.ndarray | None = self.init_tip_positions.copy()
         self._squeeze_steps = 0
+        self._touch_steps = 0
+        self._force_seen = False
+        self._failed_attempts = 0
         self._drop_failures = 0
         # grasp-time tips, contact points and normals in the cube frame, stacked (3 m, 3)
         self._grasp_local: np.ndarray | None = None
@@ -180,7 +222,9 @@ class GraspStateMachine:
         self.drops = 0
         """Number of drops detected in MoveToGoal."""
         self.timeouts = 0
-        """Number of Align/Lower/Into timeouts."""
+        """Number of GoToInit/Align/Lower/Into timeouts."""
+        self.blind_closes = 0
+        """Number of grasps Into closed on tip position (no force information)."""
         self.grasps = 0
         """Number of completed grasps (entries into MoveToGoal)."""
 
@@ -239,7 +283,21 @@ class GraspStateMachine:
         self._phase_start = t
         self._changed = True
         self._squeeze_steps = 0
+        self._touch_steps = 0
+        self._force_seen = False
         self._drop_failures = 0
+
+    def _fail(self, t: float) -> None:
+        """A timeout: back to GoToInit, the next attempt with a fresh plan."""
+        self.timeouts += 1
+        self._failed_attempts += 1
+        self._enter(Phase.GO_TO_INIT, t)
+
+    def _plan(self, cube: np.ndarray, cube_orientation: np.ndarray) -> Grasp:
+        """The grasp of the next attempt: the rule's choice, turned after failures."""
+        chosen = self.grasp.choose(cube, cube_orientation)
+        turn = FRESH_PLAN_TURNS[self._failed_attempts % len(FRESH_PLAN_TURNS)]
+        return chosen if turn == 0.0 else TurnedGrasp(chosen, turn)
 
     def _timed_out(self, t: float) -> bool:
         phase, cfg = self._phase, self.config
@@ -249,6 +307,8 @@ class GraspStateMachine:
             limit = cfg.lower_timeout
         elif phase is Phase.INTO:
             limit = cfg.into_timeout
+        elif phase is Phase.GO_TO_INIT:
+            limit = cfg.go_to_init_timeout
         else:
             return False
         start = t if self._phase_start is None else self._phase_start
@@ -272,8 +332,8 @@ class GraspStateMachine:
             tip_positions: fingertip positions, shape (m, 3) [m].
             cube_position: cube centre, shape (3,) [m].
             cube_orientation: cube quaternion (x, y, z, w), shape (4,).
-            tip_forces: fingertip contact forces, shape (m, 3) [N] (None counts as
-                zero force).
+            tip_forces: fingertip contact forces, shape (m, 3) [N], normal forces
+                per finger, shape (m,) [N], or None (no force information).
         """
         if not isinstance(t, (int, float)) or not math.isfinite(t):
             raise InvalidInput(f"t must be a finite time [s], got {t!r}")
@@ -283,7 +343,7 @@ class GraspStateMachine:
         if cube.shape != (3,) or not np.all(np.isfinite(cube)):
             raise InvalidInput(f"cube_position must be finite, shape (3,) [m], got {cube!r}")
         rotation = rotation_from_quaternion(cube_orientation)
-        forces = np.zeros((m, 3)) if tip_forces is None else _points("tip_forces", tip_forces, m)
+        forces = None if tip_forces is None else _forces(tip_forces, m)
         return self._update(float(t), tips, cube, cube_orientation, rotation, forces)
 
     def _update(
@@ -293,11 +353,11 @@ class GraspStateMachine:
         cube: np.ndarray,
         cube_orientation: np.ndarray,
         rotation: np.ndarray,
-        forces: np.ndarray,
+        forces: np.ndarray | None,
     ) -> Phase:
         """:meth:`update` for checked float inputs: ``rotation`` is the cube's (3, 3)
         rotation matrix (cube to world) of ``cube_orientation``, ``forces`` an (m, 3)
-        array."""
+        or (m,) array or None."""
         cfg = self.config
         if self._phase_start is None:
             self._phase_start = t
@@ -309,8 +369,11 @@ class GraspStateMachine:
         carried: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
         if phase is Phase.GO_TO_INIT:
-            if _norm(self.init_tip_positions - tips) < cfg.init_tolerance:
-                self._active_grasp = self.grasp.choose(cube, cube_orientation)
+            reached = _norm(self.init_tip_positions - tips) < cfg.init_tolerance
+            if reached or self._timed_out(t):
+                if not reached:
+                    self.timeouts += 1
+                self._active_grasp = self._plan(cube, cube_orientation)
                 self._enter(Phase.ALIGN, t)
         elif phase is Phase.ALIGN or phase is Phase.LOWER:
             targets = self._active_grasp_targets(cube, rotation)
@@ -322,18 +385,18 @@ class GraspStateMachine:
             if _norm(goal - tips) < tolerance:
                 self._enter(nxt, t)
             elif self._timed_out(t):
-                self.timeouts += 1
-                self._enter(Phase.GO_TO_INIT, t)
+                self._fail(t)
         elif phase is Phase.INTO:
-            if np.all(np.linalg.norm(forces, axis=1) > cfg.into_force_threshold):
-                self._squeeze_steps += 1
-            if self._squeeze_steps > cfg.into_confirm_steps:
-                targets = self._active_grasp_targets(cube, rotation)
+            targets = self._active_grasp_targets(cube, rotation)
+            blind = self._into_counts(tips, targets, forces)
+            if max(self._squeeze_steps, self._touch_steps) > cfg.into_confirm_steps:
+                if blind:
+                    self._blind_close()
                 self._close_grasp(tips, cube, rotation, targets)
+                self._failed_attempts = 0
                 self._enter(Phase.MOVE_TO_GOAL, t)
             elif self._timed_out(t):
-                self.timeouts += 1
-                self._enter(Phase.GO_TO_INIT, t)
+                self._fail(t)
         else:  # MOVE_TO_GOAL
             carried = self._carry_grasp(cube, rotation)
             if self._grasp_check(tips, carried[0]):
@@ -346,6 +409,44 @@ class GraspStateMachine:
 
         self._refresh_targets(cube, rotation, targets, carried)
         return self._phase
+
+    def _into_counts(
+        self, tips: np.ndarray, targets: GraspTargets, forces: np.ndarray | None
+    ) -> bool:
+        """Count this Into step as squeezing and/or touching; True if the phase has no
+        force information (forces None, or zero on every step so far)."""
+        cfg = self.config
+        if forces is not None:
+            magnitudes = np.linalg.norm(forces, axis=1) if forces.ndim == 2 else forces
+            if np.any(magnitudes > 0.0):
+                self._force_seen = True
+            if np.all(magnitudes > cfg.into_force_threshold):
+                self._squeeze_steps += 1
+        if self._force_seen:
+            self._touch_steps = 0
+            return False
+        assert self._active_grasp is not None
+        gaps = (
+            np.einsum("ij,ij->i", targets.contact_points - tips, targets.contact_normals)
+            - self._active_grasp.tip_radius
+        )
+        if np.all(gaps < cfg.into_contact_tolerance):
+            self._touch_steps += 1
+        return True
+
+    def _blind_close(self) -> None:
+        self.blind_closes += 1
+        if not self._warned_blind:
+            self._warned_blind = True
+            warnings.warn(
+                "no tip force information (tip forces None or zero during Into): the grasp "
+                "closed on tip position (every tip within "
+                f"{self.config.into_contact_tolerance} m of its face). Pass "
+                "Observation.tip_forces (m, 3) [N] or tip_force_sensor (m,) to close on "
+                "contact force.",
+                HandQPWarning,
+                stacklevel=4,
+            )
 
     def _held_step(self, held: bool, carried: np.ndarray) -> None:
         """:meth:`_update` of a MoveToGoal step that stays in MoveToGoal, whose drop

@@ -2,7 +2,8 @@
 
 Each control step runs, in this order: observe -> controller.step -> check torque ->
 simulator.step (apply, physics) -> log (state after the step, the goal active at
-that step, and the RRC reward of that state).
+that step, and the RRC reward of the cube position the task scores: the simulator's
+``scored_cube_position()`` where it has one, the logged true position otherwise).
 """
 
 from __future__ import annotations
@@ -34,8 +35,10 @@ class EpisodeLog:
         cube_position: cube centre [m]; cube_orientation: quaternion (x, y, z, w); the
             true pose, also when a perturbed simulator observes a noisy one.
         goal: goal active at each step [m].
-        reward: RRC reward of each step.
-        tip_forces: contact force on each fingertip [N], shape (steps, m, 3).
+        reward: RRC reward of each step (of the scored cube position, see
+            :func:`run_episode`).
+        tip_forces: contact force on each fingertip [N], shape (steps, m, 3) (NaN where
+            the observation carries no force vector).
     """
 
     t: np.ndarray
@@ -148,8 +151,12 @@ def run_episode(
     goals = trajectory.goals_for_steps(np.arange(steps))
     obs = sim.reset(q=q_initial, cube_position=cube_position, cube_yaw=cube_yaw)
     controller.reset(trajectory)
-    # a perturbed simulator observes a noisy, delayed cube: log and score the true one
-    perturbed = getattr(sim, "perturbation", None) is not None
+    # a perturbed simulator or a camera observes a noisy, delayed cube: log the true one
+    perturbed = (
+        getattr(sim, "perturbation", None) is not None or getattr(sim, "camera", None) is not None
+    )
+    scored_position = getattr(sim, "scored_cube_position", None)
+    scored = np.full((steps, 3), np.nan) if scored_position is not None else None
     # Simulator.step rejects a torque of the wrong shape or with NaN/inf (InvalidInput)
     # before it changes anything, by the same test as here: with it, the test below
     # runs only when the step refuses the torque (other simulators: on every step).
@@ -196,10 +203,13 @@ def run_episode(
         else:
             log_cube_position[k] = obs.cube_position
             log_cube_orientation[k] = obs.cube_orientation
-        log_tip_forces[k] = obs.tip_forces
+        if obs.tip_forces is not None:
+            log_tip_forces[k] = obs.tip_forces
+        if scored is not None:
+            scored[k] = scored_position()
     wall = time.perf_counter() - start
     log.goal[:] = goals
-    log.reward[:] = step_reward(goals, log.cube_position)
+    log.reward[:] = step_reward(goals, log.cube_position if scored is None else scored)
     sim_time = steps * sim.control_dt
     summary = EpisodeSummary(
         cumulative_reward=float(np.sum(log.reward)),

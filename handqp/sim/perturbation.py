@@ -75,9 +75,9 @@ class Perturbation:
             composed with the true orientation [rad].
         cube_mass_range_kg: (low, high) of the per-episode cube mass [kg]; None keeps
             the scene's mass.
-        cube_friction_range: (low, high) of the per-episode cube sliding friction; None
-            keeps the scene's friction. MuJoCo uses the larger coefficient of the two
-            geoms in contact, so values below ``SceneConfig.other_friction`` act as it.
+        cube_friction_range: (low, high) of the per-episode friction coefficient of the
+            cube's surface; None keeps the scene's. Every contact with the cube has its
+            product with the partner's coefficient (``SceneConfig.pair_friction``).
         torque_noise_std_Nm: std of the Gaussian noise added to each joint torque [N m].
         actuator_delay_steps: control steps between command and application (0: none).
     """

@@ -8,7 +8,20 @@ kinematics and inertia. What the URDF does not carry is added here:
 - one torque actuator per joint, limited to the hand's torque limits;
 - the arena: a table whose top is the plane z = 0 and a circular boundary of inner
   radius 0.195 m (boxes for collision, the package's mesh for looks);
-- the cube: 65 mm, 94 g, friction 1.0, a free body starting at (0, 0, 0.0325).
+- the cube: 65 mm, 94 g, a free body starting at (0, 0, 0.0325), with the inertia
+  the official simulator gives it (7.90e-5 kg m^2 about each axis).
+
+Friction follows the official simulator (trifinger-simulation on PyBullet, see
+``docs/official_world.md``): each surface has a coefficient and a contact between two
+surfaces has their product, as in Bullet. MuJoCo instead takes the larger of two
+geoms' coefficients, or the coefficient of the geom with the higher ``priority``; the
+scene therefore gives every geom the coefficient of the pairs it takes part in: the
+cube has the lowest priority, fingertips and links the middle one (their friction is
+the tip-cube and link-cube product), and the table and the boundary the highest. Table
+and boundary exist twice at the same place, one copy colliding with the cube (the
+cube-table and cube-boundary products), one with the fingertips (tip-table and
+tip-boundary). Every contact has condim 3: sliding friction only, no torsional or
+rolling friction.
 
 Contact filtering: fingertips touch the table, the boundary and the cube; finger
 links touch only the cube; the cube touches everything.
@@ -26,10 +39,18 @@ import numpy as np
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 
-__all__ = ["SceneConfig", "build_scene", "package_root"]
+__all__ = ["OFFICIAL_CUBE_INERTIA", "SceneConfig", "build_scene", "package_root"]
 
 _PACKAGE_PREFIX = "package://"
-_TABLE_BIT, _LINK_BIT = 1, 2
+# contype/conaffinity bits: cube-world, hand-cube, tip-world contacts
+_CUBE_WORLD_BIT, _HAND_CUBE_BIT, _TIP_WORLD_BIT = 1, 2, 4
+# geom priorities: the higher one's friction acts in a contact
+_CUBE_PRIORITY, _HAND_PRIORITY, _WORLD_PRIORITY = 0, 1, 2
+
+OFFICIAL_CUBE_INERTIA = 7.8976e-5
+"""Cube moment of inertia about each axis in the official simulator [kg m^2]
+(``pybullet.getDynamicsInfo`` of ``ColoredCubeV2``: Bullet computes it from the
+collision mesh; the URDF's m a^2 / 6 is 6.62e-5)."""
 
 
 @dataclass(frozen=True)
@@ -40,10 +61,17 @@ class SceneConfig:
         timestep: physics time step [s].
         cube_size: cube edge length [m].
         cube_mass: cube mass [kg].
-        cube_friction: sliding friction coefficient of the cube (MuJoCo takes the
-            larger of the two geoms' coefficients, so this is the friction of every
-            contact with the cube).
-        other_friction: sliding friction of fingertips, table and boundary.
+        cube_friction: friction coefficient of the cube's surface (official: 1.0).
+        tip_friction: of the fingertips' surface (official: 0.5).
+        link_friction: of the finger links' surface (official: 0.5).
+        table_friction: of the table's surface (official: 1.0).
+        boundary_friction: of the boundary's surface (official: 0.5).
+            A contact's sliding friction is the product of its two surfaces'
+            coefficients: tip-cube 0.5, link-cube 0.5, cube-table 1.0, cube-boundary
+            0.5, tip-table 0.5, tip-boundary 0.25 by default
+            (:meth:`pair_friction`).
+        cube_inertia: the cube's moment of inertia about each axis [kg m^2]; None:
+            MuJoCo's value of a uniform box of ``cube_mass``.
         tip_collision: "sphere" (a sphere of the hand's tip radius at each tip frame)
             or "mesh" (the URDF's fingertip mesh).
         arena_radius: inner radius of the circular boundary [m].
@@ -59,6 +87,9 @@ class SceneConfig:
             tangential/normal force ratio of ~0.25 (far inside mu = 1) creep along the
             faces at 3-4 mm/s until they slide off; 5 no-slip iterations stop that
             (5 seeds x 40 s, triangle grasp: pinv drops 14 -> 1, QP 19 -> 0).
+        motor_torque_limit: the simulator's torque clip [N m] (official:
+            ``SimFinger.max_motor_torque = 0.396``); the actuators clip at the smaller
+            of it and the hand's own limit. None: the hand's limit only.
         joint_limit_timeconst: time constant of MuJoCo's joint-limit constraint
             (``solreflimit``) [s]; 0.02 is MuJoCo's default, a soft stop that a load
             beyond the motor's torque pushes a few mrad past the limit; smaller values
@@ -69,7 +100,11 @@ class SceneConfig:
     cube_size: float = 0.065
     cube_mass: float = 0.094
     cube_friction: float = 1.0
-    other_friction: float = 0.5
+    tip_friction: float = 0.5
+    link_friction: float = 0.5
+    table_friction: float = 1.0
+    boundary_friction: float = 0.5
+    cube_inertia: float | None = OFFICIAL_CUBE_INERTIA
     tip_collision: str = "sphere"
     arena_radius: float = 0.195
     boundary_height: float = 0.175
@@ -79,6 +114,7 @@ class SceneConfig:
     impratio: float = 1.0
     noslip_iterations: int = 5
     joint_limit_timeconst: float = 0.02
+    motor_torque_limit: float | None = 0.396
 
     def __post_init__(self) -> None:
         if self.tip_collision not in ("sphere", "mesh"):
@@ -96,10 +132,45 @@ class SceneConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise InvalidInput(f"{name} must be finite and positive, got {value}")
-        for name in ("cube_friction", "other_friction"):
+        for name in (
+            "cube_friction",
+            "tip_friction",
+            "link_friction",
+            "table_friction",
+            "boundary_friction",
+        ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise InvalidInput(f"{name} must be finite and >= 0, got {value}")
+        limit = self.motor_torque_limit
+        if limit is not None and not (np.isfinite(limit) and limit > 0):
+            raise InvalidInput(
+                f"motor_torque_limit must be None or finite and positive [N m], got {limit}"
+            )
+        inertia = self.cube_inertia
+        if inertia is not None and not (np.isfinite(inertia) and inertia > 0):
+            raise InvalidInput(
+                f"cube_inertia must be None or finite and positive [kg m^2], got {inertia}"
+            )
+
+    def torque_limit(self, hand: HandModel) -> np.ndarray:
+        """The torque clip of each joint [N m]: the hand's limit, capped by
+        ``motor_torque_limit``."""
+        if self.motor_torque_limit is None:
+            return hand.tau_max.copy()
+        return np.minimum(hand.tau_max, self.motor_torque_limit)
+
+    def pair_friction(self) -> dict[str, float]:
+        """Sliding friction of each contact pair: the product of its surfaces'."""
+        cube, tip = self.cube_friction, self.tip_friction
+        return {
+            "tip-cube": tip * cube,
+            "link-cube": self.link_friction * cube,
+            "cube-table": self.table_friction * cube,
+            "cube-boundary": self.boundary_friction * cube,
+            "tip-table": self.table_friction * tip,
+            "tip-boundary": self.boundary_friction * tip,
+        }
 
 
 def package_root() -> Path:
@@ -153,48 +224,78 @@ def _tip_bodies(spec: mujoco.MjSpec, hand: HandModel) -> list[tuple[mujoco.MjsBo
     return out
 
 
+def _world_geom(
+    parent: mujoco.MjsBody, name: str, friction: float, bit: int, **fields: object
+) -> mujoco.MjsGeom:
+    """A static geom that collides only with the geoms whose contype has ``bit``, and
+    whose friction acts in those contacts (the highest priority)."""
+    geom = parent.add_geom(name=name, **fields)
+    geom.contype, geom.conaffinity = 0, bit
+    geom.priority = _WORLD_PRIORITY
+    geom.friction = [friction, 0.0, 0.0]
+    geom.condim = 3
+    return geom
+
+
 def _add_arena(spec: mujoco.MjSpec, config: SceneConfig) -> None:
     world = spec.worldbody
-    table = world.add_geom(
-        name="table",
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=[0.36, 0.36, 0.01],
-        pos=[0, 0, -0.01],
-        rgba=[0.31, 0.27, 0.25, 1],
+    pairs = config.pair_friction()
+    # one copy for the cube's contacts (drawn), one for the fingertips' (hidden)
+    copies = (
+        ("", pairs["cube-table"], pairs["cube-boundary"], _CUBE_WORLD_BIT, 0),
+        ("_tip", pairs["tip-table"], pairs["tip-boundary"], _TIP_WORLD_BIT, 3),
     )
-    table.contype, table.conaffinity = _TABLE_BIT, _TABLE_BIT
-    table.friction = [config.other_friction, 0.005, 0.0001]
     n = config.boundary_segments
     thickness = 0.01
     half_len = config.arena_radius * np.tan(np.pi / n) + 1e-3
-    for k in range(n):
-        angle = 2 * np.pi * k / n
-        r = config.arena_radius + thickness / 2
-        wall = world.add_geom(
-            name=f"boundary_{k}",
+    for suffix, table_mu, boundary_mu, bit, group in copies:
+        _world_geom(
+            world,
+            f"table{suffix}",
+            table_mu,
+            bit,
             type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=[thickness / 2, half_len, config.boundary_height / 2],
-            pos=[r * np.cos(angle), r * np.sin(angle), config.boundary_height / 2],
-            quat=[np.cos(angle / 2), 0, 0, np.sin(angle / 2)],
-            rgba=[0.95, 0.95, 0.95, 0.35],
+            size=[0.36, 0.36, 0.01],
+            pos=[0, 0, -0.01],
+            rgba=[0.31, 0.27, 0.25, 1],
+            group=group,
         )
-        wall.contype, wall.conaffinity = _TABLE_BIT, _TABLE_BIT
-        wall.friction = [config.other_friction, 0.005, 0.0001]
+        for k in range(n):
+            angle = 2 * np.pi * k / n
+            r = config.arena_radius + thickness / 2
+            _world_geom(
+                world,
+                f"boundary{suffix}_{k}",
+                boundary_mu,
+                bit,
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=[thickness / 2, half_len, config.boundary_height / 2],
+                pos=[r * np.cos(angle), r * np.sin(angle), config.boundary_height / 2],
+                quat=[np.cos(angle / 2), 0, 0, np.sin(angle / 2)],
+                rgba=[0.95, 0.95, 0.95, 0.35],
+                group=group,
+            )
 
 
 def _add_cube(spec: mujoco.MjSpec, config: SceneConfig) -> None:
     half = config.cube_size / 2
     body = spec.worldbody.add_body(name="cube", pos=[0, 0, half])
     body.add_freejoint(name="cube")
+    if config.cube_inertia is not None:
+        body.explicitinertial = True
+        body.mass = config.cube_mass
+        body.inertia = [config.cube_inertia] * 3
     geom = body.add_geom(
         name="cube",
         type=mujoco.mjtGeom.mjGEOM_BOX,
         size=[half, half, half],
-        mass=config.cube_mass,
+        mass=config.cube_mass if config.cube_inertia is None else 0.0,
         rgba=[0.85, 0.55, 0.1, 1],
     )
-    geom.contype, geom.conaffinity = _TABLE_BIT, _TABLE_BIT | _LINK_BIT
-    geom.friction = [config.cube_friction, 0.005, 0.0001]
+    geom.contype, geom.conaffinity = _CUBE_WORLD_BIT, _HAND_CUBE_BIT
+    geom.priority = _CUBE_PRIORITY
+    geom.friction = [config.cube_friction, 0.0, 0.0]
+    geom.condim = 3
     marker = spec.worldbody.add_body(name="goal", mocap=True, pos=[0, 0, half])
     marker.add_geom(
         name="goal",
@@ -220,6 +321,7 @@ def build_scene(hand: HandModel, config: SceneConfig | None = None) -> mujoco.Mj
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.impratio = config.impratio
     spec.option.noslip_iterations = config.noslip_iterations
+    pairs = config.pair_friction()
     tip_bodies = _tip_bodies(spec, hand)
     tip_body_names = {body.name for body, _ in tip_bodies}
     for geom in spec.geoms:
@@ -229,7 +331,10 @@ def build_scene(hand: HandModel, config: SceneConfig | None = None) -> mujoco.Mj
         if config.tip_collision == "sphere" and geom.parent.name in tip_body_names:
             geom.contype, geom.conaffinity = 0, 0  # replaced by the sphere below
         else:
-            geom.contype, geom.conaffinity = _LINK_BIT, 0
+            geom.contype, geom.conaffinity = _HAND_CUBE_BIT, 0
+            geom.priority = _HAND_PRIORITY
+            geom.friction = [pairs["link-cube"], 0.0, 0.0]
+            geom.condim = 3
     for k, (body, pos) in enumerate(tip_bodies):
         body.add_site(name=f"tip_{k}", pos=pos, size=[0.002] * 3, rgba=[1, 0, 0, 1])
         if config.tip_collision == "sphere":
@@ -246,9 +351,11 @@ def build_scene(hand: HandModel, config: SceneConfig | None = None) -> mujoco.Mj
         else:
             tip = next(g for g in spec.geoms if g.parent.name == body.name and g.group == 3)
             tip.name = f"tip_geom_{k}"
-        tip.contype, tip.conaffinity = _TABLE_BIT, 0
-        tip.friction = [config.other_friction, 0.005, 0.0001]
-        tip.condim = 4
+        tip.contype, tip.conaffinity = _HAND_CUBE_BIT | _TIP_WORLD_BIT, 0
+        tip.priority = _HAND_PRIORITY
+        tip.friction = [pairs["tip-cube"], 0.0, 0.0]
+        tip.condim = 3
+    torque_limit = config.torque_limit(hand)
     for k, name in enumerate(hand.joint_names):
         joint = spec.joint(name)
         joint.range = [hand.q_min[k], hand.q_max[k]]
@@ -256,9 +363,9 @@ def build_scene(hand: HandModel, config: SceneConfig | None = None) -> mujoco.Mj
         act = spec.add_actuator(name=f"motor_{name}", target=name)
         act.trntype = mujoco.mjtTrn.mjTRN_JOINT
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.ctrlrange = [-hand.tau_max[k], hand.tau_max[k]]
+        act.ctrlrange = [-torque_limit[k], torque_limit[k]]
         act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = [-hand.tau_max[k], hand.tau_max[k]]
+        act.forcerange = [-torque_limit[k], torque_limit[k]]
     if config.arena:
         _add_arena(spec, config)
     if config.cube:

@@ -1,8 +1,18 @@
 """Simulator: steps the MuJoCo scene the way the RRC simulator steps the robot.
 
-Per physics step the commanded torque is clipped to the torque limits, the RRC's
-joint damping ``-kd * dq`` is added, and the sum is clipped again (as in the RRC
-simulator), then MuJoCo advances one time step.
+Per physics step the commanded torque is clipped to the torque limits (the hand's,
+capped at ``SceneConfig.motor_torque_limit``), the RRC's joint damping ``-kd * dq`` is
+added, and the sum is clipped again (as in the RRC simulator), then MuJoCo advances
+one time step.
+
+What the controller observes is chosen per simulator:
+
+- the cube pose: exact at every step (``camera=None``) or through a
+  :class:`~handqp.sim.camera.CameraProtocol` (the official one: refreshed every 100
+  steps, 90 steps late);
+- the fingertip forces (``tip_sensor``): ``"vector"`` (MuJoCo's contact force
+  vectors and the contacts' joint torque), ``"scalar"`` (the TriFingerPro's push
+  sensor, one reading per finger, :mod:`handqp.tip_sensor`) or ``"none"``.
 
 An optional :class:`~handqp.sim.perturbation.Perturbation` adds sim-to-real effects
 (cube pose rate, delay and noise; per-episode cube mass and friction; actuator delay
@@ -23,14 +33,19 @@ from handqp.errors import InvalidInput, TimestepMismatch
 from handqp.hand_model import HandModel
 from handqp.observation import Observation
 from handqp.sim import contact_forces
+from handqp.sim.camera import CameraProtocol, CubeTracker
 from handqp.sim.perturbation import (
     Perturbation,
     quaternion_from_rotation_vector,
     quaternion_multiply,
 )
 from handqp.sim.scene import SceneConfig, build_scene
+from handqp.tip_sensor import sensor_reading
 
-__all__ = ["RRC_JOINT_DAMPING", "Simulator"]
+__all__ = ["RRC_JOINT_DAMPING", "TIP_SENSORS", "Simulator"]
+
+TIP_SENSORS = ("vector", "scalar", "none")
+"""Valid ``tip_sensor`` settings of :class:`Simulator`."""
 
 # constraint row types from here on are contacts (frictionless, pyramidal, elliptic)
 _FIRST_CONTACT_ROW = int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)
@@ -108,8 +123,14 @@ class Simulator:
         control_dt: controller period [s]; must be a whole multiple of the physics
             time step. The torque is held over ``control_dt / timestep`` physics steps.
         perturbation: sim-to-real perturbations (None: the clean simulator).
-        rng: the generator every perturbation draw comes from; required with a
-            perturbation (seed it for reproducible episodes).
+        rng: the generator every perturbation and camera-noise draw comes from;
+            required with a perturbation or a noisy camera (seed it for reproducible
+            episodes).
+        camera: how the cube pose is observed; None: the exact pose at every step.
+            A perturbation brings its own cube pose model, so the two exclude each
+            other.
+        tip_sensor: what the observation carries of the fingertip forces (see the
+            module docstring): ``"vector"``, ``"scalar"`` or ``"none"``.
     """
 
     def __init__(
@@ -121,6 +142,8 @@ class Simulator:
         *,
         joint_damping: Sequence[float] | np.ndarray | None = None,
         control_dt: float = 0.001,
+        camera: CameraProtocol | None = None,
+        tip_sensor: str = "vector",
     ) -> None:
         self.hand = hand
         self.config = config or SceneConfig()
@@ -161,7 +184,7 @@ class Simulator:
         # The per-step hot path works on these, not on fresh lookups each step: the
         # torque limits as the hand has them now, and views of MjData's joint arrays
         # (MuJoCo allocates them once with the MjData; they never move).
-        self._tau_max = hand.tau_max.copy()
+        self._tau_max = self.config.torque_limit(hand)
         self._tau_min = -self._tau_max
         self._q_view = self.data.qpos[:nv]
         self._dq_view = self.data.qvel[:nv]
@@ -182,6 +205,19 @@ class Simulator:
         self.rng = rng
         if perturbation is not None:
             self._init_perturbation(perturbation)
+        if camera is not None and perturbation is not None:
+            raise InvalidInput(
+                "give either a camera protocol or a perturbation (which has its own cube "
+                "pose model), not both"
+            )
+        if tip_sensor not in TIP_SENSORS:
+            raise InvalidInput(
+                f"tip_sensor must be one of {', '.join(TIP_SENSORS)}, got {tip_sensor!r}"
+            )
+        self.tip_sensor = tip_sensor
+        self.camera = camera
+        self._tracker = CubeTracker(camera, rng) if camera is not None and self._has_cube else None
+        self._seen_cube: tuple[np.ndarray, np.ndarray] | None = None
 
     def _init_perturbation(self, p: Perturbation) -> None:
         model = self.model
@@ -203,6 +239,15 @@ class Simulator:
             self._nominal_mass = float(model.body_mass[self._cube_body])
             self._nominal_inertia = model.body_inertia[self._cube_body].copy()
             self._nominal_friction = float(model.geom_friction[self._cube_geom, 0])
+            # the geoms whose friction acts in the cube's contacts (scene.py: they have
+            # the higher priority), with their friction at the nominal cube friction
+            cube = self._cube_geom
+            touches = (model.geom_contype & model.geom_conaffinity[cube]) | (
+                model.geom_conaffinity & model.geom_contype[cube]
+            )
+            partners = np.flatnonzero(touches)
+            self._cube_partners = partners[partners != cube]
+            self._nominal_partner_friction = model.geom_friction[self._cube_partners, 0].copy()
 
     @property
     def cube_mass(self) -> float:
@@ -211,7 +256,8 @@ class Simulator:
 
     @property
     def cube_friction(self) -> float:
-        """The cube's sliding friction in the model now (per-episode draw when perturbed)."""
+        """The friction coefficient of the cube's surface in the model now (per-episode
+        draw when perturbed); a contact's friction is its product with the partner's."""
         return float(self.model.geom_friction[self.model.geom("cube").id, 0])
 
     @property
@@ -255,10 +301,15 @@ class Simulator:
             )
             self._cube_history.clear()
             self._update_cube_observation()
+        if self._tracker is not None:
+            position, quaternion = self.cube_pose()
+            self._tracker.reset(position, quaternion)
+            self._seen_cube = self._tracker.observe(0, position, quaternion)
         return self.observe()
 
     def _randomise_cube(self) -> None:
-        """Draw this episode's cube mass (inertia scaled alike) and friction."""
+        """Draw this episode's cube mass (inertia scaled alike) and the friction of the
+        cube's surface (every contact with the cube scaled alike)."""
         p, rng, model = self._perturbation, self._rng, self.model
         mass = self._nominal_mass
         if p.cube_mass_range_kg is not None:
@@ -269,6 +320,9 @@ class Simulator:
         if p.cube_friction_range is not None:
             friction = float(rng.uniform(*p.cube_friction_range))
         model.geom_friction[self._cube_geom, 0] = friction
+        # every contact with the cube has the product of its surfaces' coefficients
+        scale = friction / self._nominal_friction if self._nominal_friction > 0 else 0.0
+        model.geom_friction[self._cube_partners, 0] = self._nominal_partner_friction * scale
 
     def cube_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The true cube pose: centre [m] and quaternion (x, y, z, w), whatever is observed."""
@@ -333,7 +387,17 @@ class Simulator:
         self.step_count += 1
         if perturbed:
             self._update_cube_observation()
+        if self._tracker is not None:
+            self._seen_cube = self._tracker.observe(self.step_count, *self.cube_pose())
         return self.observe()
+
+    def scored_cube_position(self) -> np.ndarray:
+        """The cube position the RRC task scores at this step [m]: under a camera
+        protocol the delivered pose without its noise (as the official replay scores
+        the platform's delayed pose), else the true position."""
+        if self._tracker is not None:
+            return self._tracker.delivered_true_pose[0]
+        return self.cube_pose()[0]
 
     def tip_forces(self) -> np.ndarray:
         """Contact force acting on each fingertip, world frame, shape (m, 3) [N].
@@ -394,7 +458,9 @@ class Simulator:
         draw happens here, so extra calls do not change an episode).
         """
         data = self.data
-        if self.perturbation is not None and self._has_cube:
+        if self._seen_cube is not None:
+            pos, quat = (x.copy() for x in self._seen_cube)
+        elif self.perturbation is not None and self._has_cube:
             pos, quat = (x.copy() for x in self._held_cube)
         elif self._has_cube:
             pos = self._cube_position_view.copy()
@@ -402,7 +468,13 @@ class Simulator:
         else:
             pos = np.full(3, np.nan)
             quat = np.array([0.0, 0.0, 0.0, 1.0])
-        tip_forces, contact_torque = self._contact_forces()
+        sensor: np.ndarray | None = None
+        if self.tip_sensor == "vector":
+            tip_forces, contact_torque = self._contact_forces()
+        else:
+            tip_forces = contact_torque = None
+            if self.tip_sensor == "scalar":
+                sensor = sensor_reading(self.tip_normal_forces())
         return Observation._from_fields(
             t=float(data.time),
             step=self.step_count,
@@ -413,7 +485,25 @@ class Simulator:
             cube_orientation=quat,
             tip_forces=tip_forces,
             contact_torque=contact_torque,
+            tip_force_sensor=sensor,
         )
+
+    def tip_normal_forces(self) -> np.ndarray:
+        """Sum of the normal forces of each fingertip's contacts, shape (m,) [N]
+        (what the official simulator's tip sensor measures, any contact partner)."""
+        model, data = self.model, self.data
+        out = np.zeros(self.hand.n_fingers)
+        wrench = np.zeros(6)
+        tip_of_geom = self._tip_of_geom
+        for i in range(data.ncon):
+            contact = data.contact[i]
+            if contact.efc_address < 0:
+                continue
+            finger = max(tip_of_geom[contact.geom1], tip_of_geom[contact.geom2])
+            if finger >= 0:
+                mujoco.mj_contactForce(model, data, i, wrench)
+                out[finger] += wrench[0]
+        return out
 
     def tip_positions(self) -> np.ndarray:
         """Fingertip site positions from MuJoCo, shape (m, 3) [m]."""
