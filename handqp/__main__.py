@@ -160,6 +160,7 @@ def _bench(args: argparse.Namespace) -> int:
             resume=not args.no_resume,
             perturb=args.perturb,
             on_done=done,
+            engine=args.engine,
         )
     table = aggregate(episodes)
     written = write_report(
@@ -194,7 +195,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench.add_argument(
         "--variant",
         default="nominal",
-        help="comma-separated stress variants: nominal, torque-0.6, mass-2x, mu-0.5, perimeter",
+        help="comma-separated stress variants: nominal, torque-0.6, mass-2x, mu-0.5, "
+        "perimeter, exact-pose",
+    )
+    bench.add_argument(
+        "--engine",
+        choices=("mujoco", "pybullet"),
+        default="mujoco",
+        help="simulator: handqp's MuJoCo scene, or the official RRC simulator "
+        "(pip install 'handqp[pybullet]')",
     )
     bench.add_argument("--no-resume", action="store_true", help="rerun finished episodes")
     bench.add_argument("--no-plots", action="store_true", help="skip the PNG plots")

@@ -70,6 +70,11 @@ class SolverNotFound(HandQPError):
     """A QP backend name is unknown or its package is not installed."""
 
 
+class EngineNotAvailable(HandQPError):
+    """A simulation engine's optional dependency is not installed (the message names
+    the pip command)."""
+
+
 class TimestepMismatch(HandQPError):
     """Physics and control time steps do not divide each other."""
 

@@ -1,7 +1,11 @@
 """Benchmark configurations (controllers) and stress variants (the world they face).
 
 Every configuration sees the same trajectories for a given seed; a variant changes
-the hand or the scene for all configurations alike.
+the hand or the scene for all configurations alike. Every variant starts from the
+official RRC 2021 conditions (``docs/official_world.md``): the MuJoCo scene's
+defaults (official friction pairs, cube inertia, the 0.396 N m clip), the official
+camera protocol for the cube pose, and the hand's torque limit at the simulator's
+0.396 N m; ``exact-pose`` observes the true cube pose at every step instead.
 """
 
 from __future__ import annotations
@@ -12,11 +16,12 @@ import numpy as np
 
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
-from handqp.hands import TRIFINGERPRO_TORQUE_LIMIT, trifingerpro
+from handqp.hands import trifingerpro
 from handqp.rrc.trajectory import GOAL_RADIUS, Trajectory, sample_trajectory
 
 __all__ = [
     "CONFIGS",
+    "OFFICIAL_TORQUE_LIMIT",
     "DEFAULT_CONFIGS",
     "VARIANTS",
     "ControllerConfig",
@@ -88,6 +93,11 @@ DEFAULT_CONFIGS: tuple[str, ...] = (
 """The configurations ``handqp bench`` runs by default."""
 
 
+OFFICIAL_TORQUE_LIMIT = 0.396
+"""The official simulator's torque clip (``SimFinger.max_motor_torque``) [N m]: the
+benchmark hand's limit, so the controller never plans with more than is applied."""
+
+
 @dataclass(frozen=True)
 class Variant:
     """A stress variant.
@@ -96,8 +106,12 @@ class Variant:
         name: label.
         torque_scale: factor on the torque limits of the hand (robot and controller).
         cube_mass: cube mass [kg].
-        cube_friction: cube friction coefficient.
+        cube_friction: friction coefficient of the cube's surface (official 1.0; each
+            contact with the cube has its product with the partner's coefficient,
+            ``SceneConfig.pair_friction``).
         perimeter: sample goals in the outer ring 0.75 R .. R of the goal disc.
+        camera: observe the cube through the official camera protocol (True) or the
+            exact pose at every step (False).
     """
 
     name: str
@@ -105,10 +119,16 @@ class Variant:
     cube_mass: float = 0.094
     cube_friction: float = 1.0
     perimeter: bool = False
+    camera: bool = True
 
     def hand(self) -> HandModel:
         """The TriFingerPro with this variant's torque limit."""
-        return trifingerpro(tau_max=TRIFINGERPRO_TORQUE_LIMIT * self.torque_scale)
+        return trifingerpro(tau_max=OFFICIAL_TORQUE_LIMIT * self.torque_scale)
+
+    @property
+    def official_scene(self) -> bool:
+        """True if the scene is the official one (the pybullet engine runs only these)."""
+        return self.cube_mass == 0.094 and self.cube_friction == 1.0 and self.camera
 
 
 VARIANTS: dict[str, Variant] = {
@@ -119,6 +139,7 @@ VARIANTS: dict[str, Variant] = {
         Variant("mass-2x", cube_mass=0.188),
         Variant("mu-0.5", cube_friction=0.5),
         Variant("perimeter", perimeter=True),
+        Variant("exact-pose", camera=False),
     )
 }
 """Stress variants selectable with ``--variant``."""

@@ -40,11 +40,14 @@ class EpisodeJob:
     steps: int
     save_log: bool = False
     perturb: bool = False
+    engine: str = "mujoco"
 
     @property
     def variant_key(self) -> str:
-        """The variant's name in results: ``<variant>`` or ``<variant>+perturb``."""
-        return f"{self.variant}+perturb" if self.perturb else self.variant
+        """The variant's name in results: ``<variant>`` or ``<variant>+perturb``, with
+        ``@pybullet`` appended for the pybullet engine."""
+        key = f"{self.variant}+perturb" if self.perturb else self.variant
+        return key if self.engine == "mujoco" else f"{key}@{self.engine}"
 
     def path(self, out: Path) -> Path:
         """Where this episode's result is written."""
@@ -62,18 +65,13 @@ PERTURBATION_STREAM = 1
 
 def run_job(job: EpisodeJob, out: Path | None = None) -> dict[str, object]:
     """Run one episode and return its metrics (and save its log if asked)."""
-    from handqp.sim import Perturbation, SceneConfig, Simulator, run_episode
+    from handqp.sim import run_episode
+    from handqp.sim.engine import benchmark_simulator
 
     variant = VARIANTS[job.variant]
     config = CONFIGS[job.config]
     hand = variant.hand()
-    scene = SceneConfig(cube_mass=variant.cube_mass, cube_friction=variant.cube_friction)
-    if job.perturb:
-        # the default perturbation, its mass and friction ranges around the variant's
-        perturbation = Perturbation.around_cube(variant.cube_mass, variant.cube_friction)
-        sim = Simulator(hand, scene, perturbation, perturbation_rng(job.seed))
-    else:
-        sim = Simulator(hand, scene)
+    sim = benchmark_simulator(job.engine, variant, hand, job.perturb, perturbation_rng(job.seed))
     controller = make_controller(hand, **config.controller_kwargs())  # type: ignore[arg-type]
     trajectory = variant_trajectory(variant, job.seed)
     result = run_episode(sim, controller, trajectory, steps=job.steps)
@@ -83,6 +81,7 @@ def run_job(job: EpisodeJob, out: Path | None = None) -> dict[str, object]:
         "variant": job.variant_key,
         "seed": job.seed,
         "perturbed": job.perturb,
+        "engine": job.engine,
         "steps": summary.steps,
         "cumulative_reward": summary.cumulative_reward,
         "time_to_first_goal_s": time_to_first_goal(log.t, log.cube_position, log.goal),
@@ -169,6 +168,7 @@ def run_benchmark(
     resume: bool = True,
     perturb: bool = False,
     on_done: Callable[[dict[str, object]], None] | None = None,
+    engine: str = "mujoco",
 ) -> list[dict[str, object]]:
     """Run (or resume) the benchmark and return every episode's metrics.
 
@@ -189,8 +189,12 @@ def run_benchmark(
             f"episodes, steps and workers must be >= 1, got {episodes}, {steps}, {workers}"
         )
     out = Path(out)
+    from handqp.sim.engine import ENGINES
+
+    if engine not in ENGINES:
+        raise InvalidInput(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
     jobs = [
-        EpisodeJob(c, v, seed + i, steps, save_log=(i == 0), perturb=p)
+        EpisodeJob(c, v, seed + i, steps, save_log=(i == 0), perturb=p, engine=engine)
         for v in variants
         for p in ((False, True) if perturb else (False,))
         for i in range(episodes)

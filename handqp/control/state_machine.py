@@ -100,8 +100,9 @@ class StateMachineConfig:
         lower_tolerance: Lower ends below this stacked tip error [m].
         into_force_threshold: a step counts as "squeezing" when every tip contact force
             (norm of a vector, or the normal force) exceeds this [N]. The seed used
-            0.04 on the RRC's uncalibrated scalar tip sensor (after subtracting its value at the end of GoToInit); 0.1 N of
-            contact force is this package's choice.
+            0.04 on the RRC's uncalibrated scalar tip sensor (after subtracting its
+            value at the end of GoToInit); 0.1 N of contact force is this package's
+            choice.
         into_confirm_steps: Into ends after more than this many squeezing steps (not
             necessarily consecutive, as in the seed), or, without force information,
             as many touching steps.
