@@ -284,6 +284,8 @@ def _add_cube(spec: mujoco.MjSpec, config: SceneConfig) -> None:
     if config.cube_inertia is not None:
         body.explicitinertial = True
         body.mass = config.cube_mass
+        body.ipos = [0.0, 0.0, 0.0]  # the centre of mass at the cube's centre
+        body.iquat = [1.0, 0.0, 0.0, 0.0]
         body.inertia = [config.cube_inertia] * 3
     geom = body.add_geom(
         name="cube",
