@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from handqp.control.pid import PIDGains
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hands import trifingerpro
@@ -79,6 +80,17 @@ CONFIGS: dict[str, ControllerConfig] = {
         ControllerConfig(
             "qp-triangle-hardgrasp", "qp", "triangle", "linear", {"friction_slack_weight": 1e2}
         ),
+        # ablations of the chuck in the official world: the MoveToGoal gains of the
+        # seed's public parameter files (k_p 0.75, k_into 0.22, k_i 0.005 against the
+        # simulation defaults 0.5 / 0.18 / 0.002), and faces chosen from the cube's yaw
+        ControllerConfig(
+            "pinv-chuck-seedgains",
+            "pinv",
+            "chuck",
+            "linear",
+            {"gains": PIDGains(k_p=0.75, k_into=0.22, k_i=0.005)},
+        ),
+        ControllerConfig("pinv-chuck-yaw", "pinv", "chuck", "linear", {"yaw_aware": True}),
     )
 }
 """Every named controller configuration."""

@@ -107,7 +107,9 @@ class StateMachineConfig:
             necessarily consecutive, as in the seed), or, without force information,
             as many touching steps.
         into_contact_tolerance: without force information, a step counts as
-            "touching" when every tip's gap to its planned face is below this [m].
+            "touching" when every tip's gap to its planned face is below this [m]
+            (4 mm: in the official simulator the fingertip mesh stops about 2 mm
+            beyond the tip sphere's radius; in MuJoCo the gap goes below zero).
         go_to_init_timeout: GoToInit moves on to Align after this long [s].
         align_timeout: Align gives up after this long [s].
         lower_timeout: Lower gives up after this long [s].
@@ -123,7 +125,7 @@ class StateMachineConfig:
     lower_tolerance: float = 0.01
     into_force_threshold: float = 0.1
     into_confirm_steps: int = 50
-    into_contact_tolerance: float = 0.002
+    into_contact_tolerance: float = 0.004
     go_to_init_timeout: float = 5.0
     align_timeout: float = 5.0
     lower_timeout: float = 5.0
