@@ -19,7 +19,7 @@ from handqp.control.state_machine import (
     Phase,
     StateMachineConfig,
 )
-from handqp.errors import InvalidInput
+from handqp.errors import HandQPWarning, InvalidInput
 
 DT = 0.001
 CUBE = np.array([0.0, 0.0, 0.0325])
@@ -254,3 +254,145 @@ def test_reset_and_validation():
         StateMachineConfig(align_timeout=-1.0)
     with pytest.raises(InvalidInput):
         GraspStateMachine(TriangleGrasp(), init_tip_positions=np.zeros((2, 3)))
+
+
+# ------------------------------------------------- tip force kinds and fresh plans
+
+
+def into(driver: Driver, cube=CUBE) -> np.ndarray:
+    """Walk to Into; return the tip centres at contact."""
+    m = driver.machine
+    driver.step(INIT, cube)
+    driver.step(m.targets.above, cube)
+    assert driver.step(m.targets.lowered, cube) is Phase.INTO
+    return m.targets.tip_targets
+
+
+def test_into_closes_on_position_without_force_information():
+    m = GraspStateMachine(TriangleGrasp())
+    d = Driver(m)
+    tips = into(d)
+    normals = m.targets.contact_normals
+    away = tips - 0.005 * normals  # 5 mm from touching: not a contact
+    for _ in range(300):
+        assert d.step(away, forces=None) is Phase.INTO
+    for _ in range(50):
+        assert d.step(tips, forces=None) is Phase.INTO
+    with pytest.warns(HandQPWarning, match="closed on tip position"):
+        assert d.step(tips, forces=None) is Phase.MOVE_TO_GOAL
+    assert m.blind_closes == 1 and m.grasps == 1
+
+
+def test_zero_forces_count_as_unknown_but_a_nonzero_force_does_not():
+    m = GraspStateMachine(TriangleGrasp())
+    d = Driver(m)
+    tips = into(d)
+    with pytest.warns(HandQPWarning):
+        for _ in range(51):  # zero vectors: the position rule closes
+            phase = d.step(tips, forces=NO_FORCE)
+    assert phase is Phase.MOVE_TO_GOAL and m.blind_closes == 1
+    m.reset()
+    tips = into(d)
+    weak = np.full((3, 3), 0.01)  # a sensor that reads: forces decide, too weak here
+    for _ in range(int(10.0 / DT)):
+        assert d.step(tips, forces=weak) is Phase.INTO
+    assert d.step(tips, forces=weak) is Phase.GO_TO_INIT and m.blind_closes == 0
+
+
+def test_into_closes_on_normal_forces_per_finger():
+    m = GraspStateMachine(TriangleGrasp())
+    d = Driver(m)
+    tips = into(d)
+    normal = np.array([0.3, 0.3, 0.05])  # the third finger below 0.1 N
+    for _ in range(100):
+        assert d.step(tips + 0.01, forces=normal) is Phase.INTO
+    for _ in range(50):
+        assert d.step(tips + 0.01, forces=np.full(3, 0.3)) is Phase.INTO
+    assert d.step(tips + 0.01, forces=np.full(3, 0.3)) is Phase.MOVE_TO_GOAL
+    with pytest.raises(InvalidInput, match=r"\(3, 3\) \(vectors\) or \(3,\)"):
+        m.update(d.t, tips, CUBE, IDENTITY, np.zeros(2))
+
+
+STUCK_CUBE = np.array([-0.035, 0.152, 0.0325])
+"""Where qp-chuck's cube came to rest on seed 0 (MuJoCo, before fresh plans): the +y
+face 1 cm from the boundary, out of the chuck's reach."""
+
+
+def test_failed_attempts_time_out_into_turned_plans():
+    """Tips that never reach their targets: every phase times out, and each new attempt
+    turns the grasp pattern (0, 90, -90, 180 deg), also when GoToInit is unreachable."""
+    m = GraspStateMachine(ThreeJawChuckGrasp())
+    d = Driver(m)
+    stuck = INIT + 0.05  # far from every target, GoToInit's included
+    changes, plans = [], []
+    phase = m.phase
+    for _ in range(int(52.0 / DT)):
+        new = d.step(stuck, STUCK_CUBE)
+        if new is not phase:
+            changes.append((d.t, new))
+            if new is Phase.ALIGN:
+                plans.append(m.targets.contact_normals[0].round(6).tolist())
+            phase = new
+    times = [0.0] + [t for t, _ in changes]
+    assert max(np.diff(times)) <= 5.0 + 2 * DT  # no phase outlives its 5 s timeout
+    assert [p for _, p in changes[:4]] == [
+        Phase.ALIGN,
+        Phase.GO_TO_INIT,
+        Phase.ALIGN,
+        Phase.GO_TO_INIT,
+    ]
+    # finger 0's face normal of attempts 1..4: -y (the +y face), then turned by 90,
+    # -90 and 180 deg; the fifth attempt starts the cycle again
+    assert plans[:5] == [[0, -1, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]]
+    assert m.timeouts == len(changes)
+
+
+def test_a_completed_grasp_resets_the_plan_cycle():
+    m = GraspStateMachine(TriangleGrasp())
+    d = Driver(m)
+    d.step(INIT)
+    for _ in range(int(5.0 / DT) + 1):  # Align times out
+        d.step(INIT)
+    assert m.phase is Phase.GO_TO_INIT
+    assert d.step(INIT) is Phase.ALIGN
+    assert m.active_grasp.angle == pytest.approx(math.pi / 2)  # a turned plan
+    tips = m.targets.tip_targets
+    d.step(m.targets.above)
+    d.step(m.targets.lowered)
+    for _ in range(51):
+        d.step(tips, forces=PUSH)
+    assert m.grasp_held
+    for _ in range(5):  # drop
+        d.step(INIT)
+    assert m.drops == 1
+    d.step(INIT)
+    assert isinstance(m.active_grasp, TriangleGrasp)  # untouched pattern again
+
+
+def test_replay_of_the_stuck_cube_in_mujoco_never_stalls():
+    """The seed-0 case in the simulator: pinv-chuck with the cube resting at
+    STUCK_CUBE. Every approach phase ends within its timeout and the attempts use
+    different plans."""
+    from handqp.bench.configs import VARIANTS
+    from handqp.control.controller import make_controller
+    from handqp.rrc.trajectory import Trajectory
+    from handqp.sim import Simulator
+    from handqp.sim.camera import OFFICIAL_CAMERA
+
+    hand = VARIANTS["nominal"].hand()
+    sim = Simulator(hand, camera=OFFICIAL_CAMERA)
+    controller = make_controller(hand, inner="pinv", grasp="chuck")
+    controller.reset(Trajectory(np.array([0]), np.array([[0.0, 0.0, 0.07]])))
+    machine = controller.outer.state_machine
+    obs = sim.reset(cube_position=STUCK_CUBE)
+    phase, start, longest, plans = machine.phase, 0.0, 0.0, set()
+    for _ in range(7000):
+        obs = sim.step(controller.step(obs))
+        if machine.phase is not phase:
+            longest = max(longest, obs.t - start)
+            phase, start = machine.phase, obs.t
+            if machine.active_grasp is not None:
+                plans.add(round(getattr(machine.active_grasp, "angle", 0.0), 6))
+        if machine.phase is not Phase.MOVE_TO_GOAL:
+            assert obs.t - start <= 10.0 + 0.002  # Into's timeout is the longest
+    assert longest > 0 and len(plans) >= 2
