@@ -20,6 +20,7 @@ nav:
       - Drive another simulator or a robot: guides/other_simulator.md
       - Tune the gains: guides/tuning.md
       - Render, view and plot: guides/render.md
+  - The official world: official_world.md
   - Robustness: robustness.md
   - Benchmark results: benchmarks.md
   - API reference:
