@@ -16,7 +16,7 @@ from handqp.control.controller import make_controller
 from handqp.control.qp_controller import QPInnerMap
 from handqp.errors import NoSolutionFound, SolverNotFound
 from handqp.rrc import sample_trajectory
-from handqp.sim import Simulator
+from handqp.sim import SceneConfig, Simulator
 from handqp.solvers import (
     QPProblem,
     QPWorkspace,
@@ -77,6 +77,15 @@ def test_problem_table_has_active_constraints():
     assert any(p.n_rows > 2 * 9 for p in PROBLEMS)  # friction rows present
 
 
+_TABLE_SCENE = SceneConfig(
+    tip_friction=1.0,
+    link_friction=1.0,
+    boundary_friction=1.0,
+    cube_inertia=None,
+    motor_torque_limit=None,
+)
+
+
 def _closed_loop_table() -> list[QPProblem]:
     """QPs of two closed-loop QP-triangle episodes in MuJoCo (approach, squeeze, lift
     and carry): every 30th of the first 4500 steps with the real torque limits and the
@@ -87,10 +96,12 @@ def _closed_loop_table() -> list[QPProblem]:
         ("nominal", 4500, 30, None),
         ("torque-0.6", 6000, 40, 1e2),
     ):
-        hand = VARIANTS[variant].hand()
+        # a fixed world for the table: every cube contact at friction 1.0, the URDF's
+        # cube inertia, the hand's 0.397 N m limit
+        hand = handqp.trifingerpro(tau_max=0.397 * VARIANTS[variant].torque_scale)
         options = {} if weight is None else {"friction_slack_weight": weight}
         controller = make_controller(hand, inner="qp", grasp="triangle", **options)
-        sim = Simulator(hand)
+        sim = Simulator(hand, _TABLE_SCENE)
         observation = sim.reset()
         controller.reset(sample_trajectory(np.random.default_rng(3)))
         for k in range(steps):
