@@ -82,7 +82,7 @@ CONFIGS: dict[str, ControllerConfig] = {
         ),
         # ablations of the chuck in the official world: the MoveToGoal gains of the
         # seed's public parameter files (k_p 0.75, k_into 0.22, k_i 0.005 against the
-        # simulation defaults 0.5 / 0.18 / 0.002), and faces chosen from the cube's yaw
+        # simulation defaults 0.5 / 0.18 / 0.002), faces chosen from the cube's yaw
         ControllerConfig(
             "pinv-chuck-seedgains",
             "pinv",
@@ -91,6 +91,8 @@ CONFIGS: dict[str, ControllerConfig] = {
             {"gains": PIDGains(k_p=0.75, k_into=0.22, k_i=0.005)},
         ),
         ControllerConfig("pinv-chuck-yaw", "pinv", "chuck", "linear", {"yaw_aware": True}),
+        # the seed's perimeter variant: the triangle grasp beyond 0.12 m from the centre
+        ControllerConfig("pinv-chuck-perimeter", "pinv", "chuck-perimeter", "linear"),
     )
 }
 """Every named controller configuration."""
