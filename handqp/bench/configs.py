@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from handqp.control.pid import PIDGains
+from handqp.control.state_machine import StateMachineConfig
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hands import trifingerpro
@@ -93,6 +94,14 @@ CONFIGS: dict[str, ControllerConfig] = {
         ControllerConfig("pinv-chuck-yaw", "pinv", "chuck", "linear", {"yaw_aware": True}),
         # the seed's perimeter variant: the triangle grasp beyond 0.12 m from the centre
         ControllerConfig("pinv-chuck-perimeter", "pinv", "chuck-perimeter", "linear"),
+        # every attempt with the same (untouched) grasp plan
+        ControllerConfig(
+            "pinv-chuck-sameplan",
+            "pinv",
+            "chuck",
+            "linear",
+            {"state_machine": StateMachineConfig(plan_turns=(0.0,))},
+        ),
     )
 }
 """Every named controller configuration."""

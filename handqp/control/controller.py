@@ -26,6 +26,7 @@ from handqp.control.interpolation import (
 from handqp.control.outer_loop import OuterLoop
 from handqp.control.pid import SEED_SIM_GAINS, PIDGains
 from handqp.control.pseudo_inverse import PseudoInverseController
+from handqp.control.state_machine import StateMachineConfig
 from handqp.errors import HandQPError, InvalidInput
 from handqp.hand_model import HandModel
 from handqp.observation import Observation
@@ -199,6 +200,7 @@ def make_controller(
     yaw_aware: bool = False,
     gains: PIDGains = SEED_SIM_GAINS,
     solver: str = "goldfarb-idnani",
+    state_machine: StateMachineConfig | None = None,
     **inner_options: object,
 ) -> HandController:
     """Build a controller by names: the seed's (``inner="pinv"``) or the QP's.
@@ -211,6 +213,7 @@ def make_controller(
         yaw_aware: choose the grasped faces from the cube's yaw.
         gains: MoveToGoal PID gains.
         solver: QP backend name (only for ``inner="qp"``).
+        state_machine: exits, timeouts and plans of the grasp state machine.
         inner_options: keyword arguments of the inner map.
     """
     outer = OuterLoop(
@@ -218,6 +221,7 @@ def make_controller(
         grasp=_grasp(grasp, yaw_aware),
         interpolator=_interpolator(interpolation),
         gains=gains,
+        config=state_machine,
     )
     if inner == "pinv":
         inner_map: InnerMap = PseudoInverseController(hand, **inner_options)  # type: ignore[arg-type]

@@ -30,8 +30,9 @@ than ``into_confirm_steps`` steps. The first such close emits a
 
 Fresh plans: each failed attempt (a timeout) turns the next attempt's grasp pattern
 about the vertical (:class:`~handqp.control.grasps.TurnedGrasp`) by 0, 90, -90, 180
-deg in turn, so an attempt that cannot reach its targets (a cube against the arena
-boundary) is not repeated unchanged; a completed grasp starts the cycle again at 0.
+deg in turn (``StateMachineConfig.plan_turns``), so an attempt that cannot reach its
+targets (a cube against the arena boundary) is not repeated unchanged; a completed
+grasp starts the cycle again at 0.
 
 Drop check: when the grasp closes (Into -> MoveToGoal) the tip positions are stored
 in the cube frame; each step they are carried with the current cube pose and compared
@@ -111,6 +112,8 @@ class StateMachineConfig:
             (4 mm: in the official simulator the fingertip mesh stops about 2 mm
             beyond the tip sphere's radius; in MuJoCo the gap goes below zero).
         go_to_init_timeout: GoToInit moves on to Align after this long [s].
+        plan_turns: turns of the grasp pattern [rad] of the attempts after 0, 1, 2, ...
+            failures in a row (cycled); ``(0.0,)`` retries the same plan.
         align_timeout: Align gives up after this long [s].
         lower_timeout: Lower gives up after this long [s].
         into_timeout: Into gives up after this long [s].
@@ -127,6 +130,7 @@ class StateMachineConfig:
     into_confirm_steps: int = 50
     into_contact_tolerance: float = 0.004
     go_to_init_timeout: float = 5.0
+    plan_turns: tuple[float, ...] = FRESH_PLAN_TURNS
     align_timeout: float = 5.0
     lower_timeout: float = 5.0
     into_timeout: float = 10.0
@@ -152,6 +156,15 @@ class StateMachineConfig:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise InvalidInput(f"{name} must be a finite number >= 0, got {value!r}")
+        turns = self.plan_turns
+        if (
+            not isinstance(turns, tuple)
+            or not turns
+            or not all(isinstance(a, (int, float)) and math.isfinite(a) for a in turns)
+        ):
+            raise InvalidInput(
+                f"plan_turns must be a non-empty tuple of angles [rad], got {turns!r}"
+            )
         for name in ("into_confirm_steps", "drop_steps"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -299,7 +312,8 @@ class GraspStateMachine:
     def _plan(self, cube: np.ndarray, cube_orientation: np.ndarray) -> Grasp:
         """The grasp of the next attempt: the rule's choice, turned after failures."""
         chosen = self.grasp.choose(cube, cube_orientation)
-        turn = FRESH_PLAN_TURNS[self._failed_attempts % len(FRESH_PLAN_TURNS)]
+        turns = self.config.plan_turns
+        turn = turns[self._failed_attempts % len(turns)]
         return chosen if turn == 0.0 else TurnedGrasp(chosen, turn)
 
     def _timed_out(self, t: float) -> bool:
