@@ -23,6 +23,7 @@ nav:
       - Tune the gains: guides/tuning.md
       - Render, view and plot: guides/render.md
       - Run a 1 000-seed sweep on Ray: guides/ray_sweep.md
+  - The official world: official_world.md
   - Robustness: robustness.md
   - Benchmark results: benchmarks.md
   - API reference:

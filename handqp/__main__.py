@@ -315,6 +315,7 @@ def _bench(args: argparse.Namespace) -> int:
         workers=args.workers,
         executor=args.executor,
         address=args.address,
+        engine=args.engine,
     )
     bar = None
 
@@ -343,6 +344,7 @@ def _bench(args: argparse.Namespace) -> int:
             on_start=start,
             on_done=done,
             on_message=note,
+            engine=args.engine,
         )
     except KeyboardInterrupt:
         kept = 0 if bar is None else bar.n
@@ -383,6 +385,7 @@ def _parser() -> argparse.ArgumentParser:
     from handqp.bench.configs import CONFIGS, DEFAULT_CONFIGS, VARIANTS
     from handqp.bench.executors import EXECUTORS
     from handqp.bench.runner import MAX_EPISODES
+    from handqp.sim.engine import ENGINES
     from handqp.sim.render import MAX_FRAME_SIZE
 
     common = _Parser(add_help=False)
@@ -446,6 +449,13 @@ def _parser() -> argparse.ArgumentParser:
         "--report",
         metavar="DIR",
         help="write the report of every episode stored in DIR, running nothing",
+    )
+    bench.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default=ENGINES[0],
+        help="simulator: handqp's MuJoCo scene, or the official RRC simulator "
+        "(pip install 'handqp[pybullet]')",
     )
     bench.add_argument("--no-resume", action="store_true", help="rerun finished episodes")
     bench.add_argument("--no-plots", action="store_true", help="skip the PNG plots")

@@ -11,6 +11,10 @@ class HandQPError(Exception):
     """Root of all handqp errors."""
 
 
+class HandQPWarning(UserWarning):
+    """Root of handqp's warnings: something works, but not as the user may expect."""
+
+
 class InvalidFrame(HandQPError):
     """A frame name is not in the robot model."""
 
@@ -64,6 +68,11 @@ class ControllerError(HandQPError):
 
 class SolverNotFound(HandQPError):
     """A QP backend name is unknown or its package is not installed."""
+
+
+class EngineNotAvailable(HandQPError):
+    """A simulation engine's optional dependency is not installed (the message names
+    the pip command)."""
 
 
 class TimestepMismatch(HandQPError):

@@ -42,6 +42,7 @@ from handqp.control.controller import make_controller
 from handqp.errors import DamagedEpisodeFile, InvalidInput, OutputError
 from handqp.files import check_writable_folder
 from handqp.rrc.trajectory import EPISODE_LENGTH
+from handqp.sim.engine import ENGINES
 
 __all__ = [
     "ENGINES",
@@ -56,9 +57,6 @@ __all__ = [
     "run_job",
     "stored_episodes",
 ]
-
-ENGINES: tuple[str, ...] = ("mujoco",)
-"""Simulation engines an :class:`EpisodeJob` can name (the first is the default)."""
 
 MAX_EPISODES = 100_000
 """Most episodes per configuration and variant in one benchmark."""
@@ -128,21 +126,6 @@ PERTURBATION_STREAM = 1
 """Second word of the perturbation seed ``[seed, 1]`` (the trajectory uses ``seed``)."""
 
 
-def _simulator(job: EpisodeJob, hand: object) -> object:
-    """The simulator of ``job``: its engine, the variant's scene, the perturbation."""
-    from handqp.sim import Perturbation, SceneConfig, Simulator
-
-    variant = VARIANTS[job.variant]
-    if job.engine != "mujoco":
-        raise InvalidInput(f"unknown engine {job.engine!r}; valid: {', '.join(ENGINES)}")
-    scene = SceneConfig(cube_mass=variant.cube_mass, cube_friction=variant.cube_friction)
-    if job.perturb:
-        # the default perturbation, its mass and friction ranges around the variant's
-        perturbation = Perturbation.around_cube(variant.cube_mass, variant.cube_friction)
-        return Simulator(hand, scene, perturbation, perturbation_rng(job.seed))  # type: ignore[arg-type]
-    return Simulator(hand, scene)  # type: ignore[arg-type]
-
-
 def run_job(job: EpisodeJob) -> dict[str, object]:
     """Run one episode and return its metrics, with its log under ``"log"`` if asked.
 
@@ -150,11 +133,12 @@ def run_job(job: EpisodeJob) -> dict[str, object]:
     with ``job.save_log``) is the :class:`~handqp.sim.episode.EpisodeLog`.
     """
     from handqp.sim import run_episode
+    from handqp.sim.engine import benchmark_simulator
 
     variant = VARIANTS[job.variant]
     config = CONFIGS[job.config]
     hand = variant.hand()
-    sim = _simulator(job, hand)
+    sim = benchmark_simulator(job.engine, variant, hand, job.perturb, perturbation_rng(job.seed))
     controller = make_controller(hand, **config.controller_kwargs())  # type: ignore[arg-type]
     trajectory = variant_trajectory(variant, job.seed)
     result = run_episode(sim, controller, trajectory, steps=job.steps)  # type: ignore[arg-type]
