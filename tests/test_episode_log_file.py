@@ -14,6 +14,7 @@ import handqp
 from handqp.errors import InvalidLogFile, OutputError
 from handqp.rrc.trajectory import Trajectory
 from handqp.sim.episode import LOG_KEYS, EpisodeLog, run_episode
+from handqp.sim.scene import SceneConfig
 from handqp.sim.simulator import Simulator
 
 
@@ -72,7 +73,9 @@ def test_the_log_records_the_applied_torque_beside_the_command(pro):
     trajectory = Trajectory(np.array([0]), np.array([[0.0, 0.0, 0.05]]))
     log = run_episode(Simulator(pro), Huge(), trajectory, steps=5).log
     np.testing.assert_array_equal(log.tau, 1e6)
-    np.testing.assert_allclose(log.tau_applied, pro.tau_max[None, :].repeat(5, axis=0))
+    # the scene's motors clip at the smaller of the hand's limit and the official clip
+    clip = np.minimum(pro.tau_max, SceneConfig().motor_torque_limit)
+    np.testing.assert_allclose(log.tau_applied, clip[None, :].repeat(5, axis=0))
 
 
 @pytest.mark.parametrize(
