@@ -25,7 +25,6 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn, TypeVar
 
-from handqp.bench.runner import MAX_SEED, MAX_STEPS
 from handqp.control.controller import GRASPS, INNER_MAPS, INTERPOLATIONS, make_controller
 from handqp.errors import HandQPError, InvalidInput, OutputError
 from handqp.rrc.trajectory import EPISODE_LENGTH
@@ -366,6 +365,8 @@ def _bench(args: argparse.Namespace) -> int:
 def _episode_options(
     parser: argparse.ArgumentParser, steps: int | None, controller: str = "qp"
 ) -> None:
+    from handqp.bench.runner import MAX_SEED, MAX_STEPS
+
     parser.add_argument(
         "--seed", type=_int_in(0, MAX_SEED), default=0, help=f"trajectory seed, 0..{MAX_SEED}"
     )
@@ -384,7 +385,7 @@ def _episode_options(
 def _parser() -> argparse.ArgumentParser:
     from handqp.bench.configs import CONFIGS, DEFAULT_CONFIGS, VARIANTS
     from handqp.bench.executors import EXECUTORS
-    from handqp.bench.runner import MAX_EPISODES
+    from handqp.bench.runner import MAX_EPISODES, MAX_SEED, MAX_STEPS
     from handqp.sim.engine import ENGINES
     from handqp.sim.render import MAX_FRAME_SIZE
 
