@@ -61,10 +61,9 @@ CONFIGS: dict[str, ControllerConfig] = {
         ControllerConfig("pinv-chuck-nointerp", "pinv", "chuck", "none"),
         ControllerConfig("qp-triangle", "qp", "triangle", "linear"),
         ControllerConfig("qp-chuck", "qp", "chuck", "linear"),
-        # ablations of the QP: DESIGN.md 3.2's Cartesian metric with a 4-face pyramid
-        # and equal slack weights (the first QP shipped), the Cartesian metric with the
-        # default pyramid and weights, the QP without its grasp term, and with hard grasp
-        # rows
+        # ablations of the QP: the Cartesian metric ||J_i u - F_i||^2 with a 4-face
+        # pyramid and equal slack weights, the Cartesian metric with the default pyramid
+        # and weights, the QP without its grasp term, and with hard grasp rows
         ControllerConfig(
             "qp-triangle-cartesian",
             "qp",
