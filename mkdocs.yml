@@ -17,6 +17,7 @@ nav:
   - Guides:
       - Bring your own hand: guides/custom_hand.md
       - Write a task or a constraint: guides/custom_task.md
+      - Why the QP's defaults: guides/qp_defaults.md
       - Drive another simulator or a robot: guides/other_simulator.md
       - Tune the gains: guides/tuning.md
       - Render, view and plot: guides/render.md

@@ -11,27 +11,51 @@ contact normals fixed per segment as the state machine would. After the run it c
 the machine's own hiccups (clock gaps over 100 us per second in a loop that only reads
 the clock), which set a floor under any p99 of a step this short.
 
+``qp:user-task`` is the default QP with one task added through the public API (a
+``Task`` subclass in plain numpy, :class:`JointEffortTask`): its cost against the
+default QP step is what a user's task costs. ``--json PATH`` writes every step's median
+and p99 [us] and their ratios to the pseudo-inverse step (and, for ``qp:user-task``, to
+the default QP step), per grasp state.
+
 Usage::
 
     python benchmarks/step_timing.py [--steps 4000] [--seed 0] [--solvers daqp,osqp] [--pair]
+        [--json PATH]
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import json
+import platform
 import time
 
 import numpy as np
 
 import handqp
 from handqp.control.command import CartesianCommand
-from handqp.control.pseudo_inverse import PseudoInverseController
-from handqp.control.qp_controller import QPInnerMap
+from handqp.control.pseudo_inverse import PseudoInverseInnerMap
+from handqp.control.qp_inner_map import QPInnerMap
 from handqp.solvers import available_backends
 from handqp.solvers.proxsuite_backend import ProxsuiteBackend
+from handqp.tasks import Task
 
 DEFAULT = "goldfarb-idnani"  # QPInnerMap's default solver
+
+
+class JointEffortTask(Task):
+    """w ||u[joints]||^2, written as a user would: numpy error and Jacobian."""
+
+    def __init__(self, joints: list[int], weight: float = 1e-3) -> None:
+        super().__init__(weight)
+        self.joints = list(joints)
+
+    def compute_error(self, state, command, contacts=None) -> np.ndarray:
+        return np.zeros(len(self.joints))
+
+    def compute_jacobian(self, state, command, contacts=None) -> np.ndarray:
+        return np.eye(state.q.shape[0])[self.joints]
 
 
 def trajectory(
@@ -106,14 +130,17 @@ def main() -> None:
         action="store_true",
         help="only the pseudo-inverse and the default QP, alternating (no other map between)",
     )
+    parser.add_argument("--json", default=None, help="write the table to this JSON file")
     args = parser.parse_args()
     hand = handqp.trifingerpro()
     rng = np.random.default_rng(args.seed)
     cases = trajectory(hand, args.steps, rng, args.error)
-    maps: dict[str, object] = {"pinv": PseudoInverseController(hand)}
+    maps: dict[str, object] = {"pinv": PseudoInverseInnerMap(hand)}
     solvers = [DEFAULT] if args.pair else [DEFAULT, *args.solvers.split(",")]
     for name in dict.fromkeys(solvers):
         maps[f"qp:{name}"] = QPInnerMap(hand, name)
+    lower = [3 * i + 2 for i in range(hand.n_fingers)]
+    maps["qp:user-task"] = QPInnerMap(hand, DEFAULT, tasks=[JointEffortTask(lower)])
     if not args.pair:
         if "proxsuite" in args.solvers.split(","):
             maps["qp:proxsuite-warm"] = QPInnerMap(hand, ProxsuiteBackend(warm_start=True))
@@ -152,8 +179,20 @@ def main() -> None:
         "one step = hand.state + inner map [us]"
     )
     print(f"machine noise after the run: {noise:.0f} clock gaps > 100 us per second")
+    table: dict[str, dict] = {}
     for label, mask in (("grasp off", ~grasp), ("grasp on", grasp), ("all", grasp | ~grasp)):
         base = np.median(times["pinv"][mask])
+        qp_base = np.median(times[f"qp:{DEFAULT}"][mask])
+        table[label] = {
+            n: {
+                "median_us": float(np.median(times[n][mask]) * 1e6),
+                "p99_us": float(np.percentile(times[n][mask], 99) * 1e6),
+                "ratio_to_pinv": float(np.median(times[n][mask]) / base),
+                "ratio_to_default_qp": float(np.median(times[n][mask]) / qp_base),
+                "fallbacks": int(fallbacks[n]),
+            }
+            for n in names
+        }
         print(f"\n{label} ({mask.sum()} steps)")
         print(
             f"{'map':24s} {'median':>8s} {'p99':>8s} {'ratio':>6s} {'fallb':>6s} {'|tau-def|':>10s}"
@@ -177,6 +216,24 @@ def main() -> None:
             )
     clipped = np.mean(np.any(np.abs(taus["pinv"]) >= hand.tau_max - 1e-12, axis=1))
     print(f"pinv steps with a clipped joint: {100 * clipped:.0f}%")
+    if args.json:
+        with open(args.json, "w") as file:
+            json.dump(
+                {
+                    "command": "python benchmarks/step_timing.py "
+                    + " ".join(
+                        f"--{k} {v}" for k, v in vars(args).items() if v not in (None, False)
+                    ),
+                    "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                    "python": platform.python_version(),
+                    "steps": len(cases),
+                    "clock_gaps_per_s": noise,
+                    "maps": table,
+                },
+                file,
+                indent=1,
+            )
+        print(f"written {args.json}")
 
 
 if __name__ == "__main__":

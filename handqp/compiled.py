@@ -1,20 +1,17 @@
 r"""kernel: how handqp compiles the functions of a control step.
 
 A control step calls a few functions compiled by numba on arrays of a hand's size
-(3 x 9, 15 x 15, ...). At that size numba's reference counting costs as much as the
-arithmetic: every array argument and every view (``work[:n].reshape(...)``) is
-counted up and down with an atomic instruction, and perf attributed 30 % of the
-compiled QP step of the TriFingerPro to those two routines (``NRT_incref`` and
-``NRT_decref``, grasp steps of ``benchmarks/step_timing.py``). A :func:`kernel` is
-compiled without numba's runtime (its ``_nrt`` option), so without reference counts
-and without allocation: it takes every array it needs from its caller (a workspace
-allocated once) and returns scalars only. An allocation inside a kernel (``np.empty``,
-``np.linalg.eigvalsh``, ...) is a compile error, so the rule is checked by numba.
+(3 x 9, 15 x 15, ...). Each formula of a task, a constraint or the contact map is one
+:func:`kernel`; the class that owns the formula calls it from Python, and the fused
+QP step (:mod:`handqp.solvers.qp_step`) calls the same kernels from compiled code.
 
-Every compiled function a kernel calls must be a kernel itself: numba compiles a
-callee once per signature, with the flags of whichever caller compiles it first, so a
-plain ``njit`` callee would count references or not depending on the order of calls.
-Kernels are cached (``cache=True``: compiled once per installation, then loaded).
+At this size the cost of a compiled call is mostly its boundary: passing an array
+argument from Python costs about 0.13 us, and inside compiled code every array a callee
+receives and every view (a slice, a reshape) is reference counted. So the kernels a
+fused step composes are inlined into it (``inline="always"``), take whole arrays with
+row and column offsets rather than views, and keep 3-vectors and 3 x 3 matrices in
+scalars. Kernels are cached (``cache=True``: compiled once per installation, then
+loaded).
 """
 
 from __future__ import annotations
@@ -28,9 +25,9 @@ __all__ = ["kernel"]
 
 
 def kernel(*args: Any, **options: Any) -> Callable:
-    """``numba.njit`` with ``cache=True`` and numba's runtime off (see the module).
+    """``numba.njit`` with ``cache=True`` (see the module).
 
-    Used as ``@kernel``, ``@kernel(signature)`` or ``@kernel(inline="always")``, like
+    Used as ``@kernel``, ``@kernel(signature)`` or ``@kernel``, like
     ``njit``; other options pass through.
     """
-    return njit(*args, cache=True, _nrt=False, **options)
+    return njit(*args, cache=True, **options)

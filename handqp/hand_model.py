@@ -106,19 +106,8 @@ class HandModel:
             parent = model.frames[fid].parentJoint
             support = [j for j in model.supports[parent] if j > 0]
             self.finger_joints.append(np.array(sorted(model.idx_vs[j] for j in support), dtype=int))
-        # HandState.compute's layout: one flat array per state, of q, dq, h, g (nv each),
-        # the tip positions (3 m), the stacked tip Jacobian (3 m nv) and M (nv nv); the
-        # columns of each tip's Jacobian that its joints fill (the rest are zero)
+        # the columns of each tip's Jacobian that its joints fill (the rest are zero)
         m = len(self.tip_frame_ids)
-        self._state_offsets = (
-            nv,
-            2 * nv,
-            3 * nv,
-            4 * nv,
-            4 * nv + 3 * m,
-            4 * nv + 3 * m * (nv + 1),
-        )
-        self._state_size = self._state_offsets[-1] + nv * nv
         self._tip_support = np.zeros((m, nv), dtype=np.bool_)
         for i, joints in enumerate(self.finger_joints):
             self._tip_support[i, joints] = True

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
-from numba import njit
+
+from handqp.compiled import kernel
 
 if TYPE_CHECKING:
     from handqp.hand_model import HandModel
@@ -19,7 +19,7 @@ _compute_all_terms = pin.computeAllTerms
 _frame_placements = pin.updateFramePlacements
 
 
-@njit(cache=True)
+@kernel
 def _fill(
     q: np.ndarray,
     dq: np.ndarray,
@@ -29,54 +29,47 @@ def _fill(
     J: np.ndarray,
     tips: tuple,
     support: np.ndarray,
-    out: np.ndarray,
+    out_q: np.ndarray,
+    out_dq: np.ndarray,
+    out_h: np.ndarray,
+    out_g: np.ndarray,
+    out_tips: np.ndarray,
+    out_jacobian: np.ndarray,
+    out_M: np.ndarray,
 ) -> None:
-    """Write q, dq, h, g, the tip positions, the stacked tip Jacobian and M into ``out``.
-
-    ``out`` is flat, in that order: q, dq, nle, g (nv each), the m tip positions (3 m),
-    the stacked linear tip Jacobians (3 m x nv, row major) and M (nv x nv, row major).
+    """Copy q, dq, h, g, the tip positions (m, 3), the stacked tip Jacobian (3 m, nv)
+    and M (nv, nv) from Pinocchio's data into the ``out_*`` arrays.
 
     The Jacobian of tip i at its position p_i is Pinocchio's ``getFrameJacobian`` in
-    LOCAL_WORLD_ALIGNED, with the same arithmetic: on the columns of the joints that
-    move the tip (``support[i]``) the joint Jacobian J = [v; w] (WORLD) shifted to p_i,
-    v - p_i x w (Eigen's cross product, term for term), zero elsewhere. M is mirrored
-    from its upper triangle (the one Pinocchio's CRBA writes).
+    LOCAL_WORLD_ALIGNED: on the columns of the joints that move the tip
+    (``support[i]``) the joint Jacobian J = [v; w] (WORLD) shifted to p_i, v - p_i x w,
+    zero elsewhere. M is mirrored from its upper triangle (the one Pinocchio's CRBA
+    writes).
     """
     nv = q.shape[0]
-    m = len(tips)
     for j in range(nv):
-        out[j] = q[j]
-        out[nv + j] = dq[j]
-        out[2 * nv + j] = nle[j]
-        out[3 * nv + j] = g[j]
-    base = 4 * nv
-    for i in range(m):
+        out_q[j] = q[j]
+        out_dq[j] = dq[j]
+        out_h[j] = nle[j]
+        out_g[j] = g[j]
+    for i in range(len(tips)):
         p = tips[i]
-        for a in range(3):
-            out[base + 3 * i + a] = p[a]
-    base += 3 * m
-    for i in range(m):
-        p = tips[i]
-        px = p[0]
-        py = p[1]
-        pz = p[2]
-        row = base + 3 * i * nv
+        px, py, pz = p[0], p[1], p[2]
+        out_tips[i, 0], out_tips[i, 1], out_tips[i, 2] = px, py, pz
+        row = 3 * i
         for j in range(nv):
             if support[i, j]:
-                wx = J[3, j]
-                wy = J[4, j]
-                wz = J[5, j]
-                out[row + j] = J[0, j] - (py * wz - pz * wy)
-                out[row + nv + j] = J[1, j] - (pz * wx - px * wz)
-                out[row + 2 * nv + j] = J[2, j] - (px * wy - py * wx)
+                wx, wy, wz = J[3, j], J[4, j], J[5, j]
+                out_jacobian[row, j] = J[0, j] - (py * wz - pz * wy)
+                out_jacobian[row + 1, j] = J[1, j] - (pz * wx - px * wz)
+                out_jacobian[row + 2, j] = J[2, j] - (px * wy - py * wx)
             else:
-                out[row + j] = 0.0
-                out[row + nv + j] = 0.0
-                out[row + 2 * nv + j] = 0.0
-    base += 3 * m * nv
+                out_jacobian[row, j] = 0.0
+                out_jacobian[row + 1, j] = 0.0
+                out_jacobian[row + 2, j] = 0.0
     for a in range(nv):
         for b in range(nv):
-            out[base + a * nv + b] = M[a, b] if a <= b else M[b, a]
+            out_M[a, b] = M[a, b] if a <= b else M[b, a]
 
 
 @dataclass(frozen=True)
@@ -87,7 +80,8 @@ class HandState:
         q: joint positions, shape (nv,) [rad].
         dq: joint velocities, shape (nv,) [rad/s].
         tip_positions: fingertip positions in the world, shape (m, 3) [m].
-        tip_jacobians: linear fingertip Jacobians (LOCAL_WORLD_ALIGNED), shape (m, 3, nv).
+        jacobian: stacked linear fingertip Jacobians [J_1; ...; J_m]
+            (LOCAL_WORLD_ALIGNED), shape (3 m, nv) [m/rad].
         h: nonlinear effects g(q) + C(q, dq) dq, shape (nv,) [N m].
         g: gravity torques, shape (nv,) [N m].
         M: joint-space mass matrix, shape (nv, nv) [kg m^2].
@@ -96,15 +90,15 @@ class HandState:
     q: np.ndarray
     dq: np.ndarray
     tip_positions: np.ndarray
-    tip_jacobians: np.ndarray
+    jacobian: np.ndarray
     h: np.ndarray
     g: np.ndarray
     M: np.ndarray
 
-    @cached_property
-    def jacobian(self) -> np.ndarray:
-        """Stacked tip Jacobian [J_1; ...; J_m], shape (3 m, nv) (a view of tip_jacobians)."""
-        return self.tip_jacobians.reshape(-1, self.tip_jacobians.shape[-1])
+    @property
+    def tip_jacobians(self) -> np.ndarray:
+        """The tip Jacobians J_i, shape (m, 3, nv) [m/rad] (a view of :attr:`jacobian`)."""
+        return self.jacobian.reshape(-1, 3, self.jacobian.shape[-1])
 
     @classmethod
     def compute(cls, hand: HandModel, q: np.ndarray, dq: np.ndarray) -> HandState:
@@ -112,13 +106,8 @@ class HandState:
 
         One ``computeAllTerms`` pass gives M (upper triangle), h = nle, g and the joint
         Jacobians, ``updateFramePlacements`` the frame placements (one call for all
-        frames costs less than one ``updateFramePlacement`` per tip). One compiled call
-        (:func:`_fill`) then copies what is needed from Pinocchio's data, through
-        arrays that view it (:meth:`HandModel._views_of`), into a single new array, of
-        which the fields are views: the tip Jacobians from the joint Jacobians as
-        ``getFrameJacobian`` computes them (the same bits), M mirrored. Per step this
-        costs a third of the ``getFrameJacobian`` calls, the stacking and the copies it
-        replaces.
+        frames costs less than one ``updateFramePlacement`` per tip); one compiled call
+        (:func:`_fill`) copies what the controllers read into new arrays.
         """
         model, data = hand.model, hand.data
         _compute_all_terms(model, data, q, dq)
@@ -126,22 +115,20 @@ class HandState:
         views = hand._pinocchio_views
         if views[0] is not data:
             views = hand._views_of(data)
-        out = np.empty(hand._state_size)
-        _fill(q, dq, *views[1:], hand._tip_support, out)
-        nv, m = hand._nv, hand._tip_support.shape[0]
-        s_dq, s_h, s_g, s_tips, s_jac, s_m = hand._state_offsets
-        jacobian = out[s_jac:s_m].reshape(3 * m, nv)
-        # Fill the frozen fields directly: the generated __init__ sets each field through
-        # object.__setattr__, which costs more than the rest of this bookkeeping.
-        state = object.__new__(cls)
-        state.__dict__.update(
-            q=out[:s_dq],
-            dq=out[s_dq:s_h],
-            tip_positions=out[s_tips:s_jac].reshape(m, 3),
-            tip_jacobians=jacobian.reshape(m, 3, nv),
-            h=out[s_h:s_g],
-            g=out[s_g:s_tips],
-            M=out[s_m:].reshape(nv, nv),
-            jacobian=jacobian,
+        nv = q.shape[0]
+        support = hand._tip_support
+        m = support.shape[0]
+        state = cls(
+            np.empty(nv),
+            np.empty(nv),
+            np.empty((m, 3)),
+            np.empty((3 * m, nv)),
+            np.empty(nv),
+            np.empty(nv),
+            np.empty((nv, nv)),
         )
+        _fill(
+            q, dq, *views[1:], support, state.q, state.dq, state.h, state.g,
+            state.tip_positions, state.jacobian, state.M,
+        )  # fmt: skip
         return state

@@ -5,8 +5,8 @@ At the sizes of a hand (3 x 3 to 12 x 12) the wrappers of ``np.linalg.solve`` an
 LAPACK through ``scipy.linalg.lapack`` directly (:func:`spd_solve`,
 :func:`damped_least_squares`), or are compiled kernels (:mod:`handqp.compiled`) for use
 inside other compiled functions (:func:`cholesky`, :func:`cholesky_solve`,
-:func:`smallest_eigenvalue_3x3`: a per-step kernel calls them without any Python in
-between).
+:func:`spd_inverse`, and the 3 x 3 helpers :func:`tip_gram`, :func:`spd_solve3`,
+:func:`spd_inverse3` that keep their matrices in scalars).
 """
 
 from __future__ import annotations
@@ -22,8 +22,11 @@ __all__ = [
     "cholesky",
     "cholesky_solve",
     "damped_least_squares",
-    "smallest_eigenvalue_3x3",
+    "spd_inverse",
+    "spd_inverse3",
     "spd_solve",
+    "spd_solve3",
+    "tip_gram",
 ]
 
 
@@ -68,46 +71,85 @@ def cholesky_solve(L: np.ndarray, B: np.ndarray) -> None:
             B[i, c] = t / L[i, i]
 
 
-@kernel(inline="always")
-def _jacobi_rotation(app: float, aqq: float, apq: float) -> tuple:
-    """(t, c, s) of the Jacobi rotation that zeroes a_pq (t = tan of its angle)."""
-    theta = (aqq - app) / (2.0 * apq)
-    if abs(theta) > 1e150:  # theta^2 would overflow; t ~ 1 / (2 theta)
-        t = 0.5 / theta
-    else:
-        t = math.copysign(1.0, theta) / (abs(theta) + math.sqrt(theta * theta + 1.0))
-    c = 1.0 / math.sqrt(t * t + 1.0)
-    return t, c, t * c
+@kernel
+def spd_inverse(A: np.ndarray, out: np.ndarray) -> bool:
+    """out = A^-1 for a symmetric positive definite A (Cholesky); False if A is not
+    numerically positive definite (out is then partly written)."""
+    n = A.shape[0]
+    L = np.empty((n, n))
+    if not cholesky(A, L):
+        return False
+    for a in range(n):
+        for b in range(n):
+            out[a, b] = 0.0
+        out[a, a] = 1.0
+    cholesky_solve(L, out)
+    return True
 
 
 @kernel
-def smallest_eigenvalue_3x3(A: np.ndarray) -> float:
-    """The smallest eigenvalue of the symmetric 3 x 3 matrix A (its upper triangle is
-    read) by cyclic Jacobi rotations, with no allocation: absolute error a few ulps of
-    the largest eigenvalue, as LAPACK's (the closed form of the characteristic cubic
-    loses half the digits near a double eigenvalue, e.g. a rank-1 Gram matrix)."""
-    a00, a11, a22 = A[0, 0], A[1, 1], A[2, 2]
-    a01, a02, a12 = A[0, 1], A[0, 2], A[1, 2]
-    scale = abs(a00) + abs(a11) + abs(a22) + abs(a01) + abs(a02) + abs(a12)
-    for _ in range(50):
-        if abs(a01) + abs(a02) + abs(a12) <= 1e-18 * scale:
-            break
-        if a01 != 0.0:  # rotate (0, 1)
-            t, c, s = _jacobi_rotation(a00, a11, a01)
-            a00, a11 = a00 - t * a01, a11 + t * a01
-            a02, a12 = c * a02 - s * a12, s * a02 + c * a12
-            a01 = 0.0
-        if a02 != 0.0:  # rotate (0, 2)
-            t, c, s = _jacobi_rotation(a00, a22, a02)
-            a00, a22 = a00 - t * a02, a22 + t * a02
-            a01, a12 = c * a01 - s * a12, s * a01 + c * a12
-            a02 = 0.0
-        if a12 != 0.0:  # rotate (1, 2)
-            t, c, s = _jacobi_rotation(a11, a22, a12)
-            a11, a22 = a11 - t * a12, a22 + t * a12
-            a01, a02 = c * a01 - s * a02, s * a01 + c * a02
-            a12 = 0.0
-    return min(a00, min(a11, a22))
+def tip_gram(J: np.ndarray, row: int, eps: float) -> tuple:
+    """The upper triangle (a00, a01, a02, a11, a12, a22) of J_r J_r^T + eps I for the
+    three rows of J starting at ``row``."""
+    a00 = a01 = a02 = a11 = a12 = a22 = 0.0
+    for j in range(J.shape[1]):
+        x, y, z = J[row, j], J[row + 1, j], J[row + 2, j]
+        a00 += x * x
+        a01 += x * y
+        a02 += x * z
+        a11 += y * y
+        a12 += y * z
+        a22 += z * z
+    return a00 + eps, a01, a02, a11 + eps, a12, a22 + eps
+
+
+@kernel
+def _cholesky3(a00: float, a01: float, a02: float, a11: float, a12: float, a22: float):
+    """(ok, l00, l10, l11, l20, l21, l22): the lower Cholesky factor of a 3 x 3 SPD
+    matrix given by its upper triangle; ok False when a pivot is <= 0 or NaN."""
+    l00 = l10 = l11 = l20 = l21 = l22 = 1.0
+    if not a00 > 0.0:
+        return False, l00, l10, l11, l20, l21, l22
+    l00 = math.sqrt(a00)
+    l10 = a01 / l00
+    l20 = a02 / l00
+    s = a11 - l10 * l10
+    if not s > 0.0:
+        return False, l00, l10, l11, l20, l21, l22
+    l11 = math.sqrt(s)
+    l21 = (a12 - l20 * l10) / l11
+    s = a22 - l20 * l20 - l21 * l21
+    if not s > 0.0:
+        return False, l00, l10, l11, l20, l21, l22
+    l22 = math.sqrt(s)
+    return True, l00, l10, l11, l20, l21, l22
+
+
+@kernel
+def spd_solve3(
+    a00: float, a01: float, a02: float, a11: float, a12: float, a22: float,
+    b0: float, b1: float, b2: float,
+) -> tuple:  # fmt: skip
+    """(ok, x0, x1, x2): the solution of A x = b for a 3 x 3 SPD A given by its upper
+    triangle (Cholesky); ok False when A is not numerically positive definite."""
+    ok, l00, l10, l11, l20, l21, l22 = _cholesky3(a00, a01, a02, a11, a12, a22)
+    y0 = b0 / l00
+    y1 = (b1 - l10 * y0) / l11
+    y2 = (b2 - l20 * y0 - l21 * y1) / l22
+    x2 = y2 / l22
+    x1 = (y1 - l21 * x2) / l11
+    x0 = (y0 - l10 * x1 - l20 * x2) / l00
+    return ok, x0, x1, x2
+
+
+@kernel
+def spd_inverse3(a00: float, a01: float, a02: float, a11: float, a12: float, a22: float):
+    """(ok, i00, i01, i02, i11, i12, i22): the upper triangle of A^-1 for a 3 x 3 SPD A
+    given by its upper triangle (three Cholesky solves)."""
+    ok, c00, c10, c20 = spd_solve3(a00, a01, a02, a11, a12, a22, 1.0, 0.0, 0.0)
+    ok1, _, c11, c21 = spd_solve3(a00, a01, a02, a11, a12, a22, 0.0, 1.0, 0.0)
+    ok2, _, _, c22 = spd_solve3(a00, a01, a02, a11, a12, a22, 0.0, 0.0, 1.0)
+    return ok and ok1 and ok2, c00, c10, c20, c11, c21, c22
 
 
 def spd_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -122,12 +164,8 @@ def spd_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
 
 
 def damped_least_squares(jacobian: np.ndarray, target: np.ndarray, damping: float) -> np.ndarray:
-    """J^T (J J^T + damping I)^-1 target: the damped pseudo-inverse applied to ``target``.
-
-    This is the seed's inner map for a stacked Jacobian, evaluated by Cholesky; the
-    seed's own controller (:mod:`handqp.control.pseudo_inverse`) keeps its LU-based
-    evaluation so that its results stay bit for bit those of the seed's formula.
-    """
+    """J^T (J J^T + damping I)^-1 target: the damped pseudo-inverse applied to ``target``
+    (Cholesky; a general solve when J J^T + damping I is not positive definite)."""
     jjt = jacobian @ jacobian.T
     jjt.flat[:: jjt.shape[0] + 1] += damping
     return jacobian.T @ spd_solve(jjt, target)

@@ -11,7 +11,7 @@ from qp_cases import random_case
 import handqp
 from handqp.constraints import FrictionCone, JointLimit, LinearConstraint, TorqueLimit
 from handqp.constraints.friction_cone import tangent_basis
-from handqp.control.qp_controller import QPInnerMap
+from handqp.control.qp_inner_map import QPInnerMap
 from handqp.errors import InvalidInput
 from handqp.tasks import ContactMap
 
@@ -120,7 +120,7 @@ def test_joint_limit_rejects_bad_measurements(pro, field, bad):
         JointLimit(pro).compute(state, replace(command, **{field: bad}))
     # inside the control loop the QP falls back instead, and says why
     result = QPInnerMap(pro).torque(state, replace(command, **{field: bad}))
-    assert result.fallback and field in result.status
+    assert result.fallback and field in result.detail
     assert np.all(np.abs(result.tau) <= pro.tau_max)
 
 

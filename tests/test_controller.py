@@ -10,7 +10,7 @@ import pytest
 import handqp
 from handqp.control.command import CartesianCommand
 from handqp.control.controller import make_controller
-from handqp.control.pseudo_inverse import PseudoInverseController, damped_pseudo_inverse_torque
+from handqp.control.pseudo_inverse import PseudoInverseInnerMap, damped_pseudo_inverse_torque
 from handqp.errors import InvalidInput
 from handqp.observation import Observation
 from handqp.rrc.trajectory import Trajectory
@@ -19,7 +19,7 @@ from handqp.sim import Simulator, run_episode
 
 def test_pseudo_inverse_matches_explicit_formula(pro: handqp.HandModel) -> None:
     rng = np.random.default_rng(11)
-    inner = PseudoInverseController(pro, damping=1e-6)
+    inner = PseudoInverseInnerMap(pro, damping=1e-6)
     for _ in range(50):
         state = pro.state(rng.uniform(pro.q_min, pro.q_max), rng.uniform(-1, 1, 9))
         forces = rng.normal(scale=0.02, size=(3, 3))
@@ -52,7 +52,7 @@ def test_pseudo_inverse_is_the_seed_formula_bit_for_bit(pro: handqp.HandModel) -
 
 
 def test_pseudo_inverse_records_clipping(pro: handqp.HandModel) -> None:
-    inner = PseudoInverseController(pro)
+    inner = PseudoInverseInnerMap(pro)
     state = pro.state(pro.q_default)
     small = inner.torque(state, CartesianCommand(forces=np.zeros((3, 3))))
     assert not small.clipped and small.status == "ok"

@@ -6,7 +6,6 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples"
 
@@ -38,10 +37,14 @@ def test_episode_short(tmp_path):
     assert np.isfinite(reward) and reward < 0 and log.is_file()
 
 
-def test_custom_task_reduces_lower_joint_effort():
-    tau_plain, tau_effort = load("custom_task").main(steps=1)
-    lower = [2, 5, 8]
-    assert np.linalg.norm(tau_effort[lower]) != pytest.approx(np.linalg.norm(tau_plain[lower]))
+def test_custom_task_scales_the_lower_joint_offsets_as_its_math_says():
+    """w ||u_lower||^2 beside the joint-metric fingertip terms ||u - u*||^2: each lower
+    joint's offset becomes u*_j / (1 + w), the others stay u*_j."""
+    u_plain, u_effort = load("custom_task").main(steps=1)
+    lower, other = [2, 5, 8], [0, 1, 3, 4, 6, 7]
+    assert np.abs(u_plain[lower]).min() > 1e-4  # the task has something to scale
+    np.testing.assert_allclose(u_effort[lower], u_plain[lower] / (1 + 1e-3), rtol=1e-8)
+    np.testing.assert_allclose(u_effort[other], u_plain[other], rtol=1e-8, atol=1e-14)
 
 
 def test_custom_hand():

@@ -31,7 +31,7 @@ def hand_state(tips: np.ndarray) -> HandState:
         q=np.zeros(9),
         dq=np.zeros(9),
         tip_positions=tips.copy(),
-        tip_jacobians=np.zeros((3, 3, 9)),
+        jacobian=np.zeros((9, 9)),
         h=np.zeros(9),
         g=np.zeros(9),
         M=np.eye(9),

@@ -7,8 +7,8 @@ import pytest
 from qp_cases import four_finger_hand, random_case, tips_command
 
 from handqp.control.command import CartesianCommand
-from handqp.control.pseudo_inverse import PseudoInverseController
-from handqp.control.qp_controller import QPInnerMap
+from handqp.control.pseudo_inverse import PseudoInverseInnerMap
+from handqp.control.qp_inner_map import QPInnerMap
 from handqp.solvers import available_backends
 
 BACKENDS = available_backends()
@@ -25,7 +25,7 @@ def _quiet_cases(hand, n, seed):
 @pytest.mark.parametrize("solver", BACKENDS)
 def test_unconstrained_qp_equals_the_seed_pseudo_inverse(pro, solver, closed_form_first, metric):
     qp = QPInnerMap(pro, solver, closed_form_first=closed_form_first, metric=metric)
-    seed = PseudoInverseController(pro)
+    seed = PseudoInverseInnerMap(pro)
     for state, command in _quiet_cases(pro, 15, seed=1):
         expected = seed.torque(state, command)
         result = qp.torque(state, command)
@@ -45,7 +45,7 @@ def test_other_hands(hand_name, metric, solver, edu):
     horizon = 0.05 if hand_name == "edu" else 0.01  # the synthetic fingers are light
     qp = QPInnerMap(hand, solver, horizon=horizon, metric=metric, closed_form_first=True)
     forced = QPInnerMap(hand, solver, horizon=horizon, metric=metric)
-    seed = PseudoInverseController(hand)
+    seed = PseudoInverseInnerMap(hand)
     for state, command in _quiet_cases(hand, 5, seed=3):
         expected = seed.torque(state, command).tau
         np.testing.assert_allclose(qp.torque(state, command).tau, expected, rtol=1e-8)
@@ -76,7 +76,7 @@ def test_cartesian_qp_keeps_the_command_direction_better_than_clipping(pro):
     smaller (joint limits are switched off by a tiny horizon, at rest)."""
     rng = np.random.default_rng(5)
     qp = QPInnerMap(pro, "daqp", horizon=1e-3, metric="cartesian")
-    seed = PseudoInverseController(pro)
+    seed = PseudoInverseInnerMap(pro)
     better = 0
     for _ in range(30):
         state, command = random_case(pro, rng, grasp=False, scale=2.0, speed=0.0)
@@ -117,8 +117,9 @@ def test_infeasible_combination_gives_in_limit_torque_and_slack(pro):
         if solver in ("daqp", "quadprog"):  # the active-set ones solve it exactly
             assert not result.fallback, f"{solver}: {result.status}"
             assert result.slack > 0.1
+            assert result.status == "slack"  # the joint rows could not hold
         else:
-            assert result.status == "ok" or result.status.startswith("fallback")
+            assert result.status in ("ok", "slack") or result.status.startswith("fallback")
 
 
 @pytest.mark.parametrize("failure", ["raise", "nan", "not_found"])
@@ -138,7 +139,7 @@ def test_failing_backend_falls_back_to_the_clipped_closed_form(pro, monkeypatch,
         return raw
 
     monkeypatch.setattr(qp.backend, "_solve", broken)
-    seed = PseudoInverseController(pro)
+    seed = PseudoInverseInnerMap(pro)
     rng = np.random.default_rng(7)
     fallbacks = 0
     for k in range(10):
@@ -196,7 +197,7 @@ def test_joint_metric_with_only_torque_limits_active_is_the_seed_clip(pro, solve
     rng = np.random.default_rng(9)
     # a long horizon keeps the joint-limit rows far from active at rest (speed 0)
     qp = QPInnerMap(pro, solver, metric="joint", horizon=1e-4)
-    seed = PseudoInverseController(pro)
+    seed = PseudoInverseInnerMap(pro)
     clipped = 0
     for _ in range(20):
         state, command = random_case(pro, rng, grasp=False, scale=1.0, speed=0.0)

@@ -18,7 +18,7 @@ from hypothesis.extra import numpy as hnp
 from qp_cases import random_case
 
 from handqp.control.controller import HandController, make_controller
-from handqp.control.qp_controller import QPInnerMap
+from handqp.control.qp_inner_map import QPInnerMap
 from handqp.errors import (
     HandQPError,
     InvalidFrame,
@@ -113,7 +113,7 @@ def test_wild_cube_pose_and_tip_forces_give_a_safe_torque(
 def test_zero_and_non_unit_quaternions(pro, controllers, inner, quaternion):
     tau = _safe(pro, controllers[inner], _observation(pro, cube_orientation=quaternion))
     if np.linalg.norm(quaternion) < 1e-12:
-        assert "zero norm" in controllers[inner].last_result.status
+        assert "zero norm" in controllers[inner].last_result.detail
         np.testing.assert_array_equal(tau, pro.clip_torque(pro.state(pro.q_default).h))
 
 

@@ -12,8 +12,8 @@ import pinocchio as pin
 
 import handqp
 from handqp.control.command import CartesianCommand
-from handqp.control.pseudo_inverse import PseudoInverseController
-from handqp.control.qp_controller import QPInnerMap
+from handqp.control.pseudo_inverse import PseudoInverseInnerMap
+from handqp.control.qp_inner_map import QPInnerMap
 
 
 def four_finger_model(link_length: float = 0.08, link_mass: float = 0.05) -> pin.Model:
@@ -55,7 +55,7 @@ def main(steps: int = 10) -> np.ndarray:
     )
     hand.q_default = np.tile([0.0, 0.3, 0.6], 4)
     qp = QPInnerMap(hand)
-    pinv = PseudoInverseController(hand)
+    pinv = PseudoInverseInnerMap(hand)
     q, dq = hand.q_default.copy(), np.zeros(hand.nv)
     for _ in range(steps):
         state = hand.state(q, dq)

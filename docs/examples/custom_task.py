@@ -12,7 +12,7 @@ import numpy as np
 
 import handqp
 from handqp.control.command import CartesianCommand
-from handqp.control.qp_controller import QPInnerMap
+from handqp.control.qp_inner_map import QPInnerMap
 from handqp.hand_state import HandState
 from handqp.tasks import Task
 
@@ -39,7 +39,11 @@ class JointEffortTask(Task):
 
 
 def main(steps: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """Torques without and with the task at one state; return both [N m]."""
+    """Torque offsets u = tau - h without and with the task at one state [N m].
+
+    With the joint metric (the default) and no constraint active, the task of weight w
+    scales each lower joint's offset by 1 / (1 + w) and leaves the other joints alone.
+    """
     hand = handqp.trifingerpro()
     lower_joints = [3 * i + 2 for i in range(hand.n_fingers)]
     plain = QPInnerMap(hand)
@@ -53,7 +57,7 @@ def main(steps: int = 1) -> tuple[np.ndarray, np.ndarray]:
     u_plain, u_effort = tau_plain - state.h, tau_effort - state.h
     print("lower-joint offset without the task:", np.round(u_plain[lower_joints], 4))
     print("lower-joint offset with the task:   ", np.round(u_effort[lower_joints], 4))
-    return tau_plain, tau_effort
+    return u_plain, u_effort
 
 
 if __name__ == "__main__":

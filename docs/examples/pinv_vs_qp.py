@@ -12,8 +12,8 @@ import numpy as np
 
 import handqp
 from handqp.control.command import CartesianCommand
-from handqp.control.pseudo_inverse import PseudoInverseController
-from handqp.control.qp_controller import QPInnerMap
+from handqp.control.pseudo_inverse import PseudoInverseInnerMap
+from handqp.control.qp_inner_map import QPInnerMap
 
 
 def compare(scale: float, steps: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -23,7 +23,7 @@ def compare(scale: float, steps: int = 1) -> tuple[np.ndarray, np.ndarray]:
     q = hand.q_default + rng.uniform(-0.1, 0.1, hand.nv)
     state = hand.state(q, np.zeros(hand.nv))
     command = CartesianCommand(forces=scale * rng.normal(size=(hand.n_fingers, 3)))
-    pinv = PseudoInverseController(hand)
+    pinv = PseudoInverseInnerMap(hand)
     # the default: every step is solved by the backend (closed_form_first=False)
     qp = QPInnerMap(hand)
     for _ in range(steps):

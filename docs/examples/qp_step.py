@@ -9,7 +9,7 @@ import numpy as np
 
 import handqp
 from handqp.control.command import CartesianCommand
-from handqp.control.qp_controller import QPInnerMap
+from handqp.control.qp_inner_map import QPInnerMap
 
 
 def main(steps: int = 1) -> np.ndarray:

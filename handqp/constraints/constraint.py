@@ -8,7 +8,6 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from handqp.errors import InvalidInput
-from handqp.revision import Revised
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
@@ -60,7 +59,7 @@ class LinearConstraint(NamedTuple):
         return worst
 
 
-class Constraint(Revised, ABC):
+class Constraint(ABC):
     """A constraint on u: subclasses implement :meth:`compute` returning its rows.
 
     Soft constraints (``soft=True``) get slack variables s >= 0 with the penalty

@@ -6,7 +6,6 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit
 
 from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint, LinearConstraint
@@ -16,7 +15,13 @@ if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["FrictionCone", "pyramid_rows", "tangent_basis"]
+__all__ = [
+    "FrictionCone",
+    "add_friction_rows",
+    "pyramid_row",
+    "pyramid_rows",
+    "tangent_basis",
+]
 
 
 def tangent_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -50,7 +55,7 @@ def _duff_tangents(x: float, y: float, z: float) -> tuple:
     return (1.0 + sign * x * x * a, sign * b, -sign * x), (b, sign + y * y * a, -y)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(error_model="numpy")
 def _tangents(n: np.ndarray) -> np.ndarray:
     """t1 and t2 of unit normals n (k, 3), stacked as shape (2, k, 3)."""
     basis = np.empty((2, n.shape[0], 3))
@@ -60,6 +65,29 @@ def _tangents(n: np.ndarray) -> np.ndarray:
             basis[0, i, a] = t1[a]
             basis[1, i, a] = t2[a]
     return basis
+
+
+@kernel(error_model="numpy")
+def pyramid_row(
+    r: int, x: float, y: float, z: float, cos: np.ndarray, sin: np.ndarray, slope: float
+) -> tuple:
+    """Row r of a contact's force rows C (n_faces + 2 rows, on f): the faces
+    d_r - mu' n for r < n_faces, then -n and n, for the normal (x, y, z) (any non-zero
+    length; normalised here). Returns the row's three entries."""
+    length = math.sqrt(x * x + y * y + z * z)
+    x, y, z = x / length, y / length, z / length
+    n_faces = cos.shape[0]
+    if r == n_faces:
+        return -x, -y, -z
+    if r == n_faces + 1:
+        return x, y, z
+    (t1x, t1y, t1z), (t2x, t2y, t2z) = _duff_tangents(x, y, z)
+    c, s = cos[r], sin[r]
+    return (
+        (c * t1x + s * t2x) - slope * x,
+        (c * t1y + s * t2y) - slope * y,
+        (c * t1z + s * t2z) - slope * z,
+    )
 
 
 @kernel(error_model="numpy")
@@ -74,19 +102,41 @@ def pyramid_rows(
         slope: the pyramid's slope mu'.
         out: (k, n_faces + 2, 3): per contact the faces d_j - mu' n, then -n and n.
     """
-    n_faces = cos.shape[0]
     for i in range(normals.shape[0]):
-        x, y, z = normals[i, 0], normals[i, 1], normals[i, 2]
-        length = math.sqrt(x * x + y * y + z * z)
-        x, y, z = x / length, y / length, z / length
-        (t1x, t1y, t1z), (t2x, t2y, t2z) = _duff_tangents(x, y, z)
-        for j in range(n_faces):
-            c, s = cos[j], sin[j]
-            out[i, j, 0] = (c * t1x + s * t2x) - slope * x
-            out[i, j, 1] = (c * t1y + s * t2y) - slope * y
-            out[i, j, 2] = (c * t1z + s * t2z) - slope * z
-        out[i, n_faces, 0], out[i, n_faces, 1], out[i, n_faces, 2] = -x, -y, -z
-        out[i, n_faces + 1, 0], out[i, n_faces + 1, 1], out[i, n_faces + 1, 2] = x, y, z
+        for r in range(cos.shape[0] + 2):
+            out[i, r, 0], out[i, r, 1], out[i, r, 2] = pyramid_row(
+                r, normals[i, 0], normals[i, 1], normals[i, 2], cos, sin, slope
+            )
+
+
+@kernel(error_model="numpy")
+def add_friction_rows(
+    normals: np.ndarray,
+    contact: int,
+    D: np.ndarray,
+    d_row: int,
+    cos: np.ndarray,
+    sin: np.ndarray,
+    slope: float,
+    f_min: float,
+    f_max: float,
+    G: np.ndarray,
+    h: np.ndarray,
+    g_row: int,
+) -> None:
+    """The rows C D_c u <= b of one contact, into G[g_row:g_row + n_faces + 2, :nv] and
+    h: C from :func:`pyramid_row` for the normal ``normals[contact]``, D_c =
+    D[d_row:d_row + 3] (the contact map's rows of that finger), b = (0 .. 0, -f_min,
+    f_max)."""
+    x, y, z = normals[contact, 0], normals[contact, 1], normals[contact, 2]
+    n_faces = cos.shape[0]
+    for r in range(n_faces + 2):
+        c0, c1, c2 = pyramid_row(r, x, y, z, cos, sin, slope)
+        for j in range(D.shape[1]):
+            G[g_row + r, j] = c0 * D[d_row, j] + c1 * D[d_row + 1, j] + c2 * D[d_row + 2, j]
+        h[g_row + r] = 0.0
+    h[g_row + n_faces] = -f_min
+    h[g_row + n_faces + 1] = f_max
 
 
 class FrictionCone(Constraint):
@@ -196,12 +246,17 @@ class FrictionCone(Constraint):
         nv = state.q.shape[0]
         if not self.is_active(command, contacts):
             return LinearConstraint.inactive(nv)
-        normals = np.asarray(contacts.normals, dtype=float)  # type: ignore[union-attr]
-        C, b = self.force_rows(normals)
-        k, n_rows = C.shape[0], C.shape[1]
-        D = contacts.matrix.reshape(k, 3, nv)  # type: ignore[union-attr]
-        G = (C @ D).reshape(k * n_rows, nv)
-        h = np.tile(b, k)
+        normals = np.ascontiguousarray(contacts.normals, dtype=float)  # type: ignore[union-attr]
+        D = np.ascontiguousarray(contacts.matrix)  # type: ignore[union-attr]
+        k, n_rows = normals.shape[0], self.n_faces + 2
+        G = np.empty((k * n_rows, nv))
+        h = np.empty(k * n_rows)
+        slope = self.slope
+        for c in range(k):
+            add_friction_rows(
+                normals, c, D, 3 * c, self._cos, self._sin, slope, self.f_min, self.f_max,
+                G, h, c * n_rows,
+            )  # fmt: skip
         if not self.soft:
             return LinearConstraint(G, h)
         slack_index = np.repeat(np.arange(k), n_rows)

@@ -11,13 +11,67 @@ from handqp.checks import finite_array
 from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint, LinearConstraint
 from handqp.errors import InvalidInput
+from handqp.linalg import spd_inverse
 
 if TYPE_CHECKING:
     from handqp.hand_model import HandModel
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["JointLimit", "acceleration_bounds"]
+__all__ = [
+    "BRAKE_TORQUE",
+    "LOWER_POS",
+    "UPPER_POS",
+    "V_OVER_T",
+    "JointLimit",
+    "acceleration_bounds",
+    "add_joint_limit_rows",
+    "joint_bounds",
+]
+
+# rows of JointLimit's per-joint constants table (JointLimit.constants)
+UPPER_POS = 0
+"""2 (q_max - margin) / T^2 [rad/s^2]."""
+LOWER_POS = 1
+"""2 (q_min + margin) / T^2 [rad/s^2]."""
+V_OVER_T = 2
+"""v_max / T [rad/s^2]."""
+BRAKE_TORQUE = 3
+"""beta tau_max, the torque counted on for braking [N m]."""
+
+
+@kernel
+def joint_bounds(
+    j: int,
+    q: np.ndarray,
+    dq: np.ndarray,
+    mobility: float,
+    c_pos: float,
+    c_vel: float,
+    table: np.ndarray,
+) -> tuple:
+    """(lower, upper) acceleration bound of joint j [rad/s^2], lower <= upper always.
+
+    ``mobility`` = (M(q)^-1)_jj; c_pos = 2 / T^2, c_vel = 2 / T; ``table``: the
+    per-joint constants (rows :data:`UPPER_POS`, :data:`LOWER_POS`, :data:`V_OVER_T`,
+    :data:`BRAKE_TORQUE`), see :class:`JointLimit`.
+    """
+    # 2 (q_lim - q - dq T) / T^2 = 2 q_lim / T^2 - (2 q / T^2 + 2 dq / T)
+    drift = q[j] * c_pos + dq[j] * c_vel
+    dq_over_T = dq[j] * (0.5 * c_vel)
+    span_up = table[UPPER_POS, j] - drift
+    span_low = table[LOWER_POS, j] - drift
+    up = min(span_up, table[V_OVER_T, j] - dq_over_T)
+    low = max(span_low, -table[V_OVER_T, j] - dq_over_T)
+    # braking: the speed at T stays within what the braking deceleration stops in
+    # the distance left, (dq + a T)^2 <= 2 a_b (q_lim - q - dq T)
+    a_brake = table[BRAKE_TORQUE, j] * mobility
+    if a_brake < np.inf:
+        reach_up = np.sqrt(2.0 * a_brake * max(span_up, 0.0) / c_pos)
+        reach_low = np.sqrt(2.0 * a_brake * max(-span_low, 0.0) / c_pos)
+        up = min(up, (reach_up - dq[j]) * (0.5 * c_vel))
+        low = max(low, (-reach_low - dq[j]) * (0.5 * c_vel))
+    return min(low, up), up  # never an empty set
 
 
 @kernel
@@ -25,43 +79,55 @@ def acceleration_bounds(
     q: np.ndarray,
     dq: np.ndarray,
     mobility: np.ndarray,
-    constants: np.ndarray,
-    upper_pos: np.ndarray,
-    lower_pos: np.ndarray,
-    v_over_T: np.ndarray,
-    brake_torque: np.ndarray,
+    c_pos: float,
+    c_vel: float,
+    table: np.ndarray,
     lower: np.ndarray,
     upper: np.ndarray,
 ) -> None:
-    """JointLimit's lower and upper acceleration bounds [rad/s^2] from its constants,
-    written into ``lower`` and ``upper`` (nv,).
-
-    ``mobility`` = diag(M(q)^-1); ``constants`` = (2 / T^2, 2 / T), ``upper_pos`` = 2 q_max /
-    T^2, ``lower_pos`` = 2 q_min / T^2 (q_max, q_min with the margin), ``v_over_T`` =
-    v_max / T, ``brake_torque`` = the torque counted on for braking [N m] (see
-    :class:`JointLimit`); a compiled kernel, so the QP assembly
-    (:mod:`handqp.solvers.block_kernel`) shares it.
-    """
-    c_pos = constants[0]
-    c_vel = constants[1]
+    """:func:`joint_bounds` of every joint, into ``lower`` and ``upper`` (nv,)."""
     for j in range(q.shape[0]):
-        # 2 (q_lim - q - dq T) / T^2 = 2 q_lim / T^2 - (2 q / T^2 + 2 dq / T)
-        drift = q[j] * c_pos + dq[j] * c_vel
-        dq_over_T = dq[j] * (0.5 * c_vel)
-        span_up = upper_pos[j] - drift
-        span_low = lower_pos[j] - drift
-        up = min(span_up, v_over_T[j] - dq_over_T)
-        low = max(span_low, -v_over_T[j] - dq_over_T)
-        # braking: the speed at T stays within what the braking deceleration stops in
-        # the distance left, (dq + a T)^2 <= 2 a_b (q_lim - q - dq T)
-        a_brake = brake_torque[j] * mobility[j]
-        if a_brake < np.inf:
-            reach_up = np.sqrt(2.0 * a_brake * max(span_up, 0.0) / c_pos)
-            reach_low = np.sqrt(2.0 * a_brake * max(-span_low, 0.0) / c_pos)
-            up = min(up, (reach_up - dq[j]) * (0.5 * c_vel))
-            low = max(low, (-reach_low - dq[j]) * (0.5 * c_vel))
-        upper[j] = up
-        lower[j] = min(low, up)  # never an empty set
+        lower[j], upper[j] = joint_bounds(j, q, dq, mobility[j], c_pos, c_vel, table)
+
+
+@kernel
+def add_joint_limit_rows(
+    M: np.ndarray,
+    q: np.ndarray,
+    dq: np.ndarray,
+    external_torque: np.ndarray,
+    c_pos: float,
+    c_vel: float,
+    table: np.ndarray,
+    G: np.ndarray,
+    h: np.ndarray,
+    row: int,
+) -> bool:
+    """JointLimit's rows [S M^-1; -S M^-1] u <= [S (a_up - a_ext); -S (a_low - a_ext)]
+    (S = diag(M_jj), a_ext = M^-1 tau_ext) into G[row:row + 2 nv, :nv] and h; False
+    when M is not numerically positive definite (then partly written).
+
+    Args:
+        M: joint-space inertia (nv, nv); q, dq: the state (nv,);
+        external_torque: tau_ext (nv,) [N m] (zeros: contacts ignored);
+        c_pos, c_vel, table: :attr:`JointLimit.constants`.
+    """
+    nv = q.shape[0]
+    m_inv = np.empty((nv, nv))
+    if not spd_inverse(M, m_inv):
+        return False
+    for a in range(nv):
+        lower, upper = joint_bounds(a, q, dq, m_inv[a, a], c_pos, c_vel, table)
+        scale = M[a, a]
+        shift = 0.0
+        for b in range(nv):
+            value = scale * m_inv[a, b]
+            G[row + a, b] = value
+            G[row + nv + a, b] = -value
+            shift += m_inv[a, b] * external_torque[b]
+        h[row + a] = scale * (upper - shift)
+        h[row + nv + a] = -scale * (lower - shift)
+    return True
 
 
 class JointLimit(Constraint):
@@ -163,13 +229,12 @@ class JointLimit(Constraint):
             )
         self._margin = margins
         c_pos = 2.0 / (horizon * horizon)
-        self._constants = (
-            np.array([c_pos, 2.0 / horizon]),
-            c_pos * (self.q_max - margins),
-            c_pos * (self.q_min + margins),
-            self.v_max / horizon,
-            braking * hand.tau_max,
-        )
+        table = np.empty((4, nv))
+        table[UPPER_POS] = c_pos * (self.q_max - margins)
+        table[LOWER_POS] = c_pos * (self.q_min + margins)
+        table[V_OVER_T] = self.v_max / horizon
+        table[BRAKE_TORQUE] = braking * hand.tau_max
+        self._constants = (c_pos, 2.0 / horizon, table)
         self._braking = braking
         # One slack per finger (a joint belongs to the first finger that moves it).
         group = np.full(nv, -1, dtype=int)
@@ -210,8 +275,9 @@ class JointLimit(Constraint):
         return self._braking
 
     @property
-    def constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The bounds' precomputed constants, as :func:`acceleration_bounds` takes them."""
+    def constants(self) -> tuple[float, float, np.ndarray]:
+        """The bounds' precomputed constants (c_pos = 2 / T^2, c_vel = 2 / T, the
+        per-joint table), as :func:`joint_bounds` takes them."""
         return self._constants
 
     def external_torque(self, state: HandState, command: object) -> np.ndarray | None:
@@ -254,13 +320,21 @@ class JointLimit(Constraint):
         self, state: HandState, command: object, contacts: ContactMap | None = None
     ) -> LinearConstraint:
         """Rows [S M^-1; -S M^-1] u <= [S (a_up - a_ext); -S (a_low - a_ext)] with
-        S = diag(M_jj) and a_ext = M^-1 tau_ext."""
-        lower, upper = self.acceleration_bounds(state)
-        shift = self.external_acceleration(state, command)
-        scale = np.diag(state.M)
-        rows = scale[:, None] * np.linalg.inv(state.M)
-        G = np.vstack([rows, -rows])
-        h = np.concatenate([scale * (upper - shift), -scale * (lower - shift)])
+        S = diag(M_jj) and a_ext = M^-1 tau_ext (:func:`add_joint_limit_rows`).
+
+        Raises:
+            InvalidInput: M is not numerically positive definite, or a measurement is
+                given but not finite with the right shape.
+        """
+        nv = state.q.shape[0]
+        torque = self.external_torque(state, command)
+        G = np.empty((2 * nv, nv))
+        h = np.empty(2 * nv)
+        if not add_joint_limit_rows(
+            state.M, state.q, state.dq, np.zeros(nv) if torque is None else torque,
+            *self._constants, G, h, 0,
+        ):  # fmt: skip
+            raise InvalidInput("M is not numerically positive definite")
         if not self.soft:
             return LinearConstraint(G, h)
         return LinearConstraint(G, h, slack_index=self._slack_index, n_slack=self._n_groups)

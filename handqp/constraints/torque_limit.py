@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint, LinearConstraint
 
 if TYPE_CHECKING:
@@ -13,7 +14,15 @@ if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["TorqueLimit"]
+__all__ = ["TorqueLimit", "torque_bounds"]
+
+
+@kernel
+def torque_bounds(bias: np.ndarray, tau_max: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> None:
+    """lb[:nv] = -tau_max - h, ub[:nv] = tau_max - h (``bias`` = h) [N m]."""
+    for j in range(bias.shape[0]):
+        lb[j] = -tau_max[j] - bias[j]
+        ub[j] = tau_max[j] - bias[j]
 
 
 class TorqueLimit(Constraint):
@@ -34,11 +43,12 @@ class TorqueLimit(Constraint):
     def compute(
         self, state: HandState, command: object, contacts: ContactMap | None = None
     ) -> LinearConstraint:
-        """Bounds only: lb = -tau_max - h, ub = tau_max - h."""
+        """Bounds only: lb = -tau_max - h, ub = tau_max - h (:func:`torque_bounds`)."""
         nv = self.tau_max.shape[0]
-        return LinearConstraint(
-            np.zeros((0, nv)), np.zeros(0), lb=-self.tau_max - state.h, ub=self.tau_max - state.h
-        )
+        lb = np.empty(nv)
+        ub = np.empty(nv)
+        torque_bounds(np.ascontiguousarray(state.h, dtype=float), self.tau_max, lb, ub)
+        return LinearConstraint(np.zeros((0, nv)), np.zeros(0), lb=lb, ub=ub)
 
     def violation(
         self,

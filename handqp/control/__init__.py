@@ -4,7 +4,7 @@ One control step is ``observation -> OuterLoop -> CartesianCommand -> inner map 
 tau``. The outer loop (:class:`GraspStateMachine`, a :class:`Grasp`, an
 :class:`Interpolator`, :class:`CubePID` and :class:`TipPD`) returns per-finger
 Cartesian commands F_i; an inner map turns them into torques, e.g. the seed's
-:class:`PseudoInverseController`,
+:class:`PseudoInverseInnerMap`,
 
 .. math::
 
@@ -21,7 +21,7 @@ from handqp.control.grasps import (
     ThreeJawChuckGrasp,
     TriangleGrasp,
 )
-from handqp.control.inner_map import InnerMap, TorqueResult
+from handqp.control.inner_map import InnerMap, Status, TorqueResult
 from handqp.control.interpolation import (
     Interpolator,
     LinearInterpolation,
@@ -40,7 +40,7 @@ from handqp.control.pid import (
     TipGains,
     TipPD,
 )
-from handqp.control.pseudo_inverse import PseudoInverseController
+from handqp.control.pseudo_inverse import PseudoInverseController, PseudoInverseInnerMap
 from handqp.control.state_machine import GraspStateMachine, Phase, StateMachineConfig
 
 __all__ = [
@@ -64,10 +64,12 @@ __all__ = [
     "PerimeterGrasp",
     "Phase",
     "PseudoInverseController",
+    "PseudoInverseInnerMap",
     "StateMachineConfig",
     "ThreeJawChuckGrasp",
     "TipGains",
     "TipPD",
+    "Status",
     "TorqueResult",
     "TriangleGrasp",
 ]

@@ -1,6 +1,9 @@
-"""HandController: an outer loop and an inner map behind ``reset`` / ``step``.
+"""The controller interface, and HandController: an outer loop and an inner map behind it.
 
-This is the object the episode runner (or a robot driver) calls. Per step it
+A controller is any object with ``reset(trajectory)`` and ``step(observation) ->
+torque`` (:class:`Controller`); it never imports the simulator, so the same object
+drives MuJoCo, another simulator or the real robot. :class:`HandController` is the
+object the episode runner (or a robot driver) calls. Per step it
 computes the :class:`~handqp.hand_state.HandState` once, asks the
 :class:`~handqp.control.outer_loop.OuterLoop` for a Cartesian command and the inner
 map (pseudo-inverse or QP) for the torque, and keeps per-episode statistics.
@@ -10,13 +13,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from handqp.checks import all_finite
 from handqp.control.command import CartesianCommand
 from handqp.control.grasps import Grasp, PerimeterGrasp, ThreeJawChuckGrasp, TriangleGrasp
-from handqp.control.inner_map import InnerMap, TorqueResult
+from handqp.control.inner_map import InnerMap, Status, TorqueResult
 from handqp.control.interpolation import (
     Interpolator,
     LinearInterpolation,
@@ -25,13 +29,24 @@ from handqp.control.interpolation import (
 )
 from handqp.control.outer_loop import OuterLoop
 from handqp.control.pid import SEED_SIM_GAINS, PIDGains
-from handqp.control.pseudo_inverse import PseudoInverseController
+from handqp.control.pseudo_inverse import PseudoInverseInnerMap
 from handqp.errors import HandQPError, InvalidInput
 from handqp.hand_model import HandModel
 from handqp.observation import Observation
 from handqp.rrc.trajectory import Trajectory
 
-__all__ = ["ControllerStats", "HandController", "make_controller"]
+__all__ = ["Controller", "ControllerStats", "HandController", "make_controller"]
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """Anything that maps observations to joint torques."""
+
+    def reset(self, trajectory: Trajectory) -> None:
+        """Start a new episode that follows ``trajectory``."""
+
+    def step(self, observation: Observation) -> np.ndarray:
+        """Return the joint torque command for this step, shape (nv,) [N m]."""
 
 
 GRASPS = ("triangle", "chuck", "chuck-perimeter")
@@ -66,7 +81,7 @@ class HandController:
     Args:
         hand: the hand model (kinematics, limits).
         outer: the outer loop (state machine, grasp, interpolation, PID).
-        inner: the inner map, e.g. :class:`PseudoInverseController` or a QP inner map.
+        inner: the inner map, e.g. :class:`PseudoInverseInnerMap` or a QP inner map.
 
     Attributes:
         last_command: the outer loop's command of the last step.
@@ -133,9 +148,10 @@ class HandController:
         result = self.inner.torque(state, command)
         if not all_finite(result.tau):
             result = TorqueResult(
-                tau=np.zeros(self.hand.nv),
-                status=f"non-finite torque from the inner map ({result.status}): zero torque",
+                np.zeros(self.hand.nv),
+                Status.FALLBACK,
                 fallback=True,
+                detail=f"non-finite torque from the inner map ({result.status}): zero torque",
             )
         stats.clipped += bool(result.clipped)
         stats.fallbacks += bool(result.fallback)
@@ -149,7 +165,7 @@ class HandController:
         """Record an unusable observation and return its safe torque."""
         self.stats.invalid_observations += 1
         self.last_command = None
-        self.last_result = TorqueResult(tau=tau, status=f"invalid observation: {what}")
+        self.last_result = TorqueResult(tau, Status.INVALID_OBSERVATION, detail=what)
         self.stats.step_times.append(time.perf_counter() - start)
         return tau
 
@@ -220,9 +236,9 @@ def make_controller(
         gains=gains,
     )
     if inner == "pinv":
-        inner_map: InnerMap = PseudoInverseController(hand, **inner_options)  # type: ignore[arg-type]
+        inner_map: InnerMap = PseudoInverseInnerMap(hand, **inner_options)  # type: ignore[arg-type]
     elif inner == "qp":
-        from handqp.control.qp_controller import QPInnerMap
+        from handqp.control.qp_inner_map import QPInnerMap
 
         inner_map = QPInnerMap(hand, solver, **inner_options)  # type: ignore[arg-type]
     else:

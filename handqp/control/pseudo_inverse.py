@@ -1,4 +1,4 @@
-"""PseudoInverseController: the seed's damped pseudo-inverse inner map.
+"""PseudoInverseInnerMap: the seed's damped pseudo-inverse inner map.
 
 .. math::
 
@@ -25,13 +25,18 @@ import numpy as np
 from handqp.checks import all_finite
 from handqp.compiled import kernel
 from handqp.control.command import CartesianCommand
-from handqp.control.inner_map import TorqueResult
+from handqp.control.inner_map import Status, TorqueResult
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
 from handqp.linalg import cholesky, cholesky_solve
 
-__all__ = ["PseudoInverseController", "damped_command", "damped_pseudo_inverse_torque"]
+__all__ = [
+    "PseudoInverseController",
+    "PseudoInverseInnerMap",
+    "damped_command",
+    "damped_pseudo_inverse_torque",
+]
 
 UNCLIPPED = 0
 """Status of :func:`damped_command`: tau written, clipping changed nothing."""
@@ -43,29 +48,6 @@ NOT_POSITIVE_DEFINITE = 2
 INVALID_WORKSPACE = 3
 """Status of :func:`damped_command`: ``work`` is shorter than 2 n^2 + n; nothing written."""
 
-try:  # the LAPACK gesv gufunc that np.linalg.solve calls for an (n,) right-hand side
-    from numpy.linalg._umath_linalg import solve1 as _gesv
-except ImportError:  # pragma: no cover - numpy moved its private module
-    _gesv = None
-
-
-def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.linalg.solve(a, b)`` bit for bit, for a float64 (n, n) ``a`` and (n,) ``b``.
-
-    The wrapper of np.linalg.solve (shape and type checks, type promotion) costs more
-    than the 9 x 9 solve itself, so the gufunc it wraps is called directly: the same
-    LAPACK routine on the same arrays, the same solution. The gufunc flags a singular
-    matrix as an invalid value and returns NaNs; that case (and any other non-finite
-    solution) is answered by np.linalg.solve itself, which raises its LinAlgError.
-    """
-    if _gesv is not None and a.dtype == np.float64 and b.dtype == np.float64:
-        with np.errstate(invalid="ignore"):  # no RuntimeWarning before the LinAlgError
-            x = _gesv(a, b, signature="dd->d")
-        if all_finite(x):
-            return x
-    return np.linalg.solve(a, b)
-
-
 def damped_pseudo_inverse_torque(
     jacobian: np.ndarray, forces: np.ndarray, damping: float
 ) -> np.ndarray:
@@ -73,8 +55,6 @@ def damped_pseudo_inverse_torque(
     jjt = jacobian @ jacobian.T
     jjt.reshape(-1)[:: jjt.shape[0] + 1] += damping  # the diagonal, as a view
     rhs = forces.reshape(-1)
-    if jjt.shape == (rhs.size, rhs.size):  # else np.linalg.solve raises its error
-        return jacobian.T @ _solve(jjt, rhs)
     return jacobian.T @ np.linalg.solve(jjt, rhs)
 
 
@@ -146,7 +126,7 @@ def damped_command(
     return status
 
 
-class PseudoInverseController:
+class PseudoInverseInnerMap:
     """The seed's inner map: damped pseudo-inverse plus nonlinear-effect compensation.
 
     Args:
@@ -182,7 +162,9 @@ class PseudoInverseController:
             forces = np.asarray(forces, dtype=float)
         if forces.shape != self._shape or not all_finite(forces):
             tau = self.hand.clip_torque(state.h)
-            return TorqueResult(tau=tau, status="invalid command: holding gravity", fallback=True)
+            return TorqueResult(
+                tau, Status.FALLBACK, fallback=True, detail="invalid command: holding gravity"
+            )
         h = state.h
         jacobian = state.jacobian
         tau = np.empty(h.shape[0])
@@ -204,4 +186,8 @@ class PseudoInverseController:
             clipped = tau.tolist() != raw.tolist()
         else:
             clipped = status == CLIPPED
-        return TorqueResult._make(tau, "clipped" if clipped else "ok", clipped)
+        return TorqueResult(tau, Status.CLIPPED if clipped else Status.OK, clipped)
+
+
+PseudoInverseController = PseudoInverseInnerMap
+"""Alias of :class:`PseudoInverseInnerMap`."""

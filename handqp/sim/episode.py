@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from handqp.checks import all_finite
-from handqp.controller import Controller
+from handqp.control.controller import Controller
 from handqp.errors import ControllerError, InvalidInput
 from handqp.rrc.reward import step_reward
 from handqp.rrc.trajectory import EPISODE_LENGTH, Trajectory

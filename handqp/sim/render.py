@@ -30,7 +30,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from handqp.controller import Controller
+from handqp.control.controller import Controller
 from handqp.errors import HandQPError, InvalidInput
 from handqp.rrc.trajectory import Trajectory
 from handqp.sim.episode import EpisodeLog

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint, LinearConstraint
 from handqp.errors import InvalidInput
 from handqp.solvers.qp_problem import QPProblem
@@ -26,7 +27,30 @@ if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["QPWorkspace", "build_qp"]
+__all__ = ["QPWorkspace", "add_slack", "build_qp"]
+
+
+@kernel
+def add_slack(
+    row: int,
+    slack_index: np.ndarray,
+    column: int,
+    n_slack: int,
+    weight: float,
+    P: np.ndarray,
+    G: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+) -> None:
+    """The slack block of soft rows G[row:row + r] (r = len(slack_index)): row j reads
+    G_j u - s_{slack_index[j]} <= h_j, with the slacks s in x[column:column + n_slack],
+    penalised by weight ||s||^2 (P_ss = 2 weight I) and bounded by 0 <= s."""
+    for j in range(slack_index.shape[0]):
+        G[row + j, column + slack_index[j]] = -1.0
+    for a in range(column, column + n_slack):
+        P[a, a] = 2.0 * weight
+        lb[a] = 0.0
+        ub[a] = np.inf
 
 
 class QPWorkspace:
@@ -114,11 +138,11 @@ def build_qp(
         if lin.ub is not None:
             np.minimum(ub[:nv], lin.ub, out=ub[:nv])
         if lin.slack_index is not None:
-            G[np.arange(row, row + r), col + lin.slack_index] = -1.0
-            block = slice(col, col + lin.n_slack)
-            P[block, block] = 2.0 * constraint.slack_weight * np.eye(lin.n_slack)
-            lb[block] = 0.0
-            layout[name] = block
+            add_slack(
+                row, np.asarray(lin.slack_index, dtype=np.int64), col, lin.n_slack,
+                constraint.slack_weight, P, G, lb, ub,
+            )  # fmt: skip
+            layout[name] = slice(col, col + lin.n_slack)
             col += lin.n_slack
         row += r
     if np.any(lb > ub):

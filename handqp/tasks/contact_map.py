@@ -33,23 +33,88 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.errors import InvalidInput
+from handqp.linalg import spd_inverse3, tip_gram
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
 
-__all__ = ["ContactMap", "contact_blocks"]
+__all__ = [
+    "CONTACT_DAMPING",
+    "SINGULAR_DAMPING",
+    "SINGULAR_THRESHOLD",
+    "ContactMap",
+    "contact_block",
+    "contact_blocks",
+]
 
-_EYE3 = np.eye(3)
+CONTACT_DAMPING = 1e-10
+"""epsilon_0 [m^2], the damping of the contact map everywhere."""
+SINGULAR_THRESHOLD = 0.02
+"""sigma_0 [m]: below this smallest singular value of a finger's Jacobian the damping grows."""
+SINGULAR_DAMPING = 1e-4
+"""epsilon_sing [m^2], the extra damping at a singular pose."""
+
+
+@kernel
+def contact_block(
+    J: np.ndarray,
+    row: int,
+    damping: float,
+    singular_threshold: float,
+    singular_damping: float,
+    D: np.ndarray,
+    d_row: int,
+) -> bool:
+    """D[d_row:d_row + 3] = (J_i J_i^T + eps_i I)^-1 J_i for the tip rows J_i =
+    J[row:row + 3] (the variable damping eps_i of the module); False when the 3 x 3
+    system is not numerically positive definite (nothing written).
+
+    Args:
+        J: Jacobian rows (.., nv) [m/rad]; row: the first of the tip's three rows.
+        damping, singular_threshold, singular_damping: eps_0 [m^2], sigma_0 [m] and
+            eps_sing [m^2].
+        D: output rows (.., nv) [1/m]; d_row: the first of the three written.
+    """
+    a00, a01, a02, a11, a12, a22 = tip_gram(J, row, 0.0)
+    ok, i00, i01, i02, i11, i12, i22 = spd_inverse3(
+        a00 + damping, a01, a02, a11 + damping, a12, a22 + damping
+    )
+    if not ok:
+        return False
+    sigma0_sq = singular_threshold * singular_threshold
+    # lambda_min(J J^T + eps_0 I) >= 1 / ||inverse||_F: when that clears sigma_0^2 (the
+    # usual case) the variable damping is zero without an eigenvalue
+    norm_sq = i00 * i00 + i11 * i11 + i22 * i22 + 2.0 * (i01 * i01 + i02 * i02 + i12 * i12)
+    if norm_sq * sigma0_sq * sigma0_sq > 1.0:
+        gram = np.empty((3, 3))
+        gram[0, 0], gram[0, 1], gram[0, 2] = a00, a01, a02
+        gram[1, 0], gram[1, 1], gram[1, 2] = a01, a11, a12
+        gram[2, 0], gram[2, 1], gram[2, 2] = a02, a12, a22
+        smallest = np.linalg.eigvalsh(gram)[0]
+        eps = damping + max(0.0, 1.0 - smallest / sigma0_sq) * singular_damping
+        ok, i00, i01, i02, i11, i12, i22 = spd_inverse3(
+            a00 + eps, a01, a02, a11 + eps, a12, a22 + eps
+        )
+        if not ok:
+            return False
+    for j in range(J.shape[1]):
+        x, y, z = J[row, j], J[row + 1, j], J[row + 2, j]
+        D[d_row, j] = i00 * x + i01 * y + i02 * z
+        D[d_row + 1, j] = i01 * x + i11 * y + i12 * z
+        D[d_row + 2, j] = i02 * x + i12 * y + i22 * z
+    return True
 
 
 def contact_blocks(
     jacobians: np.ndarray,
-    damping: float = 1e-10,
-    singular_threshold: float = 0.02,
-    singular_damping: float = 1e-4,
+    damping: float = CONTACT_DAMPING,
+    singular_threshold: float = SINGULAR_THRESHOLD,
+    singular_damping: float = SINGULAR_DAMPING,
 ) -> np.ndarray:
-    """Per-finger blocks D_i = (J_i J_i^T + eps_i I)^-1 J_i for a stack of Jacobians.
+    """Per-finger blocks D_i = (J_i J_i^T + eps_i I)^-1 J_i for a stack of Jacobians,
+    by :func:`contact_block`.
 
     Args:
         jacobians: J_i restricted to each finger's joints, shape (k, 3, n_f) [m/rad].
@@ -58,18 +123,20 @@ def contact_blocks(
 
     Returns:
         D blocks, shape (k, 3, n_f) [1/m].
+
+    Raises:
+        InvalidInput: a block's 3 x 3 system is not numerically positive definite.
     """
-    jjt = jacobians @ jacobians.transpose(0, 2, 1)
-    sigma0_sq = singular_threshold * singular_threshold
-    inverse = np.linalg.inv(jjt + damping * _EYE3)
-    # lambda_min(J J^T + eps_0 I) >= 1 / ||inverse||_F: when that clears sigma_0^2 (the
-    # usual case) no eigenvalue is needed and the variable damping is zero.
-    if np.einsum("kij,kij->k", inverse, inverse).max() * sigma0_sq * sigma0_sq <= 1.0:
-        return inverse @ jacobians
-    smallest = np.linalg.eigvalsh(jjt)[:, 0]
-    extra = np.maximum(0.0, 1.0 - smallest / sigma0_sq) * singular_damping
-    jjt += (damping + extra)[:, None, None] * _EYE3
-    return np.linalg.inv(jjt) @ jacobians  # inv then matmul: cheaper than solve at 3 x 3
+    jacobians = np.ascontiguousarray(jacobians, dtype=float)
+    k, _, n_f = jacobians.shape
+    rows = jacobians.reshape(3 * k, n_f)
+    out = np.empty((3 * k, n_f))
+    for i in range(k):
+        if not contact_block(
+            rows, 3 * i, damping, singular_threshold, singular_damping, out, 3 * i
+        ):
+            raise InvalidInput(f"contact block {i}: J J^T + eps I is not positive definite")
+    return out.reshape(k, 3, n_f)
 
 
 class ContactMap:
@@ -111,9 +178,9 @@ class ContactMap:
         *,
         points: np.ndarray | None = None,
         normals: np.ndarray | None = None,
-        damping: float = 1e-10,
-        singular_threshold: float = 0.02,
-        singular_damping: float = 1e-4,
+        damping: float = CONTACT_DAMPING,
+        singular_threshold: float = SINGULAR_THRESHOLD,
+        singular_damping: float = SINGULAR_DAMPING,
     ) -> ContactMap:
         """Build D at ``state`` for ``fingers`` (default: all).
 

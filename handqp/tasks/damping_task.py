@@ -6,13 +6,21 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.tasks.task import Objective, Task
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["DampingTask"]
+__all__ = ["DampingTask", "add_damping_objective"]
+
+
+@kernel
+def add_damping_objective(weight: float, nv: int, P: np.ndarray) -> None:
+    """Add lambda ||u||^2 to the objective: P[:nv, :nv] += 2 lambda I."""
+    for j in range(nv):
+        P[j, j] += 2.0 * weight
 
 
 class DampingTask(Task):
@@ -40,6 +48,8 @@ class DampingTask(Task):
     def compute_objective(
         self, state: HandState, command: object, contacts: ContactMap | None = None
     ) -> Objective:
-        """``Objective(2 lambda I, 0)``, without forming A^T A."""
+        """``Objective(2 lambda I, 0)``, by :func:`add_damping_objective`."""
         nv = state.q.shape[0]
-        return Objective(2.0 * self.weight * np.eye(nv), np.zeros(nv))
+        H = np.zeros((nv, nv))
+        add_damping_objective(self.weight, nv, H)
+        return Objective(H, np.zeros(nv))

@@ -7,14 +7,25 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.errors import InvalidInput
-from handqp.tasks.task import Task, check_weight
+from handqp.tasks.task import Objective, Task, check_weight
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["PostureTask"]
+__all__ = ["PostureTask", "add_posture_objective"]
+
+
+@kernel
+def add_posture_objective(weight: float, error: np.ndarray, P: np.ndarray, q: np.ndarray) -> None:
+    """Add w ||u - e||^2 (A = I) to the objective: P[j, j] += 2 w, q[j] -= 2 w e_j for
+    the nv entries of ``error``."""
+    w2 = 2.0 * weight
+    for j in range(error.shape[0]):
+        P[j, j] += w2
+        q[j] -= w2 * error[j]
 
 
 class PostureTask(Task):
@@ -59,3 +70,15 @@ class PostureTask(Task):
     ) -> np.ndarray:
         """Identity, shape (nv, nv)."""
         return np.eye(state.q.shape[0])
+
+    def compute_objective(
+        self, state: HandState, command: object, contacts: ContactMap | None = None
+    ) -> Objective:
+        """``Objective(2 w I, -2 w e)``, by :func:`add_posture_objective`."""
+        nv = state.q.shape[0]
+        if not self.is_active(command, contacts):
+            return Objective.inactive(nv)
+        H = np.zeros((nv, nv))
+        c = np.zeros(nv)
+        add_posture_objective(self.weight, self.compute_error(state, command, contacts), H, c)
+        return Objective(H, c)

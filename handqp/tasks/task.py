@@ -8,7 +8,6 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from handqp.errors import InvalidInput
-from handqp.revision import Revised
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
@@ -49,7 +48,7 @@ def check_weight(weight: float, name: str = "weight") -> float:
     return value
 
 
-class Task(Revised, ABC):
+class Task(ABC):
     r"""A soft task :math:`w \, \|A u - e\|^2` on the torque offset u (tau = h + u).
 
     Subclasses implement :meth:`compute_error` (e) and :meth:`compute_jacobian` (A);

@@ -1,0 +1,178 @@
+"""The per-step inputs of a QPInnerMap step beside the hand state: contacts, measured
+torque, posture error, and the terms of the tasks and constraints outside the default
+set (computed by their class methods, then added to the default QP)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from handqp.errors import InvalidInput
+from handqp.solvers.qp_problem import QPProblem
+from handqp.solvers.qp_step import NOT_POSITIVE_DEFINITE, OK, add_terms, assemble_into, qp_shape
+from handqp.tasks.contact_map import ContactMap
+
+if TYPE_CHECKING:
+    from handqp.control.command import CartesianCommand
+    from handqp.control.qp_inner_map import QPInnerMap
+    from handqp.hand_state import HandState
+
+__all__ = ["StepTerms", "contact_fingers", "contact_map", "step_terms"]
+
+
+class StepTerms(NamedTuple):
+    """What a step of the default QP reads beside the state and the forces.
+
+    Attributes:
+        normals: the command's contact normals (m, 3) while a grasp is held and the
+            grasp term is on, else (0, 3).
+        external_torque: tau_ext of the joint-limit rows (nv,) [N m] (zeros: none).
+        posture_error: the posture task's e (nv,) [N m] (zeros while it is off).
+        extra: the other tasks' and constraints' terms as
+            :func:`~handqp.solvers.qp_step.add_terms` takes them, or None.
+        n_slack: slack variables of ``extra``.
+        layout: their slack blocks, by constraint name (columns after the default QP's).
+    """
+
+    normals: np.ndarray
+    external_torque: np.ndarray
+    posture_error: np.ndarray
+    extra: tuple | None = None
+    n_slack: int = 0
+    layout: dict | None = None
+
+    def problem(self, qp: QPInnerMap, state: HandState, forces: np.ndarray) -> QPProblem:
+        """The step's QP as a :class:`QPProblem` (for a backend's solve or inspection).
+
+        Raises:
+            InvalidInput: M or a tip's J J^T is not numerically positive definite.
+        """
+        hand = qp.hand
+        nv, m = hand.nv, hand.n_fingers
+        fingers = contact_fingers(self.normals)
+        k = fingers.shape[0]
+        n0, r0 = qp_shape(nv, m, k, qp.friction_cone.n_faces)
+        n, r = n0 + self.n_slack, r0 + (0 if self.extra is None else self.extra[3].shape[0])
+        P, q, G, h = np.empty((n, n)), np.empty(n), np.empty((r, n)), np.empty(r)
+        lb, ub = np.empty(n), np.empty(n)
+        normals = self.normals if k else np.zeros((m, 3))
+        status = assemble_into(
+            state.jacobian, state.M, state.h, state.q, state.dq, forces, normals, fingers,
+            self.external_torque, self.posture_error, *qp.default.arguments(),  # type: ignore[union-attr]
+            P, q, G, h, lb, ub,
+        )  # fmt: skip
+        if status == NOT_POSITIVE_DEFINITE or status != OK:
+            raise InvalidInput("M or a tip's J J^T is not numerically positive definite")
+        if self.extra is not None:
+            add_terms(*self.extra, nv, n0, r0, P, q, G, h, lb, ub)
+        layout = {"1:JointLimit": slice(nv, nv + m)}
+        if k:
+            layout["2:FrictionCone"] = slice(nv + m, n0)
+        for name, block in (self.layout or {}).items():
+            layout[name] = slice(n0 + block.start, n0 + block.stop)
+        return QPProblem(P, q, G, h, lb, ub, n_u=nv, slack_layout=layout)
+
+
+def contact_fingers(normals: np.ndarray) -> np.ndarray:
+    """The fingers whose row of ``normals`` is finite and longer than 1e-9."""
+    if normals.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64)
+    length_sq = np.einsum("ij,ij->i", normals, normals)
+    return np.flatnonzero(np.isfinite(length_sq) & (length_sq > 1e-18)).astype(np.int64)
+
+
+def _normals(qp: QPInnerMap, command: CartesianCommand) -> np.ndarray:
+    """The command's contact normals (m, 3) while a grasp is held, else (0, 3)."""
+    normals = command.contact_normals
+    if not (qp.grasp_term and command.grasp_held) or normals is None:
+        return qp._no_normals
+    if type(normals) is not np.ndarray or normals.dtype != np.float64:
+        normals = np.asarray(normals, dtype=float)
+    if normals.shape != qp._forces_shape:
+        raise InvalidInput(f"contact_normals must have shape ({qp.hand.n_fingers}, 3)")
+    if not normals.flags.c_contiguous:
+        normals = np.ascontiguousarray(normals)
+    return normals
+
+
+def contact_map(qp: QPInnerMap, state: HandState, command: CartesianCommand) -> ContactMap | None:
+    """The contact map of the fingers in contact while a grasp is held, else None.
+
+    A finger is in contact when its row of ``command.contact_normals`` is finite and
+    non-zero; its point is the row of ``command.contact_points`` (or its tip).
+    """
+    normals = _normals(qp, command)
+    fingers = contact_fingers(normals)
+    if fingers.shape[0] == 0:
+        return None
+    rows = normals[fingers]
+    rows = rows / np.sqrt(np.einsum("ij,ij->i", rows, rows))[:, None]
+    if command.contact_points is not None:
+        points = np.asarray(command.contact_points, dtype=float)[fingers]
+    else:
+        points = state.tip_positions[fingers]
+    return ContactMap.from_state(
+        state, qp.hand.finger_joints, fingers, points=points, normals=rows,
+        damping=qp.contact_damping,
+    )  # fmt: skip
+
+
+def step_terms(qp: QPInnerMap, state: HandState, command: CartesianCommand) -> StepTerms:
+    """The step's :class:`StepTerms`.
+
+    Raises:
+        InvalidInput: a measurement or the normals are malformed, or a task or
+            constraint rejects the step.
+    """
+    normals = _normals(qp, command)
+    torque = qp.joint_limit.external_torque(state, command)
+    posture = qp.posture_task
+    error = posture.compute_error(state, command) if posture.weight > 0 else qp._zeros
+    constraints = qp.extra_constraints
+    if not (
+        constraints
+        or qp.extra_tasks
+        or qp.wrench_task.weight > 0
+        or qp.contact_force_task.weight > 0
+    ):
+        return StepTerms(normals, qp._zeros if torque is None else torque, error)
+    others = [qp.wrench_task, qp.contact_force_task, *qp.extra_tasks]
+    contacts = contact_map(qp, state, command)
+    nv = state.q.shape[0]
+    H, c = np.zeros((nv, nv)), np.zeros(nv)
+    for task in others:
+        if task.is_active(command, contacts):
+            objective = task.compute_objective(state, command, contacts)
+            H += objective.H
+            c += objective.c
+    rows_G, rows_h, rows_slack, weights = [], [], [], []
+    lb, ub = np.full(nv, -np.inf), np.full(nv, np.inf)
+    layout = {}
+    for index, constraint in enumerate(constraints):
+        if not constraint.is_active(command, contacts):
+            continue
+        lin = constraint.compute(state, command, contacts)
+        if lin.G.shape != (lin.n_rows, nv):
+            raise InvalidInput(f"{constraint!r}: G has shape {lin.G.shape}, expected (r, {nv})")
+        rows_G.append(lin.G)
+        rows_h.append(lin.h)
+        if lin.slack_index is None:
+            rows_slack.append(np.full(lin.n_rows, -1, dtype=np.int64))
+        else:
+            rows_slack.append(len(weights) + np.asarray(lin.slack_index, dtype=np.int64))
+            layout[f"{index + 3}:{type(constraint).__name__}"] = slice(
+                len(weights), len(weights) + lin.n_slack
+            )
+            weights.extend([constraint.slack_weight] * lin.n_slack)
+        if lin.lb is not None:
+            np.maximum(lb, lin.lb, out=lb)
+        if lin.ub is not None:
+            np.minimum(ub, lin.ub, out=ub)
+    G = np.vstack(rows_G) if rows_G else np.zeros((0, nv))
+    h = np.concatenate(rows_h) if rows_h else np.zeros(0)
+    slack = np.concatenate(rows_slack) if rows_slack else np.zeros(0, dtype=np.int64)
+    extra = (H, c, np.ascontiguousarray(G), h, slack, np.array(weights, dtype=float), lb, ub)
+    return StepTerms(
+        normals, qp._zeros if torque is None else torque, error, extra, len(weights), layout
+    )

@@ -1,0 +1,170 @@
+"""DefaultQP: the settings of the default QP's tasks and constraints, for its kernels.
+
+The compiled step (:func:`~handqp.solvers.qp_step.solve_step`) takes the settings of
+the fingertip, damping and posture tasks, the joint limit, the friction cone, the
+torque limit and the contact map as plain arguments. :class:`DefaultQP` reads them
+from those objects and keeps them as one :class:`DefaultQPSettings`, rebuilt when a
+setting changes (it compares the settings' values at every step: an explicit cache,
+with nothing to invalidate by hand).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from handqp.errors import InvalidInput
+from handqp.tasks.contact_map import SINGULAR_DAMPING, SINGULAR_THRESHOLD
+
+if TYPE_CHECKING:
+    from handqp.constraints.friction_cone import FrictionCone
+    from handqp.constraints.joint_limit import JointLimit
+    from handqp.constraints.torque_limit import TorqueLimit
+    from handqp.hand_model import HandModel
+    from handqp.tasks.damping_task import DampingTask
+    from handqp.tasks.fingertip_task import FingertipTask
+    from handqp.tasks.posture_task import PostureTask
+
+__all__ = ["DefaultQP", "DefaultQPSettings"]
+
+
+@dataclass(frozen=True)
+class DefaultQPSettings:
+    """The arguments of :func:`~handqp.solvers.qp_step.assemble` that are settings, in
+    its order (see there for their meaning and units)."""
+
+    tip_weights: np.ndarray
+    joint_finger: np.ndarray
+    joint_metric: bool
+    tip_damping: float
+    damping_weight: float
+    posture_weight: float
+    c_pos: float
+    c_vel: float
+    limit_table: np.ndarray
+    joint_slack_weight: float
+    tau_max: np.ndarray
+    face_cos: np.ndarray
+    face_sin: np.ndarray
+    slope: float
+    f_min: float
+    f_max: float
+    friction_slack_weight: float
+    contact_damping: float
+    singular_threshold: float
+    singular_damping: float
+
+    def arguments(self) -> tuple:
+        """The fields in order, as the compiled step takes them."""
+        return tuple([getattr(self, f.name) for f in fields(self)])
+
+
+class DefaultQP:
+    """The default tasks and constraints of a hand whose fingers share no joint.
+
+    Args:
+        hand: the hand; its fingers must have disjoint joint sets covering every joint
+            (:meth:`supports`).
+        fingertip_tasks: one per finger, in finger order, with one metric and damping.
+        damping_task, posture_task, joint_limit, friction_cone, torque_limit: the rest
+            of the default set (their settings are read at every step).
+        contact_damping: eps_0 of the contact map [m^2].
+    """
+
+    def __init__(
+        self,
+        hand: HandModel,
+        fingertip_tasks: list[FingertipTask],
+        damping_task: DampingTask,
+        posture_task: PostureTask,
+        joint_limit: JointLimit,
+        friction_cone: FrictionCone,
+        torque_limit: TorqueLimit,
+        contact_damping: float,
+    ) -> None:
+        if not self.supports(hand):
+            raise InvalidInput("DefaultQP needs disjoint fingers covering all joints")
+        if [t.finger for t in fingertip_tasks] != list(range(hand.n_fingers)):
+            raise InvalidInput("DefaultQP needs one FingertipTask per finger, in finger order")
+        self.joint_finger = np.empty(hand.nv, dtype=np.int64)
+        for i, joints in enumerate(hand.finger_joints):
+            self.joint_finger[joints] = i
+        self.fingertip_tasks = fingertip_tasks
+        self.damping_task = damping_task
+        self.posture_task = posture_task
+        self.joint_limit = joint_limit
+        self.friction_cone = friction_cone
+        self.torque_limit = torque_limit
+        self.contact_damping = contact_damping
+        self._cached: tuple = (None, None)  # (key, arguments)
+
+    @staticmethod
+    def supports(hand: HandModel) -> bool:
+        """True when the fingers have disjoint joint sets covering all joints."""
+        all_joints = np.concatenate(hand.finger_joints)
+        return np.unique(all_joints).size == all_joints.size == hand.nv
+
+    def _key(self) -> tuple:
+        """The settings' values that the arguments derive from."""
+        cone = self.friction_cone
+        return (
+            [(t.weight, t.metric, t.damping) for t in self.fingertip_tasks],
+            self.damping_task.weight,
+            self.posture_task.weight,
+            self.joint_limit.constants,
+            self.joint_limit.slack_weight,
+            cone.friction,
+            cone.margin,
+            cone.n_faces,
+            cone.f_min,
+            cone.f_max,
+            cone.slack_weight,
+            self.contact_damping,
+        )
+
+    def arguments(self) -> tuple:
+        """The settings as the compiled step takes them (:meth:`settings` in order),
+        rebuilt only when a setting changed."""
+        key = self._key()
+        if self._cached[0] != key:
+            self._cached = (key, self.settings().arguments())
+        return self._cached[1]
+
+    def settings(self) -> DefaultQPSettings:
+        """The settings read from the tasks and constraints now.
+
+        Raises:
+            InvalidInput: the fingertip tasks differ in metric or damping.
+        """
+        tasks = self.fingertip_tasks
+        if len({(t.metric, t.damping) for t in tasks}) != 1:
+            raise InvalidInput(
+                "the default QP needs one metric and damping for every FingertipTask"
+            )
+        cone = self.friction_cone
+        c_pos, c_vel, table = self.joint_limit.constants
+        cos, sin = cone.face_angles
+        return DefaultQPSettings(
+            tip_weights=np.array([t.weight for t in tasks], dtype=float),
+            joint_finger=self.joint_finger,
+            joint_metric=tasks[0].metric == "joint",
+            tip_damping=float(tasks[0].damping),
+            damping_weight=float(self.damping_task.weight),
+            posture_weight=float(self.posture_task.weight),
+            c_pos=float(c_pos),
+            c_vel=float(c_vel),
+            limit_table=table,
+            joint_slack_weight=float(self.joint_limit.slack_weight),
+            tau_max=self.torque_limit.tau_max,
+            face_cos=cos,
+            face_sin=sin,
+            slope=float(cone.slope),
+            f_min=float(cone.f_min),
+            f_max=float(cone.f_max),
+            friction_slack_weight=float(cone.slack_weight),
+            contact_damping=float(self.contact_damping),
+            singular_threshold=SINGULAR_THRESHOLD,
+            singular_damping=SINGULAR_DAMPING,
+        )
