@@ -5,15 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from handqp.control.pid import (
-    SEED_SIM_GAINS,
-    SEED_SIM_INTO_GAINS,
-    SEED_SIM_LOWER_GAINS,
-    CubePID,
-    PIDGains,
-    TipGains,
-    TipPD,
-)
+from handqp.control.pid import SEED_SIM_GAINS, CubePID, PIDGains
+from handqp.control.tip_pd import SEED_SIM_INTO_GAINS, SEED_SIM_LOWER_GAINS, TipGains, TipPD
 from handqp.errors import InvalidInput
 
 CUBE = np.array([0.0, 0.0, 0.0325])

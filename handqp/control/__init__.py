@@ -29,19 +29,17 @@ from handqp.control.interpolation import (
     NoInterpolation,
 )
 from handqp.control.outer_loop import OuterLoop
-from handqp.control.pid import (
+from handqp.control.pid import SEED_SIM_GAINS, CubePID, PIDGains
+from handqp.control.pseudo_inverse import PseudoInverseController, PseudoInverseInnerMap
+from handqp.control.state_machine import GraspStateMachine, Phase, StateMachineConfig
+from handqp.control.tip_pd import (
     SEED_SIM_ALIGN_GAINS,
-    SEED_SIM_GAINS,
     SEED_SIM_GOTO_INIT_GAINS,
     SEED_SIM_INTO_GAINS,
     SEED_SIM_LOWER_GAINS,
-    CubePID,
-    PIDGains,
     TipGains,
     TipPD,
 )
-from handqp.control.pseudo_inverse import PseudoInverseController, PseudoInverseInnerMap
-from handqp.control.state_machine import GraspStateMachine, Phase, StateMachineConfig
 
 __all__ = [
     "SEED_SIM_ALIGN_GAINS",

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from handqp.checks import all_finite
-from handqp.control.move_kernel import quaternion_rotation
+from handqp.compiled import kernel
 from handqp.errors import InvalidInput
 
 __all__ = [
@@ -61,6 +61,26 @@ def rotation_from_quaternion(quaternion: np.ndarray) -> np.ndarray:
     if q.shape != (4,) or not all_finite(q):
         raise InvalidInput(f"quaternion must be finite (x, y, z, w) of shape (4,), got {q!r}")
     return _rotation(q)
+
+
+@kernel
+def quaternion_rotation(q: np.ndarray, out: np.ndarray) -> bool:
+    """Write the rotation matrix (cube to world) of the quaternion q = (x, y, z, w),
+    normalised, into ``out`` (3, 3); False (nothing written) if ||q|| < 1e-12."""
+    norm = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if not norm >= 1e-12:
+        return False
+    x, y, z, w = q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm
+    out[0, 0] = 1 - 2 * (y * y + z * z)
+    out[0, 1] = 2 * (x * y - z * w)
+    out[0, 2] = 2 * (x * z + y * w)
+    out[1, 0] = 2 * (x * y + z * w)
+    out[1, 1] = 1 - 2 * (x * x + z * z)
+    out[1, 2] = 2 * (y * z - x * w)
+    out[2, 0] = 2 * (x * z - y * w)
+    out[2, 1] = 2 * (y * z + x * w)
+    out[2, 2] = 1 - 2 * (x * x + y * y)
+    return True
 
 
 def _rotation(q: np.ndarray) -> np.ndarray:

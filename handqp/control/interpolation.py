@@ -19,11 +19,77 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from handqp.control import move_kernel
+from handqp.compiled import kernel
+from handqp.control.vectors import distance3, moved_from
 from handqp.control.vectors import moved as _moved
 from handqp.errors import InvalidInput
 
 __all__ = ["Interpolator", "LinearInterpolation", "MovingSubgoal", "NoInterpolation"]
+
+
+# the built-in interpolators' kinds and the layout of their state array (subgoal_step)
+KIND_NONE = 0
+KIND_LINEAR = 1
+KIND_MOVING = 2
+
+SUB_GOAL = 0  # 3 entries: the goal the sub-goals were made for
+SUB_HAS_GOAL = 3
+SUB_INDEX = 4  # linear: index of the current sub-goal
+SUB_STEPS = 5  # linear: calls on the current sub-goal
+SUB_SIZE = 6
+
+
+@kernel
+def subgoal_step(
+    kind: int,
+    params: np.ndarray,
+    state: np.ndarray,
+    points: np.ndarray,
+    cube: np.ndarray,
+    goal: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """One step of a built-in interpolator: the sub-goal into ``out`` (3,).
+
+    ``params``: change_distance, tolerance, max_steps_per_point (< 0: none),
+    max_distance. ``state``: the ``SUB_*`` layout. ``points``: the (N, 3) sub-goals of a
+    linear interpolator (rewritten on a new goal).
+    """
+    if state[SUB_HAS_GOAL] == 0.0 or moved_from(goal, state, SUB_GOAL, params[0]):
+        state[SUB_GOAL : SUB_GOAL + 3] = goal
+        state[SUB_HAS_GOAL] = 1.0
+        if kind == KIND_LINEAR:
+            n = points.shape[0]
+            for k in range(n):
+                f = (k + 1.0) / n
+                for j in range(3):
+                    points[k, j] = cube[j] + f * (goal[j] - cube[j])
+            points[n - 1] = goal
+            state[SUB_INDEX] = 0.0
+            state[SUB_STEPS] = 0.0
+    if kind == KIND_NONE:
+        out[:] = goal
+    elif kind == KIND_LINEAR:
+        last = points.shape[0] - 1
+        index = int(state[SUB_INDEX])
+        steps = state[SUB_STEPS]
+        while index < last and distance3(cube, points[index]) < params[1]:
+            index += 1
+            steps = 0.0
+        if params[2] >= 0 and index < last and steps >= params[2]:
+            index += 1
+            steps = 0.0
+        state[SUB_INDEX] = index
+        state[SUB_STEPS] = steps + 1.0
+        out[:] = points[index]
+    else:
+        distance = distance3(goal, cube)
+        if distance <= params[3]:
+            out[:] = goal
+        else:
+            scale = params[3] / distance
+            for j in range(3):
+                out[j] = cube[j] + (goal[j] - cube[j]) * scale
 
 
 def _vector(name: str, value: np.ndarray) -> np.ndarray:
@@ -67,8 +133,12 @@ class Interpolator(ABC):
         target = _vector("goal", goal)
         return self._advance(cube, target)
 
+    def advance(self, cube_position: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """:meth:`subgoal` for inputs the caller has checked (finite (3,) float arrays)."""
+        return self._advance(cube_position, goal)
+
     def _advance(self, cube_position: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """:meth:`subgoal` for checked float arrays (the outer loop's fast path)."""
+        """:meth:`subgoal` for checked float arrays."""
         if self._goal is None or _moved(goal, self._goal, self.change_distance):
             self._goal = goal.copy()
             self._on_new_goal(cube_position, goal)
@@ -85,16 +155,16 @@ class Interpolator(ABC):
 
 class _CompiledInterpolator(Interpolator):
     """A built-in interpolator: goal-change detection and sub-goal in one compiled
-    call (:func:`~handqp.control.move_kernel.subgoal_step`) on state kept in arrays,
+    call (:func:`~handqp.control.subgoal_step`) on state kept in arrays,
     which the outer loop's MoveToGoal step also calls directly. Its parameters live in
     that call's parameter array only; the attributes read and write it."""
 
-    _kind = move_kernel.KIND_NONE
+    _kind = KIND_NONE
 
     def __init__(self, change_distance: float = 1e-6, *, n_points: int = 1) -> None:
         # change_distance, tolerance, max_steps_per_point (< 0: none), max_distance
         self._params = np.array([0.0, 0.0, -1.0, 0.0])
-        self._state = np.zeros(move_kernel.SUB_SIZE)
+        self._state = np.zeros(SUB_SIZE)
         self._points = np.zeros((n_points, 3))
         super().__init__(change_distance)
 
@@ -114,9 +184,7 @@ class _CompiledInterpolator(Interpolator):
 
     def _advance(self, cube_position: np.ndarray, goal: np.ndarray) -> np.ndarray:
         out = np.empty(3)
-        move_kernel.subgoal_step(
-            self._kind, self._params, self._state, self._points, cube_position, goal, out
-        )
+        subgoal_step(self._kind, self._params, self._state, self._points, cube_position, goal, out)
         return out
 
     def _subgoal(self, cube_position: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -148,7 +216,7 @@ class LinearInterpolation(_CompiledInterpolator):
         change_distance: see :class:`Interpolator` [m].
     """
 
-    _kind = move_kernel.KIND_LINEAR
+    _kind = KIND_LINEAR
 
     def __init__(
         self,
@@ -198,14 +266,14 @@ class LinearInterpolation(_CompiledInterpolator):
     @property
     def points(self) -> np.ndarray:
         """The sub-goals of the current goal, shape (N, 3) [m] (empty before the first call)."""
-        if self._state[move_kernel.SUB_HAS_GOAL] == 0.0:
+        if self._state[SUB_HAS_GOAL] == 0.0:
             return np.empty((0, 3))
         return self._points.copy()
 
     @property
     def index(self) -> int:
         """Index of the current sub-goal in :attr:`points`."""
-        return int(self._state[move_kernel.SUB_INDEX])
+        return int(self._state[SUB_INDEX])
 
 
 class MovingSubgoal(_CompiledInterpolator):
@@ -222,7 +290,7 @@ class MovingSubgoal(_CompiledInterpolator):
         change_distance: see :class:`Interpolator` [m].
     """
 
-    _kind = move_kernel.KIND_MOVING
+    _kind = KIND_MOVING
 
     def __init__(self, max_distance: float = 0.07, change_distance: float = 1e-6) -> None:
         super().__init__(change_distance)

@@ -22,27 +22,23 @@ from typing import TYPE_CHECKING, TypeGuard
 import numpy as np
 
 from handqp.checks import all_finite, finite_array
-from handqp.control import move_kernel
 from handqp.control.command import CartesianCommand
 from handqp.control.grasps import Grasp, TriangleGrasp, _rotation, rotation_from_quaternion
-from handqp.control.interpolation import Interpolator, MovingSubgoal, _CompiledInterpolator
-from handqp.control.move_kernel import MOVE_MISMATCH, move_step
-from handqp.control.pid import (
-    SEED_SIM_ALIGN_GAINS,
-    SEED_SIM_GAINS,
-    SEED_SIM_GOTO_INIT_GAINS,
-    SEED_SIM_INTO_GAINS,
-    SEED_SIM_LOWER_GAINS,
-    CubePID,
-    PIDGains,
-    TipGains,
-    TipPD,
-)
+from handqp.control.interpolation import Interpolator, MovingSubgoal
+from handqp.control.pid import SEED_SIM_GAINS, CubePID, PIDGains
 from handqp.control.state_machine import (
     TRIFINGERPRO_INIT_TIP_POSITIONS,
     GraspStateMachine,
     Phase,
     StateMachineConfig,
+)
+from handqp.control.tip_pd import (
+    SEED_SIM_ALIGN_GAINS,
+    SEED_SIM_GOTO_INIT_GAINS,
+    SEED_SIM_INTO_GAINS,
+    SEED_SIM_LOWER_GAINS,
+    TipGains,
+    TipPD,
 )
 from handqp.errors import InvalidInput
 from handqp.rrc.trajectory import Trajectory
@@ -55,7 +51,6 @@ __all__ = ["OuterLoop"]
 
 
 _FLOAT64 = np.dtype(np.float64)
-_NO_TORQUE = np.zeros(0)  # move_step's contact torque when the observation has none
 
 
 def _is_float_array(x: object, shape: tuple[int, ...]) -> TypeGuard[np.ndarray]:
@@ -117,10 +112,6 @@ class OuterLoop:
         }
         self._trajectory: Trajectory | None = None
         self._goal_window: tuple[float, float, np.ndarray] | None = None
-        self._rotation_scratch = np.empty((3, 3))  # move_step writes the rotation here
-        # load (or compile, the first time after installation) the compiled MoveToGoal
-        # step now, not inside the first held step of an episode
-        move_kernel.warm_up(n_fingers)
         self.subgoal: np.ndarray | None = None
         """The sub-goal of the last MoveToGoal step, shape (3,) [m] (None otherwise)."""
         self.goal: np.ndarray | None = None
@@ -183,20 +174,6 @@ class OuterLoop:
         tip_forces = observation.tip_forces
         contact_torque = getattr(observation, "contact_torque", None)
         sm = self.state_machine
-        if (
-            sm._phase is Phase.MOVE_TO_GOAL
-            and isinstance(self.interpolator, _CompiledInterpolator)
-            and _is_float_array(cube, (3,))
-            and _is_float_array(quaternion, (4,))
-            and _is_float_array(tip_forces, (m, 3))
-        ):
-            # move_step tests every entry for finiteness itself (and declines if one is
-            # not, for the checked path below to name it)
-            command = self._held_command(
-                t, state, goal, tips, cube, quaternion, tip_forces, contact_torque
-            )
-            if command is not None:
-                return command
         # The usual observation (float arrays of the right shapes, all finite) passes
         # with one sum over every entry: a sum of floats is finite exactly when its
         # terms are, unless huge finite terms overflow it. Anything else goes through
@@ -220,13 +197,13 @@ class OuterLoop:
             )
         rotation = _rotation(quaternion)
         self.goal = goal
-        phase = sm._update(t, tips, cube, quaternion, rotation, tip_forces)
+        phase = sm.advance(t, tips, cube, quaternion, rotation, tip_forces)
         if phase is Phase.MOVE_TO_GOAL:
             if sm.phase_changed:
                 self.pid.reset()
                 self.interpolator.reset()
-            self.subgoal = self.interpolator._advance(cube, goal)
-            forces = self.pid._command(tips, cube, self.subgoal, goal, t)
+            self.subgoal = self.interpolator.advance(cube, goal)
+            forces = self.pid.law(tips, cube, self.subgoal, goal, t)
         else:
             self.subgoal = None
             controller = self.tip_controllers[phase]
@@ -238,81 +215,13 @@ class OuterLoop:
                 velocities = np.asarray(state.tip_jacobians) @ np.asarray(state.dq)
                 forces = controller.command(tips, targets, velocities)  # checks velocities
             else:
-                forces = controller._command(tips, targets, None)
+                forces = controller.law(tips, targets, None)
         return CartesianCommand._from_fields(
             forces=forces,
             phase=phase.value,
             grasp_held=sm.grasp_held,
             contact_points=sm.contact_points,
             contact_normals=sm.contact_normals,
-            cube_position=cube.copy(),
-            tip_forces=tip_forces,
-            contact_torque=contact_torque,
-        )
-
-    def _held_command(
-        self,
-        t: float,
-        state: HandState,
-        goal: np.ndarray,
-        tips: np.ndarray,
-        cube: np.ndarray,
-        quaternion: np.ndarray,
-        tip_forces: np.ndarray,
-        contact_torque: object,
-    ) -> CartesianCommand | None:
-        """The command of a MoveToGoal step in one compiled call
-        (:func:`~handqp.control.move_kernel.move_step`: drop check, sub-goal, PID), or
-        None when the step needs the checked path: a contact torque that is not a
-        float array of shape (nv,), an input that is not finite, a zero quaternion, or
-        a drop (a phase change). ``cube``, ``quaternion`` and ``tip_forces`` are float
-        arrays of their shapes."""
-        m = self.n_fingers
-        if contact_torque is None:
-            torque = _NO_TORQUE
-        elif _is_float_array(contact_torque, (state.q.shape[0],)):
-            torque = contact_torque
-        else:
-            return None
-        sm, pid, interpolator = self.state_machine, self.pid, self.interpolator
-        cfg = sm.config
-        carried = np.empty((3 * m, 3))
-        subgoal = np.empty(3)
-        forces = np.empty((m, 3))
-        answer = move_step(
-            t,
-            tips,
-            cube,
-            quaternion,
-            tip_forces,
-            torque,
-            goal,
-            sm._grasp_local,
-            cfg.drop_centroid_tolerance,
-            cfg.drop_frobenius_tolerance,
-            cfg.drop_steps - sm._drop_failures,
-            interpolator._kind,
-            interpolator._params,
-            interpolator._state,
-            interpolator._points,
-            pid._gains,
-            pid._state,
-            self._rotation_scratch,
-            carried,
-            subgoal,
-            forces,
-        )
-        if answer > MOVE_MISMATCH:
-            return None
-        sm._held_step(answer == 0, carried)
-        self.goal = goal
-        self.subgoal = subgoal
-        return CartesianCommand._from_fields(
-            forces=forces,
-            phase=Phase.MOVE_TO_GOAL.value,
-            grasp_held=True,
-            contact_points=carried[m : 2 * m],
-            contact_normals=carried[2 * m :],
             cube_position=cube.copy(),
             tip_forces=tip_forces,
             contact_torque=contact_torque,

@@ -1,4 +1,4 @@
-"""The seed's Cartesian PID on the cube position, and a fingertip-position PD.
+"""The seed's Cartesian PID on the cube position (the law of the MoveToGoal phase).
 
 :class:`CubePID` is the seed's MoveToGoal law. For fingers i = 1..m, with c the cube
 centre, p_i the fingertip positions, s the sub-goal and e = s - c (the same error for
@@ -16,8 +16,8 @@ squeeze is split over the fingers. The integral accumulates only while
 more than ``reset_distance``; k_p grows by ``gain_factor`` every ``gain_interval``
 steps, at most ``max_gain_increases`` times, and is capped at ``k_p_max``.
 
-:class:`TipPD` is the law of the approach phases (GoToInit, Align, Lower, Into):
-``F_i = k_p (target_i - p_i) + k_i sum(target_i - p_i) - k_d v_i``.
+The law is the compiled :func:`pid_command` on CubePID's state array; the approach
+phases' law is :class:`~handqp.control.tip_pd.TipPD`.
 
 The outputs are Cartesian commands for the inner map (see
 :class:`~handqp.control.command.CartesianCommand`): the seed maps them through a damped
@@ -31,21 +31,149 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handqp.control import move_kernel
-from handqp.control.vectors import norm as _norm
+from handqp.compiled import kernel
+from handqp.control.vectors import moved_from
 from handqp.errors import InvalidInput
 
-__all__ = [
-    "SEED_SIM_ALIGN_GAINS",
-    "SEED_SIM_GAINS",
-    "SEED_SIM_GOTO_INIT_GAINS",
-    "SEED_SIM_INTO_GAINS",
-    "SEED_SIM_LOWER_GAINS",
-    "CubePID",
-    "PIDGains",
-    "TipGains",
-    "TipPD",
-]
+__all__ = ["SEED_SIM_GAINS", "CubePID", "PIDGains", "pid_command", "schedule_step"]
+
+
+# the layouts of CubePID's gains (read only) and state (updated in place) arrays
+GAIN_K_P = 0
+GAIN_K_INTO = 1
+GAIN_K_I = 2
+GAIN_K_D = 3
+GAIN_INTEGRAL_WINDOW = 4
+GAIN_RESET_DISTANCE = 5
+GAIN_FACTOR = 6
+GAIN_INTERVAL = 7
+GAIN_MAX_INCREASES = 8
+GAIN_K_P_MAX = 9
+GAIN_SETTLE_TOLERANCE = 10
+GAIN_SETTLE_STEPS = 11
+GAIN_SIZE = 12
+
+PID_K_P = 0  # the scheduled gain (before the cap); these three are schedule_step's
+PID_CALLS = 1  # schedule calls since the last reset
+PID_INCREASES = 2  # gain increases since the last reset
+PID_SETTLED = 3  # steps within settle_tolerance
+PID_ERROR_SUM = 4  # 3 entries: the windowed sum of e
+PID_LAST_ERROR = 7  # 3 entries: e of the last step
+PID_HAS_LAST_ERROR = 10
+PID_LAST_T = 11  # time of the last step with k_d > 0 (NaN: none yet)
+PID_GOAL = 12  # 3 entries: the task goal the gains were reset for
+PID_HAS_GOAL = 15
+PID_SIZE = 16
+
+
+@kernel
+def schedule_step(
+    state: np.ndarray, factor: float, interval: float, max_increases: float, frozen: bool
+) -> None:
+    """The gain schedule of the PID laws (CubePID and TipPD): one call counted in
+    ``state[1]``; unless ``frozen`` or ``state[2]`` (the increases) reached
+    ``max_increases``, the gain ``state[0]`` is multiplied by ``factor`` every
+    ``interval`` calls."""
+    state[1] += 1.0
+    if not frozen and state[2] < max_increases:
+        if int(state[1]) % int(interval) == 0:
+            state[0] *= factor
+            state[2] += 1.0
+
+
+@kernel
+def _reset_pid(gains: np.ndarray, state: np.ndarray) -> None:
+    """Gains, integral, derivative memory and settle count back to their start (the
+    stored goal stays)."""
+    state[PID_K_P] = gains[GAIN_K_P]
+    state[PID_CALLS] = 0.0
+    state[PID_INCREASES] = 0.0
+    state[PID_SETTLED] = 0.0
+    state[PID_ERROR_SUM : PID_ERROR_SUM + 3] = 0.0
+    state[PID_LAST_ERROR : PID_LAST_ERROR + 3] = 0.0
+    state[PID_HAS_LAST_ERROR] = 0.0
+    state[PID_LAST_T] = np.nan
+
+
+@kernel
+def pid_command(
+    gains: np.ndarray,
+    state: np.ndarray,
+    tips: np.ndarray,
+    cube: np.ndarray,
+    subgoal: np.ndarray,
+    goal: np.ndarray,
+    t: float,
+    out: np.ndarray,
+) -> None:
+    """The seed's cube PID (see :class:`~handqp.control.pid.CubePID`) into ``out`` (m, 3).
+
+    In the seed's order: the gain schedule steps (frozen once settled), the gain is
+    capped, a goal that moved by more than reset_distance resets gains and integral;
+    then F_i = k_into n_i + k_p e + k_i sum(e) + k_d de/dt with n the jointly
+    normalised tip-to-centre vectors and e = subgoal - cube. ``t`` [s] is used only
+    when k_d > 0 (the caller checks it is finite then).
+    """
+    schedule_step(
+        state,
+        gains[GAIN_FACTOR],
+        gains[GAIN_INTERVAL],
+        gains[GAIN_MAX_INCREASES],
+        state[PID_SETTLED] > gains[GAIN_SETTLE_STEPS],
+    )
+    state[PID_K_P] = min(state[PID_K_P], gains[GAIN_K_P_MAX])
+    if state[PID_HAS_GOAL] == 0.0:
+        state[PID_GOAL : PID_GOAL + 3] = goal
+        state[PID_HAS_GOAL] = 1.0
+    elif moved_from(goal, state, PID_GOAL, gains[GAIN_RESET_DISTANCE]):
+        state[PID_GOAL : PID_GOAL + 3] = goal
+        _reset_pid(gains, state)
+
+    m = tips.shape[0]
+    total = 0.0
+    for i in range(m):
+        for j in range(3):
+            d = cube[j] - tips[i, j]
+            out[i, j] = d
+            total += d * d
+    norm = np.sqrt(total)
+    k_into = gains[GAIN_K_INTO]
+
+    e0, e1, e2 = subgoal[0] - cube[0], subgoal[1] - cube[1], subgoal[2] - cube[2]
+    error_norm = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    s = PID_ERROR_SUM
+    if error_norm < gains[GAIN_INTEGRAL_WINDOW]:
+        state[s] += e0
+        state[s + 1] += e1
+        state[s + 2] += e2
+    if error_norm < gains[GAIN_SETTLE_TOLERANCE]:
+        state[PID_SETTLED] += 1.0
+    elif state[PID_SETTLED] > gains[GAIN_SETTLE_STEPS]:
+        state[PID_SETTLED] = 0.0
+
+    k_p, k_i, k_d = state[PID_K_P], gains[GAIN_K_I], gains[GAIN_K_D]
+    l0 = k_p * e0 + k_i * state[s]
+    l1 = k_p * e1 + k_i * state[s + 1]
+    l2 = k_p * e2 + k_i * state[s + 2]
+    if k_d > 0:
+        last, last_t = PID_LAST_ERROR, state[PID_LAST_T]
+        if state[PID_HAS_LAST_ERROR] != 0.0 and last_t == last_t and t > last_t:
+            dt = t - last_t
+            l0 += k_d * ((e0 - state[last]) / dt)
+            l1 += k_d * ((e1 - state[last + 1]) / dt)
+            l2 += k_d * ((e2 - state[last + 2]) / dt)
+        state[PID_LAST_T] = t
+    state[PID_LAST_ERROR] = e0
+    state[PID_LAST_ERROR + 1] = e1
+    state[PID_LAST_ERROR + 2] = e2
+    state[PID_HAS_LAST_ERROR] = 1.0
+    for i in range(m):
+        if norm > 0:
+            out[i, 0] = k_into * (out[i, 0] / norm) + l0
+            out[i, 1] = k_into * (out[i, 1] / norm) + l1
+            out[i, 2] = k_into * (out[i, 2] / norm) + l2
+        else:
+            out[i, 0], out[i, 1], out[i, 2] = l0, l1, l2
 
 
 def _check_nonneg(name: str, value: float) -> None:
@@ -114,50 +242,7 @@ class PIDGains:
 
 
 SEED_SIM_GAINS = PIDGains()
-"""The seed's simulation gains for MoveToGoal (DESIGN.md section 6)."""
-
-
-@dataclass(frozen=True)
-class TipGains:
-    """Gains of :class:`TipPD`, the fingertip-position law of the approach phases.
-
-    Attributes:
-        k_p: initial proportional gain on the tip position error.
-        k_i: integral gain (per-step sum of the tip errors).
-        integral_window: the error is summed only while the first finger's error norm
-            is below this [m] (the seed's Lower state).
-        k_d: damping on the tip velocity [s].
-        gain_factor: k_p is multiplied by this every ``gain_interval`` steps.
-        gain_interval: steps between gain increases.
-        max_gain_increases: at most this many increases after a reset.
-    """
-
-    k_p: float = 0.5
-    k_i: float = 0.0
-    integral_window: float = 0.1
-    k_d: float = 0.0
-    gain_factor: float = 1.0
-    gain_interval: int = 1
-    max_gain_increases: int = 0
-
-    def __post_init__(self) -> None:
-        """Validate every gain."""
-        for name in ("k_p", "k_i", "integral_window", "k_d"):
-            _check_nonneg(name, getattr(self, name))
-        _check_schedule(self.gain_factor, self.gain_interval, self.max_gain_increases)
-
-
-SEED_SIM_GOTO_INIT_GAINS = TipGains(k_p=0.5)
-"""Seed GoToInitState in simulation: k_p 0.5, no schedule (the seed skips it in sim)."""
-
-SEED_SIM_ALIGN_GAINS = TipGains(k_p=0.5)
-"""Seed AlignState in simulation: k_p 0.5, no schedule."""
-
-SEED_SIM_LOWER_GAINS = TipGains(k_p=0.8, k_i=0.001, integral_window=0.1)
-"""Seed LowerState in simulation: k_p 0.8 plus 0.001 times the windowed error sum."""
-
-SEED_SIM_INTO_GAINS = TipGains(k_p=0.7, gain_factor=1.2, gain_interval=100, max_gain_increases=20)
-"""Seed IntoState: k_p 0.7, times 1.2 every 100 steps, at most 20 times."""
+"""The seed's simulation gains for MoveToGoal."""
 
 
 def _as_points(name: str, value: np.ndarray, m: int | None = None) -> np.ndarray:
@@ -184,13 +269,13 @@ class CubePID:
         gains: the gains and schedule; :data:`SEED_SIM_GAINS` by default.
 
     Call :meth:`reset` when a grasp starts, then :meth:`command` once per step. The
-    law runs compiled (:func:`~handqp.control.move_kernel.pid_command`) on the state
+    law runs compiled (:func:`~handqp.control.pid_command`) on the state
     kept in one small array.
     """
 
     def __init__(self, gains: PIDGains = SEED_SIM_GAINS) -> None:
         self.gains = gains
-        self._state = np.zeros(move_kernel.PID_SIZE)
+        self._state = np.zeros(PID_SIZE)
         self.reset()
 
     @property
@@ -208,19 +293,19 @@ class CubePID:
     @property
     def k_p(self) -> float:
         """The proportional gain used at the last :meth:`command` (after the cap)."""
-        return min(float(self._state[move_kernel.PID_K_P]), self.gains.k_p_max)
+        return min(float(self._state[PID_K_P]), self.gains.k_p_max)
 
     @property
     def error_sum(self) -> np.ndarray:
         """The accumulated position error sum(e), shape (3,) [m]."""
-        s = move_kernel.PID_ERROR_SUM
+        s = PID_ERROR_SUM
         return self._state[s : s + 3].copy()
 
     def reset(self) -> None:
         """Forget the goal, the integral, the derivative memory and the gain schedule."""
         self._state[:] = 0.0
-        self._state[move_kernel.PID_K_P] = self.gains.k_p
-        self._state[move_kernel.PID_LAST_T] = math.nan
+        self._state[PID_K_P] = self.gains.k_p
+        self._state[PID_LAST_T] = math.nan
 
     def command(
         self,
@@ -245,9 +330,9 @@ class CubePID:
         cube = _as_vector("cube_position", cube_position)
         sub = _as_vector("subgoal", subgoal)
         task_goal = sub if goal is None else _as_vector("goal", goal)
-        return self._command(tips, cube, sub, task_goal, t)
+        return self.law(tips, cube, sub, task_goal, t)
 
-    def _command(
+    def law(
         self,
         tips: np.ndarray,
         cube: np.ndarray,
@@ -255,101 +340,31 @@ class CubePID:
         task_goal: np.ndarray,
         t: float | None,
     ) -> np.ndarray:
-        """:meth:`command` for checked float arrays (the outer loop's path)."""
+        """:meth:`command` for inputs the caller has checked: finite float arrays of
+        shapes (m, 3), (3,), (3,), (3,)."""
         if self.gains.k_d > 0:
             if t is None or not math.isfinite(t):
                 raise InvalidInput("t [s] is required (finite) when k_d > 0")
         else:
             t = 0.0  # unused without a derivative term
         out = np.empty(tips.shape)
-        move_kernel.pid_command(self._gains, self._state, tips, cube, sub, task_goal, t, out)
+        pid_command(self._gains, self._state, tips, cube, sub, task_goal, t, out)
         return out
 
 
 def _gain_array(g: PIDGains) -> np.ndarray:
-    """The gains in :mod:`~handqp.control.move_kernel`'s ``GAIN_*`` layout."""
-    k = move_kernel
-    out = np.zeros(k.GAIN_SIZE)
-    out[k.GAIN_K_P] = g.k_p
-    out[k.GAIN_K_INTO] = g.k_into
-    out[k.GAIN_K_I] = g.k_i
-    out[k.GAIN_K_D] = g.k_d
-    out[k.GAIN_INTEGRAL_WINDOW] = g.integral_window
-    out[k.GAIN_RESET_DISTANCE] = g.reset_distance
-    out[k.GAIN_FACTOR] = g.gain_factor
-    out[k.GAIN_INTERVAL] = g.gain_interval
-    out[k.GAIN_MAX_INCREASES] = g.max_gain_increases
-    out[k.GAIN_K_P_MAX] = g.k_p_max
-    out[k.GAIN_SETTLE_TOLERANCE] = g.settle_tolerance
-    out[k.GAIN_SETTLE_STEPS] = g.settle_steps
+    """The gains in the ``GAIN_*`` layout of :func:`pid_command`."""
+    out = np.zeros(GAIN_SIZE)
+    out[GAIN_K_P] = g.k_p
+    out[GAIN_K_INTO] = g.k_into
+    out[GAIN_K_I] = g.k_i
+    out[GAIN_K_D] = g.k_d
+    out[GAIN_INTEGRAL_WINDOW] = g.integral_window
+    out[GAIN_RESET_DISTANCE] = g.reset_distance
+    out[GAIN_FACTOR] = g.gain_factor
+    out[GAIN_INTERVAL] = g.gain_interval
+    out[GAIN_MAX_INCREASES] = g.max_gain_increases
+    out[GAIN_K_P_MAX] = g.k_p_max
+    out[GAIN_SETTLE_TOLERANCE] = g.settle_tolerance
+    out[GAIN_SETTLE_STEPS] = g.settle_steps
     return out
-
-
-class TipPD:
-    """Fingertip-position PD (with an optional windowed integral) for approach phases.
-
-    .. math::
-
-        F_i = k_p (x_i - p_i) + k_i \\sum (x_i - p_i) - k_d v_i
-
-    Args:
-        gains: the gains and schedule (see the ``SEED_SIM_*_GAINS`` presets).
-    """
-
-    def __init__(self, gains: TipGains) -> None:
-        if not isinstance(gains, TipGains):
-            raise InvalidInput(f"gains must be a TipGains, got {type(gains).__name__}")
-        self.gains = gains
-        # k_p, calls and increases of the gain schedule (move_kernel.schedule_step's)
-        self._schedule = np.zeros(3)
-        self.reset()
-
-    @property
-    def k_p(self) -> float:
-        """The proportional gain used at the last :meth:`command`."""
-        return float(self._schedule[0])
-
-    def reset(self) -> None:
-        """Clear the integral and restart the gain schedule."""
-        self._schedule[:] = (self.gains.k_p, 0.0, 0.0)
-        self._error_sum: np.ndarray | None = None
-
-    def command(
-        self,
-        tip_positions: np.ndarray,
-        targets: np.ndarray,
-        tip_velocities: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """Return F, shape (m, 3), pulling each tip toward its target.
-
-        Args:
-            tip_positions: fingertip positions p_i, shape (m, 3) [m].
-            targets: tip targets x_i, shape (m, 3) [m].
-            tip_velocities: fingertip velocities v_i, shape (m, 3) [m/s]; needed only
-                when ``k_d > 0``.
-        """
-        tips = _as_points("tip_positions", tip_positions)
-        goal = _as_points("targets", targets, tips.shape[0])
-        if tip_velocities is not None and self.gains.k_d > 0:
-            tip_velocities = _as_points("tip_velocities", tip_velocities, tips.shape[0])
-        return self._command(tips, goal, tip_velocities)
-
-    def _command(
-        self, tips: np.ndarray, goal: np.ndarray, tip_velocities: np.ndarray | None
-    ) -> np.ndarray:
-        """:meth:`command` for checked (m, 3) float arrays (the outer loop's fast path)."""
-        g = self.gains
-        move_kernel.schedule_step(
-            self._schedule, g.gain_factor, g.gain_interval, g.max_gain_increases, False
-        )
-        error = goal - tips
-        if self._error_sum is None or self._error_sum.shape != error.shape:
-            self._error_sum = np.zeros_like(error)
-        if g.k_i > 0 and _norm(error[0]) < g.integral_window:
-            self._error_sum += error
-        force = self.k_p * error + g.k_i * self._error_sum
-        if g.k_d > 0:
-            if tip_velocities is None:
-                raise InvalidInput("tip_velocities [m/s] are required when k_d > 0")
-            force -= g.k_d * tip_velocities
-        return force

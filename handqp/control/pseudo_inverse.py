@@ -48,6 +48,7 @@ NOT_POSITIVE_DEFINITE = 2
 INVALID_WORKSPACE = 3
 """Status of :func:`damped_command`: ``work`` is shorter than 2 n^2 + n; nothing written."""
 
+
 def damped_pseudo_inverse_torque(
     jacobian: np.ndarray, forces: np.ndarray, damping: float
 ) -> np.ndarray:

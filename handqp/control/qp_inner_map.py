@@ -31,7 +31,6 @@ through :func:`~handqp.solvers.build_qp.build_qp`.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from time import perf_counter
 
@@ -42,8 +41,8 @@ from handqp.constraints.friction_cone import FrictionCone
 from handqp.constraints.joint_limit import JointLimit
 from handqp.constraints.torque_limit import TorqueLimit
 from handqp.control.command import CartesianCommand
-from handqp.control.inner_map import Status, TorqueResult
-from handqp.control.qp_terms import StepTerms, step_terms
+from handqp.control.inner_map import TorqueResult
+from handqp.control.qp_terms import StepTerms, fallback, solve_problem, step_result, step_terms
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
@@ -178,7 +177,8 @@ class QPInnerMap:
         self.posture_task = PostureTask(q_ref, weight=posture_weight)
         self.wrench_task = ObjectWrenchTask(wrench_weight, object_mass=object_mass)
         self.contact_force_task = ContactForceTask(contact_force_weight)
-        self.extra_tasks = tuple(tasks)
+        self.extra_tasks: tuple[Task, ...] = tuple(tasks)
+        """The tasks added to the defaults."""
         self.torque_limit = TorqueLimit(hand)
         self.joint_limit = JointLimit(
             hand,
@@ -195,7 +195,8 @@ class QPInnerMap:
             f_max=f_max,
             slack_weight=friction_slack_weight,
         )
-        self.extra_constraints = tuple(constraints)
+        self.extra_constraints: tuple[Constraint, ...] = tuple(constraints)
+        """The constraints added to the defaults."""
         if not np.isfinite(contact_damping) or contact_damping < 0:
             raise InvalidInput(f"contact_damping must be finite and >= 0, got {contact_damping}")
         self.contact_damping = float(contact_damping)
@@ -259,70 +260,6 @@ class QPInnerMap:
         """All constraints, in assembly order."""
         return [self.torque_limit, self.joint_limit, self.friction_cone, *self.extra_constraints]
 
-    @property
-    def extra_tasks(self) -> tuple[Task, ...]:
-        """The tasks added to the defaults."""
-        return self._extra_tasks
-
-    @extra_tasks.setter
-    def extra_tasks(self, tasks: Sequence[Task]) -> None:
-        self._extra_tasks = tuple(tasks)
-
-    @property
-    def extra_constraints(self) -> tuple[Constraint, ...]:
-        """The constraints added to the defaults."""
-        return self._extra_constraints
-
-    @extra_constraints.setter
-    def extra_constraints(self, constraints: Sequence[Constraint]) -> None:
-        self._extra_constraints = tuple(constraints)
-
-    def _fallback(self, state: HandState, command: CartesianCommand, reason: str) -> TorqueResult:
-        """The clipped closed form (zero torque if that is not finite)."""
-        from handqp.control.pseudo_inverse import damped_pseudo_inverse_torque
-
-        self.stats["fallbacks"] += 1
-        forces = np.asarray(command.forces, dtype=float)
-        raw = state.h.copy()
-        if forces.shape == self._forces_shape and np.isfinite(forces).all():
-            try:
-                u = damped_pseudo_inverse_torque(state.jacobian, forces, self.damping)
-            except np.linalg.LinAlgError:
-                u = np.zeros(self.hand.nv)
-            if np.isfinite(u).all():
-                raw += u
-        tau = self.hand.clip_torque(raw) if np.isfinite(raw).all() else np.zeros(self.hand.nv)
-        return TorqueResult(
-            tau=tau,
-            status=Status.FALLBACK,
-            clipped=bool(np.any(tau != raw)),
-            fallback=True,
-            detail=reason,
-        )
-
-    def _result(
-        self,
-        state: HandState,
-        command: CartesianCommand,
-        tau: np.ndarray,
-        excess: float,
-        slack: float,
-        joint_slack: float,
-        solve_time: float,
-    ) -> TorqueResult:
-        """The step's result from the clipped torque and the QP's slacks."""
-        if not math.isfinite(excess):
-            return self._fallback(state, command, "non-finite torque")
-        if excess > 1e-9:
-            self.stats["final_clips"] += 1
-            return TorqueResult(tau, Status.CLIPPED, True, False, slack, solve_time)
-        if joint_slack > self.slack_tolerance:
-            return TorqueResult(
-                tau, Status.SLACK, False, False, slack, solve_time,
-                f"the joint-limit rows needed {joint_slack:.3g} N m of slack",
-            )  # fmt: skip
-        return TorqueResult(tau, Status.OK, False, False, slack, solve_time)
-
     def _fused(self) -> bool:
         """Whether the step is the one compiled call of the default solver."""
         return (
@@ -368,7 +305,8 @@ class QPInnerMap:
             solve_time = perf_counter() - start
             status, k, code, iterations, objective, slack, joint_slack, excess = answer
             if status != OK:
-                return self._fallback(
+                return fallback(
+                    self,
                     state,
                     command,
                     "M or a tip's J J^T is not positive definite"
@@ -379,10 +317,10 @@ class QPInnerMap:
             self._last = (x[: nv + m + k + terms.n_slack], code, objective, slack, iterations,
                           solve_time)  # fmt: skip
             if code != GI_OPTIMAL:
-                return self._fallback(state, command, f"{backend.name}: {GI_STATUS[code]}")
-            return self._result(state, command, tau, excess, slack, joint_slack, solve_time)
+                return fallback(self, state, command, f"{backend.name}: {GI_STATUS[code]}")
+            return step_result(self, state, command, tau, excess, slack, joint_slack, solve_time)
         except Exception as err:  # the control loop must never see an exception
-            return self._fallback(state, command, f"{type(err).__name__}: {err}")
+            return fallback(self, state, command, f"{type(err).__name__}: {err}")
 
     def problem(self, state: HandState, command: CartesianCommand) -> QPProblem:
         """The QP of a step at ``state`` for ``command`` (what :meth:`torque` solves).
@@ -423,37 +361,14 @@ class QPInnerMap:
     def last_result(self, result: QPResult | None) -> None:
         self._last = result
 
-    def _solve(self, state: HandState, command: CartesianCommand, problem, u0=None):
-        """Solve ``problem`` with the backend (or take the feasible closed form ``u0``)
-        and clip; the step's result."""
-        from handqp.solvers.qp_step import clip_command
-
-        slack = joint_slack = solve_time = 0.0
-        if u0 is None:
-            self.stats["qp_solves"] += 1
-            start = perf_counter()
-            result = self.backend.solve(problem)
-            solve_time = perf_counter() - start
-            self.last_result = result
-            if not result.found:
-                return self._fallback(state, command, f"{self.backend.name}: {result.status}")
-            u0 = result.x[: result.n_u]
-            slack = result.max_slack
-            block = problem.slack_layout.get("1:JointLimit")
-            if block is not None and block.stop > block.start:
-                joint_slack = float(np.max(result.x[block]))
-        tau = np.empty(self.hand.nv)
-        excess = clip_command(state.h, np.ascontiguousarray(u0), self.hand.tau_max, tau)
-        return self._result(state, command, tau, excess, slack, joint_slack, solve_time)
-
     def _general(self, state: HandState, command: CartesianCommand, forces) -> TorqueResult:
         """The step by :func:`~handqp.solvers.build_qp.build_qp` of every task and
         constraint (hands whose fingers share joints, or ``block_structure=False``)."""
         if not np.isfinite(forces).all():
-            return self._fallback(state, command, "invalid command")
+            return fallback(self, state, command, "invalid command")
         contacts = self.contact_map(state, command) if self.grasp_term else None
         problem = build_qp(state, command, self.tasks, self.constraints, contacts, self.workspace)
-        return self._solve(state, command, problem, self._closed_form(problem))
+        return solve_problem(self, state, command, problem)
 
     def _assembled(
         self, state: HandState, command: CartesianCommand, forces, terms: StepTerms
@@ -461,24 +376,8 @@ class QPInnerMap:
         """The step by the default kernels and the backend's solve (another backend, or
         ``closed_form_first``)."""
         if not np.isfinite(forces).all():
-            return self._fallback(state, command, "invalid command")
-        problem = terms.problem(self, state, forces)
-        return self._solve(state, command, problem, self._closed_form(problem))
-
-    def _closed_form(self, problem) -> np.ndarray | None:
-        """With ``closed_form_first``, the unconstrained minimiser when it meets every
-        row and bound with zero slack (it is then the QP's optimum), else None."""
-        if not self.closed_form_first:
-            return None
-        nv = problem.n_u
-        u0 = np.linalg.solve(problem.P[:nv, :nv], -problem.q[:nv])
-        feasible = (
-            np.isfinite(u0).all()
-            and not (u0 < problem.lb[:nv]).any()
-            and not (u0 > problem.ub[:nv]).any()
-            and not (problem.G[:, :nv] @ u0 > problem.h).any()
-        )
-        return u0 if feasible else None
+            return fallback(self, state, command, "invalid command")
+        return solve_problem(self, state, command, terms.problem(self, state, forces))
 
     def contact_map(self, state: HandState, command: CartesianCommand):
         """The contact map of the fingers in contact while a grasp is held, else None

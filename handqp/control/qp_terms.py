@@ -4,13 +4,23 @@ set (computed by their class methods, then added to the default QP)."""
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from handqp.control.inner_map import Status, TorqueResult
 from handqp.errors import InvalidInput
+from handqp.solvers.build_qp import active_rows
 from handqp.solvers.qp_problem import QPProblem
-from handqp.solvers.qp_step import NOT_POSITIVE_DEFINITE, OK, add_terms, assemble_into, qp_shape
+from handqp.solvers.qp_step import (
+    NOT_POSITIVE_DEFINITE,
+    OK,
+    add_terms,
+    assemble_into,
+    clip_command,
+    qp_shape,
+)
 from handqp.tasks.contact_map import ContactMap
 
 if TYPE_CHECKING:
@@ -18,7 +28,16 @@ if TYPE_CHECKING:
     from handqp.control.qp_inner_map import QPInnerMap
     from handqp.hand_state import HandState
 
-__all__ = ["StepTerms", "contact_fingers", "contact_map", "step_terms"]
+__all__ = [
+    "StepTerms",
+    "fallback",
+    "closed_form",
+    "contact_fingers",
+    "contact_map",
+    "solve_problem",
+    "step_result",
+    "step_terms",
+]
 
 
 class StepTerms(NamedTuple):
@@ -149,12 +168,7 @@ def step_terms(qp: QPInnerMap, state: HandState, command: CartesianCommand) -> S
     rows_G, rows_h, rows_slack, weights = [], [], [], []
     lb, ub = np.full(nv, -np.inf), np.full(nv, np.inf)
     layout = {}
-    for index, constraint in enumerate(constraints):
-        if not constraint.is_active(command, contacts):
-            continue
-        lin = constraint.compute(state, command, contacts)
-        if lin.G.shape != (lin.n_rows, nv):
-            raise InvalidInput(f"{constraint!r}: G has shape {lin.G.shape}, expected (r, {nv})")
+    for index, constraint, lin in active_rows(constraints, state, command, contacts):
         rows_G.append(lin.G)
         rows_h.append(lin.h)
         if lin.slack_index is None:
@@ -176,3 +190,94 @@ def step_terms(qp: QPInnerMap, state: HandState, command: CartesianCommand) -> S
     return StepTerms(
         normals, qp._zeros if torque is None else torque, error, extra, len(weights), layout
     )
+
+
+def closed_form(problem: QPProblem) -> np.ndarray | None:
+    """The unconstrained minimiser of ``problem``'s u block when it meets every row and
+    bound with zero slack (it is then the QP's optimum), else None."""
+    nv = problem.n_u
+    u0 = np.linalg.solve(problem.P[:nv, :nv], -problem.q[:nv])
+    feasible = (
+        np.isfinite(u0).all()
+        and not (u0 < problem.lb[:nv]).any()
+        and not (u0 > problem.ub[:nv]).any()
+        and not (problem.G[:, :nv] @ u0 > problem.h).any()
+    )
+    return u0 if feasible else None
+
+
+def solve_problem(
+    qp: QPInnerMap, state: HandState, command: CartesianCommand, problem: QPProblem
+) -> TorqueResult:
+    """A step of ``qp`` by its backend's solve of ``problem`` (or the feasible closed
+    form, with ``closed_form_first``), clipped."""
+    from time import perf_counter
+
+    u = closed_form(problem) if qp.closed_form_first else None
+    slack = joint_slack = solve_time = 0.0
+    if u is None:
+        qp.stats["qp_solves"] += 1
+        start = perf_counter()
+        result = qp.backend.solve(problem)
+        solve_time = perf_counter() - start
+        qp.last_result = result
+        if not result.found:
+            return fallback(qp, state, command, f"{qp.backend.name}: {result.status}")
+        u = result.x[: result.n_u]
+        slack = result.max_slack
+        block = problem.slack_layout.get("1:JointLimit")
+        if block is not None and block.stop > block.start:
+            joint_slack = float(np.max(result.x[block]))
+    tau = np.empty(qp.hand.nv)
+    excess = clip_command(state.h, np.ascontiguousarray(u), qp.hand.tau_max, tau)
+    return step_result(qp, state, command, tau, excess, slack, joint_slack, solve_time)
+
+
+def fallback(
+    qp: QPInnerMap, state: HandState, command: CartesianCommand, reason: str
+) -> TorqueResult:
+    """The clipped closed form (zero torque if that is not finite)."""
+    from handqp.control.pseudo_inverse import damped_pseudo_inverse_torque
+
+    qp.stats["fallbacks"] += 1
+    forces = np.asarray(command.forces, dtype=float)
+    raw = state.h.copy()
+    if forces.shape == qp._forces_shape and np.isfinite(forces).all():
+        try:
+            u = damped_pseudo_inverse_torque(state.jacobian, forces, qp.damping)
+        except np.linalg.LinAlgError:
+            u = np.zeros(qp.hand.nv)
+        if np.isfinite(u).all():
+            raw += u
+    tau = qp.hand.clip_torque(raw) if np.isfinite(raw).all() else np.zeros(qp.hand.nv)
+    return TorqueResult(
+        tau=tau,
+        status=Status.FALLBACK,
+        clipped=bool(np.any(tau != raw)),
+        fallback=True,
+        detail=reason,
+    )
+
+
+def step_result(
+    qp: QPInnerMap,
+    state: HandState,
+    command: CartesianCommand,
+    tau: np.ndarray,
+    excess: float,
+    slack: float,
+    joint_slack: float,
+    solve_time: float,
+) -> TorqueResult:
+    """The step's result from the clipped torque and the QP's slacks."""
+    if not math.isfinite(excess):
+        return fallback(qp, state, command, "non-finite torque")
+    if excess > 1e-9:
+        qp.stats["final_clips"] += 1
+        return TorqueResult(tau, Status.CLIPPED, True, False, slack, solve_time)
+    if joint_slack > qp.slack_tolerance:
+        return TorqueResult(
+            tau, Status.SLACK, False, False, slack, solve_time,
+            f"the joint-limit rows needed {joint_slack:.3g} N m of slack",
+        )  # fmt: skip
+    return TorqueResult(tau, Status.OK, False, False, slack, solve_time)

@@ -33,8 +33,8 @@ from enum import Enum
 
 import numpy as np
 
+from handqp.control.drop_check import carry_grasp, grasp_matches
 from handqp.control.grasps import Grasp, GraspTargets, rotation_from_quaternion
-from handqp.control.move_kernel import carry_grasp, grasp_matches
 from handqp.control.vectors import norm as _norm
 from handqp.errors import InvalidInput
 
@@ -284,9 +284,9 @@ class GraspStateMachine:
             raise InvalidInput(f"cube_position must be finite, shape (3,) [m], got {cube!r}")
         rotation = rotation_from_quaternion(cube_orientation)
         forces = np.zeros((m, 3)) if tip_forces is None else _points("tip_forces", tip_forces, m)
-        return self._update(float(t), tips, cube, cube_orientation, rotation, forces)
+        return self.advance(float(t), tips, cube, cube_orientation, rotation, forces)
 
-    def _update(
+    def advance(
         self,
         t: float,
         tips: np.ndarray,
@@ -295,9 +295,10 @@ class GraspStateMachine:
         rotation: np.ndarray,
         forces: np.ndarray,
     ) -> Phase:
-        """:meth:`update` for checked float inputs: ``rotation`` is the cube's (3, 3)
-        rotation matrix (cube to world) of ``cube_orientation``, ``forces`` an (m, 3)
-        array."""
+        """:meth:`update` for inputs the caller has checked: ``t`` finite [s], ``tips``
+        and ``forces`` finite (m, 3) float arrays, ``cube`` a finite (3,) float array,
+        ``rotation`` the (3, 3) rotation (cube to world) of the unit quaternion
+        ``cube_orientation``."""
         cfg = self.config
         if self._phase_start is None:
             self._phase_start = t
@@ -346,19 +347,6 @@ class GraspStateMachine:
 
         self._refresh_targets(cube, rotation, targets, carried)
         return self._phase
-
-    def _held_step(self, held: bool, carried: np.ndarray) -> None:
-        """:meth:`_update` of a MoveToGoal step that stays in MoveToGoal, whose drop
-        check (``held``) and carried grasp ((3 m, 3): tips, contact points, normals) the
-        outer loop computed in one compiled call
-        (:func:`~handqp.control.move_kernel.move_step`)."""
-        self._changed = False
-        self._drop_failures = 0 if held else self._drop_failures + 1
-        m = self.n_fingers
-        self._targets = None
-        self._tip_targets = None
-        self._contact_points = carried[m : 2 * m]
-        self._contact_normals = carried[2 * m :]
 
     def _active_grasp_targets(self, cube: np.ndarray, rotation: np.ndarray) -> GraspTargets:
         assert self._active_grasp is not None

@@ -2,7 +2,8 @@
 
 ``np.linalg.norm`` costs several microseconds of Python overhead on a 3-vector, more
 than the arithmetic; the outer loop calls it a few times per 1 kHz step. These give
-the same floats bit for bit with less overhead.
+the same floats bit for bit with less overhead; :func:`distance3` and
+:func:`moved_from` are their compiled forms for the compiled laws.
 """
 
 from __future__ import annotations
@@ -11,7 +12,9 @@ import math
 
 import numpy as np
 
-__all__ = ["moved", "norm"]
+from handqp.compiled import kernel
+
+__all__ = ["distance3", "moved", "moved_from", "norm"]
 
 
 def norm(x: np.ndarray) -> float:
@@ -28,3 +31,20 @@ def moved(a: np.ndarray, b: np.ndarray, distance: float) -> bool:
     fraction of the array subtraction and norm.
     """
     return a.tolist() != b.tolist() and norm(a - b) > distance
+
+
+@kernel
+def distance3(a: np.ndarray, b: np.ndarray) -> float:
+    """||a - b|| of two 3-vectors."""
+    dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@kernel
+def moved_from(goal: np.ndarray, state: np.ndarray, offset: int, distance: float) -> bool:
+    """The goal differs from the one stored at ``state[offset:offset + 3]`` by more
+    than ``distance``."""
+    s = state[offset : offset + 3]
+    if goal[0] == s[0] and goal[1] == s[1] and goal[2] == s[2]:
+        return False
+    return distance3(goal, s) > distance

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["QPWorkspace", "add_slack", "build_qp"]
+__all__ = ["QPWorkspace", "active_rows", "add_slack", "build_qp"]
 
 
 @kernel
@@ -76,6 +76,29 @@ class QPWorkspace:
         return buffers
 
 
+def active_rows(
+    constraints: Sequence[Constraint],
+    state: HandState,
+    command: object,
+    contacts: ContactMap | None,
+) -> list[tuple[int, Constraint, LinearConstraint]]:
+    """(index, constraint, its rows) of the active constraints, in order.
+
+    Raises:
+        InvalidInput: a constraint's G is not (r, nv).
+    """
+    nv = state.q.shape[0]
+    active = []
+    for index, constraint in enumerate(constraints):
+        if not constraint.is_active(command, contacts):
+            continue
+        lin = constraint.compute(state, command, contacts)
+        if lin.G.shape != (lin.n_rows, nv):
+            raise InvalidInput(f"{constraint!r}: G has shape {lin.G.shape}, expected (r, {nv})")
+        active.append((index, constraint, lin))
+    return active
+
+
 def build_qp(
     state: HandState,
     command: object,
@@ -101,12 +124,7 @@ def build_qp(
     rows: list[tuple[str, LinearConstraint, Constraint]] = []
     n_slack = 0
     n_rows = 0
-    for index, constraint in enumerate(constraints):
-        if not constraint.is_active(command, contacts):
-            continue
-        lin = constraint.compute(state, command, contacts)
-        if lin.G.shape != (lin.n_rows, nv):
-            raise InvalidInput(f"{constraint!r}: G has shape {lin.G.shape}, expected (r, {nv})")
+    for index, constraint, lin in active_rows(constraints, state, command, contacts):
         name = f"{index}:{type(constraint).__name__}"
         rows.append((name, lin, constraint))
         n_rows += lin.n_rows

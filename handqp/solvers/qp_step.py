@@ -185,82 +185,6 @@ def clip_command(bias: np.ndarray, u: np.ndarray, tau_max: np.ndarray, tau: np.n
 
 
 @kernel
-def solve_step(
-    J, M, bias, q, dq, forces, normals, external_torque, posture_error,
-    tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
-    c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
-    face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
-    contact_damping, singular_threshold, singular_damping,
-    tol, max_iter, x, tau,
-) -> tuple:  # fmt: skip
-    """One QP step: :func:`assemble` (with the fingers in contact found from
-    ``normals``, (m, 3), or none when it has no rows), the solve and the clipped
-    command, in one call.
-
-    Args:
-        as :func:`assemble` (but ``fingers``); tol, max_iter: the solver's settings;
-        x: (nv + 2 m,), the solution written into its first n entries; tau: (nv,), the
-        torque clip(h + u) written.
-
-    Returns:
-        (status, k, solver status, iterations, objective, largest slack, largest
-        joint-limit slack, excess): status OK, NOT_POSITIVE_DEFINITE or
-        NOT_FINITE_INPUT; k the contacts (n = nv + m + k); then as
-        :func:`~handqp.solvers.goldfarb_idnani.solve_dense`; the slacks; the excess
-        max(|h + u| - tau_max) [N m] (the figures after k are 0 and NaN unless OK).
-    """
-    nv = q.shape[0]
-    m = forces.shape[0]
-    total = 0.0
-    for i in range(m):
-        total += forces[i, 0] + forces[i, 1] + forces[i, 2]
-    for j in range(nv):
-        total += external_torque[j] + posture_error[j]
-    if not np.isfinite(total):
-        return NOT_FINITE_INPUT, 0, 0, 0, np.nan, np.nan, np.nan, np.nan
-    fingers = contact_fingers(normals)
-    k = fingers.shape[0]
-    n_faces = face_cos.shape[0]
-    n, r = qp_shape(nv, m, k, n_faces)
-    P = np.empty((n, n))
-    qv = np.empty(n)
-    G = np.empty((r, n))
-    h = np.empty(r)
-    lb = np.empty(n)
-    ub = np.empty(n)
-    status = assemble(
-        J, M, bias, q, dq, forces, normals, fingers, external_torque, posture_error,
-        tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
-        c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
-        face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
-        contact_damping, singular_threshold, singular_damping,
-        P, qv, G, h, lb, ub,
-    )  # fmt: skip
-    if status != OK:
-        return status, k, 0, 0, np.nan, np.nan, np.nan, np.nan
-    if block_diagonal(M, joint_finger):  # one QP per finger
-        n_work, n_iwork = separable_size(nv, n_faces + 2)
-        solved, iterations, objective = solve_separable(
-            P, qv, G, h, lb, ub, x[:n], joint_finger, fingers, m, n_faces + 2,
-            np.empty(n_work), np.empty(n_iwork, dtype=np.int64), tol, max_iter,
-        )  # fmt: skip
-    else:
-        n_work, n_iwork = solver_workspace_size(n, r)
-        solved, iterations, objective = solve_dense(
-            P, qv, G, h, lb, ub, x[:n], np.empty(n_work), np.empty(n_iwork, dtype=np.int64),
-            tol, max_iter,
-        )  # fmt: skip
-    joint_slack = 0.0
-    for a in range(nv, nv + m):
-        joint_slack = max(joint_slack, x[a])
-    slack = joint_slack
-    for a in range(nv + m, n):
-        slack = max(slack, x[a])
-    excess = clip_command(bias, x, tau_max, tau)
-    return OK, k, solved, iterations, objective, slack, joint_slack, excess
-
-
-@kernel
 def add_terms(
     H, c, G_x, h_x, slack_x, slack_weights, lb_x, ub_x, nv, n0, r0, P, qv, G, h, lb, ub
 ) -> None:  # fmt: skip
@@ -285,19 +209,17 @@ def add_terms(
 
 
 @kernel
-def solve_step_with_terms(
+def _step(
     J, M, bias, q, dq, forces, normals, external_torque, posture_error,
     tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
     c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
     face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
     contact_damping, singular_threshold, singular_damping,
-    H, c, G_x, h_x, slack_x, slack_weights, lb_x, ub_x,
+    H, c, G_x, h_x, slack_x, slack_weights, lb_x, ub_x, with_terms,
     tol, max_iter, x, tau,
 ) -> tuple:  # fmt: skip
-    """:func:`solve_step` with terms added by :func:`add_terms` (H (nv, nv), c (nv,),
-    G_x (r_x, nv), h_x, slack_x (r_x,) ints, slack_weights (s,), lb_x, ub_x (nv,)), solved
-    whole (the terms may couple the fingers). ``x`` has nv + 2 m + s entries; the
-    slacks of the terms follow the default QP's; returns as :func:`solve_step`."""
+    """:func:`solve_step_with_terms`, or :func:`solve_step` when ``with_terms`` is
+    False (the term arrays are then not read)."""
     nv = q.shape[0]
     m = forces.shape[0]
     total = 0.0
@@ -309,9 +231,12 @@ def solve_step_with_terms(
         return NOT_FINITE_INPUT, 0, 0, 0, np.nan, np.nan, np.nan, np.nan
     fingers = contact_fingers(normals)
     k = fingers.shape[0]
-    n0, r0 = qp_shape(nv, m, k, face_cos.shape[0])
-    n = n0 + slack_weights.shape[0]
-    r = r0 + h_x.shape[0]
+    n_faces = face_cos.shape[0]
+    n, r = qp_shape(nv, m, k, n_faces)
+    n0, r0 = n, r
+    if with_terms:
+        n += slack_weights.shape[0]
+        r += h_x.shape[0]
     P = np.empty((n, n))
     qv = np.empty(n)
     G = np.empty((r, n))
@@ -328,12 +253,22 @@ def solve_step_with_terms(
     )  # fmt: skip
     if status != OK:
         return status, k, 0, 0, np.nan, np.nan, np.nan, np.nan
-    add_terms(H, c, G_x, h_x, slack_x, slack_weights, lb_x, ub_x, nv, n0, r0, P, qv, G, h, lb, ub)
-    n_work, n_iwork = solver_workspace_size(n, r)
-    solved, iterations, objective = solve_dense(
-        P, qv, G, h, lb, ub, x[:n], np.empty(n_work), np.empty(n_iwork, dtype=np.int64),
-        tol, max_iter,
-    )  # fmt: skip
+    if with_terms:
+        add_terms(
+            H, c, G_x, h_x, slack_x, slack_weights, lb_x, ub_x, nv, n0, r0, P, qv, G, h, lb, ub
+        )
+    if not with_terms and block_diagonal(M, joint_finger):  # one QP per finger
+        n_work, n_iwork = separable_size(nv, n_faces + 2)
+        solved, iterations, objective = solve_separable(
+            P, qv, G, h, lb, ub, x[:n], joint_finger, fingers, m, n_faces + 2,
+            np.empty(n_work), np.empty(n_iwork, dtype=np.int64), tol, max_iter,
+        )  # fmt: skip
+    else:  # the terms may couple the fingers: one QP
+        n_work, n_iwork = solver_workspace_size(n, r)
+        solved, iterations, objective = solve_dense(
+            P, qv, G, h, lb, ub, x[:n], np.empty(n_work), np.empty(n_iwork, dtype=np.int64),
+            tol, max_iter,
+        )  # fmt: skip
     joint_slack = 0.0
     for a in range(nv, nv + m):
         joint_slack = max(joint_slack, x[a])
@@ -342,6 +277,69 @@ def solve_step_with_terms(
         slack = max(slack, x[a])
     excess = clip_command(bias, x, tau_max, tau)
     return OK, k, solved, iterations, objective, slack, joint_slack, excess
+
+
+@kernel
+def solve_step(
+    J, M, bias, q, dq, forces, normals, external_torque, posture_error,
+    tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
+    c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
+    face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
+    contact_damping, singular_threshold, singular_damping,
+    tol, max_iter, x, tau,
+) -> tuple:  # fmt: skip
+    """One QP step: :func:`assemble` (with the fingers in contact found from
+    ``normals``, (m, 3), or none when it has no rows), the solve and the clipped
+    command, in one call.
+
+    Args:
+        as :func:`assemble` (but ``fingers``); tol, max_iter: the solver's settings;
+        x: (nv + 2 m,), the solution written into its first n entries; tau: (nv,), the
+        torque clip(h + u) written.
+
+    Returns:
+        (status, k, solver status, iterations, objective, largest slack, largest
+        joint-limit slack, excess): status OK, NOT_POSITIVE_DEFINITE or
+        NOT_FINITE_INPUT; k the contacts (n = nv + m + k); then as
+        :func:`~handqp.solvers.goldfarb_idnani.solve_dense`; the slacks; the excess
+        max(|h + u| - tau_max) [N m] (the figures after k are 0 and NaN unless OK).
+    """
+    none2 = np.empty((0, 0))
+    none1 = np.empty(0)
+    return _step(
+        J, M, bias, q, dq, forces, normals, external_torque, posture_error,
+        tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
+        c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
+        face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
+        contact_damping, singular_threshold, singular_damping,
+        none2, none1, none2, none1, np.empty(0, dtype=np.int64), none1, none1, none1, False,
+        tol, max_iter, x, tau,
+    )  # fmt: skip
+
+
+@kernel
+def solve_step_with_terms(
+    J, M, bias, q, dq, forces, normals, external_torque, posture_error,
+    tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
+    c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
+    face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
+    contact_damping, singular_threshold, singular_damping,
+    H, c, G_x, h_x, slack_x, slack_weights, lb_x, ub_x,
+    tol, max_iter, x, tau,
+) -> tuple:  # fmt: skip
+    """:func:`solve_step` with terms added by :func:`add_terms` (H (nv, nv), c (nv,),
+    G_x (r_x, nv), h_x, slack_x (r_x,) ints, slack_weights (s,), lb_x, ub_x (nv,)), solved
+    whole (the terms may couple the fingers). ``x`` has nv + 2 m + s entries; the
+    slacks of the terms follow the default QP's; returns as :func:`solve_step`."""
+    return _step(
+        J, M, bias, q, dq, forces, normals, external_torque, posture_error,
+        tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
+        c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
+        face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
+        contact_damping, singular_threshold, singular_damping,
+        H, c, G_x, h_x, slack_x, slack_weights, lb_x, ub_x, True,
+        tol, max_iter, x, tau,
+    )  # fmt: skip
 
 
 @kernel

@@ -1,11 +1,13 @@
-"""The compiled MoveToGoal arithmetic against the numpy formulas it replaces."""
+"""The compiled laws of the outer loop (rotation, drop check, sub-goals, PID) against
+their numpy formulas."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from handqp.control import move_kernel as mk
+from handqp.control.drop_check import carry_grasp, grasp_matches
+from handqp.control.grasps import quaternion_rotation
 from handqp.control.interpolation import LinearInterpolation, MovingSubgoal, NoInterpolation
 from handqp.control.pid import CubePID, PIDGains
 from handqp.errors import InvalidInput
@@ -29,12 +31,12 @@ def test_quaternion_rotation_is_the_formula_and_refuses_zero():
     out = np.empty((3, 3))
     for _ in range(200):
         q = rng.normal(size=4) * 10 ** rng.uniform(-3, 2)
-        assert mk.quaternion_rotation(q, out)
+        assert quaternion_rotation(q, out)
         np.testing.assert_allclose(out, _rotation_numpy(q), rtol=0, atol=1e-15)
         np.testing.assert_allclose(out @ out.T, np.eye(3), atol=1e-14)
     out[:] = 7.0
-    assert not mk.quaternion_rotation(np.zeros(4), out)
-    assert not mk.quaternion_rotation(np.full(4, np.nan), out)
+    assert not quaternion_rotation(np.zeros(4), out)
+    assert not quaternion_rotation(np.full(4, np.nan), out)
     assert np.all(out == 7.0)  # nothing written
 
 
@@ -45,7 +47,7 @@ def test_carry_grasp_moves_points_and_rotates_normals():
     cube = rng.normal(size=3)
     rotation = _rotation_numpy(rng.normal(size=4))
     out = np.empty_like(local)
-    mk.carry_grasp(local, cube, rotation, out)
+    carry_grasp(local, cube, rotation, out)
     want = local @ rotation.T
     want[: 2 * m] += cube
     np.testing.assert_allclose(out, want, rtol=0, atol=1e-15)
@@ -60,7 +62,7 @@ def test_grasp_matches_is_the_drop_check(m):
         tips = expected + rng.normal(scale=0.04, size=(m, 3))
         centroid = np.linalg.norm(expected.mean(axis=0) - tips.mean(axis=0))
         want = centroid < 0.03 and np.linalg.norm(expected - tips) < 0.08
-        got = mk.grasp_matches(tips, expected, 0.03, 0.08)
+        got = grasp_matches(tips, expected, 0.03, 0.08)
         assert got == want
         agree += want
     assert 0 < agree < 400  # both answers occur
@@ -91,111 +93,6 @@ def _held_inputs(rng: np.random.Generator, m: int = 3):
     carried = local @ rotation.T
     tips = carried[:m] + cube + rng.normal(scale=0.001, size=(m, 3))
     return cube, quaternion, local, tips
-
-
-def _move_step(pid, interpolator, cube, quaternion, local, tips, goal, failures_left, t=0.5):
-    m = tips.shape[0]
-    outputs = (np.empty((3, 3)), np.empty((3 * m, 3)), np.empty(3), np.empty((m, 3)))
-    answer = mk.move_step(
-        t,
-        tips,
-        cube,
-        quaternion,
-        np.zeros((m, 3)),
-        np.zeros(9),
-        goal,
-        local,
-        0.07,
-        0.10,
-        failures_left,
-        interpolator._kind,
-        interpolator._params,
-        interpolator._state,
-        interpolator._points,
-        pid._gains,
-        pid._state,
-        *outputs,
-    )
-    return answer, outputs
-
-
-def test_move_step_is_its_parts_in_order():
-    rng = np.random.default_rng(RNG_SEED)
-    goal = np.array([0.05, 0.02, 0.09])
-    fused = (CubePID(PIDGains(k_d=0.01)), LinearInterpolation())
-    parts = (CubePID(PIDGains(k_d=0.01)), LinearInterpolation())
-    for k in range(50):
-        cube, quaternion, local, tips = _held_inputs(rng)
-        answer, (rotation, carried, subgoal, forces) = _move_step(
-            *fused, cube, quaternion, local, tips, goal, 5, t=0.001 * k
-        )
-        assert answer == mk.MOVE_HELD
-        np.testing.assert_allclose(rotation, _rotation_numpy(quaternion), atol=1e-15)
-        sub = parts[1].subgoal(cube, goal)
-        assert np.array_equal(subgoal, sub)
-        assert np.array_equal(forces, parts[0].command(tips, cube, sub, goal, 0.001 * k))
-        want = local @ rotation.T
-        want[:6] += cube
-        np.testing.assert_allclose(carried, want, atol=1e-15)
-
-
-def test_move_step_drop_and_bad_input_leave_the_state_alone():
-    rng = np.random.default_rng(RNG_SEED)
-    goal = np.array([0.05, 0.02, 0.09])
-    pid, interpolator = CubePID(), LinearInterpolation()
-    cube, quaternion, local, tips = _held_inputs(rng)
-    assert _move_step(pid, interpolator, cube, quaternion, local, tips, goal, 5)[0] == 0
-    pid_state, sub_state = pid._state.copy(), interpolator._state.copy()
-    far = tips + 0.2  # the centroid 35 cm away: the check fails
-    assert _move_step(pid, interpolator, cube, quaternion, local, far, goal, 2)[0] == (
-        mk.MOVE_MISMATCH
-    )
-    assert not np.array_equal(pid._state, pid_state)  # a mismatch still commands
-    pid_state, sub_state = pid._state.copy(), interpolator._state.copy()
-    assert _move_step(pid, interpolator, cube, quaternion, local, far, goal, 1)[0] == mk.MOVE_DROP
-    bad = tips.copy()
-    bad[1, 2] = np.nan
-    assert _move_step(pid, interpolator, cube, quaternion, local, bad, goal, 5)[0] == (
-        mk.MOVE_SLOW_PATH
-    )
-    zero = np.zeros(4)
-    assert _move_step(pid, interpolator, cube, zero, local, tips, goal, 5)[0] == (
-        mk.MOVE_SLOW_PATH
-    )
-    assert np.array_equal(pid._state, pid_state, equal_nan=True)
-    assert np.array_equal(interpolator._state, sub_state)
-
-
-def test_no_compilation_inside_the_control_loop():
-    # OuterLoop's construction loads every compiled entry point with the argument types
-    # the loop passes: a held episode afterwards adds no specialisation (a compile in
-    # the loop would stall it for seconds on a fresh installation)
-    import handqp
-    from handqp.control.controller import make_controller
-    from handqp.rrc import sample_trajectory
-    from handqp.sim import Simulator, run_episode
-
-    entry_points = [
-        mk.move_step,
-        mk.subgoal_step,
-        mk.pid_command,
-        mk.schedule_step,
-        mk.quaternion_rotation,
-        mk.carry_grasp,
-        mk.grasp_matches,
-    ]
-    hand = handqp.trifingerpro()
-    controllers = [
-        make_controller(hand, interpolation=name, grasp=grasp)
-        for name, grasp in (("linear", "triangle"), ("moving", "chuck"), ("none", "triangle"))
-    ]
-    before = [len(f.signatures) for f in entry_points]
-    for controller in controllers:
-        result = run_episode(
-            Simulator(hand), controller, sample_trajectory(np.random.default_rng(1)), 3000
-        )
-        assert result.info["phase"] == "move_to_goal"
-    assert [len(f.signatures) for f in entry_points] == before
 
 
 def test_parameters_set_after_construction_reach_the_compiled_law():
