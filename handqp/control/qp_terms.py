@@ -156,17 +156,29 @@ def step_terms(qp: QPInnerMap, state: HandState, command: CartesianCommand) -> S
         or qp.contact_force_task.weight > 0
     ):
         return StepTerms(normals, qp._zeros if torque is None else torque, error)
-    others = [qp.wrench_task, qp.contact_force_task, *qp.extra_tasks]
+    tasks = [t for t in (qp.wrench_task, qp.contact_force_task, *qp.extra_tasks) if t.weight > 0]
     contacts = contact_map(qp, state, command)
     nv = state.q.shape[0]
-    H, c = np.zeros((nv, nv)), np.zeros(nv)
-    for task in others:
+    H = c = None
+    for task in tasks:
         if task.is_active(command, contacts):
             objective = task.compute_objective(state, command, contacts)
-            H += objective.H
-            c += objective.c
+            if H is None:
+                H, c = objective.H, objective.c
+            else:
+                H, c = H + objective.H, c + objective.c
+    if H is None:
+        H, c = np.zeros((nv, nv)), qp._zeros
+    no_rows, no_bounds = np.zeros((0, nv)), (np.full(nv, -np.inf), np.full(nv, np.inf))
+    torque = qp._zeros if torque is None else torque
+    H = np.ascontiguousarray(H, dtype=float)
+    c = np.ascontiguousarray(c, dtype=float)
+    if not constraints:
+        empty = np.zeros(0)
+        extra = (H, c, no_rows, empty, np.zeros(0, dtype=np.int64), empty, *no_bounds)
+        return StepTerms(normals, torque, error, extra, 0, {})
     rows_G, rows_h, rows_slack, weights = [], [], [], []
-    lb, ub = np.full(nv, -np.inf), np.full(nv, np.inf)
+    lb, ub = no_bounds
     layout = {}
     for index, constraint, lin in active_rows(constraints, state, command, contacts):
         rows_G.append(lin.G)
@@ -183,13 +195,11 @@ def step_terms(qp: QPInnerMap, state: HandState, command: CartesianCommand) -> S
             np.maximum(lb, lin.lb, out=lb)
         if lin.ub is not None:
             np.minimum(ub, lin.ub, out=ub)
-    G = np.vstack(rows_G) if rows_G else np.zeros((0, nv))
+    G = np.vstack(rows_G) if rows_G else no_rows
     h = np.concatenate(rows_h) if rows_h else np.zeros(0)
     slack = np.concatenate(rows_slack) if rows_slack else np.zeros(0, dtype=np.int64)
     extra = (H, c, np.ascontiguousarray(G), h, slack, np.array(weights, dtype=float), lb, ub)
-    return StepTerms(
-        normals, qp._zeros if torque is None else torque, error, extra, len(weights), layout
-    )
+    return StepTerms(normals, torque, error, extra, len(weights), layout)
 
 
 def closed_form(problem: QPProblem) -> np.ndarray | None:
