@@ -131,10 +131,14 @@ def contact_map(qp: QPInnerMap, state: HandState, command: CartesianCommand) -> 
         points = np.asarray(command.contact_points, dtype=float)[fingers]
     else:
         points = state.tip_positions[fingers]
-    return ContactMap.from_state(
-        state, qp.hand.finger_joints, fingers, points=points, normals=rows,
-        damping=qp.contact_damping,
-    )  # fmt: skip
+    joints = [qp.hand.finger_joints[i] for i in fingers]
+
+    def matrix() -> np.ndarray:
+        return ContactMap.from_state(
+            state, qp.hand.finger_joints, fingers, damping=qp.contact_damping
+        ).matrix
+
+    return ContactMap(matrix, fingers, joints, points=points, normals=rows)
 
 
 def step_terms(qp: QPInnerMap, state: HandState, command: CartesianCommand) -> StepTerms:

@@ -257,13 +257,16 @@ def _step(
         add_terms(
             H, c, G_x, h_x, slack_x, slack_weights, lb_x, ub_x, nv, n0, r0, P, qv, G, h, lb, ub
         )
-    if not with_terms and block_diagonal(M, joint_finger):  # one QP per finger
+    separable = block_diagonal(M, joint_finger)
+    if with_terms:  # the terms keep it separable if they add objective blocks per finger only
+        separable = separable and h_x.shape[0] == 0 and block_diagonal(H, joint_finger)
+    if separable:  # one QP per finger
         n_work, n_iwork = separable_size(nv, n_faces + 2)
         solved, iterations, objective = solve_separable(
             P, qv, G, h, lb, ub, x[:n], joint_finger, fingers, m, n_faces + 2,
             np.empty(n_work), np.empty(n_iwork, dtype=np.int64), tol, max_iter,
         )  # fmt: skip
-    else:  # the terms may couple the fingers: one QP
+    else:  # M or the terms couple the fingers: one QP
         n_work, n_iwork = solver_workspace_size(n, r)
         solved, iterations, objective = solve_dense(
             P, qv, G, h, lb, ub, x[:n], np.empty(n_work), np.empty(n_iwork, dtype=np.int64),
@@ -328,9 +331,11 @@ def solve_step_with_terms(
     tol, max_iter, x, tau,
 ) -> tuple:  # fmt: skip
     """:func:`solve_step` with terms added by :func:`add_terms` (H (nv, nv), c (nv,),
-    G_x (r_x, nv), h_x, slack_x (r_x,) ints, slack_weights (s,), lb_x, ub_x (nv,)), solved
-    whole (the terms may couple the fingers). ``x`` has nv + 2 m + s entries; the
-    slacks of the terms follow the default QP's; returns as :func:`solve_step`."""
+    G_x (r_x, nv), h_x, slack_x (r_x,) ints, slack_weights (s,), lb_x, ub_x (nv,)).
+    ``x`` has nv + 2 m + s entries; the
+    slacks of the terms follow the default QP's; returns as :func:`solve_step`. Solved
+    finger by finger when the terms add no row and H is block diagonal by finger, else
+    whole."""
     return _step(
         J, M, bias, q, dq, forces, normals, external_torque, posture_error,
         tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,

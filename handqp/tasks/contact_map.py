@@ -28,7 +28,7 @@ forces share one ContactMap per step.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -143,7 +143,9 @@ class ContactMap:
     """The linear map f = D u from the torque offset u [N m] to the contact tip forces f [N].
 
     Args:
-        matrix: D, shape (3k, nv), rows grouped per finger in contact.
+        matrix: D, shape (3k, nv), rows grouped per finger in contact, or a function
+            without arguments that returns it (called when :attr:`matrix` is first
+            read: a step whose terms never read D does not compute it).
         fingers: indices of the fingers in contact, in row order.
         finger_joints: velocity indices of each finger in contact (same order).
         points: contact points in the world frame, shape (k, 3) [m], or None.
@@ -152,17 +154,24 @@ class ContactMap:
 
     def __init__(
         self,
-        matrix: np.ndarray,
+        matrix: np.ndarray | Callable[[], np.ndarray],
         fingers: Sequence[int],
         finger_joints: Sequence[np.ndarray],
         points: np.ndarray | None = None,
         normals: np.ndarray | None = None,
     ) -> None:
-        self.matrix = matrix
+        self._matrix = matrix
         self.fingers = tuple(int(i) for i in fingers)
         self.finger_joints = tuple(finger_joints)
         self.points = points
         self.normals = normals
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """D, shape (3k, nv) [1/m]."""
+        if callable(self._matrix):
+            self._matrix = self._matrix()
+        return self._matrix
 
     @property
     def n_contacts(self) -> int:
