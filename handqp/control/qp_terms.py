@@ -95,10 +95,12 @@ class StepTerms(NamedTuple):
 
 def contact_fingers(normals: np.ndarray) -> np.ndarray:
     """The fingers whose row of ``normals`` is finite and longer than 1e-9."""
-    if normals.shape[0] == 0:
-        return np.zeros(0, dtype=np.int64)
-    length_sq = np.einsum("ij,ij->i", normals, normals)
-    return np.flatnonzero(np.isfinite(length_sq) & (length_sq > 1e-18)).astype(np.int64)
+    found = []
+    for i, (x, y, z) in enumerate(normals.tolist()):  # a few rows: Python beats numpy
+        length_sq = x * x + y * y + z * z
+        if length_sq > 1e-18 and math.isfinite(length_sq):
+            found.append(i)
+    return np.array(found, dtype=np.int64)
 
 
 def _normals(qp: QPInnerMap, command: CartesianCommand) -> np.ndarray:
@@ -126,7 +128,7 @@ def contact_map(qp: QPInnerMap, state: HandState, command: CartesianCommand) -> 
     if fingers.shape[0] == 0:
         return None
     rows = normals[fingers]
-    rows = rows / np.sqrt(np.einsum("ij,ij->i", rows, rows))[:, None]
+    rows /= np.sqrt((rows * rows).sum(axis=1))[:, None]
     if command.contact_points is not None:
         points = np.asarray(command.contact_points, dtype=float)[fingers]
     else:
