@@ -92,7 +92,7 @@ def render_page(entries: list[dict[str, object]]) -> str:
             "",
             f"World: {entry['world']}.",
             "",
-            provenance(results),
+            provenance(results) + (f" · code: {entry['code']}" if entry.get("code") else ""),
             "",
             markdown_table(results["summary"]),  # type: ignore[arg-type]
             paired_table(results.get("paired") or {}),  # type: ignore[arg-type]
@@ -156,6 +156,7 @@ def _add(args: argparse.Namespace) -> int:
             "world": args.world,
             "reading": args.reading,
             "headline": args.headline,
+            **({"code": args.code} if args.code else {}),
         }
     )
     if args.headline:
@@ -175,6 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     add.add_argument("--world", required=True)
     add.add_argument("--reading", required=True, help="one line: what the table shows")
     add.add_argument("--headline", action="store_true", help="the README's table")
+    add.add_argument("--code", help="the handqp revision that ran, when not this checkout's")
     sub.add_parser("render", help="write docs/benchmarks.md and the README's headline")
     sub.add_parser("check", help="exit 1 when the generated pages are out of date")
     args = parser.parse_args(argv)

@@ -10,6 +10,7 @@ import pinocchio as pin
 import pytest
 
 from handqp.control.controller import make_controller
+from handqp.control.inner_map import Status
 from handqp.errors import InvalidInput
 from handqp.hand_model import ABSURD_SPEED_FACTOR, HandModel
 from handqp.hands import TRIFINGER_TIPS, urdf_path
@@ -107,7 +108,8 @@ def test_a_bad_step_gives_gravity_hold_and_never_raises(pro, controller, step):
     assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= pro.tau_max)
     np.testing.assert_allclose(tau, pro.clip_torque(pro.state(pro.q_default).h))
     assert controller.stats.invalid_observations == before + 1
-    assert "observation.step" in controller.last_result.status
+    assert controller.last_result.status is Status.INVALID_OBSERVATION
+    assert "observation.step" in controller.last_result.detail
 
 
 def test_absurd_joint_speeds_are_invalid_observations(pro, controller):
@@ -118,7 +120,8 @@ def test_absurd_joint_speeds_are_invalid_observations(pro, controller):
     tau = controller.step(_observation(pro, dq=dq))
     np.testing.assert_array_equal(tau, np.zeros(9))
     assert controller.stats.invalid_observations == before + 1
-    assert "dq[4]" in controller.last_result.status
+    assert controller.last_result.status is Status.INVALID_OBSERVATION
+    assert "dq[4]" in controller.last_result.detail
     # at the bound it is still a measurement, just beyond it is not
     dq[4] = limit[4]
     controller.step(_observation(pro, dq=dq))

@@ -4,7 +4,7 @@ One control step is ``observation -> OuterLoop -> CartesianCommand -> inner map 
 tau``. The outer loop (:class:`GraspStateMachine`, a :class:`Grasp`, an
 :class:`Interpolator`, :class:`CubePID` and :class:`TipPD`) returns per-finger
 Cartesian commands F_i; an inner map turns them into torques, e.g. the seed's
-:class:`PseudoInverseController`,
+:class:`PseudoInverseInnerMap`,
 
 .. math::
 
@@ -21,7 +21,7 @@ from handqp.control.grasps import (
     ThreeJawChuckGrasp,
     TriangleGrasp,
 )
-from handqp.control.inner_map import InnerMap, TorqueResult
+from handqp.control.inner_map import InnerMap, Status, TorqueResult
 from handqp.control.interpolation import (
     Interpolator,
     LinearInterpolation,
@@ -29,19 +29,17 @@ from handqp.control.interpolation import (
     NoInterpolation,
 )
 from handqp.control.outer_loop import OuterLoop
-from handqp.control.pid import (
+from handqp.control.pid import SEED_SIM_GAINS, CubePID, PIDGains
+from handqp.control.pseudo_inverse import PseudoInverseController, PseudoInverseInnerMap
+from handqp.control.state_machine import GraspStateMachine, Phase, StateMachineConfig
+from handqp.control.tip_pd import (
     SEED_SIM_ALIGN_GAINS,
-    SEED_SIM_GAINS,
     SEED_SIM_GOTO_INIT_GAINS,
     SEED_SIM_INTO_GAINS,
     SEED_SIM_LOWER_GAINS,
-    CubePID,
-    PIDGains,
     TipGains,
     TipPD,
 )
-from handqp.control.pseudo_inverse import PseudoInverseController
-from handqp.control.state_machine import GraspStateMachine, Phase, StateMachineConfig
 
 __all__ = [
     "SEED_SIM_ALIGN_GAINS",
@@ -64,10 +62,12 @@ __all__ = [
     "PerimeterGrasp",
     "Phase",
     "PseudoInverseController",
+    "PseudoInverseInnerMap",
     "StateMachineConfig",
     "ThreeJawChuckGrasp",
     "TipGains",
     "TipPD",
+    "Status",
     "TorqueResult",
     "TriangleGrasp",
 ]

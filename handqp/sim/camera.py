@@ -100,9 +100,11 @@ class CubeTracker:
         self.rng = rng
         self._next_trigger = 0
         self._ready_at: int | None = None
-        self._in_flight = self._delivered = self._delivered_true = _pose_copy(
-            (np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))
-        )
+        pose = _pose_copy((np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])))
+        # (observed, true) pose of the frame on its way; the last delivered ones
+        self._in_flight: tuple[_Pose, _Pose] = (pose, pose)
+        self._delivered: _Pose = pose
+        self._delivered_true: _Pose = pose
 
     def reset(self, position: np.ndarray, orientation: np.ndarray) -> None:
         """Start an episode: the initial pose [m], (x, y, z, w) is what is seen first
@@ -147,7 +149,11 @@ class CubeTracker:
         return position, quaternion / np.linalg.norm(quaternion)
 
 
-def _pose_copy(pose: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+_Pose = tuple[np.ndarray, np.ndarray]
+"""A cube pose: centre [m] and quaternion (x, y, z, w)."""
+
+
+def _pose_copy(pose: _Pose) -> _Pose:
     return (
         np.array(pose[0], dtype=float, copy=True),
         np.array(pose[1], dtype=float, copy=True),

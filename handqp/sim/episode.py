@@ -19,7 +19,7 @@ import numpy as np
 from numpy.lib import format as npy_format
 
 from handqp.checks import all_finite
-from handqp.controller import Controller
+from handqp.control.controller import Controller
 from handqp.errors import ControllerError, InvalidInput, InvalidLogFile
 from handqp.files import write_atomic_with
 from handqp.rrc.reward import step_reward
@@ -376,7 +376,7 @@ def run_episode(
             log_cube_orientation[k] = obs.cube_orientation
         if obs.tip_forces is not None:
             log_tip_forces[k] = obs.tip_forces
-        if scored is not None:
+        if scored is not None and scored_position is not None:
             scored[k] = scored_position()
     wall = time.perf_counter() - start
     log.goal[:] = goals

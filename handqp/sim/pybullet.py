@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -93,7 +94,7 @@ class PyBulletSimulator:
         self._pose_type = move_cube.Pose
         self.hand = hand
         self.control_dt = float(time_step)
-        self._platform = None
+        self._platform: Any = None
         self._t = -1
         self.step_count = 0
 
@@ -130,7 +131,7 @@ class PyBulletSimulator:
         self._close()
         platform = self._platform_module.TriFingerPlatform(
             visualization=False,
-            initial_robot_position=np.array(q, dtype=float),
+            initial_robot_position=np.array(q, dtype=float),  # type: ignore[arg-type]
             initial_object_pose=self._pose_type(position=position, orientation=orientation),
             time_step_s=self.control_dt,
         )

@@ -469,6 +469,8 @@ class Simulator:
             pos = np.full(3, np.nan)
             quat = np.array([0.0, 0.0, 0.0, 1.0])
         sensor: np.ndarray | None = None
+        tip_forces: np.ndarray | None
+        contact_torque: np.ndarray | None
         if self.tip_sensor == "vector":
             tip_forces, contact_torque = self._contact_forces()
         else:

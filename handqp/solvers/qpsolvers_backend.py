@@ -17,7 +17,8 @@ DEFAULT_SETTINGS: dict[str, dict[str, Any]] = {
     "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 20_000},
     "proxqp": {"eps_abs": 1e-11, "eps_rel": 0.0},
 }
-"""Tolerances for the iterative solvers: their defaults are off by > 0.01 (DESIGN 4)."""
+"""Tolerances for the iterative solvers: at their own defaults they can be off by more
+than 0.01 in the solution (docs: Concepts, "Choosing a solver")."""
 
 
 class QpsolversBackend(QPBackend):

@@ -99,5 +99,5 @@ class ObjectWrenchTask(Task):
         points = contacts.points
         if points is None:
             points = state.tip_positions[list(contacts.fingers)]
-        center = np.asarray(command.cube_position, dtype=float)  # type: ignore[attr-defined]
+        center = np.asarray(command.cube_position, dtype=float)  # type: ignore[attr-defined,type-var]
         return grasp_matrix(points, center) @ contacts.matrix
