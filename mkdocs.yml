@@ -39,7 +39,6 @@ nav:
   - Changelog: changelog.md
 
 hooks:
-  - docs/hooks.py
   - docs/math_hook.py
 
 markdown_extensions:
