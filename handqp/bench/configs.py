@@ -75,8 +75,8 @@ CONFIGS: dict[str, ControllerConfig] = {
             "qp-triangle-cartesian8", "qp", "triangle", "linear", {"metric": "cartesian"}
         ),
         ControllerConfig("qp-triangle-nograsp", "qp", "triangle", "linear", {"grasp_term": False}),
-        # the friction and normal-force rows nearly hard (the former default:
-        # 1 N of violation costs what 10 N m of torque change does; default 1e-2, soft)
+        # the friction and normal-force rows nearly hard (1 N of violation costs what
+        # 10 N m of torque change does; the default 1e-2 is soft)
         ControllerConfig(
             "qp-triangle-hardgrasp", "qp", "triangle", "linear", {"friction_slack_weight": 1e2}
         ),
