@@ -17,6 +17,7 @@ from handqp.hand_model import HandModel
 
 __all__ = [
     "TRIFINGERPRO_DEFAULT_POSE",
+    "OFFICIAL_TORQUE_LIMIT",
     "TRIFINGERPRO_TORQUE_LIMIT",
     "trifingeredu",
     "trifingerpro",
@@ -25,6 +26,8 @@ __all__ = [
 
 TRIFINGER_TIPS = ("finger_tip_link_0", "finger_tip_link_120", "finger_tip_link_240")
 TRIFINGERPRO_TORQUE_LIMIT = 0.397  # [N m]
+OFFICIAL_TORQUE_LIMIT = 0.396
+"""The official RRC simulator's torque clip (``SimFinger.max_motor_torque``) [N m]."""
 TRIFINGERPRO_VELOCITY_LIMIT = 10.0  # [rad/s]
 TRIFINGERPRO_DEFAULT_POSE = np.tile([0.0, 0.9, -1.7], 3)
 TRIFINGEREDU_TORQUE_LIMIT = 0.36  # [N m], trifinger_simulation's value for the Edu motors

@@ -18,7 +18,7 @@ from handqp.control.pid import PIDGains
 from handqp.control.state_machine import StateMachineConfig
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
-from handqp.hands import trifingerpro
+from handqp.hands import OFFICIAL_TORQUE_LIMIT, trifingerpro
 from handqp.rrc.trajectory import GOAL_RADIUS, Trajectory, sample_trajectory
 
 __all__ = [
@@ -115,11 +115,6 @@ DEFAULT_CONFIGS: tuple[str, ...] = (
 """The configurations ``handqp bench`` runs by default."""
 
 
-OFFICIAL_TORQUE_LIMIT = 0.396
-"""The official simulator's torque clip (``SimFinger.max_motor_torque``) [N m]: the
-benchmark hand's limit, so the controller never plans with more than is applied."""
-
-
 @dataclass(frozen=True)
 class Variant:
     """A stress variant.
@@ -145,6 +140,7 @@ class Variant:
 
     def hand(self) -> HandModel:
         """The TriFingerPro with this variant's torque limit."""
+        # the official clip: the controller never plans with more than is applied
         return trifingerpro(tau_max=OFFICIAL_TORQUE_LIMIT * self.torque_scale)
 
     @property

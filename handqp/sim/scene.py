@@ -38,6 +38,7 @@ import numpy as np
 
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
+from handqp.hands import OFFICIAL_TORQUE_LIMIT
 
 __all__ = ["OFFICIAL_CUBE_INERTIA", "SceneConfig", "build_scene", "package_root"]
 
@@ -114,7 +115,7 @@ class SceneConfig:
     impratio: float = 1.0
     noslip_iterations: int = 5
     joint_limit_timeconst: float = 0.02
-    motor_torque_limit: float | None = 0.396
+    motor_torque_limit: float | None = OFFICIAL_TORQUE_LIMIT
 
     def __post_init__(self) -> None:
         if self.tip_collision not in ("sphere", "mesh"):
