@@ -295,10 +295,13 @@ def solve_step(
     ``normals``, (m, 3), or none when it has no rows), the solve and the clipped
     command, in one call.
 
+    The arguments are :func:`assemble`'s (but ``fingers``), then:
+
     Args:
-        as :func:`assemble` (but ``fingers``); tol, max_iter: the solver's settings;
-        x: (nv + 2 m,), the solution written into its first n entries; tau: (nv,), the
-        torque clip(h + u) written.
+        tol: the solver's relative tolerance.
+        max_iter: the solver's iteration limit.
+        x: (nv + 2 m,), the solution is written into its first n entries.
+        tau: (nv,), the torque clip(h + u) [N m] is written into it.
 
     Returns:
         (status, k, solver status, iterations, objective, largest slack, largest
