@@ -4,7 +4,7 @@ At grasp time the state machine stores the tips, contact points and normals in t
 cube frame; at every held step :func:`carry_grasp` carries them to the world with the
 cube pose and :func:`grasp_matches` compares the carried tips with the actual ones
 (the seed's check: centroid within 7 cm, Frobenius norm within 0.10 by default, see
-:class:`~handqp.control.state_machine.StateMachineConfig`).
+:class:`~handqp.control.phases.StateMachineConfig`).
 """
 
 from __future__ import annotations
@@ -13,7 +13,27 @@ import numpy as np
 
 from handqp.compiled import kernel
 
-__all__ = ["carry_grasp", "grasp_matches"]
+__all__ = ["carry_grasp", "grasp_in_cube_frame", "grasp_matches"]
+
+
+def grasp_in_cube_frame(
+    tips: np.ndarray,
+    contact_normals: np.ndarray,
+    tip_radius: float,
+    cube: np.ndarray,
+    rotation: np.ndarray,
+) -> np.ndarray:
+    """The grasp-time tips p, contact points p + r n and inward normals n, each (m, 3)
+    world frame, stacked in the cube frame (3 m, 3): rows R^T (p - c), R^T (p + r n - c),
+    R^T n for the cube centre c [m] and rotation R (cube to world)."""
+    contacts = tips + tip_radius * contact_normals
+    return np.concatenate(
+        [
+            (tips - cube) @ rotation,
+            (contacts - cube) @ rotation,
+            contact_normals @ rotation,
+        ]
+    )
 
 
 @kernel

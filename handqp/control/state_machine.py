@@ -1,58 +1,35 @@
 """The seed's grasp state machine: GoToInit -> Align -> Lower -> Into -> MoveToGoal.
 
-Phases and exits (seed: ``python/cpc/states/base_states.py`` and
-``python/cpc/state_machine.py`` of madan96/benchmark-rrc); tip errors are the norm of
-the stacked (3 m,) tip error vector, times are simulated time [s]:
-
-=============  =====================================  ===========================
-phase          exit to the next phase                 failure (back to GoToInit)
-=============  =====================================  ===========================
-GoToInit       tip error to the init tips < 2 cm, or  (none)
-               a 5 s timeout (on to Align)
-Align          tip error to the above targets < 2 cm  timeout 5 s
-Lower          tip error to the lowered targets < 1   timeout 5 s
-               cm
-Into           every tip force above a threshold on   timeout 10 s
-               more than 50 steps (see below)
-MoveToGoal     (stays)                                drop: 5 failing checks in a
-                                                      row
-=============  =====================================  ===========================
-
-Tip forces come in three kinds: force vectors (m, 3) [N], one normal force per
-finger (m,) [N] (what the TriFingerPro's scalar sensor gives,
-:func:`handqp.tip_sensor.normal_force`), or None (no sensor). Into closes the grasp
-on force while forces are known and some tip force has been nonzero during the
-phase; with no sensor, or forces that stay exactly zero, it closes on position
-instead: every tip centre within ``into_contact_tolerance`` of touching its planned
-face (the gap (contact - tip) . n - r, n the inward normal, r the tip radius) on more
-than ``into_confirm_steps`` steps. The first such close emits a
-:class:`~handqp.errors.HandQPWarning`.
+The phases and their exits are tabled in :mod:`handqp.control.phases`; tip errors are
+the norm of the stacked (3 m,) tip error vector, times are simulated time [s]. Into
+closes the grasp on tip force, or on tip position without force information
+(:mod:`handqp.control.into_contact`).
 
 Fresh plans: each failed attempt (a timeout) turns the next attempt's grasp pattern
 about the vertical (:class:`~handqp.control.grasps.TurnedGrasp`) by 0, 90, -90, 180
 deg in turn (``StateMachineConfig.plan_turns``), so an attempt that cannot reach its
 targets (a cube against the arena boundary) is not repeated unchanged; a completed
-grasp starts the cycle again at 0.
+grasp starts the cycle again at 0. The concrete grasp is chosen (``Grasp.choose``)
+when GoToInit ends, so a :class:`~handqp.control.grasps.PerimeterGrasp` decides once
+per attempt.
 
-Drop check: when the grasp closes (Into -> MoveToGoal) the tip positions are stored
-in the cube frame; each step they are carried with the current cube pose and compared
-with the actual tips: the centroids must be within 7 cm and the (m, 3) difference
-within 0.10 m (Frobenius norm). The concrete grasp is chosen (``Grasp.choose``) when
-GoToInit ends, so a :class:`~handqp.control.grasps.PerimeterGrasp` decides once per
-attempt.
+Drop check (:mod:`handqp.control.drop_check`): when the grasp closes (Into ->
+MoveToGoal) the tip positions are stored in the cube frame; each step they are
+carried with the current cube pose and compared with the actual tips (centroids
+within 7 cm, the (m, 3) difference within 0.10 m in Frobenius norm).
 """
 
 from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
-from enum import Enum
 
 import numpy as np
 
-from handqp.control.drop_check import carry_grasp, grasp_matches
+from handqp.control.drop_check import carry_grasp, grasp_in_cube_frame, grasp_matches
 from handqp.control.grasps import Grasp, GraspTargets, TurnedGrasp, rotation_from_quaternion
+from handqp.control.into_contact import checked_tip_forces, face_gaps, tip_force_magnitudes
+from handqp.control.phases import TRIFINGERPRO_INIT_TIP_POSITIONS, Phase, StateMachineConfig
 from handqp.control.vectors import norm as _norm
 from handqp.errors import HandQPWarning, InvalidInput
 
@@ -63,122 +40,8 @@ __all__ = [
     "StateMachineConfig",
 ]
 
-TRIFINGERPRO_INIT_TIP_POSITIONS = np.array(
-    [
-        [0.019881, 0.0505, 0.14701],
-        [0.033794, -0.042467, 0.14701],
-        [-0.053675, -0.008033, 0.14701],
-    ]
-)
-"""TriFingerPro tip positions at the seed's init pose q = [0.5, 1.2, -2.4] per finger,
-world frame, shape (3, 3) [m] (forward kinematics of the robot-properties-fingers URDF)."""
-
-
-FRESH_PLAN_TURNS = (0.0, 0.5 * math.pi, -0.5 * math.pi, math.pi)
-"""Turns of the grasp pattern [rad] of successive attempts after failures."""
-
 _TIME_EPS = 1e-9
 """Slack on timeouts [s], so that t = k * dt summed in floats times out at k exactly."""
-
-
-class Phase(str, Enum):
-    """The phases of the grasp state machine (their values name them in logs)."""
-
-    GO_TO_INIT = "go_to_init"
-    ALIGN = "align"
-    LOWER = "lower"
-    INTO = "into"
-    MOVE_TO_GOAL = "move_to_goal"
-
-
-@dataclass(frozen=True)
-class StateMachineConfig:
-    """Exit conditions and timeouts of :class:`GraspStateMachine`.
-
-    Attributes:
-        init_tolerance: GoToInit ends when the stacked tip error is below this [m].
-        align_tolerance: Align ends below this stacked tip error [m].
-        lower_tolerance: Lower ends below this stacked tip error [m].
-        into_force_threshold: a step counts as "squeezing" when every tip contact force
-            (norm of a vector, or the normal force) exceeds this [N]. The seed used
-            0.04 on the RRC's uncalibrated scalar tip sensor (after subtracting its
-            value at the end of GoToInit); 0.1 N of contact force is this package's
-            choice.
-        into_confirm_steps: Into ends after more than this many squeezing steps (not
-            necessarily consecutive, as in the seed), or, without force information,
-            as many touching steps.
-        into_contact_tolerance: without force information, a step counts as
-            "touching" when every tip's gap to its planned face is below this [m]
-            (4 mm: in the official simulator the fingertip mesh stops about 2 mm
-            beyond the tip sphere's radius; in MuJoCo the gap goes below zero).
-        go_to_init_timeout: GoToInit moves on to Align after this long [s].
-        plan_turns: turns of the grasp pattern [rad] of the attempts after 0, 1, 2, ...
-            failures in a row (cycled); ``(0.0,)`` retries the same plan.
-        align_timeout: Align gives up after this long [s].
-        lower_timeout: Lower gives up after this long [s].
-        into_timeout: Into gives up after this long [s].
-        drop_centroid_tolerance: drop check, centroid distance bound [m].
-        drop_frobenius_tolerance: drop check, Frobenius norm bound of the (m, 3) tip
-            difference [m].
-        drop_steps: this many failing drop checks in a row mean a drop.
-    """
-
-    init_tolerance: float = 0.02
-    align_tolerance: float = 0.02
-    lower_tolerance: float = 0.01
-    into_force_threshold: float = 0.1
-    into_confirm_steps: int = 50
-    into_contact_tolerance: float = 0.004
-    go_to_init_timeout: float = 5.0
-    plan_turns: tuple[float, ...] = FRESH_PLAN_TURNS
-    align_timeout: float = 5.0
-    lower_timeout: float = 5.0
-    into_timeout: float = 10.0
-    drop_centroid_tolerance: float = 0.07
-    drop_frobenius_tolerance: float = 0.10
-    drop_steps: int = 5
-
-    def __post_init__(self) -> None:
-        """Validate every field."""
-        for name in (
-            "init_tolerance",
-            "align_tolerance",
-            "lower_tolerance",
-            "into_force_threshold",
-            "into_contact_tolerance",
-            "go_to_init_timeout",
-            "align_timeout",
-            "lower_timeout",
-            "into_timeout",
-            "drop_centroid_tolerance",
-            "drop_frobenius_tolerance",
-        ):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise InvalidInput(f"{name} must be a finite number >= 0, got {value!r}")
-        turns = self.plan_turns
-        if (
-            not isinstance(turns, tuple)
-            or not turns
-            or not all(isinstance(a, (int, float)) and math.isfinite(a) for a in turns)
-        ):
-            raise InvalidInput(
-                f"plan_turns must be a non-empty tuple of angles [rad], got {turns!r}"
-            )
-        for name in ("into_confirm_steps", "drop_steps"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise InvalidInput(f"{name} must be an int >= 1 [steps], got {value!r}")
-
-
-def _forces(value: np.ndarray, m: int) -> np.ndarray:
-    array = np.asarray(value, dtype=float)
-    if array.shape not in ((m, 3), (m,)) or not np.all(np.isfinite(array)):
-        raise InvalidInput(
-            f"tip_forces must be finite with shape ({m}, 3) (vectors) or ({m},) (normal "
-            f"forces) [N], or None, got shape {array.shape}"
-        )
-    return array
 
 
 def _points(name: str, value: np.ndarray, m: int) -> np.ndarray:
@@ -360,7 +223,7 @@ class GraspStateMachine:
         if cube.shape != (3,) or not np.all(np.isfinite(cube)):
             raise InvalidInput(f"cube_position must be finite, shape (3,) [m], got {cube!r}")
         rotation = rotation_from_quaternion(cube_orientation)
-        forces = None if tip_forces is None else _forces(tip_forces, m)
+        forces = None if tip_forces is None else checked_tip_forces(tip_forces, m)
         return self.advance(float(t), tips, cube, cube_orientation, rotation, forces)
 
     def advance(
@@ -436,7 +299,7 @@ class GraspStateMachine:
         force information (forces None, or zero on every step so far)."""
         cfg = self.config
         if forces is not None:
-            magnitudes = np.linalg.norm(forces, axis=1) if forces.ndim == 2 else forces
+            magnitudes = tip_force_magnitudes(forces)
             if np.any(magnitudes > 0.0):
                 self._force_seen = True
             if np.all(magnitudes > cfg.into_force_threshold):
@@ -445,9 +308,8 @@ class GraspStateMachine:
             self._touch_steps = 0
             return False
         assert self._active_grasp is not None
-        gaps = (
-            np.einsum("ij,ij->i", targets.contact_points - tips, targets.contact_normals)
-            - self._active_grasp.tip_radius
+        gaps = face_gaps(
+            tips, targets.contact_points, targets.contact_normals, self._active_grasp.tip_radius
         )
         if np.all(gaps < cfg.into_contact_tolerance):
             self._touch_steps += 1
@@ -480,14 +342,8 @@ class GraspStateMachine:
     ) -> None:
         """Store the grasp-time tips, contacts and normals in the cube frame."""
         assert self._active_grasp is not None
-        radius = self._active_grasp.tip_radius
-        contacts = tips + radius * targets.contact_normals
-        self._grasp_local = np.concatenate(
-            [
-                (tips - cube) @ rotation,
-                (contacts - cube) @ rotation,
-                targets.contact_normals @ rotation,
-            ]
+        self._grasp_local = grasp_in_cube_frame(
+            tips, targets.contact_normals, self._active_grasp.tip_radius, cube, rotation
         )
         self.grasps += 1
 
