@@ -10,15 +10,10 @@ import handqp
 from handqp.bench.configs import CONFIGS, VARIANTS, variant_trajectory
 from handqp.control.controller import make_controller
 from handqp.errors import InvalidInput, TimestepMismatch
+from handqp.sim.actuation import RRC_JOINT_DAMPING, apply_torque, damped_command
 from handqp.sim.scene import SceneConfig
-from handqp.sim.simulator import (
-    _FIRST_CONTACT_ROW,
-    _HAS_ADHESION,
-    RRC_JOINT_DAMPING,
-    Simulator,
-    _apply_torque,
-    _damped_command,
-)
+from handqp.sim.simulator import Simulator
+from handqp.sim.tip_contacts import FIRST_CONTACT_ROW, HAS_ADHESION
 
 
 @pytest.fixture(scope="module")
@@ -182,8 +177,8 @@ def test_joint_limit_timeconst_sets_the_joint_stops(pro):
 
 def reference_tip_forces(sim: Simulator) -> np.ndarray:
     """The tip forces as mujoco.mj_contactForce and numpy give them, contact by contact."""
-    forces = np.zeros((len(sim._tip_geoms), 3))
-    tip_of = sim._tip_of_geom.tolist()
+    forces = np.zeros((len(sim._contacts.tip_geoms), 3))
+    tip_of = sim._contacts.tip_of_geom.tolist()
     force6 = np.zeros(6)
     for c in range(sim.data.ncon):
         geom1, geom2 = sim.data.contact.geom[c]
@@ -204,7 +199,7 @@ def reference_contact_torque(sim: Simulator) -> np.ndarray:
     if data.ncon == 0 or data.nefc == 0:
         return np.zeros(sim.hand.nv)
     forces = data.efc_force.copy()
-    forces[data.efc_type < _FIRST_CONTACT_ROW] = 0.0
+    forces[data.efc_type < FIRST_CONTACT_ROW] = 0.0
     out = np.zeros(sim.model.nv)
     mujoco.mj_mulJacTVec(sim.model, data, out, forces)
     return out[: sim.hand.nv]
@@ -234,7 +229,7 @@ def test_compiled_contact_forces_equal_mujocos_on_a_grasp(pro: handqp.HandModel)
         worst_torque = max(worst_torque, np.abs(obs.contact_torque - torque).max())
         grasped += bool(np.all(np.linalg.norm(obs.tip_forces, axis=1) > 0.1))
         tip_contacts += sum(
-            int(sim._tip_of_geom[g1] >= 0 or sim._tip_of_geom[g2] >= 0)
+            int(sim._contacts.tip_of_geom[g1] >= 0 or sim._contacts.tip_of_geom[g2] >= 0)
             for g1, g2 in sim.data.contact.geom
         )
     assert grasped > 50 and tip_contacts > 300  # not vacuous: every tip on the cube
@@ -243,15 +238,15 @@ def test_compiled_contact_forces_equal_mujocos_on_a_grasp(pro: handqp.HandModel)
     # the methods agree with the observation
     np.testing.assert_array_equal(sim.tip_forces(), obs.tip_forces)
     np.testing.assert_array_equal(sim.contact_torque(), obs.contact_torque)
-    if _HAS_ADHESION:  # mj_contactForce subtracts a contact's adhesion: so must we
+    if HAS_ADHESION:  # mj_contactForce subtracts a contact's adhesion: so must we
         sim.data.contact.adhesion[: sim.data.ncon] = 0.25
         with_adhesion = sim.tip_forces()
         assert np.abs(with_adhesion - obs.tip_forces).max() > 0.1
         np.testing.assert_allclose(with_adhesion, reference_tip_forces(sim), rtol=0, atol=1e-12)
     # a contact-row buffer too small for the step's rows grows
-    sim._contact_rows = np.zeros(1)
+    sim._contacts.contact_rows = np.zeros(1)
     np.testing.assert_array_equal(sim.contact_torque(), obs.contact_torque)
-    assert len(sim._contact_rows) >= sim.data.nefc
+    assert len(sim._contacts.contact_rows) >= sim.data.nefc
 
 
 def test_torque_kernels_clip_like_numpy() -> None:
@@ -263,16 +258,16 @@ def test_torque_kernels_clip_like_numpy() -> None:
         tau = rng.normal(0.0, 1.0, 9)
         dq = rng.normal(0.0, 10.0, 9)
         damping = rng.uniform(0.0, 0.1, 9)
-        assert _apply_torque(tau, low, high, damping, dq, applied, command)
+        assert apply_torque(tau, low, high, damping, dq, applied, command)
         np.testing.assert_array_equal(applied, np.minimum(np.maximum(tau, low), high))
         np.testing.assert_array_equal(command, np.clip(applied - damping * dq, low, high))
-        _damped_command(applied, damping, dq, low, high, again)
+        damped_command(applied, damping, dq, low, high, again)
         np.testing.assert_array_equal(again, command)
     before = applied.copy(), command.copy()
     for bad in (np.nan, np.inf, -np.inf):
         tau = np.zeros(9)
         tau[4] = bad
-        assert not _apply_torque(tau, low, high, damping, dq, applied, command)
+        assert not apply_torque(tau, low, high, damping, dq, applied, command)
         np.testing.assert_array_equal(applied, before[0])  # untouched
         np.testing.assert_array_equal(command, before[1])
 
