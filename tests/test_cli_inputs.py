@@ -18,7 +18,7 @@ from fs_faults import read_only_folder, small_disk
 
 import handqp.sim
 from handqp.__main__ import main
-from handqp.bench import runner
+from handqp.bench import arguments, runner
 from handqp.sim.episode import EpisodeLog
 
 
@@ -119,7 +119,7 @@ def test_bench_bad_option(refused, tmp_path, option, value, expected):
 
 
 def test_bench_ray_without_ray_installed(refused, tmp_path, monkeypatch):
-    monkeypatch.setattr(runner, "ray_available", lambda: False)
+    monkeypatch.setattr(arguments, "ray_available", lambda: False)
     refused(
         [*BENCH, "--out", str(tmp_path / "b"), "--executor", "ray"],
         "--executor ray needs Ray: pip install 'handqp[ray]'",

@@ -8,6 +8,8 @@ with every number and PNG plots; ``handqp bench --report DIR`` writes them from 
 stored episodes alone.
 """
 
+from handqp.bench.aggregation import aggregate
+from handqp.bench.arguments import check_benchmark_arguments
 from handqp.bench.configs import (
     CONFIGS,
     DEFAULT_CONFIGS,
@@ -16,6 +18,7 @@ from handqp.bench.configs import (
     Variant,
     variant_trajectory,
 )
+from handqp.bench.episode_job import EpisodeJob, run_job
 from handqp.bench.metrics import (
     joint_limit_excess,
     reward_statistics,
@@ -23,14 +26,7 @@ from handqp.bench.metrics import (
     torque_limit_excess,
 )
 from handqp.bench.report import markdown_table, write_report
-from handqp.bench.runner import (
-    EpisodeJob,
-    aggregate,
-    check_benchmark_arguments,
-    run_benchmark,
-    run_job,
-    stored_episodes,
-)
+from handqp.bench.runner import run_benchmark, stored_episodes
 
 __all__ = [
     "CONFIGS",

@@ -1,7 +1,7 @@
 """Episode files: one benchmark episode's metrics as strict JSON, read back on resume.
 
 ``OUT/episodes/<variant>/<config>/seed<N>.json`` holds the metrics
-:func:`~handqp.bench.runner.run_job` returns (missing values as ``null``), written
+:func:`~handqp.bench.episode_job.run_job` returns (missing values as ``null``), written
 atomically. :func:`read_episode` checks a stored file before the benchmark trusts
 it: strict JSON, an object, every metric the report needs with the right type, and
 the configuration, variant and seed of its path. A file that fails is damaged:

@@ -18,30 +18,22 @@ error or on Ctrl-C, with the episodes finished so far stored.
 
 from __future__ import annotations
 
-import math
 import shutil
 import warnings
 from collections.abc import Callable, Sequence
 from contextlib import closing
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from handqp.bench.configs import CONFIGS, DEFAULT_CONFIGS, VARIANTS, variant_trajectory
+from handqp.bench.aggregation import aggregate
+from handqp.bench.arguments import MAX_EPISODES, MAX_SEED, MAX_STEPS, check_benchmark_arguments
+from handqp.bench.configs import CONFIGS, DEFAULT_CONFIGS, VARIANTS
 from handqp.bench.episode_file import read_episode, set_aside, write_episode
-from handqp.bench.executors import EXECUTORS, ray_available, run_jobs
+from handqp.bench.episode_job import EpisodeJob, perturbation_rng, run_job
+from handqp.bench.executors import run_jobs
 from handqp.bench.folder_lock import FolderLock
-from handqp.bench.metrics import (
-    joint_limit_excess,
-    reward_statistics,
-    time_to_first_goal,
-    torque_limit_excess,
-)
 from handqp.control.controller import make_controller
-from handqp.errors import DamagedEpisodeFile, InvalidInput, OutputError
+from handqp.errors import DamagedEpisodeFile, OutputError
 from handqp.files import check_writable_folder
-from handqp.rrc.trajectory import EPISODE_LENGTH
 from handqp.sim.engine import ENGINES
 
 __all__ = [
@@ -58,108 +50,12 @@ __all__ = [
     "stored_episodes",
 ]
 
-MAX_EPISODES = 100_000
-"""Most episodes per configuration and variant in one benchmark."""
-
-MAX_SEED = 2**32 - 1
-"""Largest trajectory seed (``seed + episodes - 1`` must not exceed it)."""
-
-MAX_STEPS = EPISODE_LENGTH
-"""Most steps per benchmark episode: one RRC 2021 episode (120 000 steps, 2 min)."""
-
 LOG_BYTES_PER_STEP = 600
 """Upper bound of an episode log's size per step [bytes]: the TriFingerPro's log holds
 66 float64 values per step, 528 bytes before compression."""
 
 EPISODE_FILE_BYTES = 4096
 """Upper estimate of one episode file plus its share of the report [bytes]."""
-
-
-@dataclass(frozen=True)
-class EpisodeJob:
-    """One episode of the benchmark: everything a worker needs to run it.
-
-    Attributes:
-        config: name in :data:`~handqp.bench.configs.CONFIGS`.
-        variant: name in :data:`~handqp.bench.configs.VARIANTS`.
-        seed: trajectory seed.
-        steps: control steps.
-        save_log: also return the episode log (written to ``OUT/logs``).
-        perturb: run under the default sim-to-real perturbation.
-        engine: simulation engine, one of :data:`ENGINES`.
-    """
-
-    config: str
-    variant: str
-    seed: int
-    steps: int
-    save_log: bool = False
-    perturb: bool = False
-    engine: str = "mujoco"
-
-    @property
-    def variant_key(self) -> str:
-        """The variant's name in results and paths: ``<variant>``, then ``+perturb``
-        under the perturbation and ``@<engine>`` for an engine other than MuJoCo."""
-        key = f"{self.variant}+perturb" if self.perturb else self.variant
-        return key if self.engine == ENGINES[0] else f"{key}@{self.engine}"
-
-    def path(self, out: Path) -> Path:
-        """Where this episode's result is written."""
-        return out / "episodes" / self.variant_key / self.config / f"seed{self.seed}.json"
-
-    def log_path(self, out: Path) -> Path:
-        """Where this episode's log is written (when :attr:`save_log`)."""
-        return out / "logs" / f"{self.variant_key}_{self.config}_seed{self.seed}.npz"
-
-    def matches(self, stored: dict[str, object]) -> bool:
-        """Whether a stored episode's metrics are this job's (steps and engine)."""
-        return stored.get("steps") == self.steps and stored.get("engine", "mujoco") == self.engine
-
-
-def perturbation_rng(seed: int) -> np.random.Generator:
-    """The perturbation generator of episode ``seed``: a stream apart from the trajectory's."""
-    return np.random.default_rng([seed, PERTURBATION_STREAM])
-
-
-PERTURBATION_STREAM = 1
-"""Second word of the perturbation seed ``[seed, 1]`` (the trajectory uses ``seed``)."""
-
-
-def run_job(job: EpisodeJob) -> dict[str, object]:
-    """Run one episode and return its metrics, with its log under ``"log"`` if asked.
-
-    The metrics are those :mod:`handqp.bench.episode_file` stores; ``"log"`` (only
-    with ``job.save_log``) is the :class:`~handqp.sim.episode.EpisodeLog`.
-    """
-    from handqp.sim import run_episode
-    from handqp.sim.engine import benchmark_simulator
-
-    variant = VARIANTS[job.variant]
-    config = CONFIGS[job.config]
-    hand = variant.hand()
-    sim = benchmark_simulator(job.engine, variant, hand, job.perturb, perturbation_rng(job.seed))
-    controller = make_controller(hand, **config.controller_kwargs())  # type: ignore[arg-type]
-    trajectory = variant_trajectory(variant, job.seed)
-    result = run_episode(sim, controller, trajectory, steps=job.steps)  # type: ignore[arg-type]
-    log, summary, info = result.log, result.summary, result.info
-    metrics: dict[str, object] = {
-        "config": job.config,
-        "variant": job.variant_key,
-        "seed": job.seed,
-        "perturbed": job.perturb,
-        "engine": job.engine,
-        "steps": summary.steps,
-        "cumulative_reward": summary.cumulative_reward,
-        "time_to_first_goal_s": time_to_first_goal(log.t, log.cube_position, log.goal),
-        "joint_limit_excess_rad": joint_limit_excess(log.q, hand.q_min, hand.q_max),
-        "torque_limit_excess_Nm": torque_limit_excess(log.tau, hand.tau_max),
-        "real_time_factor": summary.real_time_factor,
-        **info,
-    }
-    if job.save_log:
-        metrics["log"] = log
-    return metrics
 
 
 def _load_compiled_code(inner_maps: set[str]) -> None:
@@ -176,104 +72,6 @@ def _load_compiled_code(inner_maps: set[str]) -> None:
     for inner in sorted(inner_maps):
         make_controller(hand, inner=inner)
     Simulator(hand).step(hand.clip_torque(hand.state(hand.q_default).h))
-
-
-def aggregate(episodes: Sequence[dict[str, object]]) -> dict[str, dict[str, dict[str, object]]]:
-    """Per variant and configuration: reward statistics and the other metrics."""
-    grouped: dict[tuple[str, str], list[dict[str, object]]] = {}
-    for e in episodes:
-        grouped.setdefault((str(e["variant"]), str(e["config"])), []).append(e)
-    table: dict[str, dict[str, dict[str, object]]] = {}
-    for (variant, config), rows in sorted(grouped.items()):
-        rows = sorted(rows, key=lambda r: int(r["seed"]))  # type: ignore[call-overload]
-
-        def column(key: str, rows: list[dict[str, object]] = rows) -> np.ndarray:
-            values = [r.get(key) for r in rows]
-            return np.array([math.nan if v is None else float(v) for v in values])  # type: ignore[arg-type]
-
-        first = column("time_to_first_goal_s")
-        reached = first[np.isfinite(first)]
-        table.setdefault(variant, {})[config] = {
-            "reward": reward_statistics(column("cumulative_reward")),
-            "drops": int(column("drops").sum()),
-            "regrasps": int(column("regrasps").sum()),
-            "first_goal_reached": int(reached.size),
-            "time_to_first_goal_s_median": float(np.median(reached)) if reached.size else None,
-            "clipped_fraction": float(column("clipped_fraction").mean()),
-            "fallbacks": int(column("fallbacks").sum()),
-            "max_slack": float(column("max_slack").max()),
-            "joint_limit_excess_rad": float(column("joint_limit_excess_rad").max()),
-            "torque_limit_excess_Nm": float(column("torque_limit_excess_Nm").max()),
-            "step_time_median_us": float(np.median(column("step_time_median_us"))),
-            "step_time_p99_us": float(np.median(column("step_time_p99_us"))),
-            "real_time_factor": float(np.median(column("real_time_factor"))),
-            "seeds": [int(r["seed"]) for r in rows],  # type: ignore[call-overload]
-        }
-    return table
-
-
-def _unique_names(names: Sequence[str], valid: dict[str, object], what: str) -> list[str]:
-    names = list(names)
-    if not names:
-        raise InvalidInput(f"{what}: give at least one name; valid: {', '.join(valid)}")
-    for name in names:
-        if name not in valid:
-            raise InvalidInput(f"{what}: unknown {name!r}; valid: {', '.join(valid)}")
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise InvalidInput(
-            f"{what}: {', '.join(repr(n) for n in twice)} given more than once; give each name once"
-        )
-    return names
-
-
-def _whole(value: object, what: str, low: int, high: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise InvalidInput(f"{what} must be an integer in {low}..{high}, got {value!r}")
-    if not low <= int(value) <= high:
-        raise InvalidInput(f"{what} must be in {low}..{high}, got {value}")
-    return int(value)
-
-
-def check_benchmark_arguments(
-    *,
-    configs: Sequence[str],
-    variants: Sequence[str],
-    episodes: int,
-    seed: int,
-    steps: int,
-    workers: int,
-    executor: str = "process",
-    address: str | None = None,
-    engine: str = "mujoco",
-) -> None:
-    """Check the arguments of :func:`run_benchmark` (names, ranges, executor).
-
-    Raises:
-        InvalidInput: the first argument out of its range, an unknown or repeated
-            name, or an executor that is not available; the message names the
-            command-line option and what is valid.
-    """
-    _unique_names(configs, CONFIGS, "--configs")  # type: ignore[arg-type]
-    _unique_names(variants, VARIANTS, "--variant")  # type: ignore[arg-type]
-    _whole(episodes, "--episodes", 1, MAX_EPISODES)
-    _whole(seed, "--seed", 0, MAX_SEED)
-    if seed + episodes - 1 > MAX_SEED:
-        raise InvalidInput(
-            f"--seed + --episodes - 1 must be at most {MAX_SEED}, got {seed + episodes - 1}"
-        )
-    _whole(steps, "--steps", 1, MAX_STEPS)
-    _whole(workers, "--workers", 1, 256)
-    if executor not in EXECUTORS:
-        raise InvalidInput(f"--executor: unknown {executor!r}; valid: {', '.join(EXECUTORS)}")
-    if address is not None and executor != "ray":
-        raise InvalidInput("--address: a Ray cluster address needs --executor ray")
-    if address is not None and not (isinstance(address, str) and address.strip()):
-        raise InvalidInput(f"--address must be a Ray address such as 'auto', got {address!r}")
-    if executor == "ray" and not ray_available():
-        raise InvalidInput("--executor ray needs Ray: pip install 'handqp[ray]'")
-    if engine not in ENGINES:
-        raise InvalidInput(f"--engine: unknown {engine!r}; valid: {', '.join(ENGINES)}")
 
 
 def _check_free_space(out: Path, todo: Sequence[EpisodeJob]) -> None:

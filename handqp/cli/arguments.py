@@ -125,7 +125,7 @@ def load_controller(args: argparse.Namespace, hand: object) -> object:
 def episode_options(
     parser: argparse.ArgumentParser, steps: int | None, controller: str = "qp"
 ) -> None:
-    from handqp.bench.runner import MAX_SEED, MAX_STEPS
+    from handqp.bench.arguments import MAX_SEED, MAX_STEPS
 
     parser.add_argument(
         "--seed", type=int_in(0, MAX_SEED), default=0, help=f"trajectory seed, 0..{MAX_SEED}"

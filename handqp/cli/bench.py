@@ -14,9 +14,9 @@ from handqp.rrc.trajectory import EPISODE_LENGTH
 
 def add_parser(sub: argparse._SubParsersAction[arguments.Parser], common: arguments.Parser) -> None:
     """Add the ``bench`` subcommand and its options to ``sub``."""
+    from handqp.bench.arguments import MAX_EPISODES, MAX_SEED, MAX_STEPS
     from handqp.bench.configs import CONFIGS, DEFAULT_CONFIGS, VARIANTS
     from handqp.bench.executors import EXECUTORS
-    from handqp.bench.runner import MAX_EPISODES, MAX_SEED, MAX_STEPS
     from handqp.sim.engine import ENGINES
 
     parser = sub.add_parser("bench", help="pseudo-inverse vs QP benchmark", parents=[common])
@@ -92,7 +92,8 @@ def command(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from handqp.bench import aggregate, write_report
-    from handqp.bench.runner import check_benchmark_arguments, run_benchmark, stored_episodes
+    from handqp.bench.arguments import check_benchmark_arguments
+    from handqp.bench.runner import run_benchmark, stored_episodes
 
     def note(message: str) -> None:
         tqdm.write(f"handqp bench: {message}", file=sys.stderr)
