@@ -16,19 +16,21 @@ the step reward is ``-cost`` and the score of an episode is the sum of its step
 rewards (:func:`cumulative_reward`).
 """
 
-from handqp.rrc.reward import XY_RANGE, Z_RANGE, cumulative_reward, step_cost, step_reward
-from handqp.rrc.trajectory import (
+from handqp.rrc.goal_space import (
     ARENA_RADIUS,
     CUBE_SIZE,
-    EPISODE_LENGTH,
-    FIRST_GOAL_DURATION,
-    GOAL_DURATION,
     GOAL_RADIUS,
     GOAL_TOLERANCE,
     GOAL_Z_MAX,
     GOAL_Z_MIN,
-    Trajectory,
     sample_goal,
+)
+from handqp.rrc.reward import XY_RANGE, Z_RANGE, cumulative_reward, step_cost, step_reward
+from handqp.rrc.trajectory import (
+    EPISODE_LENGTH,
+    FIRST_GOAL_DURATION,
+    GOAL_DURATION,
+    Trajectory,
     sample_trajectory,
 )
 

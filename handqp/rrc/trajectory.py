@@ -18,7 +18,6 @@ Rules (checked when a :class:`Trajectory` is built):
 from __future__ import annotations
 
 import json
-import math
 import numbers
 import os
 from collections.abc import Sequence
@@ -30,11 +29,21 @@ import numpy as np
 from handqp.errors import (
     EmptyTrajectory,
     FirstTimeNotZero,
-    GoalOutOfRange,
     HandQPError,
     InvalidInput,
     InvalidTrajectory,
     NonIncreasingTime,
+)
+from handqp.rrc.goal_space import (
+    ARENA_RADIUS,
+    CUBE_SIZE,
+    GOAL_RADIUS,
+    GOAL_TOLERANCE,
+    GOAL_Z_MAX,
+    GOAL_Z_MIN,
+    check_goals_in_goal_space,
+    check_rng,
+    sample_goal,
 )
 
 __all__ = [
@@ -60,24 +69,6 @@ FIRST_GOAL_DURATION: int = 30_000
 
 GOAL_DURATION: int = 10_000
 """How long each later goal is active [steps]."""
-
-ARENA_RADIUS: float = 0.195
-"""Radius of the arena floor [m]."""
-
-CUBE_SIZE: float = 0.065
-"""Edge length of the cube [m]."""
-
-GOAL_RADIUS: float = ARENA_RADIUS - CUBE_SIZE * math.sqrt(3) / 2
-"""Radius of the disc the goal's x, y must lie in [m] (about 0.1387)."""
-
-GOAL_Z_MIN: float = CUBE_SIZE / 2
-"""Lowest goal height [m]: the cube resting on the floor."""
-
-GOAL_Z_MAX: float = 0.1
-"""Highest goal height [m]."""
-
-GOAL_TOLERANCE: float = 1e-9
-"""Slack allowed on the goal-space bounds [m], for values read back from text."""
 
 _INT64_MAX = np.iinfo(np.int64).max
 
@@ -123,13 +114,6 @@ def _as_steps(values: Any, what: str, error: type[HandQPError]) -> np.ndarray:
         i = int(np.argmax(too_big))
         raise error(f"{what}: entry {i} is {flat[i]}; steps must be at most {_INT64_MAX}")
     return array.astype(np.int64)
-
-
-def _goal_range_text() -> str:
-    return (
-        f"valid goals have hypot(x, y) <= {GOAL_RADIUS:.6f} m and "
-        f"{GOAL_Z_MIN} m <= z <= {GOAL_Z_MAX} m"
-    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -193,19 +177,7 @@ class Trajectory:
                 f"waypoint {i} starts at step {int(steps[i])}, not after waypoint {i - 1} "
                 f"(step {int(steps[i - 1])}); start steps must be strictly increasing"
             )
-        radius = np.hypot(goals[:, 0], goals[:, 1])
-        for i in range(n):
-            if radius[i] > GOAL_RADIUS + GOAL_TOLERANCE:
-                raise GoalOutOfRange(
-                    f"goal {i} {goals[i].tolist()} has hypot(x, y) = {radius[i]:.6f} m, "
-                    f"outside the goal disc; {_goal_range_text()}"
-                )
-            z = goals[i, 2]
-            if not GOAL_Z_MIN - GOAL_TOLERANCE <= z <= GOAL_Z_MAX + GOAL_TOLERANCE:
-                raise GoalOutOfRange(
-                    f"goal {i} {goals[i].tolist()} has z = {z} m, outside "
-                    f"[{GOAL_Z_MIN}, {GOAL_Z_MAX}] m; {_goal_range_text()}"
-                )
+        check_goals_in_goal_space(goals)
         steps = steps.copy()
         steps.setflags(write=False)
         goals.setflags(write=False)
@@ -354,29 +326,6 @@ class Trajectory:
             raise type(exc)(f"{name!r}: {exc}") from exc
 
 
-def _check_rng(rng: Any) -> None:
-    if not isinstance(rng, np.random.Generator):
-        raise InvalidInput(
-            f"rng must be a numpy.random.Generator (e.g. np.random.default_rng(seed)); "
-            f"got {type(rng).__name__}"
-        )
-
-
-def sample_goal(rng: np.random.Generator) -> np.ndarray:
-    """Sample one goal position uniformly from the goal space, shape (3,) [m].
-
-    x, y are area-uniform in the disc of radius :data:`GOAL_RADIUS` [m]
-    (``r = GOAL_RADIUS * sqrt(U)``, angle uniform in [0, 2 pi)); z is uniform
-    between :data:`GOAL_Z_MIN` and :data:`GOAL_Z_MAX` [m]. ``rng`` must be a
-    :class:`numpy.random.Generator`, else :class:`~handqp.errors.InvalidInput`.
-    """
-    _check_rng(rng)
-    r = GOAL_RADIUS * math.sqrt(rng.uniform(0.0, 1.0))
-    theta = rng.uniform(0.0, 2.0 * math.pi)
-    z = rng.uniform(GOAL_Z_MIN, GOAL_Z_MAX)
-    return np.array([r * math.cos(theta), r * math.sin(theta), z])
-
-
 def _check_duration(value: Any, name: str) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value <= 0:
         raise InvalidInput(f"{name} must be a positive integer [steps]; got {value!r}")
@@ -398,7 +347,7 @@ def sample_trajectory(
     same trajectory. Durations must be positive integers and ``rng`` a
     :class:`numpy.random.Generator`, else :class:`~handqp.errors.InvalidInput`.
     """
-    _check_rng(rng)
+    check_rng(rng)
     episode_length = _check_duration(episode_length, "episode_length")
     first_duration = _check_duration(first_duration, "first_duration")
     goal_duration = _check_duration(goal_duration, "goal_duration")
