@@ -1,20 +1,4 @@
-"""Command line: ``handqp run`` runs one seeded RRC 2021 episode in MuJoCo.
-
-Examples::
-
-    handqp run                       # 120 s, seed 0, pseudo-inverse, triangle grasp
-    handqp run --controller qp --grasp chuck --steps 20000
-    handqp render --controller qp --steps 5000 --out episode.mp4   # offscreen video
-    handqp view --controller qp      # interactive MuJoCo viewer (needs a display)
-    handqp plot out.npz              # cost, tip forces, torques, cube path (PNG)
-    handqp bench --episodes 10 --out bench_out          # the benchmark (resumable)
-    handqp bench --executor ray --address auto          # the same, as Ray tasks
-    handqp bench --report bench_out                     # the report of stored episodes
-
-Every option is checked before anything is simulated; a bad one ends the command with
-a one-line message naming it and what is valid, and exit status 2 (``--debug`` shows
-the traceback). Ctrl-C ends a command with exit status 130.
-"""
+"""``python -m handqp``: the ``handqp`` command line (:mod:`handqp.cli`)."""
 
 from __future__ import annotations
 

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from handqp.errors import InvalidInput
-from handqp.rrc.trajectory import ARENA_RADIUS, GOAL_RADIUS
+from handqp.rrc.goal_space import ARENA_RADIUS, GOAL_RADIUS
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

@@ -145,6 +145,24 @@ def test_contact_map_rejects_bad_fingers(pro):
         ContactMap.from_state(state, pro.finger_joints, fingers=[3])
 
 
+@pytest.mark.parametrize("weight", [0.0, 1e-6, 2.5])
+def test_identity_tasks_kernel_objective_is_the_least_squares_one(pro, weight):
+    """DampingTask and PostureTask fill their objective with the compiled kernel; it is
+    the one the base builds from A = I and e, and zero at weight 0."""
+    rng = np.random.default_rng(7)
+    state, command = random_case(pro, rng, grasp=False)
+    q_ref = pro.q_default + rng.normal(0.0, 0.3, pro.nv)
+    for task in (DampingTask(weight), PostureTask(q_ref, weight=weight, kp=0.4, kd=0.02)):
+        kernel = task.compute_objective(state, command)
+        if weight == 0.0:
+            assert np.all(kernel.H == 0) and np.all(kernel.c == 0)
+            continue
+        generic = Task.active_objective(task, state, command)
+        np.testing.assert_allclose(kernel.H, generic.H, rtol=1e-14, atol=0)
+        np.testing.assert_allclose(kernel.c, generic.c, rtol=1e-12, atol=1e-18)
+        assert np.abs(kernel.c).max() > 0 or isinstance(task, DampingTask)
+
+
 def test_posture_task_error(pro):
     q_ref = pro.q_default + 0.1
     task = PostureTask(q_ref, kp=2.0, kd=0.5)

@@ -91,11 +91,7 @@ class Constraint(ABC):
         """The rows (and bounds) of this constraint at the state."""
 
     def violation(
-        self,
-        u: np.ndarray,
-        state: HandState,
-        command: object,
-        contacts: ContactMap | None = None,
+        self, u: np.ndarray, state: HandState, command: object, contacts: ContactMap | None = None
     ) -> float:
         """Largest violation at u with zero slack (<= 0 when satisfied).
 

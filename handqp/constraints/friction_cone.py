@@ -263,11 +263,7 @@ class FrictionCone(Constraint):
         return LinearConstraint(G, h, slack_index=slack_index, n_slack=k)
 
     def violation(
-        self,
-        u: np.ndarray,
-        state: HandState,
-        command: object,
-        contacts: ContactMap | None = None,
+        self, u: np.ndarray, state: HandState, command: object, contacts: ContactMap | None = None
     ) -> float:
         """Largest row violation at u [N], computed on the forces f = D u."""
         if not self.is_active(command, contacts):

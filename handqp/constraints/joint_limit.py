@@ -340,11 +340,7 @@ class JointLimit(Constraint):
         return LinearConstraint(G, h, slack_index=self._slack_index, n_slack=self._n_groups)
 
     def violation(
-        self,
-        u: np.ndarray,
-        state: HandState,
-        command: object,
-        contacts: ContactMap | None = None,
+        self, u: np.ndarray, state: HandState, command: object, contacts: ContactMap | None = None
     ) -> float:
         """Largest scaled row violation at u [N m]."""
         lower, upper = self.acceleration_bounds(state)

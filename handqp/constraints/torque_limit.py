@@ -51,11 +51,7 @@ class TorqueLimit(Constraint):
         return LinearConstraint(np.zeros((0, nv)), np.zeros(0), lb=lb, ub=ub)
 
     def violation(
-        self,
-        u: np.ndarray,
-        state: HandState,
-        command: object,
-        contacts: ContactMap | None = None,
+        self, u: np.ndarray, state: HandState, command: object, contacts: ContactMap | None = None
     ) -> float:
         """max(|h + u| - tau_max) [N m]."""
         return float(np.max(np.abs(state.h + u) - self.tau_max))

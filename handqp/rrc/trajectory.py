@@ -34,30 +34,19 @@ from handqp.errors import (
     InvalidTrajectory,
     NonIncreasingTime,
 )
-from handqp.rrc.goal_space import (
-    ARENA_RADIUS,
-    CUBE_SIZE,
-    GOAL_RADIUS,
-    GOAL_TOLERANCE,
-    GOAL_Z_MAX,
-    GOAL_Z_MIN,
-    check_goals_in_goal_space,
-    check_rng,
-    sample_goal,
-)
+from handqp.rrc.goal_space import ARENA_RADIUS as ARENA_RADIUS
+from handqp.rrc.goal_space import CUBE_SIZE as CUBE_SIZE
+from handqp.rrc.goal_space import GOAL_RADIUS as GOAL_RADIUS
+from handqp.rrc.goal_space import GOAL_TOLERANCE as GOAL_TOLERANCE
+from handqp.rrc.goal_space import GOAL_Z_MAX as GOAL_Z_MAX
+from handqp.rrc.goal_space import GOAL_Z_MIN as GOAL_Z_MIN
+from handqp.rrc.goal_space import check_goals_in_goal_space, check_rng, sample_goal
 
 __all__ = [
-    "ARENA_RADIUS",
-    "CUBE_SIZE",
     "EPISODE_LENGTH",
     "FIRST_GOAL_DURATION",
     "GOAL_DURATION",
-    "GOAL_RADIUS",
-    "GOAL_TOLERANCE",
-    "GOAL_Z_MAX",
-    "GOAL_Z_MIN",
     "Trajectory",
-    "sample_goal",
     "sample_trajectory",
 ]
 

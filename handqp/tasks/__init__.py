@@ -18,13 +18,14 @@ from handqp.tasks.damping_task import DampingTask
 from handqp.tasks.fingertip_task import FingertipTask
 from handqp.tasks.object_wrench_task import ObjectWrenchTask, grasp_matrix
 from handqp.tasks.posture_task import PostureTask
-from handqp.tasks.task import Objective, Task
+from handqp.tasks.task import IdentityTask, Objective, Task
 
 __all__ = [
     "ContactForceTask",
     "ContactMap",
     "DampingTask",
     "FingertipTask",
+    "IdentityTask",
     "ObjectWrenchTask",
     "Objective",
     "PostureTask",

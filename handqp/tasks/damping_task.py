@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from handqp.compiled import kernel
-from handqp.tasks.task import Objective, Task
+from handqp.tasks.task import IdentityTask, Objective
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
@@ -23,7 +23,7 @@ def add_damping_objective(weight: float, nv: int, P: np.ndarray) -> None:
         P[j, j] += 2.0 * weight
 
 
-class DampingTask(Task):
+class DampingTask(IdentityTask):
     r"""Regularise the torque offset: A = I, e = 0, i.e. :math:`\lambda \|u\|^2` [N^2 m^2].
 
     Args:
@@ -39,17 +39,8 @@ class DampingTask(Task):
         """Zero, shape (nv,)."""
         return np.zeros(state.q.shape[0])
 
-    def compute_jacobian(
-        self, state: HandState, command: object, contacts: ContactMap | None = None
-    ) -> np.ndarray:
-        """Identity, shape (nv, nv)."""
-        return np.eye(state.q.shape[0])
-
-    def compute_objective(
-        self, state: HandState, command: object, contacts: ContactMap | None = None
-    ) -> Objective:
-        """``Objective(2 lambda I, 0)``, by :func:`add_damping_objective`."""
-        nv = state.q.shape[0]
-        H = np.zeros((nv, nv))
-        add_damping_objective(self.weight, nv, H)
-        return Objective(H, np.zeros(nv))
+    def add_objective(
+        self, objective: Objective, state: HandState, command: object, contacts: ContactMap | None
+    ) -> None:
+        """Add 2 lambda I to ``objective.H`` by :func:`add_damping_objective`."""
+        add_damping_objective(self.weight, objective.H.shape[0], objective.H)

@@ -149,7 +149,7 @@ class FingertipTask(Task):
         selection[np.arange(joints.size), joints] = 1.0
         return selection
 
-    def compute_objective(
+    def active_objective(
         self, state: HandState, command: object, contacts: ContactMap | None = None
     ) -> Objective:
         """The task as ``Objective(H = 2 w A^T A, c = -2 w A^T e)``, by
@@ -159,8 +159,6 @@ class FingertipTask(Task):
             InvalidInput: the forces are not (m, 3) with this finger among them, or
                 J_i J_i^T + lambda I is not numerically positive definite.
         """
-        if not self.is_active(command, contacts):
-            return Objective.inactive(state.q.shape[0])
         return Objective(*self._terms(state, command, self.weight))
 
     def _terms(self, state: HandState, command: object, weight: float) -> tuple:

@@ -9,7 +9,7 @@ import numpy as np
 
 from handqp.compiled import kernel
 from handqp.errors import InvalidInput
-from handqp.tasks.task import Objective, Task, check_weight
+from handqp.tasks.task import IdentityTask, Objective, check_weight
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
@@ -28,7 +28,7 @@ def add_posture_objective(weight: float, error: np.ndarray, P: np.ndarray, q: np
         q[j] -= w2 * error[j]
 
 
-class PostureTask(Task):
+class PostureTask(IdentityTask):
     r"""A joint-space PD pull: A = I, :math:`e = k_p (q_{ref} - q) - k_d \dot q` [N m].
 
     .. math:: w \, \|u - k_p (q_{ref} - q) + k_d \dot q\|^2
@@ -65,20 +65,8 @@ class PostureTask(Task):
             raise InvalidInput(f"q_ref has shape {self.q_ref.shape}, the state {state.q.shape}")
         return self.kp * (self.q_ref - state.q) - self.kd * state.dq
 
-    def compute_jacobian(
-        self, state: HandState, command: object, contacts: ContactMap | None = None
-    ) -> np.ndarray:
-        """Identity, shape (nv, nv)."""
-        return np.eye(state.q.shape[0])
-
-    def compute_objective(
-        self, state: HandState, command: object, contacts: ContactMap | None = None
-    ) -> Objective:
-        """``Objective(2 w I, -2 w e)``, by :func:`add_posture_objective`."""
-        nv = state.q.shape[0]
-        if not self.is_active(command, contacts):
-            return Objective.inactive(nv)
-        H = np.zeros((nv, nv))
-        c = np.zeros(nv)
-        add_posture_objective(self.weight, self.compute_error(state, command, contacts), H, c)
-        return Objective(H, c)
+    def add_objective(
+        self, objective: Objective, state: HandState, command: object, contacts: ContactMap | None
+    ) -> None:
+        """Add 2 w I and -2 w e to ``objective`` by :func:`add_posture_objective`."""
+        add_posture_objective(self.weight, self.compute_error(state, command, contacts), *objective)

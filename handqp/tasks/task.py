@@ -13,7 +13,7 @@ if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["Objective", "Task"]
+__all__ = ["IdentityTask", "Objective", "Task", "check_weight"]
 
 
 class Objective(NamedTuple):
@@ -84,10 +84,19 @@ class Task(ABC):
     def compute_objective(
         self, state: HandState, command: object, contacts: ContactMap | None = None
     ) -> Objective:
-        """The task as ``Objective(H = 2 w A^T A, c = -2 w A^T e)``."""
-        nv = state.q.shape[0]
+        """The task's objective this step: :meth:`active_objective`, or
+        :meth:`Objective.inactive` while the task is not :meth:`is_active`."""
         if not self.is_active(command, contacts):
-            return Objective.inactive(nv)
+            return Objective.inactive(state.q.shape[0])
+        return self.active_objective(state, command, contacts)
+
+    def active_objective(
+        self, state: HandState, command: object, contacts: ContactMap | None = None
+    ) -> Objective:
+        """The task as ``Objective(H = 2 w A^T A, c = -2 w A^T e)`` from
+        :meth:`compute_error` and :meth:`compute_jacobian` (a task with a compiled
+        kernel overrides it with that kernel)."""
+        nv = state.q.shape[0]
         error = np.asarray(self.compute_error(state, command, contacts), dtype=float)
         jacobian = np.asarray(self.compute_jacobian(state, command, contacts), dtype=float)
         if jacobian.ndim != 2 or jacobian.shape != (error.shape[0], nv):
@@ -100,3 +109,33 @@ class Task(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(weight={self.weight})"
+
+
+class IdentityTask(Task):
+    r"""A task on u itself, A = I (nv, nv): :math:`w \, \|u - e\|^2`.
+
+    Its objective is ``Objective(2 w I, -2 w e)``; a subclass adds it to zeroed
+    arrays in :meth:`add_objective` (with the compiled kernel the fused QP step
+    composes) and implements :meth:`compute_error`.
+    """
+
+    def compute_jacobian(
+        self, state: HandState, command: object, contacts: ContactMap | None = None
+    ) -> np.ndarray:
+        """Identity, shape (nv, nv)."""
+        return np.eye(state.q.shape[0])
+
+    def active_objective(
+        self, state: HandState, command: object, contacts: ContactMap | None = None
+    ) -> Objective:
+        """``Objective(2 w I, -2 w e)``, by :meth:`add_objective` on zeros."""
+        nv = state.q.shape[0]
+        objective = Objective(np.zeros((nv, nv)), np.zeros(nv))
+        self.add_objective(objective, state, command, contacts)
+        return objective
+
+    @abstractmethod
+    def add_objective(
+        self, objective: Objective, state: HandState, command: object, contacts: ContactMap | None
+    ) -> None:
+        """Add 2 w I to ``objective.H`` (nv, nv) and -2 w e to ``objective.c`` (nv,)."""
