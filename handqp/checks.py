@@ -8,7 +8,7 @@ import numpy as np
 
 from handqp.errors import InvalidInput
 
-__all__ = ["all_finite", "finite_array"]
+__all__ = ["all_finite", "check_nonnegative", "finite_array"]
 
 
 def all_finite(x: np.ndarray) -> bool:
@@ -20,6 +20,13 @@ def all_finite(x: np.ndarray) -> bool:
     """
     # the array method ravel costs half of the np.ravel function's wrapper
     return math.isfinite(sum(np.asarray(x).ravel().tolist())) or bool(np.isfinite(x).all())
+
+
+def check_nonnegative(name: str, value: object) -> None:
+    """Raise :class:`InvalidInput` naming ``name`` unless ``value`` is a finite int or
+    float >= 0 (a setting such as a gain, a tolerance or a timeout)."""
+    if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+        raise InvalidInput(f"{name} must be a finite number >= 0, got {value!r}")
 
 
 def finite_array(x: object, shape: tuple[int, ...], name: str, unit: str = "") -> np.ndarray:

@@ -41,9 +41,19 @@ def urdf_path(kind: str = "pro") -> Path:
     return get_urdf_base_path(kind) / f"trifinger{kind}.urdf"
 
 
+def _trifinger(
+    kind: str, limits: dict[str, object], q_default: np.ndarray, overrides: dict[str, object]
+) -> HandModel:
+    """The TriFinger ``kind`` ("pro" or "edu") from its URDF with ``limits`` (keyword
+    arguments of :meth:`HandModel.from_urdf`), ``overrides`` replacing them."""
+    hand = HandModel.from_urdf(urdf_path(kind), TRIFINGER_TIPS, **{**limits, **overrides})
+    hand.q_default = q_default
+    return hand
+
+
 def trifingerpro(**overrides: object) -> HandModel:
     """The TriFingerPro with its real limits; keyword arguments override them."""
-    kwargs: dict[str, object] = {
+    limits: dict[str, object] = {
         "q_min": np.tile([-0.33, 0.0, -2.7], 3),
         "q_max": np.tile([1.0, 1.57, 0.0], 3),
         "v_max": TRIFINGERPRO_VELOCITY_LIMIT,
@@ -51,21 +61,15 @@ def trifingerpro(**overrides: object) -> HandModel:
         "tip_radius": 0.01,
         "name": "trifingerpro",
     }
-    kwargs.update(overrides)
-    hand = HandModel.from_urdf(urdf_path("pro"), TRIFINGER_TIPS, **kwargs)
-    hand.q_default = TRIFINGERPRO_DEFAULT_POSE
-    return hand
+    return _trifinger("pro", limits, TRIFINGERPRO_DEFAULT_POSE, overrides)
 
 
 def trifingeredu(**overrides: object) -> HandModel:
     """The TriFingerEdu with its motor limits; keyword arguments override them."""
-    kwargs: dict[str, object] = {
+    limits: dict[str, object] = {
         "v_max": TRIFINGERPRO_VELOCITY_LIMIT,
         "tau_max": TRIFINGEREDU_TORQUE_LIMIT,
         "tip_radius": 0.0095,
         "name": "trifingeredu",
     }
-    kwargs.update(overrides)
-    hand = HandModel.from_urdf(urdf_path("edu"), TRIFINGER_TIPS, **kwargs)
-    hand.q_default = TRIFINGEREDU_DEFAULT_POSE
-    return hand
+    return _trifinger("edu", limits, TRIFINGEREDU_DEFAULT_POSE, overrides)

@@ -236,7 +236,8 @@ def test_pid_is_the_numpy_law(k_d):
         tips = cube + rng.normal(scale=0.04, size=(3, 3))
         sub = goal if k % 3 else cube + rng.normal(scale=0.005, size=3)
         steps.append((tips, cube, sub, goal, 0.001 * k))
-    gains = PIDGains(k_d=k_d, settle_steps=3)
+    # every gain distinct, so that a gain read from another's slot shows
+    gains = PIDGains(k_d=k_d, settle_steps=3, settle_tolerance=0.012, gain_interval=2)
     pid = CubePID(gains)
     forces = [pid.command(tips, cube, sub, goal, t) for tips, cube, sub, goal, t in steps]
     for got, want in zip(forces, _seed_pid_numpy(gains, steps), strict=True):

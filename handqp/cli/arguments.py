@@ -33,14 +33,19 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: error: {message} (see {self.prog} --help)")
 
 
+def _converted(text: str, convert: Callable[[str], T], expected: str) -> T:
+    """``convert(text)``, or an :class:`argparse.ArgumentTypeError` naming ``expected``."""
+    try:
+        return convert(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+
+
 def int_in(low: int, high: int) -> Callable[[str], int]:
+    """The option type of an integer in ``low..high``."""
+
     def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"expected an integer in {low}..{high}, got {text!r}"
-            ) from None
+        value = _converted(text, int, f"an integer in {low}..{high}")
         if not low <= value <= high:
             raise argparse.ArgumentTypeError(f"must be in {low}..{high}, got {value}")
         return value
@@ -49,15 +54,12 @@ def int_in(low: int, high: int) -> Callable[[str], int]:
 
 
 def float_in(low: float, high: float, open_low: bool = False) -> Callable[[str], float]:
+    """The option type of a finite number in ``[low, high]`` (``(low, high]`` with
+    ``open_low``)."""
     bracket = "(" if open_low else "["
 
     def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"expected a number in {bracket}{low:g}, {high:g}], got {text!r}"
-            ) from None
+        value = _converted(text, float, f"a number in {bracket}{low:g}, {high:g}]")
         inside = (low < value if open_low else low <= value) and value <= high
         if not (math.isfinite(value) and inside):
             raise argparse.ArgumentTypeError(

@@ -92,7 +92,6 @@ def command(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from handqp.bench import aggregate, write_report
-    from handqp.bench.arguments import check_benchmark_arguments
     from handqp.bench.runner import run_benchmark, stored_episodes
 
     def note(message: str) -> None:
@@ -121,18 +120,7 @@ def command(args: argparse.Namespace) -> int:
         return 0
     configs = names(args.configs, "--configs")
     variants = names(args.variant, "--variant")
-    check_benchmark_arguments(
-        configs=configs,
-        variants=variants,
-        episodes=args.episodes,
-        seed=args.seed,
-        steps=args.steps,
-        workers=args.workers,
-        executor=args.executor,
-        address=args.address,
-        engine=args.engine,
-    )
-    bar = None
+    bar = None  # created once run_benchmark has checked every argument (on_start)
 
     def start(total: int) -> None:
         nonlocal bar

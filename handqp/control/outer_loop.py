@@ -5,7 +5,7 @@ QP) differs. Per step:
 
 1. the active goal is read from the trajectory at ``observation.step``;
 2. :class:`~handqp.control.state_machine.GraspStateMachine` picks the phase;
-3. approach phases (GoToInit, Align, Lower, Into) use a :class:`~handqp.control.pid.TipPD`
+3. approach phases (GoToInit, Align, Lower, Into) use a :class:`~handqp.control.tip_pd.TipPD`
    toward the phase's tip targets, with the seed's per-phase gains;
 4. MoveToGoal uses the interpolator's sub-goal and the seed's
    :class:`~handqp.control.pid.CubePID`.
@@ -25,13 +25,9 @@ from handqp.checks import all_finite, finite_array
 from handqp.control.command import CartesianCommand
 from handqp.control.grasps import Grasp, TriangleGrasp, _rotation, rotation_from_quaternion
 from handqp.control.interpolation import Interpolator, MovingSubgoal
+from handqp.control.phases import TRIFINGERPRO_INIT_TIP_POSITIONS, Phase, StateMachineConfig
 from handqp.control.pid import SEED_SIM_GAINS, CubePID, PIDGains
-from handqp.control.state_machine import (
-    TRIFINGERPRO_INIT_TIP_POSITIONS,
-    GraspStateMachine,
-    Phase,
-    StateMachineConfig,
-)
+from handqp.control.state_machine import GraspStateMachine
 from handqp.control.tip_pd import (
     SEED_SIM_ALIGN_GAINS,
     SEED_SIM_GOTO_INIT_GAINS,

@@ -30,6 +30,7 @@ from enum import Enum
 
 import numpy as np
 
+from handqp.checks import check_nonnegative
 from handqp.errors import InvalidInput
 
 __all__ = [
@@ -126,9 +127,7 @@ class StateMachineConfig:
             "drop_centroid_tolerance",
             "drop_frobenius_tolerance",
         ):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise InvalidInput(f"{name} must be a finite number >= 0, got {value!r}")
+            check_nonnegative(name, getattr(self, name))
         turns = self.plan_turns
         if (
             not isinstance(turns, tuple)

@@ -27,10 +27,11 @@ pseudo-inverse, so they behave like scaled tip displacements rather than newtons
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
+from handqp.checks import check_nonnegative
 from handqp.compiled import kernel
 from handqp.control.vectors import moved_from
 from handqp.errors import InvalidInput
@@ -38,7 +39,8 @@ from handqp.errors import InvalidInput
 __all__ = ["SEED_SIM_GAINS", "CubePID", "PIDGains", "pid_command", "schedule_step"]
 
 
-# the layouts of CubePID's gains (read only) and state (updated in place) arrays
+# the layouts of CubePID's gains (read only; the field order of PIDGains) and state
+# (updated in place) arrays
 GAIN_K_P = 0
 GAIN_K_INTO = 1
 GAIN_K_I = 2
@@ -176,11 +178,6 @@ def pid_command(
             out[i, 0], out[i, 1], out[i, 2] = l0, l1, l2
 
 
-def _check_nonneg(name: str, value: float) -> None:
-    if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-        raise InvalidInput(f"{name} must be a finite number >= 0, got {value!r}")
-
-
 def _check_schedule(factor: float, interval: int, max_increases: int) -> None:
     if not isinstance(factor, (int, float)) or not math.isfinite(factor) or factor <= 0:
         raise InvalidInput(f"gain_factor must be a finite number > 0, got {factor!r}")
@@ -235,7 +232,7 @@ class PIDGains:
             "k_p_max",
             "settle_tolerance",
         ):
-            _check_nonneg(name, getattr(self, name))
+            check_nonnegative(name, getattr(self, name))
         _check_schedule(self.gain_factor, self.gain_interval, self.max_gain_increases)
         if not isinstance(self.settle_steps, int) or self.settle_steps < 0:
             raise InvalidInput(f"settle_steps must be an int >= 0, got {self.settle_steps!r}")
@@ -353,18 +350,6 @@ class CubePID:
 
 
 def _gain_array(g: PIDGains) -> np.ndarray:
-    """The gains in the ``GAIN_*`` layout of :func:`pid_command`."""
-    out = np.zeros(GAIN_SIZE)
-    out[GAIN_K_P] = g.k_p
-    out[GAIN_K_INTO] = g.k_into
-    out[GAIN_K_I] = g.k_i
-    out[GAIN_K_D] = g.k_d
-    out[GAIN_INTEGRAL_WINDOW] = g.integral_window
-    out[GAIN_RESET_DISTANCE] = g.reset_distance
-    out[GAIN_FACTOR] = g.gain_factor
-    out[GAIN_INTERVAL] = g.gain_interval
-    out[GAIN_MAX_INCREASES] = g.max_gain_increases
-    out[GAIN_K_P_MAX] = g.k_p_max
-    out[GAIN_SETTLE_TOLERANCE] = g.settle_tolerance
-    out[GAIN_SETTLE_STEPS] = g.settle_steps
-    return out
+    """The gains in the ``GAIN_*`` layout of :func:`pid_command`: the fields of
+    :class:`PIDGains` in their order, as float64, shape (``GAIN_SIZE``,)."""
+    return np.array([getattr(g, f.name) for f in fields(g)], dtype=float)

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handqp.control.pid import _as_points, _check_nonneg, _check_schedule, schedule_step
+from handqp.checks import check_nonnegative
+from handqp.control.pid import _as_points, _check_schedule, schedule_step
 from handqp.control.vectors import norm as _norm
 from handqp.errors import InvalidInput
 
@@ -53,7 +54,7 @@ class TipGains:
     def __post_init__(self) -> None:
         """Validate every gain."""
         for name in ("k_p", "k_i", "integral_window", "k_d"):
-            _check_nonneg(name, getattr(self, name))
+            check_nonnegative(name, getattr(self, name))
         _check_schedule(self.gain_factor, self.gain_interval, self.max_gain_increases)
 
 

@@ -26,7 +26,6 @@ physics nor observations (``docs/official_world.md`` has the measured costs).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -35,6 +34,7 @@ from handqp.errors import EngineNotAvailable, InvalidInput
 from handqp.hand_model import HandModel
 from handqp.observation import Observation
 from handqp.sim.camera import OFFICIAL_CAMERA
+from handqp.sim.episode_start import Vector, cube_start_position
 
 __all__ = ["PyBulletSimulator", "pybullet_available"]
 
@@ -111,22 +111,13 @@ class PyBulletSimulator:
         return self.step_count * self.control_dt
 
     def reset(
-        self,
-        q: Sequence[float] | np.ndarray | None = None,
-        cube_position: Sequence[float] | np.ndarray | None = None,
-        cube_yaw: float = 0.0,
+        self, q: Vector | None = None, cube_position: Vector | None = None, cube_yaw: float = 0.0
     ) -> Observation:
         """A new platform with the hand at ``q`` (default pose if None) and the cube at
         ``cube_position`` [m] (default: the task's (0, 0, 0.0325)) turned by
         ``cube_yaw`` [rad]; returns the observation of time index 0."""
         q = self.hand.q_default if q is None else self.hand.check_vector(q, "q")
-        position = (
-            np.array([0.0, 0.0, 0.0325])
-            if cube_position is None
-            else np.asarray(cube_position, dtype=float)
-        )
-        if position.shape != (3,) or not np.all(np.isfinite(position)):
-            raise InvalidInput(f"cube_position must be 3 finite numbers, got {cube_position}")
+        position = cube_start_position(cube_position, [0.0, 0.0, 0.0325])
         orientation = np.array([0.0, 0.0, math.sin(cube_yaw / 2), math.cos(cube_yaw / 2)])
         self._close()
         platform = self._platform_module.TriFingerPlatform(

@@ -32,6 +32,7 @@ from handqp.hand_model import HandModel
 from handqp.observation import Observation
 from handqp.sim.actuation import RRC_JOINT_DAMPING, apply_torque, damped_command
 from handqp.sim.camera import CameraProtocol, CubeTracker
+from handqp.sim.episode_start import Vector, cube_start_position
 from handqp.sim.perturbation import Perturbation
 from handqp.sim.perturbation_effects import PerturbationEffects
 from handqp.sim.scene import SceneConfig, build_scene
@@ -161,10 +162,7 @@ class Simulator:
         return float(self.data.time)
 
     def reset(
-        self,
-        q: Sequence[float] | np.ndarray | None = None,
-        cube_position: Sequence[float] | np.ndarray | None = None,
-        cube_yaw: float = 0.0,
+        self, q: Vector | None = None, cube_position: Vector | None = None, cube_yaw: float = 0.0
     ) -> Observation:
         """Put the hand at ``q`` (default pose if None) at rest and the cube on the table.
 
@@ -177,13 +175,7 @@ class Simulator:
         q = self.hand.q_default if q is None else self.hand.check_vector(q, "q")
         self.data.qpos[: self.hand.nv] = q
         if self._has_cube:
-            pos = (
-                np.array([0.0, 0.0, self.config.cube_size / 2])
-                if cube_position is None
-                else np.asarray(cube_position, dtype=float)
-            )
-            if pos.shape != (3,) or not np.all(np.isfinite(pos)):
-                raise InvalidInput(f"cube_position must be 3 finite numbers, got {cube_position}")
+            pos = cube_start_position(cube_position, [0.0, 0.0, self.config.cube_size / 2])
             a = self._cube_qpos
             self.data.qpos[a : a + 3] = pos
             self.data.qpos[a + 3 : a + 7] = [np.cos(cube_yaw / 2), 0, 0, np.sin(cube_yaw / 2)]
