@@ -86,6 +86,7 @@ def output_file(text: str, what: str, suffixes: Sequence[str]) -> Path:
 
 
 def names(text: str, what: str) -> list[str]:
+    """The comma-separated names of option ``what`` (none empty)."""
     names = [n.strip() for n in text.split(",")]
     if any(not n for n in names):
         raise InvalidInput(f"{what}: empty name in {text!r}; give comma-separated names")
@@ -101,6 +102,7 @@ def for_option(option: str, load: Callable[[], T]) -> T:
 
 
 def load_trajectory(args: argparse.Namespace) -> Trajectory:
+    """The ``--trajectory`` file, or the trajectory sampled from ``--seed``."""
     import numpy as np
 
     from handqp.rrc.trajectory import Trajectory, sample_trajectory
@@ -111,6 +113,8 @@ def load_trajectory(args: argparse.Namespace) -> Trajectory:
 
 
 def load_controller(args: argparse.Namespace, hand: object) -> object:
+    """The controller of ``--controller``, ``--grasp``, ``--interpolation`` (and
+    ``--solver``, ``--yaw-aware``) for ``hand``."""
     return for_option(
         "--solver" if args.controller == "qp" else "--controller",
         lambda: make_controller(
@@ -127,6 +131,8 @@ def load_controller(args: argparse.Namespace, hand: object) -> object:
 def episode_options(
     parser: argparse.ArgumentParser, steps: int | None, controller: str = "qp"
 ) -> None:
+    """Add the options of a command that runs one episode (seed, steps, controller) to
+    ``parser``, with ``steps`` and ``controller`` as defaults."""
     from handqp.bench.arguments import MAX_SEED, MAX_STEPS
 
     parser.add_argument(

@@ -15,6 +15,7 @@ PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 def force_bounds(text: str) -> tuple[float, float] | None:
+    """The ``--force-bounds`` f_min,f_max [N], or None for ''."""
     if not text.strip():
         return None
     parts = text.split(",")
