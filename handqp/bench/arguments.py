@@ -64,7 +64,8 @@ def check_benchmark_arguments(
     address: str | None = None,
     engine: str = "mujoco",
 ) -> None:
-    """Check the arguments of :func:`run_benchmark` (names, ranges, executor).
+    """Check the arguments of :func:`~handqp.bench.runner.run_benchmark` (names, ranges,
+    executor).
 
     Raises:
         InvalidInput: the first argument out of its range, an unknown or repeated

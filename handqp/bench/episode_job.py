@@ -32,7 +32,7 @@ class EpisodeJob:
         steps: control steps.
         save_log: also return the episode log (written to ``OUT/logs``).
         perturb: run under the default sim-to-real perturbation.
-        engine: simulation engine, one of :data:`ENGINES`.
+        engine: simulation engine, one of :data:`~handqp.sim.engine.ENGINES`.
     """
 
     config: str

@@ -67,7 +67,8 @@ class Phase(str, Enum):
 
 @dataclass(frozen=True)
 class StateMachineConfig:
-    """Exit conditions and timeouts of :class:`GraspStateMachine`.
+    """Exit conditions and timeouts of
+    :class:`~handqp.control.state_machine.GraspStateMachine`.
 
     Attributes:
         init_tolerance: GoToInit ends when the stacked tip error is below this [m].

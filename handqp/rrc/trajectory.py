@@ -332,9 +332,9 @@ def sample_trajectory(
     The first goal starts at step 0, the second at ``first_duration`` [steps], and
     one more every ``goal_duration`` [steps] while its start is before
     ``episode_length`` [steps]. With the defaults: 10 goals at 0, 30 000, 40 000,
-    ..., 110 000. Goals come from :func:`sample_goal`, so the same seed gives the
-    same trajectory. Durations must be positive integers and ``rng`` a
-    :class:`numpy.random.Generator`, else :class:`~handqp.errors.InvalidInput`.
+    ..., 110 000. Goals come from :func:`~handqp.rrc.goal_space.sample_goal`, so the
+    same seed gives the same trajectory. Durations must be positive integers and ``rng``
+    a :class:`numpy.random.Generator`, else :class:`~handqp.errors.InvalidInput`.
     """
     check_rng(rng)
     episode_length = _check_duration(episode_length, "episode_length")
