@@ -19,6 +19,7 @@ from scipy.linalg import lapack
 from handqp.compiled import kernel
 
 __all__ = [
+    "block_diagonal",
     "cholesky",
     "cholesky_solve",
     "damped_least_squares",
@@ -72,9 +73,19 @@ def cholesky_solve(L: np.ndarray, B: np.ndarray) -> None:
 
 
 @kernel
-def spd_inverse(A: np.ndarray, out: np.ndarray) -> bool:
-    """out = A^-1 for a symmetric positive definite A (Cholesky); False if A is not
-    numerically positive definite (out is then partly written)."""
+def block_diagonal(A: np.ndarray, group: np.ndarray) -> bool:
+    """Whether A is block diagonal by ``group`` (exact zeros between entries whose
+    indices have different groups)."""
+    for a in range(A.shape[0]):
+        for b in range(a):
+            if group[a] != group[b] and A[a, b] != 0.0:
+                return False
+    return True
+
+
+@kernel
+def _spd_inverse_dense(A: np.ndarray, out: np.ndarray) -> bool:
+    """out = A^-1 by Cholesky; False if A is not numerically positive definite."""
     n = A.shape[0]
     L = np.empty((n, n))
     if not cholesky(A, L):
@@ -84,6 +95,56 @@ def spd_inverse(A: np.ndarray, out: np.ndarray) -> bool:
             out[a, b] = 0.0
         out[a, a] = 1.0
     cholesky_solve(L, out)
+    return True
+
+
+@kernel
+def spd_inverse(A: np.ndarray, out: np.ndarray, group: np.ndarray) -> bool:
+    """out = A^-1 for a symmetric positive definite A (Cholesky); False if A is not
+    numerically positive definite (out is then partly written).
+
+    When A is block diagonal by ``group`` (:func:`block_diagonal`; e.g. a fixed-base
+    hand's inertia by finger) each block is inverted alone, which at 9 x 9 in three
+    3 x 3 blocks costs a tenth of the whole matrix; an all-zero ``group`` is one block.
+    """
+    n = A.shape[0]
+    if not block_diagonal(A, group):
+        return _spd_inverse_dense(A, out)
+    for a in range(n):
+        for b in range(n):
+            out[a, b] = 0.0
+    index = np.empty(n, dtype=np.int64)
+    done = np.zeros(n, dtype=np.bool_)
+    for first in range(n):
+        if done[first]:
+            continue
+        size = 0
+        for a in range(first, n):
+            if group[a] == group[first]:
+                index[size] = a
+                done[a] = True
+                size += 1
+        if size == 3:  # a finger of three joints: in scalars
+            i, j, k = index[0], index[1], index[2]
+            ok, b00, b01, b02, b11, b12, b22 = spd_inverse3(
+                A[i, i], A[i, j], A[i, k], A[j, j], A[j, k], A[k, k]
+            )
+            if not ok:
+                return False
+            out[i, i], out[i, j], out[i, k] = b00, b01, b02
+            out[j, i], out[j, j], out[j, k] = b01, b11, b12
+            out[k, i], out[k, j], out[k, k] = b02, b12, b22
+            continue
+        block = np.empty((size, size))
+        inverse = np.empty((size, size))
+        for a in range(size):
+            for b in range(size):
+                block[a, b] = A[index[a], index[b]]
+        if not _spd_inverse_dense(block, inverse):
+            return False
+        for a in range(size):
+            for b in range(size):
+                out[index[a], index[b]] = inverse[a, b]
     return True
 
 

@@ -192,10 +192,8 @@ class FrictionCone(Constraint):
         self.f_min = float(f_min)
         self.f_max = float(f_max)
         self.margin = float(margin)
-        angles = 2.0 * np.pi * np.arange(self.n_faces) / self.n_faces
-        self._cos = np.cos(angles)
-        self._sin = np.sin(angles)
-        self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None
+        self._faces: tuple[int, np.ndarray, np.ndarray] = (0, np.zeros(0), np.zeros(0))
+        self._cache: tuple[tuple, np.ndarray, np.ndarray] | None = None
 
     @property
     def slope(self) -> float:
@@ -205,7 +203,11 @@ class FrictionCone(Constraint):
     @property
     def face_angles(self) -> tuple[np.ndarray, np.ndarray]:
         """cos and sin of the face angles 2 pi j / n_faces, as :func:`pyramid_rows` takes."""
-        return self._cos, self._sin
+        n_faces, cos, sin = self._faces
+        if n_faces != self.n_faces:
+            angles = 2.0 * np.pi * np.arange(self.n_faces) / self.n_faces
+            n_faces, cos, sin = self._faces = (self.n_faces, np.cos(angles), np.sin(angles))
+        return cos, sin
 
     def bounds(self) -> np.ndarray:
         """The rows' right-hand side b per contact: zeros, then -f_min and f_max."""
@@ -227,14 +229,16 @@ class FrictionCone(Constraint):
         """Rows on one f_i per contact: (k, k_faces + 2, 3) matrices C and offsets b.
 
         C_i f_i <= b holds the pyramid faces, then -n.f <= -f_min and n.f <= f_max.
-        The result is cached for the last normals (they are constant during a grasp).
+        The result is cached for the last normals and settings (the normals are constant
+        during a grasp).
         """
         normals = np.asarray(normals, dtype=float)
-        key = normals.tobytes()
+        key = (normals.tobytes(), self.friction, self.margin, self.n_faces, self.f_min, self.f_max)
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1], self._cache[2]
         C = np.empty((normals.shape[0], self.n_faces + 2, 3))
-        pyramid_rows(np.ascontiguousarray(normals), self._cos, self._sin, self.slope, C)
+        cos, sin = self.face_angles
+        pyramid_rows(np.ascontiguousarray(normals), cos, sin, self.slope, C)
         b = self.bounds()
         self._cache = (key, C, b)
         return C, b
@@ -252,9 +256,10 @@ class FrictionCone(Constraint):
         G = np.empty((k * n_rows, nv))
         h = np.empty(k * n_rows)
         slope = self.slope
+        cos, sin = self.face_angles
         for c in range(k):
             add_friction_rows(
-                normals, c, D, 3 * c, self._cos, self._sin, slope, self.f_min, self.f_max,
+                normals, c, D, 3 * c, cos, sin, slope, self.f_min, self.f_max,
                 G, h, c * n_rows,
             )  # fmt: skip
         if not self.soft:

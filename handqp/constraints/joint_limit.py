@@ -99,6 +99,7 @@ def add_joint_limit_rows(
     c_pos: float,
     c_vel: float,
     table: np.ndarray,
+    group: np.ndarray,
     G: np.ndarray,
     h: np.ndarray,
     row: int,
@@ -111,10 +112,12 @@ def add_joint_limit_rows(
         M: joint-space inertia (nv, nv); q, dq: the state (nv,);
         external_torque: tau_ext (nv,) [N m] (zeros: contacts ignored);
         c_pos, c_vel, table: :attr:`JointLimit.constants`.
+        group: (nv,) ints, a joint's finger: M^-1 is computed by blocks when M is block
+            diagonal by it (:func:`~handqp.linalg.spd_inverse`).
     """
     nv = q.shape[0]
     m_inv = np.empty((nv, nv))
-    if not spd_inverse(M, m_inv):
+    if not spd_inverse(M, m_inv, group):
         return False
     for a in range(nv):
         lower, upper = joint_bounds(a, q, dq, m_inv[a, a], c_pos, c_vel, table)
@@ -280,11 +283,15 @@ class JointLimit(Constraint):
         per-joint table), as :func:`joint_bounds` takes them."""
         return self._constants
 
-    def external_torque(self, state: HandState, command: object) -> np.ndarray | None:
+    def external_torque(
+        self, state: HandState, command: object, check_finite: bool = True
+    ) -> np.ndarray | None:
         """tau_ext [N m] of the step, or None (``measured_forces`` off, or no measurement).
 
         ``command.contact_torque`` (the joint torques of every contact on the hand) when
-        given, else J^T ``command.tip_forces`` (fingertip contacts only).
+        given, else J^T ``command.tip_forces`` (fingertip contacts only). With
+        ``check_finite=False`` a float64 ``contact_torque`` of the right shape is returned
+        without the finiteness check (for a caller that checks it itself).
 
         Raises:
             InvalidInput: a measurement is given but not finite with the right shape.
@@ -299,7 +306,7 @@ class JointLimit(Constraint):
                 type(torque) is np.ndarray
                 and torque.dtype == np.float64
                 and torque.shape == state.q.shape
-                and math.isfinite(sum(torque.tolist()))
+                and (not check_finite or math.isfinite(sum(torque.tolist())))
             ):
                 return torque
             return finite_array(torque, (state.q.shape[0],), "command.contact_torque", "[N m]")
@@ -332,7 +339,7 @@ class JointLimit(Constraint):
         h = np.empty(2 * nv)
         if not add_joint_limit_rows(
             state.M, state.q, state.dq, np.zeros(nv) if torque is None else torque,
-            *self._constants, G, h, 0,
+            *self._constants, self._group, G, h, 0,
         ):  # fmt: skip
             raise InvalidInput("M is not numerically positive definite")
         if not self.soft:

@@ -278,36 +278,38 @@ class QPInnerMap:
         self._last_inputs = (state, command)
         try:
             forces = command.forces
-            if type(forces) is not np.ndarray or forces.dtype != np.float64:
-                forces = np.asarray(forces, dtype=float)
-            if forces.shape != self._forces_shape or not forces.flags.c_contiguous:
-                forces = np.ascontiguousarray(forces).reshape(self._forces_shape)
+            if (
+                type(forces) is not np.ndarray
+                or forces.dtype != np.float64
+                or forces.shape != self._forces_shape
+                or not forces.flags.c_contiguous
+            ):
+                forces = np.ascontiguousarray(forces, dtype=float).reshape(self._forces_shape)
             if self.default is None:
                 return self._general(state, command, forces)
-            terms = step_terms(self, state, command)
             if not self._fused():
-                return self._assembled(state, command, forces, terms)
-            nv, m = self.hand.nv, self.hand.n_fingers
-            x = np.empty(nv + 2 * m + terms.n_slack)
+                return self._assembled(state, command, forces, step_terms(self, state, command))
+            # the compiled step checks the inputs' finiteness
+            terms = step_terms(self, state, command, check_finite=False)
+            nv = state.q.shape[0]
+            x = np.empty(nv + 2 * forces.shape[0] + terms.n_slack)
             tau = np.empty(nv)
             # the fused step runs only with goldfarb-idnani (_fused), whose settings these are
-            tol, max_iter = self.backend.tol, self.backend.max_iter  # type: ignore[attr-defined]
+            backend: GoldfarbIdnaniBackend = self.backend  # type: ignore[assignment]
+            settings = self.default.arguments()
             start = perf_counter()
-            inputs = (
-                state.jacobian, state.M, state.h, state.q, state.dq, forces, terms.normals,
-                terms.external_torque, terms.posture_error, *self.default.arguments(),
-            )  # fmt: skip
             if terms.extra is None:
-                answer = solve_step(*inputs, tol, max_iter, x, tau)
+                answer = solve_step(
+                    state.jacobian, state.M, state.h, state.q, state.dq, forces, terms.normals,
+                    terms.external_torque, terms.posture_error, *settings,
+                    backend.tol, backend.max_iter, x, tau,
+                )  # fmt: skip
             else:
                 answer = solve_step_with_terms(
-                    *inputs,
-                    *terms.extra,
-                    tol,
-                    max_iter,
-                    x,
-                    tau,
-                )
+                    state.jacobian, state.M, state.h, state.q, state.dq, forces, terms.normals,
+                    terms.external_torque, terms.posture_error, *settings, *terms.extra,
+                    backend.tol, backend.max_iter, x, tau,
+                )  # fmt: skip
             solve_time = perf_counter() - start
             status, k, code, iterations, objective, slack, joint_slack, excess = answer
             if status != OK:
@@ -317,11 +319,11 @@ class QPInnerMap:
                     command,
                     "M or a tip's J J^T is not positive definite"
                     if status == 1
-                    else "non-finite input",
+                    else "non-finite command.forces or command.contact_torque",
                 )
             stats["qp_solves"] += 1
-            self._last = (x[: nv + m + k + terms.n_slack], code, objective, slack, iterations,
-                          solve_time)  # fmt: skip
+            self._last = (x, nv + forces.shape[0] + k + terms.n_slack, code, objective, slack,
+                          iterations, solve_time)  # fmt: skip
             if code != GI_OPTIMAL:
                 return fallback(self, state, command, f"{self.backend.name}: {GI_STATUS[code]}")
             return step_result(self, state, command, tau, excess, slack, joint_slack, solve_time)
@@ -355,7 +357,8 @@ class QPInnerMap:
         last = self._last
         if last is None or isinstance(last, QPResult):
             return last
-        x, code, objective, slack, iterations, solve_time = last
+        x, n, code, objective, slack, iterations, solve_time = last
+        x = x[:n].copy()
         found = code == GI_OPTIMAL
         self._last = QPResult(
             found, x if found else np.full(x.shape[0], np.nan), self.hand.nv, GI_STATUS[code],

@@ -19,6 +19,7 @@ from handqp.solvers.qp_step import (
     add_terms,
     assemble_into,
     clip_command,
+    contact_fingers,
     qp_shape,
 )
 from handqp.tasks.contact_map import ContactMap
@@ -32,7 +33,6 @@ __all__ = [
     "StepTerms",
     "fallback",
     "closed_form",
-    "contact_fingers",
     "contact_map",
     "solve_problem",
     "step_result",
@@ -93,16 +93,6 @@ class StepTerms(NamedTuple):
         return QPProblem(P, q, G, h, lb, ub, n_u=nv, slack_layout=layout)
 
 
-def contact_fingers(normals: np.ndarray) -> np.ndarray:
-    """The fingers whose row of ``normals`` is finite and longer than 1e-9."""
-    found = []
-    for i, (x, y, z) in enumerate(normals.tolist()):  # a few rows: Python beats numpy
-        length_sq = x * x + y * y + z * z
-        if length_sq > 1e-18 and math.isfinite(length_sq):
-            found.append(i)
-    return np.array(found, dtype=np.int64)
-
-
 def _normals(qp: QPInnerMap, command: CartesianCommand) -> np.ndarray:
     """The command's contact normals (m, 3) while a grasp is held, else (0, 3)."""
     normals = command.contact_normals
@@ -121,19 +111,23 @@ def contact_map(qp: QPInnerMap, state: HandState, command: CartesianCommand) -> 
     """The contact map of the fingers in contact while a grasp is held, else None.
 
     A finger is in contact when its row of ``command.contact_normals`` is finite and
-    non-zero; its point is the row of ``command.contact_points`` (or its tip).
+    non-zero; its point is the row of ``command.contact_points`` (or its tip). D, the
+    points and the unit normals are computed when a task or constraint first reads them.
     """
     normals = _normals(qp, command)
     fingers = contact_fingers(normals)
     if fingers.shape[0] == 0:
         return None
-    rows = normals[fingers]
-    rows /= np.sqrt((rows * rows).sum(axis=1))[:, None]
-    if command.contact_points is not None:
-        points = np.asarray(command.contact_points, dtype=float)[fingers]
-    else:
-        points = state.tip_positions[fingers]
     joints = [qp.hand.finger_joints[i] for i in fingers]
+
+    def unit_normals() -> np.ndarray:
+        rows = normals[fingers]
+        return rows / np.sqrt((rows * rows).sum(axis=1))[:, None]
+
+    def points() -> np.ndarray:
+        if command.contact_points is not None:
+            return np.asarray(command.contact_points, dtype=float)[fingers]
+        return state.tip_positions[fingers]
 
     def matrix() -> np.ndarray:
         return ContactMap.from_state(
@@ -143,18 +137,36 @@ def contact_map(qp: QPInnerMap, state: HandState, command: CartesianCommand) -> 
             damping=qp.contact_damping,
         ).matrix
 
-    return ContactMap(matrix, fingers, joints, points=points, normals=rows)  # type: ignore[arg-type]
+    return ContactMap(matrix, fingers, joints, points=points, normals=unit_normals)  # type: ignore[arg-type]
 
 
-def step_terms(qp: QPInnerMap, state: HandState, command: CartesianCommand) -> StepTerms:
+_NO_TERMS: dict[int, tuple[np.ndarray, ...]] = {}
+
+
+def _no_terms(nv: int) -> tuple[np.ndarray, ...]:
+    """The empty terms of nv joints, made once and only ever read: no rows (0, nv), an
+    empty float and int vector, bounds -inf and +inf (nv,)."""
+    terms = (
+        np.zeros((0, nv)), np.zeros(0), np.zeros(0, dtype=np.int64),
+        np.full(nv, -np.inf), np.full(nv, np.inf),
+    )  # fmt: skip
+    return _NO_TERMS.setdefault(nv, terms)
+
+
+def step_terms(
+    qp: QPInnerMap, state: HandState, command: CartesianCommand, check_finite: bool = True
+) -> StepTerms:
     """The step's :class:`StepTerms`.
+
+    ``check_finite=False`` leaves the finiteness of the measured contact torque to the
+    caller (the compiled step checks it).
 
     Raises:
         InvalidInput: a measurement or the normals are malformed, or a task or
             constraint rejects the step.
     """
     normals = _normals(qp, command)
-    torque = qp.joint_limit.external_torque(state, command)
+    torque = qp.joint_limit.external_torque(state, command, check_finite)
     posture = qp.posture_task
     error = posture.compute_error(state, command) if posture.weight > 0 else qp._zeros
     constraints = qp.extra_constraints
@@ -178,19 +190,18 @@ def step_terms(qp: QPInnerMap, state: HandState, command: CartesianCommand) -> S
                 H, c = H + objective.H, c + objective.c
     if H is None:
         H, c = np.zeros((nv, nv)), qp._zeros
-    no_rows, no_bounds = np.zeros((0, nv)), (np.full(nv, -np.inf), np.full(nv, np.inf))
     torque = qp._zeros if torque is None else torque
     H = np.ascontiguousarray(H, dtype=float)
     c = np.ascontiguousarray(c, dtype=float)
+    no_rows, empty, no_slack, lower, upper = _NO_TERMS.get(nv) or _no_terms(nv)
     if not constraints:
-        empty = np.zeros(0)
-        extra = (H, c, no_rows, empty, np.zeros(0, dtype=np.int64), empty, *no_bounds)
+        extra = (H, c, no_rows, empty, no_slack, empty, lower, upper)
         return StepTerms(normals, torque, error, extra, 0, {})
     rows_G: list[np.ndarray] = []
     rows_h: list[np.ndarray] = []
     rows_slack: list[np.ndarray] = []
     weights: list[float] = []
-    lb, ub = no_bounds
+    lb, ub = lower.copy(), upper.copy()
     layout = {}
     for index, constraint, lin in active_rows(constraints, state, command, contacts):
         rows_G.append(lin.G)
@@ -296,10 +307,13 @@ def step_result(
         return fallback(qp, state, command, "non-finite torque")
     if excess > 1e-9:
         qp.stats["final_clips"] += 1
-        return TorqueResult(tau, Status.CLIPPED, True, False, slack, solve_time)
+        return TorqueResult(tau, _CLIPPED, True, False, slack, solve_time)
     if joint_slack > qp.slack_tolerance:
         return TorqueResult(
-            tau, Status.SLACK, False, False, slack, solve_time,
+            tau, _SLACK, False, False, slack, solve_time,
             f"the joint-limit rows needed {joint_slack:.3g} N m of slack",
         )  # fmt: skip
-    return TorqueResult(tau, Status.OK, False, False, slack, solve_time)
+    return TorqueResult(tau, _OK, False, False, slack, solve_time)
+
+
+_OK, _CLIPPED, _SLACK = Status.OK, Status.CLIPPED, Status.SLACK  # read once, not per step

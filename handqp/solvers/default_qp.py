@@ -11,6 +11,7 @@ with nothing to invalidate by hand).
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from operator import attrgetter
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -28,6 +29,8 @@ if TYPE_CHECKING:
     from handqp.tasks.posture_task import PostureTask
 
 __all__ = ["DefaultQP", "DefaultQPSettings"]
+
+_TIP_SETTINGS = attrgetter("weight", "metric", "damping")
 
 
 @dataclass(frozen=True)
@@ -106,15 +109,16 @@ class DefaultQP:
         all_joints = np.concatenate(hand.finger_joints)
         return np.unique(all_joints).size == all_joints.size == hand.nv
 
-    def _key(self) -> tuple:
+    def _key(self) -> list:
         """The settings' values that the arguments derive from."""
         cone = self.friction_cone
-        return (
-            [(t.weight, t.metric, t.damping) for t in self.fingertip_tasks],
+        joint_limit = self.joint_limit
+        return [
+            *map(_TIP_SETTINGS, self.fingertip_tasks),
             self.damping_task.weight,
             self.posture_task.weight,
-            self.joint_limit.constants,
-            self.joint_limit.slack_weight,
+            joint_limit.constants,
+            joint_limit.slack_weight,
             cone.friction,
             cone.margin,
             cone.n_faces,
@@ -122,7 +126,7 @@ class DefaultQP:
             cone.f_max,
             cone.slack_weight,
             self.contact_damping,
-        )
+        ]
 
     def arguments(self) -> tuple:
         """The settings as the compiled step takes them (:meth:`settings` in order),

@@ -31,9 +31,10 @@ from handqp.compiled import kernel
 from handqp.constraints.friction_cone import add_friction_rows
 from handqp.constraints.joint_limit import add_joint_limit_rows
 from handqp.constraints.torque_limit import torque_bounds
+from handqp.linalg import block_diagonal
 from handqp.solvers.build_qp import add_slack
 from handqp.solvers.goldfarb_idnani import solve_dense
-from handqp.solvers.separable import block_diagonal, separable_size, solve_separable
+from handqp.solvers.separable import separable_size, solve_separable
 from handqp.tasks.contact_map import contact_block
 from handqp.tasks.damping_task import add_damping_objective
 from handqp.tasks.fingertip_task import add_fingertip_objective
@@ -144,7 +145,7 @@ def assemble(
     if posture_weight > 0.0:
         add_posture_objective(posture_weight, posture_error, P, qv)
     if not add_joint_limit_rows(
-        M, q, dq, external_torque, c_pos, c_vel, limit_table, G, h, 0
+        M, q, dq, external_torque, c_pos, c_vel, limit_table, joint_finger, G, h, 0
     ):
         return NOT_POSITIVE_DEFINITE
     slack_index = np.empty(2 * nv, dtype=np.int64)

@@ -16,17 +16,7 @@ import numpy as np
 from handqp.compiled import kernel
 from handqp.solvers.goldfarb_idnani import OPTIMAL, solve_dense
 
-__all__ = ["block_diagonal", "joints_of", "separable_size", "solve_separable"]
-
-
-@kernel
-def block_diagonal(M: np.ndarray, group: np.ndarray) -> bool:
-    """Whether M is block diagonal by ``group`` (exact zeros between groups)."""
-    for a in range(M.shape[0]):
-        for b in range(a):
-            if group[a] != group[b] and M[a, b] != 0.0:
-                return False
-    return True
+__all__ = ["joints_of", "separable_size", "solve_separable"]
 
 
 @kernel

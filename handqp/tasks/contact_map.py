@@ -148,8 +148,10 @@ class ContactMap:
             read: a step whose terms never read D does not compute it).
         fingers: indices of the fingers in contact, in row order.
         finger_joints: velocity indices of each finger in contact (same order).
-        points: contact points in the world frame, shape (k, 3) [m], or None.
-        normals: inward unit contact normals (tip into object), shape (k, 3), or None.
+        points: contact points in the world frame, shape (k, 3) [m], or None, or a
+            function that returns them (called when first read, as ``matrix``).
+        normals: inward unit contact normals (tip into object), shape (k, 3), or None,
+            or a function that returns them (as ``points``).
     """
 
     def __init__(
@@ -157,14 +159,15 @@ class ContactMap:
         matrix: np.ndarray | Callable[[], np.ndarray],
         fingers: Sequence[int],
         finger_joints: Sequence[np.ndarray],
-        points: np.ndarray | None = None,
-        normals: np.ndarray | None = None,
+        points: np.ndarray | Callable[[], np.ndarray] | None = None,
+        normals: np.ndarray | Callable[[], np.ndarray] | None = None,
     ) -> None:
         self._matrix = matrix
-        self.fingers = tuple(int(i) for i in fingers)
+        listed = fingers.tolist() if isinstance(fingers, np.ndarray) else map(int, fingers)
+        self.fingers = tuple(listed)
         self.finger_joints = tuple(finger_joints)
-        self.points = points
-        self.normals = normals
+        self._points = points
+        self._normals = normals
 
     @property
     def matrix(self) -> np.ndarray:
@@ -172,6 +175,20 @@ class ContactMap:
         if callable(self._matrix):
             self._matrix = self._matrix()
         return self._matrix
+
+    @property
+    def points(self) -> np.ndarray | None:
+        """Contact points in the world frame, shape (k, 3) [m], or None."""
+        if callable(self._points):
+            self._points = self._points()
+        return self._points
+
+    @property
+    def normals(self) -> np.ndarray | None:
+        """Inward unit contact normals (tip into object), shape (k, 3), or None."""
+        if callable(self._normals):
+            self._normals = self._normals()
+        return self._normals
 
     @property
     def n_contacts(self) -> int:

@@ -7,13 +7,14 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.errors import InvalidInput
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["Objective", "Task"]
+__all__ = ["Objective", "Task", "least_squares_objective"]
 
 
 class Objective(NamedTuple):
@@ -46,6 +47,26 @@ def check_weight(weight: float, name: str = "weight") -> float:
     if not np.isfinite(value) or value < 0.0:
         raise InvalidInput(f"{name} must be finite and >= 0, got {weight!r}")
     return value
+
+
+@kernel
+def least_squares_objective(
+    A: np.ndarray, e: np.ndarray, weight: float, H: np.ndarray, c: np.ndarray
+) -> None:
+    """Write H = 2 w A^T A (nv, nv) and c = -2 w A^T e (nv,) for A (k, nv), e (k,): the
+    objective of w ||A u - e||^2 without its constant."""
+    k, nv = A.shape
+    w2 = 2.0 * weight
+    for a in range(nv):
+        total = 0.0
+        for r in range(k):
+            total += A[r, a] * e[r]
+        c[a] = -w2 * total
+        for b in range(a, nv):
+            total = 0.0
+            for r in range(k):
+                total += A[r, a] * A[r, b]
+            H[a, b] = H[b, a] = w2 * total
 
 
 class Task(ABC):
@@ -88,15 +109,19 @@ class Task(ABC):
         nv = state.q.shape[0]
         if not self.is_active(command, contacts):
             return Objective.inactive(nv)
-        error = np.asarray(self.compute_error(state, command, contacts), dtype=float)
-        jacobian = np.asarray(self.compute_jacobian(state, command, contacts), dtype=float)
+        error = np.ascontiguousarray(self.compute_error(state, command, contacts), dtype=float)
+        jacobian = np.ascontiguousarray(
+            self.compute_jacobian(state, command, contacts), dtype=float
+        )
         if jacobian.ndim != 2 or jacobian.shape != (error.shape[0], nv):
             raise InvalidInput(
                 f"{type(self).__name__}: Jacobian shape {jacobian.shape} does not match "
                 f"error shape {error.shape} and nv={nv}"
             )
-        weighted = 2.0 * self.weight * jacobian.T
-        return Objective(weighted @ jacobian, -(weighted @ error))
+        H = np.empty((nv, nv))
+        c = np.empty(nv)
+        least_squares_objective(jacobian, error, self.weight, H, c)
+        return Objective(H, c)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(weight={self.weight})"
