@@ -17,7 +17,7 @@ from handqp.solvers.qp_step import (
     NOT_POSITIVE_DEFINITE,
     OK,
     add_terms,
-    assemble_into,
+    assemble,
     clip_command,
     contact_fingers,
     qp_shape,
@@ -76,7 +76,7 @@ class StepTerms(NamedTuple):
         P, q, G, h = np.empty((n, n)), np.empty(n), np.empty((r, n)), np.empty(r)
         lb, ub = np.empty(n), np.empty(n)
         normals = self.normals if k else np.zeros((m, 3))
-        status = assemble_into(
+        status = assemble(
             state.jacobian, state.M, state.h, state.q, state.dq, forces, normals, fingers,
             self.external_torque, self.posture_error, *qp.default.arguments(),  # type: ignore[union-attr]
             P, q, G, h, lb, ub,

@@ -46,7 +46,6 @@ __all__ = [
     "OK",
     "add_terms",
     "assemble",
-    "assemble_into",
     "clip_command",
     "contact_fingers",
     "qp_shape",
@@ -348,24 +347,4 @@ def solve_step_with_terms(
         contact_damping, singular_threshold, singular_damping,
         H, c, G_x, h_x, slack_x, slack_weights, lb_x, ub_x, True,
         tol, max_iter, x, tau,
-    )  # fmt: skip
-
-
-@kernel
-def assemble_into(
-    J, M, bias, q, dq, forces, normals, fingers, external_torque, posture_error,
-    tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
-    c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
-    face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
-    contact_damping, singular_threshold, singular_damping,
-    P, qv, G, h, lb, ub,
-) -> int:  # fmt: skip
-    """:func:`assemble` as one compiled call from Python (for the other backends)."""
-    return assemble(
-        J, M, bias, q, dq, forces, normals, fingers, external_torque, posture_error,
-        tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
-        c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
-        face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
-        contact_damping, singular_threshold, singular_damping,
-        P, qv, G, h, lb, ub,
     )  # fmt: skip
