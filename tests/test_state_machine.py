@@ -369,10 +369,21 @@ def test_a_completed_grasp_resets_the_plan_cycle():
     assert isinstance(m.active_grasp, TriangleGrasp)  # untouched pattern again
 
 
-def test_replay_of_the_stuck_cube_in_mujoco_never_stalls():
-    """The seed-0 case in the simulator: pinv-chuck with the cube resting at
-    STUCK_CUBE. Every approach phase ends within its timeout and the attempts use
-    different plans."""
+EDGE_CUBE = np.array([0.063, -0.13, 0.0325])
+"""Where qp-chuck dropped the cube on seed 0 (MuJoCo, official world): 14 cm from the
+centre, where the chuck's Align targets lie beyond a base joint's limit."""
+
+
+@pytest.mark.parametrize(
+    ("cube", "stall"),
+    [(STUCK_CUBE, True), (STUCK_CUBE, False), (EDGE_CUBE, True)],
+    ids=["wall-stall-exit", "wall-no-stall-exit", "edge-stall-exit"],
+)
+def test_replay_of_the_stuck_cube_in_mujoco_never_stalls(cube, stall):
+    """Seed-0 cases in the simulator: pinv-chuck with the cube resting near the
+    boundary. Every approach phase ends within its timeout. With the stall exit, Align
+    and Lower end short of their unreachable targets (and at EDGE_CUBE the grasp
+    closes); without it the attempts time out into different plans."""
     from handqp.bench.configs import VARIANTS
     from handqp.control.controller import make_controller
     from handqp.rrc.trajectory import Trajectory
@@ -381,10 +392,11 @@ def test_replay_of_the_stuck_cube_in_mujoco_never_stalls():
 
     hand = VARIANTS["nominal"].hand()
     sim = Simulator(hand, camera=OFFICIAL_CAMERA)
-    controller = make_controller(hand, inner="pinv", grasp="chuck")
+    config = StateMachineConfig() if stall else StateMachineConfig(stall_tolerance=0.0)
+    controller = make_controller(hand, inner="pinv", grasp="chuck", state_machine=config)
     controller.reset(Trajectory(np.array([0]), np.array([[0.0, 0.0, 0.07]])))
     machine = controller.outer.state_machine
-    obs = sim.reset(cube_position=STUCK_CUBE)
+    obs = sim.reset(cube_position=cube)
     phase, start, longest, plans = machine.phase, 0.0, 0.0, set()
     for _ in range(7000):
         obs = sim.step(controller.step(obs))
@@ -395,4 +407,45 @@ def test_replay_of_the_stuck_cube_in_mujoco_never_stalls():
                 plans.add(round(getattr(machine.active_grasp, "angle", 0.0), 6))
         if machine.phase is not Phase.MOVE_TO_GOAL:
             assert obs.t - start <= 10.0 + 0.002  # Into's timeout is the longest
-    assert longest > 0 and len(plans) >= 2
+    assert longest > 0
+    if stall:
+        assert machine.stalled_exits >= 1
+        if cube is EDGE_CUBE:
+            assert machine.grasps >= 1 and machine.timeouts == 0
+    else:
+        assert machine.stalled_exits == 0 and len(plans) >= 2
+
+
+def test_align_ends_on_a_stalled_error_below_the_stall_tolerance():
+    cfg = StateMachineConfig()
+    for offset, stalls in ((0.03, True), (0.06, False)):
+        m = GraspStateMachine(TriangleGrasp(), config=cfg)
+        d = Driver(m)
+        d.step(INIT)
+        stuck = nudge(m.targets.above, [offset, 0.0, 0.0])  # stacked error = offset
+        window = round(cfg.stall_window / DT)
+        for _ in range(window):  # settled, but not yet for the whole window
+            assert d.step(stuck) is Phase.ALIGN
+        if stalls:
+            assert d.step(stuck) is Phase.LOWER
+            assert m.stalled_exits == 1 and m.timeouts == 0
+        else:  # beyond the stall tolerance: Align waits for its timeout
+            for _ in range(round(cfg.align_timeout / DT) - window):
+                assert d.step(stuck) is Phase.ALIGN
+            assert d.step(stuck) is Phase.GO_TO_INIT
+            assert m.stalled_exits == 0 and m.timeouts == 1
+
+
+def test_a_slowly_closing_error_is_not_a_stall():
+    m = GraspStateMachine(TriangleGrasp())
+    d = Driver(m)
+    d.step(INIT)
+    above = m.targets.above
+    # 4 cm closing at 4 mm/s (4 mm per window of 0.5 s... well above 1 mm)
+    for k in range(2500):
+        error = 0.04 - 4e-3 * k * DT
+        if error < 0.02:
+            break
+        assert d.step(nudge(above, [error, 0.0, 0.0])) is Phase.ALIGN
+    assert m.stalled_exits == 0
+    assert d.step(above) is Phase.LOWER

@@ -89,6 +89,12 @@ class StateMachineConfig:
         go_to_init_timeout: GoToInit moves on to Align after this long [s].
         plan_turns: turns of the grasp pattern [rad] of the attempts after 0, 1, 2, ...
             failures in a row (cycled); ``(0.0,)`` retries the same plan.
+        stall_tolerance: Align and Lower also end when their stacked tip error is below
+            this [m] and has stalled (:class:`~handqp.control.stall.Stall`): the tips
+            settle short of targets they cannot reach, e.g. near the arena wall with a
+            joint at its limit (0: off).
+        stall_window: the error has stalled once it has not fallen for this long [s].
+        stall_improvement: the fall of the error that counts as progress [m].
         align_timeout: Align gives up after this long [s].
         lower_timeout: Lower gives up after this long [s].
         into_timeout: Into gives up after this long [s].
@@ -106,12 +112,24 @@ class StateMachineConfig:
     into_contact_tolerance: float = 0.004
     go_to_init_timeout: float = 5.0
     plan_turns: tuple[float, ...] = FRESH_PLAN_TURNS
+    stall_tolerance: float = 0.05
+    stall_window: float = 0.5
+    stall_improvement: float = 0.001
     align_timeout: float = 5.0
     lower_timeout: float = 5.0
     into_timeout: float = 10.0
     drop_centroid_tolerance: float = 0.07
     drop_frobenius_tolerance: float = 0.10
     drop_steps: int = 5
+
+    def timeout(self, phase: Phase) -> float | None:
+        """How long ``phase`` may last [s] (None: no timeout, MoveToGoal)."""
+        return {
+            Phase.GO_TO_INIT: self.go_to_init_timeout,
+            Phase.ALIGN: self.align_timeout,
+            Phase.LOWER: self.lower_timeout,
+            Phase.INTO: self.into_timeout,
+        }.get(phase)
 
     def __post_init__(self) -> None:
         """Validate every field."""
@@ -122,6 +140,9 @@ class StateMachineConfig:
             "into_force_threshold",
             "into_contact_tolerance",
             "go_to_init_timeout",
+            "stall_tolerance",
+            "stall_window",
+            "stall_improvement",
             "align_timeout",
             "lower_timeout",
             "into_timeout",

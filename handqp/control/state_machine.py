@@ -1,17 +1,16 @@
 """The seed's grasp state machine: GoToInit -> Align -> Lower -> Into -> MoveToGoal.
 
 The phases and their exits are tabled in :mod:`handqp.control.phases`; tip errors are
-the norm of the stacked (3 m,) tip error vector, times are simulated time [s]. Into
-closes the grasp on tip force, or on tip position without force information
-(:mod:`handqp.control.into_contact`).
+the norm of the stacked (3 m,) tip error vector, times are simulated time [s]. Align
+and Lower end at their tolerance, or short of it once the error has stalled
+(:mod:`handqp.control.stall`). Into closes the grasp on tip force, or on tip position
+without force information (:mod:`handqp.control.into_contact`).
 
 Fresh plans: each failed attempt (a timeout) turns the next attempt's grasp pattern
 about the vertical (:class:`~handqp.control.grasps.TurnedGrasp`) by 0, 90, -90, 180
-deg in turn (``StateMachineConfig.plan_turns``), so an attempt that cannot reach its
-targets (a cube against the arena boundary) is not repeated unchanged; a completed
-grasp starts the cycle again at 0. The concrete grasp is chosen (``Grasp.choose``)
-when GoToInit ends, so a :class:`~handqp.control.grasps.PerimeterGrasp` decides once
-per attempt.
+deg in turn (``StateMachineConfig.plan_turns``); a completed grasp starts the cycle
+again at 0. The grasp is chosen (``Grasp.choose``) when GoToInit ends, so a
+:class:`~handqp.control.grasps.PerimeterGrasp` decides once per attempt.
 
 Drop check (:mod:`handqp.control.drop_check`): when the grasp closes (Into ->
 MoveToGoal) the tip positions are stored in the cube frame; each step they are
@@ -26,10 +25,12 @@ import warnings
 
 import numpy as np
 
+from handqp.checks import finite_array
 from handqp.control.drop_check import carry_grasp, grasp_in_cube_frame, grasp_matches
 from handqp.control.grasps import Grasp, GraspTargets, TurnedGrasp, rotation_from_quaternion
 from handqp.control.into_contact import checked_tip_forces, face_gaps, tip_force_magnitudes
 from handqp.control.phases import TRIFINGERPRO_INIT_TIP_POSITIONS, Phase, StateMachineConfig
+from handqp.control.stall import Stall
 from handqp.control.vectors import norm as _norm
 from handqp.errors import HandQPWarning, InvalidInput
 
@@ -42,13 +43,6 @@ __all__ = [
 
 _TIME_EPS = 1e-9
 """Slack on timeouts [s], so that t = k * dt summed in floats times out at k exactly."""
-
-
-def _points(name: str, value: np.ndarray, m: int) -> np.ndarray:
-    array = np.asarray(value, dtype=float)
-    if array.shape != (m, 3) or not np.all(np.isfinite(array)):
-        raise InvalidInput(f"{name} must be finite with shape ({m}, 3), got shape {array.shape}")
-    return array
 
 
 class GraspStateMachine:
@@ -76,7 +70,9 @@ class GraspStateMachine:
             raise InvalidInput(f"config must be a StateMachineConfig, got {type(config).__name__}")
         self.grasp = grasp
         self.n_fingers = grasp.n_fingers
-        self.init_tip_positions = _points("init_tip_positions", init_tip_positions, self.n_fingers)
+        self.init_tip_positions = finite_array(
+            init_tip_positions, (self.n_fingers, 3), "init_tip_positions", "[m]"
+        )
         self.config = config
         self._warned_blind = False
         self.reset()
@@ -102,6 +98,9 @@ class GraspStateMachine:
         """Number of drops detected in MoveToGoal."""
         self.timeouts = 0
         """Number of GoToInit/Align/Lower/Into timeouts."""
+        self.stalled_exits = 0
+        """Number of Align/Lower exits on a stalled tip error."""
+        self._stall = Stall(self.config.stall_window, self.config.stall_improvement)
         self.blind_closes = 0
         """Number of grasps Into closed on tip position (no force information)."""
         self.grasps = 0
@@ -165,6 +164,7 @@ class GraspStateMachine:
         self._touch_steps = 0
         self._force_seen = False
         self._drop_failures = 0
+        self._stall.reset()
 
     def _fail(self, t: float) -> None:
         """A timeout: back to GoToInit, the next attempt with a fresh plan."""
@@ -180,16 +180,8 @@ class GraspStateMachine:
         return chosen if turn == 0.0 else TurnedGrasp(chosen, turn)
 
     def _timed_out(self, t: float) -> bool:
-        phase, cfg = self._phase, self.config
-        if phase is Phase.ALIGN:
-            limit = cfg.align_timeout
-        elif phase is Phase.LOWER:
-            limit = cfg.lower_timeout
-        elif phase is Phase.INTO:
-            limit = cfg.into_timeout
-        elif phase is Phase.GO_TO_INIT:
-            limit = cfg.go_to_init_timeout
-        else:
+        limit = self.config.timeout(self._phase)
+        if limit is None:
             return False
         start = t if self._phase_start is None else self._phase_start
         # 1 ns of slack: times summed from float steps land a few ulp off
@@ -218,7 +210,7 @@ class GraspStateMachine:
         if not isinstance(t, (int, float)) or not math.isfinite(t):
             raise InvalidInput(f"t must be a finite time [s], got {t!r}")
         m = self.n_fingers
-        tips = _points("tip_positions", tip_positions, m)
+        tips = finite_array(tip_positions, (m, 3), "tip_positions", "[m]")
         cube = np.asarray(cube_position, dtype=float)
         if cube.shape != (3,) or not np.all(np.isfinite(cube)):
             raise InvalidInput(f"cube_position must be finite, shape (3,) [m], got {cube!r}")
@@ -264,7 +256,10 @@ class GraspStateMachine:
                 if phase is Phase.ALIGN
                 else (targets.lowered, cfg.lower_tolerance, Phase.INTO)
             )
-            if _norm(goal - tips) < tolerance:
+            error = _norm(goal - tips)
+            stalled = self._stall.update(error, t) and error < cfg.stall_tolerance
+            if error < tolerance or stalled:
+                self.stalled_exits += stalled
                 self._enter(nxt, t)
             elif self._timed_out(t):
                 self._fail(t)
