@@ -81,11 +81,15 @@ class Task(ABC):
         """Whether the task contributes this step (default: a positive weight)."""
         return self.weight > 0.0
 
+    def n_variables(self, state: HandState, command: object) -> int:
+        """Length of the vector the task's Jacobian acts on (nv: the torque offset u)."""
+        return int(state.q.shape[0])
+
     def compute_objective(
         self, state: HandState, command: object, contacts: ContactMap | None = None
     ) -> Objective:
         """The task as ``Objective(H = 2 w A^T A, c = -2 w A^T e)``."""
-        nv = state.q.shape[0]
+        nv = self.n_variables(state, command)
         if not self.is_active(command, contacts):
             return Objective.inactive(nv)
         error = np.asarray(self.compute_error(state, command, contacts), dtype=float)

@@ -1,0 +1,345 @@
+r"""WholeHandInnerMap: hand and cube as one system, with the contact forces as variables.
+
+While a grasp is held (an :class:`~handqp.control.object_command.ObjectCommand`), one QP
+over x = [ddq; f; a; alpha; f_t; s_c; s_q]
+(:class:`~handqp.wholehand_variables.WholeHandVariables`) plans the joint
+accelerations, the forces f_i each tip exerts on the cube, the cube's accelerations and
+the table's support:
+
+.. math::
+
+    \min_x \; w_a \|a - a_{ref}\|^2 + w_r \|\alpha - \alpha_{ref}\|^2
+        + w_f \sum_i \|f_i - s_i n_i\|^2 + w_q \|\ddot q\|^2 + w_t f_t^2
+        + \rho_c \|s_c\|^2 + \rho_q \|s_q\|^2
+
+subject to
+
+- the cube's Newton-Euler equations (:class:`~handqp.constraints.CubeDynamics`),
+- every tip moving with the cube (:class:`~handqp.constraints.ContactKinematics`),
+- the friction pyramids and normal-force bounds on f
+  (:class:`~handqp.constraints.ContactForceCone`, soft),
+- the torque limits on :math:`\tau = M \ddot q + h + J^T f`
+  (:class:`~handqp.constraints.DynamicTorqueLimit`, hard),
+- the joint limits through bounds on ddq
+  (:class:`~handqp.constraints.JointAccelerationLimit`, soft),
+- at the floor, :math:`f_t \ge 0` and :math:`a_z \ge 0`
+  (:class:`~handqp.constraints.TableSupport`).
+
+Sign convention: f_i is the force of tip i on the cube; the cube pushes the tip back
+with -f_i, so the finger dynamics read :math:`M \ddot q + h = \tau - J^T f`. The
+equalities are eliminated (:func:`~handqp.solvers.equality_qp.eliminate_equalities`)
+and the remaining QP goes to the backend. The command is :math:`\tau = M \ddot q + h +
+J^T f` of the solution. Any failure (a failed solve, inconsistent equations, bad data)
+gives the clipped closed form of the step's fingertip command, ``Status.FALLBACK``.
+
+Any other command (the approach phases' :class:`~handqp.control.command.CartesianCommand`)
+goes to a :class:`~handqp.control.qp_inner_map.QPInnerMap` (the fingertip tasks).
+The derivation: ``docs/guides/wholehand.md``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from time import perf_counter
+
+import numpy as np
+import pinocchio as pin
+
+from handqp.constraints.contact_force_cone import ContactForceCone
+from handqp.constraints.contact_kinematics import ContactKinematics
+from handqp.constraints.cube_dynamics import CubeDynamics
+from handqp.constraints.dynamic_torque_limit import DynamicTorqueLimit, joint_torque
+from handqp.constraints.joint_acceleration_limit import JointAccelerationLimit
+from handqp.constraints.table_support import TableSupport
+from handqp.control.command import CartesianCommand
+from handqp.control.inner_map import Status, TorqueResult
+from handqp.control.object_command import ObjectCommand
+from handqp.control.qp_inner_map import QPInnerMap
+from handqp.control.qp_terms import fallback
+from handqp.errors import HandQPError, InvalidInput
+from handqp.hand_model import HandModel
+from handqp.hand_state import HandState
+from handqp.solvers.backend import QPBackend
+from handqp.solvers.equality_qp import (
+    EqualityQP,
+    ReducedQP,
+    build_equality_qp,
+    eliminate_equalities,
+)
+from handqp.solvers.registry import get_backend
+from handqp.tasks.object_acceleration_task import ObjectAccelerationTask
+from handqp.tasks.regularization_task import RegularizationTask
+from handqp.tasks.squeeze_task import SqueezeTask
+from handqp.tasks.task import check_weight
+from handqp.wholehand_variables import WholeHandStep, WholeHandVariables
+
+__all__ = ["OFFICIAL_CUBE_INERTIA_KG_M2", "WholeHandInnerMap", "tip_bias_accelerations"]
+
+OFFICIAL_CUBE_INERTIA_KG_M2 = 7.8976e-5
+"""The RRC cube's moment of inertia about each axis in the official simulator [kg m^2]."""
+
+
+def tip_bias_accelerations(hand: HandModel, data: pin.Data, q, dq) -> np.ndarray:
+    r"""Each tip's acceleration at zero joint acceleration, :math:`\dot J_i \dot q`,
+    world frame, shape (m, 3) [m/s^2] (the classical acceleration of the tip frame's
+    origin, Pinocchio, LOCAL_WORLD_ALIGNED)."""
+    model = hand.model
+    pin.forwardKinematics(model, data, q, dq, np.zeros(hand.nv))
+    out = np.empty((hand.n_fingers, 3))
+    for i, fid in enumerate(hand.tip_frame_ids):
+        out[i] = pin.getFrameClassicalAcceleration(
+            model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        ).linear
+    return out
+
+
+class WholeHandInnerMap:
+    """The whole-hand QP inner map; ``torque(state, command) -> TorqueResult``.
+
+    Args:
+        hand: the hand.
+        solver: backend name or a :class:`~handqp.solvers.backend.QPBackend` (default
+            "daqp").
+        cube_mass: the model's cube mass m_o [kg].
+        cube_inertia: the cube's moment of inertia about each axis [kg m^2], or its
+            (3, 3) inertia in the cube frame.
+        cube_half_size: half the cube's edge [m].
+        friction: tip-cube friction coefficient mu of the pyramid (official: 0.5).
+        friction_margin: factor on the pyramid's slope (planning inside the cone).
+        n_faces: pyramid faces.
+        f_min, f_max: normal-force bounds [N].
+        acceleration_weight: w_a [(m/s^2)^-2].
+        angular_weight: w_r [(rad/s^2)^-2].
+        squeeze_weight: w_f [1/N^2].
+        regularization: w_q [(rad/s^2)^-2].
+        table_weight: w_t [1/N^2].
+        contact_slack_weight: rho_c [1/N^2].
+        joint_slack_weight: rho_q [1/(N m)^2].
+        grasp_stiffness, grasp_damping: k_g [1/s^2] and d_g [1/s] of the
+            grasp-holding term (:class:`~handqp.constraints.ContactKinematics`).
+        table_margin: the table force is a variable while the cube centre is at most
+            this far above its resting height ``cube_half_size`` [m].
+        horizon, joint_margin, joint_braking: of the
+            :class:`~handqp.constraints.JointAccelerationLimit`.
+        slack_tolerance: a plan whose slack exceeds this (N or N m) reports
+            ``Status.SLACK``.
+        fingertip_options: keyword arguments of the :class:`QPInnerMap` that serves
+            every other command.
+
+    Attributes:
+        stats: counters: steps, plans (whole-hand QPs solved), fallbacks.
+        last_plan: the named blocks of the last plan's x (None before the first or
+            after a fallback), see :meth:`WholeHandVariables.split`.
+    """
+
+    def __init__(
+        self,
+        hand: HandModel,
+        solver: str | QPBackend = "daqp",
+        *,
+        cube_mass: float = 0.094,
+        cube_inertia: float | np.ndarray = OFFICIAL_CUBE_INERTIA_KG_M2,
+        cube_half_size: float = 0.0325,
+        friction: float = 0.5,
+        friction_margin: float = 0.7,
+        n_faces: int = 4,
+        f_min: float = 0.3,
+        f_max: float = 5.0,
+        acceleration_weight: float = 1.0,
+        angular_weight: float = 0.1,
+        squeeze_weight: float = 1e-3,
+        regularization: float = 1e-8,
+        table_weight: float = 1.0,
+        contact_slack_weight: float = 1e3,
+        joint_slack_weight: float = 1e5,
+        grasp_stiffness: float = 0.0,
+        grasp_damping: float = 0.0,
+        table_margin: float = 0.004,
+        horizon: float = 0.005,
+        joint_margin: float = 0.002,
+        joint_braking: float = 0.5,
+        slack_tolerance: float = 1e-3,
+        fingertip_options: Mapping[str, object] | None = None,
+    ) -> None:
+        self.hand = hand
+        self.backend = solver if isinstance(solver, QPBackend) else get_backend(solver)
+        self.cube_mass = check_weight(cube_mass, "cube_mass")
+        if self.cube_mass <= 0:
+            raise InvalidInput(f"cube_mass must be > 0 [kg], got {cube_mass}")
+        inertia = np.asarray(cube_inertia, dtype=float)
+        if inertia.ndim == 0:
+            inertia = float(inertia) * np.eye(3)
+        if (
+            inertia.shape != (3, 3)
+            or not np.isfinite(inertia).all()
+            or not np.allclose(inertia, inertia.T)
+            or np.linalg.eigvalsh(inertia).min() <= 0
+        ):
+            raise InvalidInput(
+                "cube_inertia must be a positive number [kg m^2] or a symmetric positive "
+                f"definite (3, 3) matrix, got {cube_inertia!r}"
+            )
+        self.cube_inertia = inertia
+        self.cube_half_size = check_weight(cube_half_size, "cube_half_size")
+        self.table_margin = check_weight(table_margin, "table_margin")
+        self.grasp_stiffness = check_weight(grasp_stiffness, "grasp_stiffness")
+        self.grasp_damping = check_weight(grasp_damping, "grasp_damping")
+        self.slack_tolerance = check_weight(slack_tolerance, "slack_tolerance")
+        self.object_task = ObjectAccelerationTask(acceleration_weight, angular_weight)
+        self.squeeze_task = SqueezeTask(squeeze_weight)
+        self.regularization_task = RegularizationTask(regularization, table_weight)
+        self.cube_dynamics = CubeDynamics()
+        self.contact_kinematics = ContactKinematics()
+        self.force_cone = ContactForceCone(
+            friction=friction,
+            n_faces=n_faces,
+            f_min=f_min,
+            f_max=f_max,
+            margin=friction_margin,
+            slack_weight=contact_slack_weight,
+        )
+        self.torque_limit = DynamicTorqueLimit(hand)
+        self.joint_limit = JointAccelerationLimit(
+            hand,
+            horizon=horizon,
+            margin=joint_margin,
+            braking=joint_braking,
+            slack_weight=joint_slack_weight,
+        )
+        self.table = TableSupport()
+        self.fingertip = QPInnerMap(hand, **dict(fingertip_options or {}))  # type: ignore[arg-type]
+        self._data = hand.model.createData()
+        self._variables: dict[bool, WholeHandVariables] = {}
+        self.stats = {"steps": 0, "plans": 0, "fallbacks": 0}
+        self.last_plan: dict[str, np.ndarray] | None = None
+        self.last_reduced: ReducedQP | None = None
+
+    @property
+    def tasks(self) -> list:
+        """The whole-hand QP's tasks."""
+        return [self.object_task, self.squeeze_task, self.regularization_task]
+
+    @property
+    def constraints(self) -> list:
+        """The whole-hand QP's inequality constraints."""
+        return [self.force_cone, self.torque_limit, self.joint_limit, self.table]
+
+    @property
+    def equalities(self) -> list:
+        """The whole-hand QP's equality constraints."""
+        return [self.cube_dynamics, self.contact_kinematics]
+
+    def reset(self) -> None:
+        """Start an episode (forget the last plan)."""
+        self.last_plan = None
+        self.last_reduced = None
+
+    def step_data(self, state: HandState, command: ObjectCommand) -> WholeHandStep:
+        """The :class:`~handqp.wholehand_variables.WholeHandStep` of a command.
+
+        Raises:
+            InvalidInput: a field of the command is not finite or has the wrong shape.
+        """
+        m = self.hand.n_fingers
+        c = _vector(command.cube_position, (3,), "cube_position")
+        rotation = _vector(command.cube_rotation, (3, 3), "cube_rotation")
+        normals = _vector(command.contact_normals, (m, 3), "contact_normals")
+        lengths = np.linalg.norm(normals, axis=1)
+        if np.any(lengths < 1e-9):
+            raise InvalidInput("contact_normals must be non-zero (one per finger)")
+        normals = normals / lengths[:, None]
+        squeeze = np.broadcast_to(np.asarray(command.squeeze, dtype=float), (m,)).copy()
+        if not np.isfinite(squeeze).all():
+            raise InvalidInput(f"squeeze must be finite [N], got {command.squeeze!r}")
+        table = bool(c[2] <= self.cube_half_size + self.table_margin)
+        variables = self._variables.get(table)
+        if variables is None:
+            variables = self._variables[table] = WholeHandVariables(self.hand.nv, m, table)
+        return WholeHandStep(
+            variables=variables,
+            cube_position=c,
+            cube_velocity=_vector(command.cube_velocity, (3,), "cube_velocity"),
+            cube_angular_velocity=_vector(
+                command.cube_angular_velocity, (3,), "cube_angular_velocity"
+            ),
+            cube_mass=self.cube_mass,
+            cube_inertia=rotation @ self.cube_inertia @ rotation.T,
+            tip_bias=tip_bias_accelerations(self.hand, self._data, state.q, state.dq),
+            contact_points=state.tip_positions + self.hand.tip_radius * normals,
+            contact_normals=normals,
+            tip_targets=_vector(command.tip_targets, (m, 3), "tip_targets"),
+            acceleration_ref=_vector(command.acceleration, (3,), "acceleration"),
+            angular_acceleration_ref=_vector(
+                command.angular_acceleration, (3,), "angular_acceleration"
+            ),
+            squeeze=squeeze,
+            grasp_stiffness=self.grasp_stiffness,
+            grasp_damping=self.grasp_damping,
+        )
+
+    def problem(self, state: HandState, step: WholeHandStep) -> EqualityQP:
+        """The step's QP with its equalities (before elimination)."""
+        return build_equality_qp(
+            state, step, step.variables.n, self.tasks, self.constraints, self.equalities
+        )
+
+    def plan(self, state: HandState, step: WholeHandStep) -> tuple[np.ndarray | None, str]:
+        """Solve the step's QP: (x, "") or (None, what went wrong)."""
+        reduced = eliminate_equalities(self.problem(state, step))
+        self.last_reduced = reduced
+        scale = 1.0 + float(np.max(np.abs(reduced.x0)))
+        if reduced.residual > 1e-8 * scale:
+            return None, f"contact equations inconsistent (residual {reduced.residual:.3g})"
+        result = self.backend.solve(reduced.problem)
+        if not result.found:
+            return None, f"{self.backend.name}: {result.status}"
+        return reduced.x(result.x), ""
+
+    def torque(self, state: HandState, command: object) -> TorqueResult:
+        """The torque for this step; never raises (failures fall back, see the module)."""
+        if not isinstance(command, ObjectCommand):
+            return self.fingertip.torque(state, command)  # type: ignore[arg-type]
+        self.stats["steps"] += 1
+        self.last_plan = None
+        start = perf_counter()
+        try:
+            step = self.step_data(state, command)
+            x, reason = self.plan(state, step)
+        except (HandQPError, np.linalg.LinAlgError, ValueError) as err:
+            x, reason = None, f"{type(err).__name__}: {err}"
+        solve_time = perf_counter() - start
+        if x is None or not np.isfinite(x).all():
+            return self._fallback(state, command.cartesian, reason or "non-finite plan")
+        self.stats["plans"] += 1
+        parts = step.variables.split(x)
+        self.last_plan = parts
+        raw = joint_torque(state, parts["ddq"], parts["forces"])
+        if not np.isfinite(raw).all():
+            return self._fallback(state, command.cartesian, "non-finite torque")
+        tau = self.hand.clip_torque(raw)
+        excess = float(np.max(np.abs(tau - raw)))
+        contact_slack = float(np.max(parts["contact_slack"], initial=0.0))
+        joint_slack = float(np.max(parts["joint_slack"], initial=0.0))
+        slack = max(contact_slack, joint_slack)
+        if excess > 1e-9:
+            return TorqueResult(tau, Status.CLIPPED, True, False, slack, solve_time)
+        if slack > self.slack_tolerance:
+            detail = (
+                f"the contact-force rows needed {contact_slack:.3g} N of slack"
+                if contact_slack >= joint_slack
+                else f"the joint-limit rows needed {joint_slack:.3g} N m of slack"
+            )
+            return TorqueResult(tau, Status.SLACK, False, False, slack, solve_time, detail)
+        return TorqueResult(tau, Status.OK, False, False, slack, solve_time)
+
+    def _fallback(self, state: HandState, command: CartesianCommand, reason: str) -> TorqueResult:
+        self.stats["fallbacks"] += 1
+        self.last_plan = None
+        return fallback(self.fingertip, state, command, f"whole-hand QP: {reason}")
+
+
+def _vector(value: object, shape: tuple[int, ...], name: str) -> np.ndarray:
+    array = np.asarray(value, dtype=float)
+    if array.shape != shape or not np.isfinite(array).all():
+        raise InvalidInput(f"{name} must be finite with shape {shape}, got {value!r:.80}")
+    return array

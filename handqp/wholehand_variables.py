@@ -1,0 +1,133 @@
+r"""The whole-hand QP's variables and the per-step data its tasks and constraints read.
+
+While a grasp is held the hand and the cube are one system. The decision vector is
+
+.. math::
+
+    x = [\ddot q;\; f_1 \dots f_m;\; a;\; \alpha;\; f_t;\; s_c;\; s_q]
+
+- :math:`\ddot q` (nv) joint accelerations [rad/s^2];
+- :math:`f_i` (3 each) the force fingertip i exerts **on the cube**, world frame [N]
+  (the cube pushes the tip back with :math:`-f_i`);
+- :math:`a` (3) the cube centre's linear acceleration, world frame [m/s^2];
+- :math:`\alpha` (3) the cube's angular acceleration, world frame [rad/s^2];
+- :math:`f_t` (0 or 1) the table's vertical support force on the cube [N], a variable
+  only while the cube is at the floor (:attr:`WholeHandVariables.table`);
+- :math:`s_c` (m) one slack per finger of the contact-force rows [N];
+- :math:`s_q` (nv) one slack per joint of the joint-acceleration rows [N m].
+
+:class:`WholeHandVariables` is the one place that orders and names these blocks;
+:class:`WholeHandStep` carries everything else a step's tasks and constraints read
+(cube state, contacts, references), so each of them is a function of
+(:class:`~handqp.hand_state.HandState`, :class:`WholeHandStep`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["WholeHandStep", "WholeHandVariables"]
+
+
+class WholeHandVariables:
+    """The blocks of the whole-hand decision vector x, in order (see the module).
+
+    Args:
+        nv: number of joints.
+        n_fingers: number of fingers in contact m.
+        table: whether the table support force f_t is a variable.
+
+    Attributes:
+        ddq, forces, acceleration, angular_acceleration, table_force, contact_slack,
+        joint_slack: the slices of x holding each block.
+        n: number of variables.
+    """
+
+    def __init__(self, nv: int, n_fingers: int, table: bool) -> None:
+        self.nv = int(nv)
+        self.n_fingers = int(n_fingers)
+        self.table = bool(table)
+        sizes = (
+            ("ddq", self.nv),
+            ("forces", 3 * self.n_fingers),
+            ("acceleration", 3),
+            ("angular_acceleration", 3),
+            ("table_force", 1 if self.table else 0),
+            ("contact_slack", self.n_fingers),
+            ("joint_slack", self.nv),
+        )
+        start = 0
+        self.blocks: dict[str, slice] = {}
+        for name, size in sizes:
+            self.blocks[name] = slice(start, start + size)
+            start += size
+        self.n = start
+        self.ddq = self.blocks["ddq"]
+        self.forces = self.blocks["forces"]
+        self.acceleration = self.blocks["acceleration"]
+        self.angular_acceleration = self.blocks["angular_acceleration"]
+        self.table_force = self.blocks["table_force"]
+        self.contact_slack = self.blocks["contact_slack"]
+        self.joint_slack = self.blocks["joint_slack"]
+
+    def force(self, i: int) -> slice:
+        """The slice of f_i, finger i's force on the cube [N]."""
+        start = self.forces.start + 3 * i
+        return slice(start, start + 3)
+
+    def split(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """x split into its named blocks (views); ``forces`` as shape (m, 3)."""
+        parts = {name: x[block] for name, block in self.blocks.items()}
+        parts["forces"] = parts["forces"].reshape(self.n_fingers, 3)
+        return parts
+
+    def __repr__(self) -> str:
+        return f"WholeHandVariables(nv={self.nv}, n_fingers={self.n_fingers}, table={self.table})"
+
+
+@dataclass(frozen=True)
+class WholeHandStep:
+    """What the whole-hand tasks and constraints read beside the hand state.
+
+    All vectors in the world frame.
+
+    Attributes:
+        variables: the layout of x.
+        cube_position: cube centre c, shape (3,) [m].
+        cube_velocity: cube centre velocity v_c, shape (3,) [m/s].
+        cube_angular_velocity: cube angular velocity omega, shape (3,) [rad/s].
+        cube_mass: the cube mass m_o [kg].
+        cube_inertia: the cube's inertia about its centre, world frame, (3, 3) [kg m^2].
+        tip_bias: each tip's acceleration at zero joint acceleration, dJ_i dq, shape
+            (m, 3) [m/s^2].
+        contact_points: where each finger's force acts on the cube surface, shape
+            (m, 3) [m].
+        contact_normals: inward unit normals of the contacted faces (tip into cube),
+            shape (m, 3).
+        tip_targets: the grasp-time tip centres carried with the cube pose, p_i*,
+            shape (m, 3) [m].
+        acceleration_ref: desired cube acceleration a_ref, shape (3,) [m/s^2].
+        angular_acceleration_ref: desired angular acceleration alpha_ref, shape (3,)
+            [rad/s^2].
+        squeeze: target normal force of each finger, shape (m,) [N].
+        grasp_stiffness: k_g of the grasp-holding term [1/s^2].
+        grasp_damping: d_g of the grasp-holding term [1/s].
+    """
+
+    variables: WholeHandVariables
+    cube_position: np.ndarray
+    cube_velocity: np.ndarray
+    cube_angular_velocity: np.ndarray
+    cube_mass: float
+    cube_inertia: np.ndarray
+    tip_bias: np.ndarray
+    contact_points: np.ndarray
+    contact_normals: np.ndarray
+    tip_targets: np.ndarray
+    acceleration_ref: np.ndarray
+    angular_acceleration_ref: np.ndarray
+    squeeze: np.ndarray
+    grasp_stiffness: float = 0.0
+    grasp_damping: float = 0.0
