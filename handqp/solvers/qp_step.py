@@ -143,7 +143,9 @@ def assemble(
     add_damping_objective(damping_weight, nv, P)
     if posture_weight > 0.0:
         add_posture_objective(posture_weight, posture_error, P, qv)
-    if not add_joint_limit_rows(M, q, dq, external_torque, c_pos, c_vel, limit_table, G, h, 0):
+    if not add_joint_limit_rows(
+        M, q, dq, external_torque, c_pos, c_vel, limit_table, G, h, 0
+    ):
         return NOT_POSITIVE_DEFINITE
     slack_index = np.empty(2 * nv, dtype=np.int64)
     for a in range(nv):
