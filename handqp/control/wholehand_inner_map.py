@@ -148,7 +148,7 @@ class WholeHandInnerMap:
         acceleration_weight: float = 1.0,
         angular_weight: float = 0.1,
         squeeze_weight: float = 1e-3,
-        regularization: float = 1e-8,
+        regularization: float = 1e-6,
         table_weight: float = 1.0,
         contact_slack_weight: float = 1e3,
         joint_slack_weight: float = 1e5,

@@ -17,9 +17,10 @@ solution) and Z the last n - r columns of V, the QP in y reads
     \min_y \tfrac12 y^T (Z^T P Z) y + (Z^T (P x_0 + q))^T y \quad \text{s.t.} \quad
     G Z y \le h - G x_0, \quad lb \le x_0 + Z y \le ub,
 
-a :class:`~handqp.solvers.qp_problem.QPProblem` any backend solves (the bounds on x
-become rows). When b is not in the range of A the equalities cannot hold; the
-reduction then reports their least-squares residual.
+a :class:`~handqp.solvers.qp_problem.QPProblem` any backend solves (the bounds on the
+variables that appear in A become rows; the other variables are kept as they are).
+When b is not in the range of A the equalities cannot hold; the reduction then reports
+their least-squares residual.
 """
 
 from __future__ import annotations
@@ -140,6 +141,9 @@ def build_equality_qp(
 def eliminate_equalities(qp: EqualityQP) -> ReducedQP:
     """The QP in y = the null-space coordinates of A x = b (see the module).
 
+    Only the variables that appear in A are transformed: the others (slack variables,
+    say) stay as they are, y's last entries, with their bounds kept as bounds.
+
     Raises:
         InvalidInput: A or b is not finite.
     """
@@ -148,24 +152,33 @@ def eliminate_equalities(qp: EqualityQP) -> ReducedQP:
     n = p.q.shape[0]
     if not (np.isfinite(A).all() and np.isfinite(b).all()):
         raise InvalidInput("the equality rows A x = b are not finite")
-    if A.shape[0] == 0:
-        x0, Z, rank = np.zeros(n), np.eye(n), 0
+    used = np.flatnonzero(np.any(A != 0.0, axis=0))
+    free = np.setdiff1d(np.arange(n), used)
+    x0 = np.zeros(n)
+    rank = 0
+    if used.size:
+        U, S, Vt = np.linalg.svd(A[:, used], full_matrices=True)
+        rank = int(np.sum(S > RANK_TOLERANCE * S[0])) if S[0] > 0 else 0
+        x0[used] = Vt[:rank].T @ ((U[:, :rank].T @ b) / S[:rank])
+        Z_used = Vt[rank:].T
     else:
-        U, S, Vt = np.linalg.svd(A, full_matrices=True)
-        rank = int(np.sum(S > RANK_TOLERANCE * S[0])) if S.size and S[0] > 0 else 0
-        x0 = Vt[:rank].T @ ((U[:, :rank].T @ b) / S[:rank])
-        Z = Vt[rank:].T
+        Z_used = np.zeros((0, 0))
+    k_used = Z_used.shape[1]
+    Z = np.zeros((n, k_used + free.size))
+    Z[np.ix_(used, np.arange(k_used))] = Z_used
+    Z[free, k_used + np.arange(free.size)] = 1.0
     residual = float(np.max(np.abs(A @ x0 - b))) if A.shape[0] else 0.0
     P = Z.T @ p.P @ Z
     P = 0.5 * (P + P.T)
     q = Z.T @ (p.P @ x0 + p.q)
-    G_parts, h_parts = [p.G @ Z], [p.h - p.G @ x0]
-    lower = np.flatnonzero(np.isfinite(p.lb))
-    upper = np.flatnonzero(np.isfinite(p.ub))
-    G_parts += [-Z[lower], Z[upper]]
-    h_parts += [x0[lower] - p.lb[lower], p.ub[upper] - x0[upper]]
-    G = np.ascontiguousarray(np.vstack(G_parts))
-    h = np.concatenate(h_parts)
+    # bounds on the transformed variables become rows; the others stay bounds
+    lower = used[np.isfinite(p.lb[used])]
+    upper = used[np.isfinite(p.ub[used])]
+    G = np.ascontiguousarray(np.vstack([p.G @ Z, -Z[lower], Z[upper]]))
+    h = np.concatenate([p.h - p.G @ x0, x0[lower] - p.lb[lower], p.ub[upper] - x0[upper]])
     k = Z.shape[1]
-    reduced = QPProblem(P, q, G, h, np.full(k, -np.inf), np.full(k, np.inf), n_u=k)
+    lb, ub = np.full(k, -np.inf), np.full(k, np.inf)
+    lb[k_used:] = p.lb[free]
+    ub[k_used:] = p.ub[free]
+    reduced = QPProblem(P, q, G, h, lb, ub, n_u=k)
     return ReducedQP(reduced, x0, Z, residual, rank)

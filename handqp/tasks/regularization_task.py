@@ -30,7 +30,7 @@ class RegularizationTask(Task):
         table_weight: w_t.
     """
 
-    def __init__(self, weight: float = 1e-8, table_weight: float = 1.0) -> None:
+    def __init__(self, weight: float = 1e-6, table_weight: float = 1.0) -> None:
         super().__init__(weight)
         self.table_weight = check_weight(table_weight, "table_weight")
 
