@@ -20,6 +20,7 @@ nav:
       - Bring your own hand: guides/custom_hand.md
       - Write a task or a constraint: guides/custom_task.md
       - Why the QP's defaults: guides/qp_defaults.md
+      - The whole-hand QP: guides/wholehand.md
       - Drive another simulator or a robot: guides/other_simulator.md
       - Tune the gains: guides/tuning.md
       - Render, view and plot: guides/render.md

@@ -106,6 +106,8 @@ class WholeHandStep:
             (m, 3) [m].
         contact_normals: inward unit normals of the contacted faces (tip into cube),
             shape (m, 3).
+        grasp_matrix: the grasp matrix G at ``contact_points`` about the cube centre,
+            shape (6, 3 m) (:func:`~handqp.tasks.grasp_matrix`).
         tip_targets: the grasp-time tip centres carried with the cube pose, p_i*,
             shape (m, 3) [m].
         acceleration_ref: desired cube acceleration a_ref, shape (3,) [m/s^2].
@@ -114,6 +116,8 @@ class WholeHandStep:
         squeeze: target normal force of each finger, shape (m,) [N].
         grasp_stiffness: k_g of the grasp-holding term [1/s^2].
         grasp_damping: d_g of the grasp-holding term [1/s].
+        joint_damping: viscous friction of each joint the torque must overcome,
+            shape (nv,) [N m s/rad] (None: none).
     """
 
     variables: WholeHandVariables
@@ -125,9 +129,11 @@ class WholeHandStep:
     tip_bias: np.ndarray
     contact_points: np.ndarray
     contact_normals: np.ndarray
+    grasp_matrix: np.ndarray
     tip_targets: np.ndarray
     acceleration_ref: np.ndarray
     angular_acceleration_ref: np.ndarray
     squeeze: np.ndarray
     grasp_stiffness: float = 0.0
     grasp_damping: float = 0.0
+    joint_damping: np.ndarray | None = None

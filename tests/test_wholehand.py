@@ -10,13 +10,15 @@ from qp_cases import four_finger_hand
 from handqp.constraints import LinearEquality
 from handqp.control.command import CartesianCommand
 from handqp.control.controller import make_controller
+from handqp.control.cube_estimator import CubeEstimator
 from handqp.control.inner_map import Status
 from handqp.control.object_command import ObjectCommand
+from handqp.control.object_outer_loop import rotation_vector
 from handqp.control.qp_inner_map import QPInnerMap
 from handqp.control.wholehand_inner_map import WholeHandInnerMap, tip_bias_accelerations
 from handqp.hands import trifingerpro
 from handqp.rrc.trajectory import Trajectory
-from handqp.sim import Simulator
+from handqp.sim import RRC_JOINT_DAMPING, Simulator
 from handqp.solvers.backend import QPBackend, RawSolution
 from handqp.solvers.equality_qp import EqualityQP, eliminate_equalities
 from handqp.solvers.qp_problem import QPProblem
@@ -44,8 +46,8 @@ def centred_grasp(hand, q, dq=None, squeeze=2.0, **fields):
         "tip_targets": tips.copy(),
     }
     values.update(fields)
-    cartesian = CartesianCommand(forces=np.zeros((hand.n_fingers, 3)), grasp_held=True)
-    return state, ObjectCommand(cartesian=cartesian, **values)
+    forces = np.zeros((hand.n_fingers, 3))
+    return state, ObjectCommand(forces=forces, grasp_held=True, **values)
 
 
 def in_limits(hand, tau):
@@ -183,9 +185,7 @@ def test_failing_backend_falls_back(pro, mode):
     inner = WholeHandInnerMap(pro, FailingBackend(mode))
     state, command = centred_grasp(pro, pro.q_default)
     forces = np.full((3, 3), 5.0)  # a seed command that needs the clip
-    command = ObjectCommand(
-        **{**command.__dict__, "cartesian": CartesianCommand(forces=forces, grasp_held=True)}
-    )
+    command = ObjectCommand(**{**command.__dict__, "forces": forces})
     result = inner.torque(state, command)
     assert result.status == Status.FALLBACK and result.fallback
     assert "whole-hand QP" in result.detail
@@ -271,11 +271,19 @@ def test_plan_matches_mujoco_inverse_dynamics(held_states):
             state = hand.state(q, dq)
             tips = state.tip_positions
             normals = face_normals(rotation, centre, tips)
-            cartesian = CartesianCommand(forces=np.zeros((3, 3)), grasp_held=True)
             command = ObjectCommand(
-                cartesian, centre, rotation, qvel[9:12], omega, rng.normal(0.0, 0.5, 3),
-                rng.normal(0.0, 2.0, 3), 1.0, normals, tips.copy(),
-            )  # fmt: skip
+                forces=np.zeros((3, 3)),
+                grasp_held=True,
+                cube_position=centre,
+                contact_normals=normals,
+                cube_rotation=rotation,
+                cube_velocity=qvel[9:12],
+                cube_angular_velocity=omega,
+                acceleration=rng.normal(0.0, 0.5, 3),
+                angular_acceleration=rng.normal(0.0, 2.0, 3),
+                squeeze=1.0,
+                tip_targets=tips.copy(),
+            )
             result = inner.torque(state, command)
             plan = inner.last_plan
             assert plan is not None, result.detail
@@ -309,3 +317,79 @@ def test_plan_matches_mujoco_inverse_dynamics(held_states):
                 np.testing.assert_allclose(tip_acc, point, atol=1e-9)
     finally:
         model.opt.disableflags = flags
+
+
+# --------------------------------------------------------------------------- the carry
+
+
+def rotation_z(angle):
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def test_estimator_tracks_a_rigid_carry_through_a_late_slow_pose():
+    """Tips moving rigidly with the cube; the pose refreshed every 100 steps and 90
+    steps late: the estimate is the present pose and velocity."""
+    estimator = CubeEstimator(pose_delay_steps=90, velocity_time_constant=0.0)
+    local = np.array([[0.04, 0.0, 0.0], [-0.02, 0.035, 0.0], [-0.02, -0.035, 0.01]])
+    velocity, spin = np.array([0.1, -0.05, 0.02]), 0.5  # [m/s], [rad/s] about z
+
+    def pose(k):
+        t = 1e-3 * k
+        return np.array([0.0, 0.0, 0.05]) + velocity * t, rotation_z(spin * t)
+
+    observed = pose(0)
+    for k in range(600):
+        c, R = pose(k)
+        if k >= 90 and (k - 90) % 100 == 0:
+            observed = pose(k - 90)
+        tips = c + local @ R.T
+        omega = np.array([0.0, 0.0, spin])
+        tip_velocities = velocity + np.cross(omega, tips - c)
+        estimator.update(k, observed[0], observed[1], tips, tip_velocities, held=True)
+    np.testing.assert_allclose(estimator.position, c, atol=1e-9)
+    np.testing.assert_allclose(estimator.rotation, R, atol=1e-9)
+    np.testing.assert_allclose(estimator.velocity, velocity, atol=1e-9)
+    np.testing.assert_allclose(estimator.angular_velocity, [0.0, 0.0, spin], atol=1e-9)
+    # the delivered pose alone is 90 to 189 steps old: up to 2 cm behind
+    assert np.linalg.norm(observed[0] - c) > 0.01
+
+
+def test_rotation_vector_inverts_the_exponential():
+    rng = np.random.default_rng(1)
+    for angle in (1e-8, 0.3, 2.0, np.pi - 1e-9):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        R = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+        v = rotation_vector(R)
+        assert np.isclose(np.linalg.norm(v), angle, atol=1e-6)
+        np.testing.assert_allclose(np.abs(v @ axis), angle, atol=1e-6)
+
+
+def test_wholehand_controller_carries_the_cube(pro):
+    """A short real episode (exact pose): the grasp closes, the whole-hand QP plans every
+    held step without a fallback, and the cube moves toward the goal."""
+    hand = trifingerpro(tau_max=0.396)
+    sim = Simulator(hand)
+    controller = make_controller(
+        hand,
+        inner="wholehand",
+        grasp="triangle",
+        joint_damping=RRC_JOINT_DAMPING,
+        estimator=CubeEstimator(pose_delay_steps=0),
+    )
+    goal = np.array([0.0, 0.06, 0.07])
+    trajectory = Trajectory(np.array([0]), goal[None])
+    obs = sim.reset()
+    controller.reset(trajectory)
+    start = None
+    for _ in range(1600):
+        obs = sim.step(controller.step(obs))
+        assert np.all(np.abs(obs.tau) <= hand.tau_max + 1e-12)
+        if start is None and controller.outer.grasp_held:
+            start = np.linalg.norm(sim.cube_pose()[0] - goal)
+    assert start is not None, "the grasp did not close"
+    stats = controller.inner.stats
+    assert stats["plans"] > 400 and stats["fallbacks"] == 0
+    assert np.linalg.norm(sim.cube_pose()[0] - goal) < 0.7 * start

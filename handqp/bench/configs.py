@@ -20,6 +20,7 @@ from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hands import OFFICIAL_TORQUE_LIMIT, trifingerpro
 from handqp.rrc.trajectory import GOAL_RADIUS, Trajectory, sample_trajectory
+from handqp.sim.simulator import RRC_JOINT_DAMPING
 
 __all__ = [
     "CONFIGS",
@@ -61,6 +62,14 @@ CONFIGS: dict[str, ControllerConfig] = {
         ControllerConfig("pinv-chuck-nointerp", "pinv", "chuck", "none"),
         ControllerConfig("qp-triangle", "qp", "triangle", "linear"),
         ControllerConfig("qp-chuck", "qp", "chuck", "linear"),
+        # the whole-hand QP (contact forces as variables) with the object-level carry
+        ControllerConfig(
+            "wholehand-triangle",
+            "wholehand",
+            "triangle",
+            "linear",
+            {"joint_damping": RRC_JOINT_DAMPING},
+        ),
         # ablations of the QP: the Cartesian metric ||J_i u - F_i||^2 with a 4-face
         # pyramid and equal slack weights, the Cartesian metric with the default pyramid
         # and weights, the QP without its grasp term, and with hard grasp rows

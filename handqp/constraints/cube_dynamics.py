@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 
 from handqp.constraints.equality_constraint import EqualityConstraint, LinearEquality
-from handqp.tasks.object_wrench_task import GRAVITY, grasp_matrix
+from handqp.tasks.object_wrench_task import GRAVITY
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
@@ -42,8 +42,7 @@ class CubeDynamics(EqualityConstraint):
         step = cast("WholeHandStep", step)
         var = step.variables
         A = np.zeros((6, var.n))
-        G = grasp_matrix(step.contact_points, step.cube_position)  # (6, 3 m): [I..; [r]x..]
-        A[:, var.forces] = -G
+        A[:, var.forces] = -step.grasp_matrix  # (6, 3 m): [I ..; [rho_i]x ..]
         A[:3, var.acceleration] = step.cube_mass * np.eye(3)
         A[3:, var.angular_acceleration] = step.cube_inertia
         if var.table:

@@ -14,22 +14,30 @@ if TYPE_CHECKING:
     from handqp.tasks.contact_map import ContactMap
     from handqp.wholehand_variables import WholeHandStep
 
-__all__ = ["DynamicTorqueLimit", "joint_torque"]
+__all__ = ["DynamicTorqueLimit", "bias_torque", "joint_torque"]
 
 
-def joint_torque(state: HandState, ddq: np.ndarray, forces: np.ndarray) -> np.ndarray:
+def joint_torque(
+    state: HandState, ddq: np.ndarray, forces: np.ndarray, damping: np.ndarray | None = None
+) -> np.ndarray:
     r"""The joint torque of the finger dynamics, shape (nv,) [N m]:
 
-    .. math:: \tau = M \ddot q + h + J^T f
+    .. math:: \tau = M \ddot q + h + D \dot q + J^T f
 
     with f the stacked forces the tips exert on the cube [N] (the cube pushes each
-    tip with :math:`-f_i`, whose joint torque is :math:`-J_i^T f_i`).
+    tip with :math:`-f_i`, whose joint torque is :math:`-J_i^T f_i`) and D = diag(
+    ``damping``) the joints' viscous friction [N m s/rad] (None: zero).
     """
-    return state.M @ ddq + state.h + state.jacobian.T @ np.ravel(forces)
+    return state.M @ ddq + bias_torque(state, damping) + state.jacobian.T @ np.ravel(forces)
+
+
+def bias_torque(state: HandState, damping: np.ndarray | None = None) -> np.ndarray:
+    """h + D dq, the torque at zero acceleration and zero contact force (nv,) [N m]."""
+    return state.h if damping is None else state.h + damping * state.dq
 
 
 class DynamicTorqueLimit(Constraint):
-    r"""Hard rows :math:`-\tau_{max} \le M \ddot q + h + J^T f \le \tau_{max}` over x
+    r"""Hard rows :math:`-\tau_{max} \le M \ddot q + h + D \dot q + J^T f \le \tau_{max}` over x
     (:func:`joint_torque`; whole-hand QP), 2 nv rows [N m].
 
     Args:
@@ -43,7 +51,7 @@ class DynamicTorqueLimit(Constraint):
     def compute(
         self, state: HandState, command: object, contacts: ContactMap | None = None
     ) -> LinearConstraint:
-        """[M J^T; -M -J^T] x <= [tau_max - h; tau_max + h]."""
+        """[M J^T; -M -J^T] x <= [tau_max - b; tau_max + b], b = h + D dq."""
         step = cast("WholeHandStep", command)
         var = step.variables
         nv = var.nv
@@ -51,5 +59,6 @@ class DynamicTorqueLimit(Constraint):
         rows[:, var.ddq] = state.M
         rows[:, var.forces] = state.jacobian.T
         G = np.vstack([rows, -rows])
-        h = np.concatenate([self.tau_max - state.h, self.tau_max + state.h])
+        bias = bias_torque(state, step.joint_damping)
+        h = np.concatenate([self.tau_max - bias, self.tau_max + bias])
         return LinearConstraint(G, h)

@@ -52,7 +52,7 @@ class Controller(Protocol):
 
 GRASPS = ("triangle", "chuck", "chuck-perimeter")
 INTERPOLATIONS = ("none", "linear", "moving")
-INNER_MAPS = ("pinv", "qp")
+INNER_MAPS = ("pinv", "qp", "wholehand")
 
 
 @dataclass
@@ -225,6 +225,11 @@ def _check_controller_arguments(hand: object, inner: object, options: dict) -> N
         from handqp.control.qp_inner_map import QPInnerMap
 
         cls = QPInnerMap
+    elif inner == "wholehand":
+        from handqp.control.wholehand_inner_map import WholeHandInnerMap
+
+        cls = WholeHandInnerMap
+        options = {k: v for k, v in options.items() if k not in ("object_gains", "estimator")}
     else:
         raise InvalidInput(f"unknown inner map {inner!r}; valid: {', '.join(INNER_MAPS)}")
     valid = [
@@ -237,7 +242,7 @@ def _check_controller_arguments(hand: object, inner: object, options: dict) -> N
         raise InvalidInput(
             f"make_controller: unknown option(s) {', '.join(unknown)} for inner={inner!r}; "
             f"valid: grasp, interpolation, yaw_aware, gains, state_machine"
-            + (", solver" if inner == "qp" else "")
+            + (", solver" if inner != "pinv" else "")
             + (f", {', '.join(valid)}" if valid else "")
         )
 
@@ -258,12 +263,15 @@ def make_controller(
 
     Args:
         hand: the hand.
-        inner: "pinv" (the seed's damped pseudo-inverse) or "qp".
+        inner: "pinv" (the seed's damped pseudo-inverse), "qp", or "wholehand" (the
+            whole-hand QP with the object-level carry; its extra options
+            ``object_gains`` and ``estimator`` go to the
+            :class:`~handqp.control.object_outer_loop.ObjectOuterLoop`).
         grasp: "triangle", "chuck" or "chuck-perimeter" (chuck, triangle beyond 0.12 m).
         interpolation: "none", "linear" (N equidistant sub-goals) or "moving" (7 cm).
         yaw_aware: choose the grasped faces from the cube's yaw.
         gains: MoveToGoal PID gains.
-        solver: QP backend name (only for ``inner="qp"``).
+        solver: QP backend name (for ``inner="qp"`` and ``"wholehand"``).
         state_machine: exits, timeouts and plans of the grasp state machine.
         inner_options: keyword arguments of the inner map.
 
@@ -273,19 +281,33 @@ def make_controller(
         SolverNotFound: an unknown or uninstalled QP backend.
     """
     _check_controller_arguments(hand, inner, inner_options)
-    outer = OuterLoop(
-        n_fingers=hand.n_fingers,
-        grasp=_grasp(grasp, yaw_aware),
-        interpolator=_interpolator(interpolation),
-        gains=gains,
-        config=state_machine,
-    )
+    outer_kwargs = {
+        "n_fingers": hand.n_fingers,
+        "grasp": _grasp(grasp, yaw_aware),
+        "interpolator": _interpolator(interpolation),
+        "gains": gains,
+        "config": state_machine,
+    }
+    if inner == "wholehand":
+        from handqp.control.object_outer_loop import ObjectOuterLoop
+
+        outer: OuterLoop = ObjectOuterLoop(
+            object_gains=inner_options.pop("object_gains", None),  # type: ignore[arg-type]
+            estimator=inner_options.pop("estimator", None),  # type: ignore[arg-type]
+            **outer_kwargs,
+        )
+    else:
+        outer = OuterLoop(**outer_kwargs)  # type: ignore[arg-type]
     if inner == "pinv":
         inner_map: InnerMap = PseudoInverseInnerMap(hand, **inner_options)  # type: ignore[arg-type]
     elif inner == "qp":
         from handqp.control.qp_inner_map import QPInnerMap
 
         inner_map = QPInnerMap(hand, solver, **inner_options)  # type: ignore[arg-type]
+    elif inner == "wholehand":
+        from handqp.control.wholehand_inner_map import WholeHandInnerMap
+
+        inner_map = WholeHandInnerMap(hand, solver, **inner_options)  # type: ignore[arg-type]
     else:
         raise InvalidInput(f"unknown inner map {inner!r}; valid: {', '.join(INNER_MAPS)}")
     return HandController(hand, outer, inner_map)

@@ -22,15 +22,16 @@ subject to
   (:class:`~handqp.constraints.DynamicTorqueLimit`, hard),
 - the joint limits through bounds on ddq
   (:class:`~handqp.constraints.JointAccelerationLimit`, soft),
-- at the floor, :math:`f_t \ge 0` and :math:`a_z \ge 0`
-  (:class:`~handqp.constraints.TableSupport`).
+- at the floor, unless the reference lifts the cube, :math:`f_t \ge 0` and
+  :math:`a_z \ge 0` (:class:`~handqp.constraints.TableSupport`).
 
 Sign convention: f_i is the force of tip i on the cube; the cube pushes the tip back
 with -f_i, so the finger dynamics read :math:`M \ddot q + h = \tau - J^T f`. The
 equalities are eliminated (:func:`~handqp.solvers.equality_qp.eliminate_equalities`)
 and the remaining QP goes to the backend. The command is :math:`\tau = M \ddot q + h +
-J^T f` of the solution. Any failure (a failed solve, inconsistent equations, bad data)
-gives the clipped closed form of the step's fingertip command, ``Status.FALLBACK``.
+D \dot q + J^T f` of the solution (D: the joints' viscous friction, ``joint_damping``).
+Any failure (a failed solve, inconsistent equations, bad data) gives the clipped
+closed form of the step's fingertip command, ``Status.FALLBACK``.
 
 Any other command (the approach phases' :class:`~handqp.control.command.CartesianCommand`)
 goes to a :class:`~handqp.control.qp_inner_map.QPInnerMap` (the fingertip tasks).
@@ -68,6 +69,7 @@ from handqp.solvers.equality_qp import (
 )
 from handqp.solvers.registry import get_backend
 from handqp.tasks.object_acceleration_task import ObjectAccelerationTask
+from handqp.tasks.object_wrench_task import grasp_matrix
 from handqp.tasks.regularization_task import RegularizationTask
 from handqp.tasks.squeeze_task import SqueezeTask
 from handqp.tasks.task import check_weight
@@ -118,11 +120,15 @@ class WholeHandInnerMap:
         grasp_stiffness, grasp_damping: k_g [1/s^2] and d_g [1/s] of the
             grasp-holding term (:class:`~handqp.constraints.ContactKinematics`).
         table_margin: the table force is a variable while the cube centre is at most
-            this far above its resting height ``cube_half_size`` [m].
+            this far above its resting height ``cube_half_size`` [m] and the reference
+            does not lift it (a_ref_z <= 0).
         horizon, joint_margin, joint_braking: of the
             :class:`~handqp.constraints.JointAccelerationLimit`.
         slack_tolerance: a plan whose slack exceeds this (N or N m) reports
             ``Status.SLACK``.
+        joint_damping: the joints' viscous friction D [N m s/rad], a number or shape
+            (nv,): the torque includes D dq to overcome it (the RRC simulator subtracts
+            [0.08, 0.08, 0.04] dq per finger from the command).
         fingertip_options: keyword arguments of the :class:`QPInnerMap` that serves
             every other command.
 
@@ -141,8 +147,8 @@ class WholeHandInnerMap:
         cube_inertia: float | np.ndarray = OFFICIAL_CUBE_INERTIA_KG_M2,
         cube_half_size: float = 0.0325,
         friction: float = 0.5,
-        friction_margin: float = 0.7,
-        n_faces: int = 4,
+        friction_margin: float = 0.8,
+        n_faces: int = 8,
         f_min: float = 0.3,
         f_max: float = 5.0,
         acceleration_weight: float = 1.0,
@@ -159,6 +165,7 @@ class WholeHandInnerMap:
         joint_margin: float = 0.002,
         joint_braking: float = 0.5,
         slack_tolerance: float = 1e-3,
+        joint_damping: float | np.ndarray = 0.0,
         fingertip_options: Mapping[str, object] | None = None,
     ) -> None:
         self.hand = hand
@@ -207,6 +214,10 @@ class WholeHandInnerMap:
             slack_weight=joint_slack_weight,
         )
         self.table = TableSupport()
+        damping = np.broadcast_to(np.asarray(joint_damping, dtype=float), (hand.nv,)).copy()
+        if not (np.isfinite(damping).all() and np.all(damping >= 0)):
+            raise InvalidInput(f"joint_damping must be >= 0 [N m s/rad], got {joint_damping!r}")
+        self.joint_damping = damping
         self.fingertip = QPInnerMap(hand, **dict(fingertip_options or {}))  # type: ignore[arg-type]
         self._data = hand.model.createData()
         self._variables: dict[bool, WholeHandVariables] = {}
@@ -251,7 +262,10 @@ class WholeHandInnerMap:
         squeeze = np.broadcast_to(np.asarray(command.squeeze, dtype=float), (m,)).copy()
         if not np.isfinite(squeeze).all():
             raise InvalidInput(f"squeeze must be finite [N], got {command.squeeze!r}")
-        table = bool(c[2] <= self.cube_half_size + self.table_margin)
+        acceleration = _vector(command.acceleration, (3,), "acceleration")
+        # the table pushes only a cube that stays on it: no support for a lift
+        table = bool(c[2] <= self.cube_half_size + self.table_margin and acceleration[2] <= 0.0)
+        points = state.tip_positions + self.hand.tip_radius * normals
         variables = self._variables.get(table)
         if variables is None:
             variables = self._variables[table] = WholeHandVariables(self.hand.nv, m, table)
@@ -265,16 +279,18 @@ class WholeHandInnerMap:
             cube_mass=self.cube_mass,
             cube_inertia=rotation @ self.cube_inertia @ rotation.T,
             tip_bias=tip_bias_accelerations(self.hand, self._data, state.q, state.dq),
-            contact_points=state.tip_positions + self.hand.tip_radius * normals,
+            contact_points=points,
             contact_normals=normals,
+            grasp_matrix=grasp_matrix(points, c),
             tip_targets=_vector(command.tip_targets, (m, 3), "tip_targets"),
-            acceleration_ref=_vector(command.acceleration, (3,), "acceleration"),
+            acceleration_ref=acceleration,
             angular_acceleration_ref=_vector(
                 command.angular_acceleration, (3,), "angular_acceleration"
             ),
             squeeze=squeeze,
             grasp_stiffness=self.grasp_stiffness,
             grasp_damping=self.grasp_damping,
+            joint_damping=self.joint_damping,
         )
 
     def problem(self, state: HandState, step: WholeHandStep) -> EqualityQP:
@@ -309,13 +325,13 @@ class WholeHandInnerMap:
             x, reason = None, f"{type(err).__name__}: {err}"
         solve_time = perf_counter() - start
         if x is None or not np.isfinite(x).all():
-            return self._fallback(state, command.cartesian, reason or "non-finite plan")
+            return self._fallback(state, command, reason or "non-finite plan")
         self.stats["plans"] += 1
         parts = step.variables.split(x)
         self.last_plan = parts
-        raw = joint_torque(state, parts["ddq"], parts["forces"])
+        raw = joint_torque(state, parts["ddq"], parts["forces"], self.joint_damping)
         if not np.isfinite(raw).all():
-            return self._fallback(state, command.cartesian, "non-finite torque")
+            return self._fallback(state, command, "non-finite torque")
         tau = self.hand.clip_torque(raw)
         excess = float(np.max(np.abs(tau - raw)))
         contact_slack = float(np.max(parts["contact_slack"], initial=0.0))

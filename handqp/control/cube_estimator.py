@@ -1,0 +1,177 @@
+r"""CubeEstimator: the held cube's present pose and velocity from a late, slow pose.
+
+The official camera delivers the cube pose every 100 steps, 90 steps after it was
+captured (:mod:`handqp.sim.camera`). While a grasp holds, the cube moves with the
+fingertips, whose positions and velocities the joint encoders give at every step. The
+estimator combines the two:
+
+- **velocity**: the rigid motion (v_c, omega) that best explains the tip velocities
+  :math:`v_i = J_i \dot q`, :math:`\min \sum_i \|v_c + \omega \times (p_i - \bar p) -
+  v_i\|^2` (then moved to the cube centre), low-pass filtered with time constant
+  ``velocity_time_constant``;
+- **pose**: the last delivered pose, captured ``pose_delay_steps`` before its arrival,
+  moved by the tips' rigid motion since that capture step: with the tip frame
+  :math:`(\bar p_k, R_k)` (centroid, and the rotation that best maps the grasp-time tip
+  offsets onto the present ones, Kabsch), :math:`c = \bar p_k + R_k R_{k_c}^T (c_{obs} -
+  \bar p_{k_c})`, :math:`R = R_k R_{k_c}^T R_{obs}`.
+
+A delivery is recognised as a change of the observed pose. When the grasp closes, the
+pose in hand is taken to hold at that step (the cube rests in the closing grasp); a
+delivery whose capture step precedes the grasp is not used. Without a grasp the
+estimate is the observed pose with zero velocity.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from handqp.errors import InvalidInput
+
+__all__ = ["CubeEstimator", "rigid_rotation", "rigid_velocity"]
+
+
+def rigid_rotation(reference: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The rotation R (3, 3) that best maps the centred ``reference`` points onto the
+    centred ``points`` (both (m, 3)), least squares (Kabsch)."""
+    a = reference - reference.mean(axis=0)
+    b = points - points.mean(axis=0)
+    U, _, Vt = np.linalg.svd(a.T @ b)
+    d = np.sign(np.linalg.det(Vt.T @ U.T))
+    return Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
+
+
+def rigid_velocity(points: np.ndarray, velocities: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r"""(v, omega): the rigid motion of the point set's centroid that best explains the
+    point velocities, least squares with a 1e-12 damping on omega [m/s], [rad/s]."""
+    centre = points.mean(axis=0)
+    m = points.shape[0]
+    A = np.zeros((3 * m, 6))
+    for i, p in enumerate(points - centre):
+        A[3 * i : 3 * i + 3, :3] = np.eye(3)
+        # omega x r = -[r]x omega
+        A[3 * i : 3 * i + 3, 3:] = np.array(
+            [[0.0, p[2], -p[1]], [-p[2], 0.0, p[0]], [p[1], -p[0], 0.0]]
+        )
+    H = A.T @ A + 1e-12 * np.diag([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])
+    x = np.linalg.solve(H, A.T @ velocities.ravel())
+    return x[:3], x[3:]
+
+
+class CubeEstimator:
+    """Present cube pose and velocity of a held grasp (see the module).
+
+    Args:
+        pose_delay_steps: control steps between a pose's capture and its delivery
+            (official camera: 90; exact pose: 0).
+        velocity_time_constant: low-pass time constant of the velocity [s].
+        dt: control period [s].
+    """
+
+    def __init__(
+        self, pose_delay_steps: int = 90, velocity_time_constant: float = 0.01, dt: float = 0.001
+    ) -> None:
+        if isinstance(pose_delay_steps, bool) or not isinstance(pose_delay_steps, int):
+            raise InvalidInput(f"pose_delay_steps must be an int >= 0, got {pose_delay_steps!r}")
+        if pose_delay_steps < 0:
+            raise InvalidInput(f"pose_delay_steps must be an int >= 0, got {pose_delay_steps}")
+        if not (np.isfinite(velocity_time_constant) and velocity_time_constant >= 0):
+            raise InvalidInput(
+                f"velocity_time_constant must be >= 0 [s], got {velocity_time_constant}"
+            )
+        if not (np.isfinite(dt) and dt > 0):
+            raise InvalidInput(f"dt must be > 0 [s], got {dt}")
+        self.pose_delay_steps = pose_delay_steps
+        self.velocity_time_constant = float(velocity_time_constant)
+        self.dt = float(dt)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything (a new episode or a new grasp)."""
+        self._reference: np.ndarray | None = None  # grasp-time tips (m, 3)
+        self._history: deque[tuple[int, np.ndarray, np.ndarray]] = deque(
+            maxlen=self.pose_delay_steps + 300
+        )
+        self._last_observed: np.ndarray | None = None
+        self._capture: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.position = np.zeros(3)
+        """Estimated cube centre, shape (3,) [m]."""
+        self.rotation = np.eye(3)
+        """Estimated cube orientation (cube to world), shape (3, 3)."""
+        self.velocity = np.zeros(3)
+        """Estimated cube centre velocity, shape (3,) [m/s]."""
+        self.angular_velocity = np.zeros(3)
+        """Estimated cube angular velocity, shape (3,) [rad/s]."""
+
+    def release(self) -> None:
+        """The grasp ended: the tips no longer tell where the cube is."""
+        self._reference = None
+        self._history.clear()
+        self._capture = None
+
+    def update(
+        self,
+        step: int,
+        observed_position: np.ndarray,
+        observed_rotation: np.ndarray,
+        tips: np.ndarray,
+        tip_velocities: np.ndarray,
+        held: bool,
+    ) -> None:
+        """One control step: the observed (maybe late) pose, the tips, their velocities.
+
+        Args:
+            step: control step index.
+            observed_position: the cube position the observation carries, (3,) [m].
+            observed_rotation: its orientation (cube to world), (3, 3).
+            tips: fingertip positions (m, 3) [m].
+            tip_velocities: fingertip velocities (m, 3) [m/s].
+            held: whether the grasp holds this step.
+        """
+        observed = np.concatenate([observed_position, observed_rotation.ravel()])
+        arrived = self._last_observed is None or not np.array_equal(observed, self._last_observed)
+        self._last_observed = observed
+        if not held:
+            self.release()
+            self.position = observed_position.copy()
+            self.rotation = observed_rotation.copy()
+            self.velocity = np.zeros(3)
+            self.angular_velocity = np.zeros(3)
+            return
+        first = self._reference is None
+        if first:
+            self._reference = tips.copy()
+        centroid = tips.mean(axis=0)
+        frame = rigid_rotation(self._reference, tips)  # type: ignore[arg-type]
+        self._history.append((step, centroid, frame))
+        if first:
+            # the grasp closes on a cube at rest: the pose in hand holds now
+            self._capture = (observed_position.copy(), observed_rotation.copy(), centroid, frame)
+        elif arrived:
+            captured = self._frame_at(step - self.pose_delay_steps)
+            if captured is not None:
+                self._capture = (observed_position.copy(), observed_rotation.copy(), *captured)
+        if self._capture is None:
+            self.position = observed_position.copy()
+            self.rotation = observed_rotation.copy()
+        else:
+            c_obs, R_obs, centroid_c, frame_c = self._capture
+            motion = frame @ frame_c.T
+            self.position = centroid + motion @ (c_obs - centroid_c)
+            self.rotation = motion @ R_obs
+        v, omega = rigid_velocity(tips, tip_velocities)
+        v = v + np.cross(omega, self.position - centroid)
+        tau = self.velocity_time_constant
+        blend = 1.0 if tau == 0.0 else min(1.0, self.dt / tau)
+        self.velocity = self.velocity + blend * (v - self.velocity)
+        self.angular_velocity = self.angular_velocity + blend * (omega - self.angular_velocity)
+
+    def _frame_at(self, step: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The tip frame (centroid, rotation) recorded at ``step``, or None."""
+        for k, centroid, frame in reversed(self._history):
+            if k == step:
+                return centroid, frame
+            if k < step:
+                return None
+        return None

@@ -1,0 +1,215 @@
+r"""ObjectOuterLoop: the seed's outer loop, with an object-level carry while a grasp holds.
+
+The approach phases (GoToInit .. Into) and the drop check are the
+:class:`~handqp.control.outer_loop.OuterLoop`'s, unchanged. In MoveToGoal the command
+becomes an :class:`~handqp.control.object_command.ObjectCommand` for the whole-hand
+inner map: with the estimated cube centre c and velocity v_c
+(:class:`~handqp.control.cube_estimator.CubeEstimator`) and the interpolated reference
+x_ref (the outer loop's sub-goal), e = x_ref - c,
+
+.. math::
+
+    v_{des} = \mathrm{cap}(k_x e, v_{max}), \qquad
+    a_{ref} = \mathrm{cap}\big(k_v (v_{des} - v_c) + k_i \textstyle\sum e \,\Delta t,
+        a_{max}\big),
+
+a PID in cube-acceleration units (unsaturated: k_p = k_v k_x [1/s^2], k_d = k_v [1/s])
+whose caps bound the carry's speed and acceleration (cap(x, r): x scaled down to norm
+r). The integral runs only within ``integral_zone`` of the reference (anti-windup) and
+restarts when the goal moves. While the cube is more than ``integral_zone`` from the
+goal horizontally, the reference is raised to ``clearance`` above the table. The
+orientation is held at the grasp-time one R_0:
+
+.. math:: \alpha_{ref} = \mathrm{cap}(k_R \log(R_0 R^T) - d_R \omega, \alpha_{max}),
+
+(log: the rotation vector), and every finger is asked for the normal force
+``squeeze``. The grasp-time tips and face normals, stored in the cube frame when the
+grasp closes, are carried with the estimated pose (the inner map's grasp-holding
+targets and contact normals).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from handqp.control.command import CartesianCommand
+from handqp.control.cube_estimator import CubeEstimator
+from handqp.control.grasps import rotation_from_quaternion
+from handqp.control.object_command import ObjectCommand
+from handqp.control.outer_loop import OuterLoop
+from handqp.errors import InvalidInput
+
+if TYPE_CHECKING:
+    from handqp.hand_state import HandState
+    from handqp.observation import Observation
+
+__all__ = ["ObjectGains", "ObjectOuterLoop", "rotation_vector"]
+
+
+@dataclass(frozen=True)
+class ObjectGains:
+    """Gains and caps of the object-level carry (see the module).
+
+    Attributes:
+        position_gain: k_x [1/s].
+        max_speed: v_max [m/s].
+        velocity_gain: k_v [1/s].
+        integral_gain: k_i [1/s^3].
+        integral_zone: the integral runs within this distance of the reference [m].
+        max_acceleration: a_max [m/s^2].
+        orientation_gain: k_R [1/s^2].
+        orientation_damping: d_R [1/s].
+        max_angular_acceleration: alpha_max [rad/s^2].
+        squeeze: target normal force of each finger [N].
+        clearance: while the reference is more than ``integral_zone`` away
+            horizontally, its height is at least ``rest_height + clearance`` [m], so
+            the cube is carried above the table instead of dragged along it.
+        rest_height: the cube centre's height resting on the table [m].
+    """
+
+    position_gain: float = 3.0
+    max_speed: float = 0.2
+    velocity_gain: float = 20.0
+    integral_gain: float = 20.0
+    integral_zone: float = 0.02
+    max_acceleration: float = 2.0
+    orientation_gain: float = 100.0
+    orientation_damping: float = 20.0
+    max_angular_acceleration: float = 50.0
+    squeeze: float = 1.0
+    clearance: float = 0.01
+    rest_height: float = 0.0325
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            value = getattr(self, item.name)
+            if not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
+                raise InvalidInput(f"{item.name} must be a finite number >= 0, got {value!r}")
+
+
+def _cap(x: np.ndarray, limit: float) -> np.ndarray:
+    norm = float(np.linalg.norm(x))
+    return x * (limit / norm) if norm > limit else x
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """The rotation vector (axis times angle [rad]) of a rotation matrix (3, 3)."""
+    cos = max(-1.0, min(1.0, 0.5 * (np.trace(R) - 1.0)))
+    angle = math.acos(cos)
+    axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-6:
+        return 0.5 * axis
+    sin = math.sin(angle)
+    if sin < 1e-6:  # a half turn: the axis from the symmetric part
+        B = 0.5 * (R + np.eye(3))
+        k = int(np.argmax(np.diag(B)))
+        v = B[:, k] / math.sqrt(max(B[k, k], 1e-12))
+        return angle * v / np.linalg.norm(v)
+    return angle * axis / (2.0 * sin)
+
+
+class ObjectOuterLoop(OuterLoop):
+    """:class:`OuterLoop` with the object-level carry in MoveToGoal (see the module).
+
+    Args:
+        object_gains: the carry's gains and caps.
+        estimator: the cube state estimator (default: the official camera's 90-step
+            delay).
+        **outer_options: arguments of :class:`~handqp.control.outer_loop.OuterLoop`.
+    """
+
+    def __init__(
+        self,
+        *args: object,
+        object_gains: ObjectGains | None = None,
+        estimator: CubeEstimator | None = None,
+        **outer_options: object,
+    ) -> None:
+        super().__init__(*args, **outer_options)  # type: ignore[arg-type]
+        self.object_gains = ObjectGains() if object_gains is None else object_gains
+        if not isinstance(self.object_gains, ObjectGains):
+            raise InvalidInput(f"object_gains must be ObjectGains, got {object_gains!r}")
+        self.estimator = CubeEstimator() if estimator is None else estimator
+        self._reset_carry()
+
+    def _reset_carry(self) -> None:
+        self._integral = np.zeros(3)
+        self._integral_goal: np.ndarray | None = None
+        self._local: tuple[np.ndarray, np.ndarray] | None = None  # tips, normals in cube frame
+        self._hold_rotation = np.eye(3)
+        self._t: float | None = None
+
+    def reset(self, trajectory: object) -> None:
+        """Start an episode (see :meth:`OuterLoop.reset`)."""
+        super().reset(trajectory)  # type: ignore[arg-type]
+        self.estimator.reset()
+        self._reset_carry()
+
+    def command(self, observation: Observation, state: HandState) -> CartesianCommand:
+        """The fingertip command, or in MoveToGoal the object command (see the module)."""
+        cartesian = super().command(observation, state)
+        held = self.grasp_held
+        tips = state.tip_positions
+        velocities = state.tip_jacobians @ state.dq
+        observed_rotation = rotation_from_quaternion(observation.cube_orientation)
+        assert cartesian.cube_position is not None
+        self.estimator.update(
+            int(observation.step), cartesian.cube_position, observed_rotation, tips,
+            velocities, held,
+        )  # fmt: skip
+        if not held:
+            self._reset_carry()
+            return cartesian
+        est = self.estimator
+        c, R = est.position, est.rotation
+        t = float(observation.t)
+        dt = 0.0 if self._t is None else max(t - self._t, 0.0)
+        self._t = t
+        if self._local is None:
+            assert cartesian.contact_normals is not None
+            self._local = ((tips - c) @ R, cartesian.contact_normals @ R)
+            self._hold_rotation = R.copy()
+        gains = self.object_gains
+        goal = self.goal if self.goal is not None else c
+        target = self.subgoal if self.subgoal is not None else goal
+        if self._integral_goal is None or np.linalg.norm(goal - self._integral_goal) > 0.01:
+            self._integral = np.zeros(3)
+            self._integral_goal = goal.copy()
+        if np.linalg.norm(goal[:2] - c[:2]) > gains.integral_zone:
+            target = target.copy()
+            target[2] = max(target[2], gains.rest_height + gains.clearance)
+        error = target - c
+        if np.linalg.norm(error) < gains.integral_zone:
+            self._integral = self._integral + error * dt
+        v_des = _cap(gains.position_gain * error, gains.max_speed)
+        acceleration = _cap(
+            gains.velocity_gain * (v_des - est.velocity) + gains.integral_gain * self._integral,
+            gains.max_acceleration,
+        )
+        angular = _cap(
+            gains.orientation_gain * rotation_vector(self._hold_rotation @ R.T)
+            - gains.orientation_damping * est.angular_velocity,
+            gains.max_angular_acceleration,
+        )
+        local_tips, local_normals = self._local
+        return ObjectCommand(
+            forces=cartesian.forces,
+            phase=cartesian.phase,
+            grasp_held=True,
+            contact_points=cartesian.contact_points,
+            contact_normals=local_normals @ R.T,
+            cube_position=c.copy(),
+            tip_forces=cartesian.tip_forces,
+            contact_torque=cartesian.contact_torque,
+            cube_rotation=R.copy(),
+            cube_velocity=est.velocity.copy(),
+            cube_angular_velocity=est.angular_velocity.copy(),
+            acceleration=acceleration,
+            angular_acceleration=angular,
+            squeeze=gains.squeeze,
+            tip_targets=c + local_tips @ R.T,
+        )
