@@ -393,3 +393,6 @@ def test_wholehand_controller_carries_the_cube(pro):
     stats = controller.inner.stats
     assert stats["plans"] > 400 and stats["fallbacks"] == 0
     assert np.linalg.norm(sim.cube_pose()[0] - goal) < 0.7 * start
+    info = controller.episode_info()
+    assert info["force_closure_steps"] == stats["plans"]
+    assert info["force_closure_fraction"] > 0.9

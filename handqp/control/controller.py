@@ -187,6 +187,8 @@ class HandController:
             "max_slack": self.stats.max_slack,
             "step_time_median_us": float(np.median(times) * 1e6),
             "step_time_p99_us": float(np.percentile(times, 99) * 1e6),
+            # an outer loop's own counters (the whole-hand carry's measured force closure)
+            **getattr(self.outer, "episode_info", dict)(),
         }
 
 
@@ -294,7 +296,7 @@ def make_controller(
         outer: OuterLoop = ObjectOuterLoop(
             object_gains=inner_options.pop("object_gains", None),  # type: ignore[arg-type]
             estimator=inner_options.pop("estimator", None),  # type: ignore[arg-type]
-            **outer_kwargs,
+            **outer_kwargs,  # type: ignore[arg-type]
         )
     else:
         outer = OuterLoop(**outer_kwargs)  # type: ignore[arg-type]
