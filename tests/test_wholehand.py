@@ -396,3 +396,22 @@ def test_wholehand_controller_carries_the_cube(pro):
     info = controller.episode_info()
     assert info["force_closure_steps"] == stats["plans"]
     assert info["force_closure_fraction"] > 0.9
+
+
+def test_contact_force_cone_rows_hold_inside_the_pyramid_only(pro):
+    """The rows on the force variables: a force inside the pyramid (and the normal
+    bounds) meets them with zero slack; one outside needs slack."""
+    inner = WholeHandInnerMap(pro, friction=0.5, friction_margin=1.0, n_faces=8)
+    state, command = centred_grasp(pro, pro.q_default)
+    step = inner.step_data(state, command)
+    rows = inner.force_cone.compute(state, step)
+    var = step.variables
+    slope = 0.5 * np.cos(np.pi / 8)
+    for tangential, inside in ((0.9 * slope, True), (1.2 * 0.5, False)):
+        x = np.zeros(var.n)
+        for i, n in enumerate(step.contact_normals):
+            t = np.cross(n, [0.0, 0.0, 1.0])
+            t /= np.linalg.norm(t)
+            x[var.force(i)] = 1.0 * n + tangential * t  # 1 N normal force
+        worst = float(np.max(rows.G @ x - rows.h))
+        assert (worst <= 1e-12) is inside
