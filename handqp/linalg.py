@@ -20,6 +20,7 @@ from handqp.compiled import kernel
 
 __all__ = [
     "cholesky",
+    "cross",
     "cholesky_solve",
     "damped_least_squares",
     "spd_inverse",
@@ -169,3 +170,11 @@ def damped_least_squares(jacobian: np.ndarray, target: np.ndarray, damping: floa
     jjt = jacobian @ jacobian.T
     jjt.flat[:: jjt.shape[0] + 1] += damping
     return jacobian.T @ spd_solve(jjt, target)
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product a x b of (3,) or (k, 3) arrays (broadcast), the values of
+    ``np.cross`` without its axis handling (which costs more than the arithmetic)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)

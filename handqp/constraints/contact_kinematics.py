@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 
 from handqp.constraints.equality_constraint import EqualityConstraint, LinearEquality
+from handqp.linalg import cross
 from handqp.tasks.object_wrench_task import grasp_matrix
 
 if TYPE_CHECKING:
@@ -27,7 +28,7 @@ def grasp_holding_acceleration(state: HandState, step: WholeHandStep) -> np.ndar
     tips = state.tip_positions
     velocities = state.tip_jacobians @ state.dq
     targets = step.tip_targets
-    target_velocities = step.cube_velocity + np.cross(
+    target_velocities = step.cube_velocity + cross(
         step.cube_angular_velocity, targets - step.cube_position
     )
     return step.grasp_stiffness * (targets - tips) + step.grasp_damping * (
@@ -64,6 +65,6 @@ class ContactKinematics(EqualityConstraint):
         A[:, var.angular_acceleration] = -grasp_matrix(tips, step.cube_position)[3:].T
         omega = step.cube_angular_velocity
         r = tips - step.cube_position
-        centripetal = np.cross(omega, np.cross(omega, r))
+        centripetal = cross(omega, cross(omega, r))
         b = -step.tip_bias + centripetal + grasp_holding_acceleration(state, step)
         return LinearEquality(A, b.ravel())

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 
 from handqp.constraints.equality_constraint import EqualityConstraint, LinearEquality
+from handqp.linalg import cross
 from handqp.tasks.object_wrench_task import GRAVITY
 
 if TYPE_CHECKING:
@@ -49,6 +50,6 @@ class CubeDynamics(EqualityConstraint):
             A[2, var.table_force] = -1.0
         omega = step.cube_angular_velocity
         b = np.concatenate(
-            [step.cube_mass * self.gravity, -np.cross(omega, step.cube_inertia @ omega)]
+            [step.cube_mass * self.gravity, -cross(omega, step.cube_inertia @ omega)]
         )
         return LinearEquality(A, b)

@@ -28,6 +28,7 @@ from collections import deque
 import numpy as np
 
 from handqp.errors import InvalidInput
+from handqp.linalg import cross
 
 __all__ = ["CubeEstimator", "rigid_rotation", "rigid_velocity"]
 
@@ -161,7 +162,7 @@ class CubeEstimator:
             self.position = centroid + motion @ (c_obs - centroid_c)
             self.rotation = motion @ R_obs
         v, omega = rigid_velocity(tips, tip_velocities)
-        v = v + np.cross(omega, self.position - centroid)
+        v = v + cross(omega, self.position - centroid)
         tau = self.velocity_time_constant
         blend = 1.0 if tau == 0.0 else min(1.0, self.dt / tau)
         self.velocity = self.velocity + blend * (v - self.velocity)

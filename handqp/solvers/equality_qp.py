@@ -152,8 +152,8 @@ def eliminate_equalities(qp: EqualityQP) -> ReducedQP:
     n = p.q.shape[0]
     if not (np.isfinite(A).all() and np.isfinite(b).all()):
         raise InvalidInput("the equality rows A x = b are not finite")
-    used = np.flatnonzero(np.any(A != 0.0, axis=0))
-    free = np.setdiff1d(np.arange(n), used)
+    in_A = np.any(A != 0.0, axis=0)
+    used, free = np.flatnonzero(in_A), np.flatnonzero(~in_A)
     x0 = np.zeros(n)
     rank = 0
     if used.size:
@@ -165,7 +165,7 @@ def eliminate_equalities(qp: EqualityQP) -> ReducedQP:
         Z_used = np.zeros((0, 0))
     k_used = Z_used.shape[1]
     Z = np.zeros((n, k_used + free.size))
-    Z[np.ix_(used, np.arange(k_used))] = Z_used
+    Z[used, :k_used] = Z_used
     Z[free, k_used + np.arange(free.size)] = 1.0
     residual = float(np.max(np.abs(A @ x0 - b))) if A.shape[0] else 0.0
     P = Z.T @ p.P @ Z
