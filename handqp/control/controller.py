@@ -245,6 +245,7 @@ def _check_controller_arguments(hand: object, inner: object, options: dict) -> N
             f"make_controller: unknown option(s) {', '.join(unknown)} for inner={inner!r}; "
             f"valid: grasp, interpolation, yaw_aware, gains, state_machine"
             + (", solver" if inner != "pinv" else "")
+            + (", object_gains, estimator" if inner == "wholehand" else "")
             + (f", {', '.join(valid)}" if valid else "")
         )
 
