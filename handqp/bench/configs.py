@@ -62,12 +62,13 @@ CONFIGS: dict[str, ControllerConfig] = {
         ControllerConfig("pinv-chuck-nointerp", "pinv", "chuck", "none"),
         ControllerConfig("qp-triangle", "qp", "triangle", "linear"),
         ControllerConfig("qp-chuck", "qp", "chuck", "linear"),
-        # the whole-hand QP (contact forces as variables) with the object-level carry
+        # the whole-hand QP (contact forces as variables) with the object-level carry;
+        # its speed cap shapes the reference (docs/guides/wholehand.md)
         ControllerConfig(
             "wholehand-triangle",
             "wholehand",
             "triangle",
-            "linear",
+            "none",
             {"joint_damping": RRC_JOINT_DAMPING},
         ),
         # ablations of the QP: the Cartesian metric ||J_i u - F_i||^2 with a 4-face
