@@ -102,13 +102,18 @@ class Task(ABC):
         """Whether the task contributes this step (default: a positive weight)."""
         return self.weight > 0.0
 
+    def n_variables(self, state: HandState, command: object) -> int:
+        """Length of the vector the task's Jacobian acts on (nv: the torque offset u)."""
+        return int(state.q.shape[0])
+
     def compute_objective(
         self, state: HandState, command: object, contacts: ContactMap | None = None
     ) -> Objective:
         """The task's objective this step: :meth:`active_objective`, or
-        :meth:`Objective.inactive` while the task is not :meth:`is_active`."""
+        :meth:`Objective.inactive` (of :meth:`n_variables` variables) while the task is
+        not :meth:`is_active`."""
         if not self.is_active(command, contacts):
-            return Objective.inactive(state.q.shape[0])
+            return Objective.inactive(self.n_variables(state, command))
         return self.active_objective(state, command, contacts)
 
     def active_objective(
@@ -117,7 +122,7 @@ class Task(ABC):
         """The task as ``Objective(H = 2 w A^T A, c = -2 w A^T e)`` from
         :meth:`compute_error` and :meth:`compute_jacobian` (:func:`least_squares_objective`;
         a task with a compiled kernel overrides it with that kernel)."""
-        nv = state.q.shape[0]
+        nv = self.n_variables(state, command)
         error = np.ascontiguousarray(self.compute_error(state, command, contacts), dtype=float)
         jacobian = np.ascontiguousarray(
             self.compute_jacobian(state, command, contacts), dtype=float
