@@ -60,6 +60,10 @@ def start_bench(out: Path, *extra: str) -> subprocess.Popen:
 
 
 def wait_for(condition, timeout: float) -> bool:
+    """Whether ``condition`` holds within ``timeout`` [s]. The bounds on a first episode
+    file are generous (300 s): on a loaded machine a fresh subprocess and its spawned
+    workers take over a minute to import and load the compiled code; the bound is not
+    what these tests check."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if condition():
@@ -85,7 +89,7 @@ def test_sigkill_leaves_no_worker_and_the_resume_equals_an_uninterrupted_run(tmp
     out = tmp_path / "b"
     bench = start_bench(out)
     try:
-        assert wait_for(lambda: episode_files(out), 90), bench.stderr
+        assert wait_for(lambda: episode_files(out), 300), bench.stderr
         workers = children(bench.pid)
         assert len(workers) >= 2
         os.kill(bench.pid, signal.SIGKILL)
@@ -111,7 +115,7 @@ def test_sigint_exits_within_5_s_keeps_finished_episodes_and_no_temporary_files(
     # episodes running when it does are short
     bench = start_bench(out, "--episodes", "8", "--steps", "500")
     try:
-        assert wait_for(lambda: episode_files(out), 90)
+        assert wait_for(lambda: episode_files(out), 300)
         kept = {p: p.read_text() for p in episode_files(out)}
         bench.send_signal(signal.SIGINT)
         start = time.monotonic()
