@@ -40,8 +40,13 @@ class WholeHandVariables:
         table: whether the table support force f_t is a variable.
 
     Attributes:
-        ddq, forces, acceleration, angular_acceleration, table_force, contact_slack,
-        joint_slack: the slices of x holding each block.
+        ddq: the slice of x holding the joint accelerations (nv) [rad/s^2].
+        forces: the slice of the contact forces f (3 m) [N].
+        acceleration: the slice of the cube's linear acceleration (3) [m/s^2].
+        angular_acceleration: the slice of its angular acceleration (3) [rad/s^2].
+        table_force: the slice of the table support force (1 or 0) [N].
+        contact_slack: the slice of the friction rows' slacks (m) [N].
+        joint_slack: the slice of the joint-limit rows' slacks (nv).
         n: number of variables.
     """
 
