@@ -18,6 +18,10 @@ MoveToGoal     (stays)                                drop: 5 failing checks in 
                                                       row
 =============  =====================================  ===========================
 
+Align and Lower also end short of their tolerance once the error is below 5 cm and
+has stalled (no 1 mm of progress for 0.5 s, :mod:`handqp.control.stall`): near the
+arena edge their targets can lie beyond a joint limit.
+
 :class:`StateMachineConfig` holds every tolerance and timeout of the table;
 :class:`~handqp.control.state_machine.GraspStateMachine` applies them.
 """
