@@ -146,11 +146,13 @@ _NO_TERMS: dict[int, tuple[np.ndarray, ...]] = {}
 def _no_terms(nv: int) -> tuple[np.ndarray, ...]:
     """The empty terms of nv joints, made once and only ever read: no rows (0, nv), an
     empty float and int vector, bounds -inf and +inf (nv,)."""
-    terms = (
-        np.zeros((0, nv)), np.zeros(0), np.zeros(0, dtype=np.int64),
-        np.full(nv, -np.inf), np.full(nv, np.inf),
-    )  # fmt: skip
-    return _NO_TERMS.setdefault(nv, terms)
+    terms = _NO_TERMS.get(nv)
+    if terms is None:
+        terms = _NO_TERMS[nv] = (
+            np.zeros((0, nv)), np.zeros(0), np.zeros(0, dtype=np.int64),
+            np.full(nv, -np.inf), np.full(nv, np.inf),
+        )  # fmt: skip
+    return terms
 
 
 def step_terms(
@@ -193,7 +195,7 @@ def step_terms(
     torque = qp._zeros if torque is None else torque
     H = np.ascontiguousarray(H, dtype=float)
     c = np.ascontiguousarray(c, dtype=float)
-    no_rows, empty, no_slack, lower, upper = _NO_TERMS.get(nv) or _no_terms(nv)
+    no_rows, empty, no_slack, lower, upper = _no_terms(nv)
     if not constraints:
         extra = (H, c, no_rows, empty, no_slack, empty, lower, upper)
         return StepTerms(normals, torque, error, extra, 0, {})

@@ -32,8 +32,8 @@ class Stall:
 
     def update(self, error: float, t: float) -> bool:
         """Record this step's error at time t; True when the error is stalled."""
-        if error < self._best - self.improvement or math.isnan(self._best_t):
-            self._best = min(error, self._best)
+        if error < self._best - self.improvement:
+            self._best = error
             self._best_t = t
             return False
         return t - self._best_t >= self.window
