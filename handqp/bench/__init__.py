@@ -11,6 +11,7 @@ stored episodes alone.
 from handqp.bench.aggregation import aggregate
 from handqp.bench.arguments import check_benchmark_arguments
 from handqp.bench.configs import (
+    COMPARISON_CONFIGS,
     CONFIGS,
     DEFAULT_CONFIGS,
     VARIANTS,
@@ -29,6 +30,7 @@ from handqp.bench.report import markdown_table, write_report
 from handqp.bench.runner import run_benchmark, stored_episodes
 
 __all__ = [
+    "COMPARISON_CONFIGS",
     "CONFIGS",
     "DEFAULT_CONFIGS",
     "VARIANTS",

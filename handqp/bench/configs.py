@@ -26,6 +26,7 @@ __all__ = [
     "CONFIGS",
     "OFFICIAL_TORQUE_LIMIT",
     "DEFAULT_CONFIGS",
+    "COMPARISON_CONFIGS",
     "VARIANTS",
     "ControllerConfig",
     "Variant",
@@ -115,14 +116,20 @@ CONFIGS: dict[str, ControllerConfig] = {
 }
 """Every named controller configuration."""
 
-DEFAULT_CONFIGS: tuple[str, ...] = (
+DEFAULT_CONFIGS: tuple[str, ...] = ("pinv-chuck", "qp-chuck")
+"""The configurations ``handqp bench`` runs by default: the seed's best simulated
+controller and the QP on the same grasp and outer loop, so that their paired difference
+is the inner map's doing."""
+
+COMPARISON_CONFIGS: tuple[str, ...] = (
     "pinv-chuck",
     "pinv-triangle",
     "pinv-triangle-nointerp",
     "qp-triangle",
     "qp-chuck",
 )
-"""The configurations ``handqp bench`` runs by default."""
+"""The seed's three simulated configurations and the QP with each grasp: the wider
+comparison of ``docs/benchmarks.md`` (``--configs`` with these names)."""
 
 
 @dataclass(frozen=True)
