@@ -1,4 +1,5 @@
-"""Plots of one episode log: cost over time, tip forces, torques against limits, cube path.
+"""Plots of one episode log: cost over time, tip forces, torques against limits, the
+measured force closure, cube path.
 
 The figure reads an :class:`~handqp.sim.episode.EpisodeLog` (the ``.npz`` that
 ``handqp run --log`` writes) and needs no simulator: the log holds the joint torques,
@@ -26,6 +27,7 @@ __all__ = [
     "plot_cost",
     "plot_cube_path",
     "plot_episode",
+    "plot_force_closure",
     "plot_tip_forces",
     "plot_torques",
     "write_episode_plot",
@@ -97,6 +99,36 @@ def plot_cube_path(ax: Axes, log: EpisodeLog, label: str | None = None) -> None:
     ax.legend(fontsize=7, loc="upper right")
 
 
+def plot_force_closure(ax: Axes, log: EpisodeLog, window: float = 1.0) -> None:
+    """Measured force closure over time: the share of held steps in each ``window``
+    [s] whose measured tip forces close the grasp (``log.force_closure``), and the
+    planned-force error [N] (``log.force_error``, right axis) where a plan exists."""
+    closure = log.force_closure
+    measured = np.isfinite(closure)
+    t = log.t
+    if measured.any():
+        bins = np.floor((t - t[0]) / window).astype(int)
+        held = np.bincount(bins, weights=measured.astype(float))
+        closed = np.bincount(bins, weights=np.where(measured, closure, 0.0))
+        centres = t[0] + (np.arange(held.size) + 0.5) * window
+        shown = held > 0
+        share = closed[shown] / held[shown]
+        ax.step(centres[shown], 100 * share, where="mid", lw=0.8, label="closed [%]")
+        total = 100 * float(np.nanmean(closure))
+        ax.set_title(f"measured force closure ({total:.0f}% of {int(measured.sum())} held steps)")
+    else:
+        ax.set_title("measured force closure (no held step with force vectors)")
+    ax.set_ylim(-5, 105)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"closed held steps per {window:g} s [%]")
+    errors = log.force_error
+    if np.isfinite(errors).any():
+        right = ax.twinx()
+        right.plot(t, errors, lw=0.5, color="C1", label="planned-force error [N]")
+        right.set_ylabel("max_i |f_i - f_i plan| [N]")
+        right.legend(fontsize=7, loc="lower right")
+
+
 def _plot_heights(ax: Axes, log: EpisodeLog) -> None:
     ax.plot(log.t, log.cube_position[:, 2], lw=0.8, label="cube z")
     ax.plot(log.t, log.goal[:, 2], lw=0.8, ls="--", color="k", label="goal z")
@@ -112,7 +144,8 @@ def plot_episode(
     title: str | None = None,
     force_bounds: tuple[float, float] | None = None,
 ) -> Figure:
-    """A 2 x 3 figure of the episode: cost, tip forces, torques, cube path and height.
+    """A 2 x 4 figure of the episode: cost, tip forces, torques, measured force
+    closure, cube path and height, joint speed.
 
     Args:
         log: the episode log.
@@ -127,10 +160,12 @@ def plot_episode(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 3, figsize=(15, 8))
+    fig, axes = plt.subplots(2, 4, figsize=(20, 8))
     plot_cost(axes[0, 0], log)
     plot_tip_forces(axes[0, 1], log, force_bounds)
     plot_torques(axes[0, 2], log, tau_max)
+    plot_force_closure(axes[0, 3], log)
+    axes[1, 3].axis("off")
     plot_cube_path(axes[1, 0], log, label="cube")
     _plot_heights(axes[1, 1], log)
     speed = np.linalg.norm(log.dq, axis=1)

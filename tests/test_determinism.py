@@ -28,7 +28,7 @@ def test_same_seed_same_log(pro, inner, perturbed):
     a = _log(pro, inner, perturbed, seed=5)
     b = _log(pro, inner, perturbed, seed=5)
     for name, value in a.__dict__.items():
-        assert np.array_equal(value, getattr(b, name)), name
+        assert np.array_equal(value, getattr(b, name), equal_nan=True), name
 
 
 def test_perturbation_seed_changes_the_episode(pro):

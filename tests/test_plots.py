@@ -27,8 +27,20 @@ def synthetic_log(steps: int = 50) -> EpisodeLog:
 def test_plot_episode_panels():
     import matplotlib.pyplot as plt
 
-    fig = plot_episode(synthetic_log(), tau_max=0.397, force_bounds=(0.3, 5.0))
-    assert len(fig.axes) == 6
+    log = synthetic_log()
+    log.force_closure[10:30] = 1.0  # 20 held steps with force vectors, 5 of them open
+    log.force_closure[25:30] = 0.0
+    log.force_error[11:30] = 0.5
+    fig = plot_episode(log, tau_max=0.397, force_bounds=(0.3, 5.0))
+    titles = [ax.get_title() for ax in fig.axes]
+    assert "measured force closure (75% of 20 held steps)" in titles
+    assert any(ax.get_ylabel() == "max_i |f_i - f_i plan| [N]" for ax in fig.axes)
+    assert {"fingertip contact forces", "cube path (top view)", "joint speed"} <= set(titles)
+    plt.close(fig)
+    fig = plot_episode(synthetic_log())  # a log with no held step
+    assert "measured force closure (no held step with force vectors)" in [
+        ax.get_title() for ax in fig.axes
+    ]
     plt.close(fig)
 
 

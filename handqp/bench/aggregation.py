@@ -26,6 +26,11 @@ def aggregate(episodes: Sequence[dict[str, object]]) -> dict[str, dict[str, dict
             return np.array([math.nan if v is None else float(v) for v in values])  # type: ignore[arg-type]
 
         first = column("time_to_first_goal_s")
+        closure, held = column("force_closure_fraction"), column("force_closure_steps")
+        measured = np.isfinite(closure) & (held > 0)
+        errors = column("force_error_median")
+        errors_p95 = column("force_error_p95")
+        planned = np.isfinite(errors)
         reached = first[np.isfinite(first)]
         table.setdefault(variant, {})[config] = {
             "reward": reward_statistics(column("cumulative_reward")),
@@ -41,6 +46,15 @@ def aggregate(episodes: Sequence[dict[str, object]]) -> dict[str, dict[str, dict
             "step_time_median_us": float(np.median(column("step_time_median_us"))),
             "step_time_p99_us": float(np.median(column("step_time_p99_us"))),
             "real_time_factor": float(np.median(column("real_time_factor"))),
+            # held steps whose measured tip forces close the grasp, over all episodes
+            "force_closure_fraction": (
+                float(np.sum(closure[measured] * held[measured]) / np.sum(held[measured]))
+                if measured.any()
+                else None
+            ),
+            # planned-force error [N]: the median over episodes of their median and p95
+            "force_error_median_N": float(np.median(errors[planned])) if planned.any() else None,
+            "force_error_p95_N": float(np.median(errors_p95[planned])) if planned.any() else None,
             "seeds": [int(r["seed"]) for r in rows],  # type: ignore[call-overload]
         }
     return table

@@ -29,16 +29,25 @@ def _fmt(value: object, digits: int = 1) -> str:
     return str(value)
 
 
+def _percent(fraction: object) -> str:
+    return "-" if fraction is None else _fmt(100 * float(fraction))  # type: ignore[arg-type]
+
+
+def _pair(median: object, p95: object) -> str:
+    return "-" if median is None else f"{_fmt(median, 2)}/{_fmt(p95, 2)}"
+
+
 def markdown_table(table: dict[str, dict[str, dict[str, object]]]) -> str:
     """One markdown table per variant, the seed's rows beside the nominal one."""
     lines: list[str] = []
     header = (
         "| configuration | mean | median | std | n | drops | regrasps | first goal "
         "reached | t first goal [s] | clipped [%] | QP fallbacks | max slack | "
-        "joint excess [rad] | torque excess [N m] | step median/p99 [us] | RTF |"
+        "joint excess [rad] | torque excess [N m] | force closure [%] | "
+        "force error median/p95 [N] | step median/p99 [us] | RTF |"
     )
     for variant, rows in table.items():
-        lines += [f"### Variant: {variant}", "", header, "|" + "---|" * 16]
+        lines += [f"### Variant: {variant}", "", header, "|" + "---|" * 18]
         for config, r in rows.items():
             rew = r["reward"]
             assert isinstance(rew, dict)
@@ -50,6 +59,8 @@ def markdown_table(table: dict[str, dict[str, dict[str, object]]]) -> str:
                 f"{_fmt(100 * float(r['clipped_fraction']))} | {r['fallbacks']} | "  # type: ignore[arg-type]
                 f"{_fmt(r['max_slack'], 3)} | {_fmt(r['joint_limit_excess_rad'], 4)} | "
                 f"{_fmt(r['torque_limit_excess_Nm'], 4)} | "
+                f"{_percent(r.get('force_closure_fraction'))} | "
+                f"{_pair(r.get('force_error_median_N'), r.get('force_error_p95_N'))} | "
                 f"{_fmt(r['step_time_median_us'], 0)}/{_fmt(r['step_time_p99_us'], 0)} | "
                 f"{_fmt(r['real_time_factor'], 1)} |"
             )
@@ -59,13 +70,18 @@ def markdown_table(table: dict[str, dict[str, dict[str, object]]]) -> str:
                     f"| *{name}* | {mean:.1f} | {median:.1f} | {std:.1f} | "
                     + ("8" if "real" in name else "-")
                     + " |"
-                    + " - |" * 11
+                    + " - |" * 13
                 )
         lines.append("")
     lines.append(
         "Reward: cumulative RRC 2021 reward over the episode (mean, median, population "
         "std over episodes). Seed-paper rows are quoted from the paper (PyBullet or the "
-        "real robot, not MuJoCo) for scale; they were not run here."
+        "real robot, not MuJoCo) for scale; they were not run here. Force closure: the "
+        "share of held steps whose measured tip forces lie in the friction cones (mu 0.5) "
+        "with a normal force of at least 0.15 N on every finger (-: no force vectors "
+        "measured, or not recorded by the run); "
+        "force error: the distance between a measured and a planned tip force, for inner "
+        "maps that plan contact forces."
     )
     return "\n".join(lines) + "\n"
 

@@ -14,6 +14,7 @@ Everything here is plain numpy: no simulator is imported.
 """
 
 from handqp.control.command import CartesianCommand
+from handqp.control.force_closure import ForceClosure
 from handqp.control.grasps import (
     Grasp,
     GraspTargets,
@@ -49,6 +50,7 @@ __all__ = [
     "SEED_SIM_LOWER_GAINS",
     "CartesianCommand",
     "CubePID",
+    "ForceClosure",
     "Grasp",
     "GraspStateMachine",
     "GraspTargets",

@@ -19,6 +19,7 @@ import numpy as np
 
 from handqp.checks import all_finite
 from handqp.control.command import CartesianCommand
+from handqp.control.force_closure import ForceClosure
 from handqp.control.grasps import Grasp, PerimeterGrasp, ThreeJawChuckGrasp, TriangleGrasp
 from handqp.control.inner_map import InnerMap, Status, TorqueResult
 from handqp.control.interpolation import (
@@ -83,14 +84,25 @@ class HandController:
         hand: the hand model (kinematics, limits).
         outer: the outer loop (state machine, grasp, interpolation, PID).
         inner: the inner map, e.g. :class:`PseudoInverseInnerMap` or a QP inner map.
+        force_closure: the measured force closure of held grasps (default: the
+            official tip-cube friction 0.5 and the QP's f_min 0.3 N).
 
     Attributes:
         last_command: the outer loop's command of the last step.
         last_result: the inner map's :class:`TorqueResult` of the last step.
         stats: :class:`ControllerStats` since the last :meth:`reset`.
+        force_closure: its :class:`~handqp.control.force_closure.ForceClosure`, updated
+            every step from the observed tip forces, the command's contact normals and
+            the inner map's planned forces (``last_plan["forces"]``, where it has one).
     """
 
-    def __init__(self, hand: HandModel, outer: OuterLoop, inner: InnerMap) -> None:
+    def __init__(
+        self,
+        hand: HandModel,
+        outer: OuterLoop,
+        inner: InnerMap,
+        force_closure: ForceClosure | None = None,
+    ) -> None:
         if outer.n_fingers != hand.n_fingers:
             raise InvalidInput(
                 f"outer loop has {outer.n_fingers} fingers, the hand {hand.n_fingers}"
@@ -98,6 +110,9 @@ class HandController:
         self.hand = hand
         self.outer = outer
         self.inner = inner
+        self.force_closure = ForceClosure() if force_closure is None else force_closure
+        if not isinstance(self.force_closure, ForceClosure):
+            raise InvalidInput(f"force_closure must be a ForceClosure, got {force_closure!r}")
         self.last_command: CartesianCommand | None = None
         self.last_result: TorqueResult | None = None
         self.stats = ControllerStats()
@@ -106,6 +121,7 @@ class HandController:
     def reset(self, trajectory: Trajectory) -> None:
         """Start a new episode following ``trajectory``."""
         self.outer.reset(trajectory)
+        self.force_closure.reset()
         self.last_command = None
         self.last_result = None
         self.stats = ControllerStats()
@@ -157,6 +173,13 @@ class HandController:
                 fallback=True,
                 detail=f"non-finite torque from the inner map ({result.status}): zero torque",
             )
+        plan = getattr(self.inner, "last_plan", None)
+        self.force_closure.update(
+            observation.tip_forces,
+            command.contact_normals,
+            command.grasp_held,
+            None if plan is None else plan["forces"],
+        )
         stats.clipped += bool(result.clipped)
         stats.fallbacks += bool(result.fallback)
         stats.max_slack = max(stats.max_slack, float(result.slack))
@@ -187,8 +210,7 @@ class HandController:
             "max_slack": self.stats.max_slack,
             "step_time_median_us": float(np.median(times) * 1e6),
             "step_time_p99_us": float(np.percentile(times, 99) * 1e6),
-            # an outer loop's own counters (the whole-hand carry's measured force closure)
-            **getattr(self.outer, "episode_info", dict)(),
+            **self.force_closure.summary(),
         }
 
 

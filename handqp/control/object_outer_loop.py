@@ -115,18 +115,10 @@ def rotation_vector(R: np.ndarray) -> np.ndarray:
 class ObjectOuterLoop(OuterLoop):
     r""":class:`OuterLoop` with the object-level carry in MoveToGoal (see the module).
 
-    Force closure, measured: on every held step with measured tip force vectors, the
-    step counts as closed when every finger's measured force on the cube (minus the
-    observed force on the tip) lies in the friction cone of its face,
-    :math:`\|f_t\| \le \mu f_n`, with :math:`f_n \ge f_{min} / 2`
-    (:attr:`force_closure_fraction`).
-
     Args:
         object_gains: the carry's gains and caps.
         estimator: the cube state estimator (default: the official camera's 90-step
             delay).
-        friction: mu of the measured-closure check (official tip-cube: 0.5).
-        f_min: the plan's minimum normal force [N]; the check asks for half of it.
         **outer_options: arguments of :class:`~handqp.control.outer_loop.OuterLoop`.
     """
 
@@ -135,19 +127,9 @@ class ObjectOuterLoop(OuterLoop):
         *args: object,
         object_gains: ObjectGains | None = None,
         estimator: CubeEstimator | None = None,
-        friction: float = 0.5,
-        f_min: float = 0.3,
         **outer_options: object,
     ) -> None:
         super().__init__(*args, **outer_options)  # type: ignore[arg-type]
-        if not (math.isfinite(friction) and friction > 0 and math.isfinite(f_min) and f_min >= 0):
-            raise InvalidInput(f"need friction > 0 and f_min >= 0, got {friction}, {f_min}")
-        self.friction = float(friction)
-        self.f_min = float(f_min)
-        self.held_steps = 0
-        """Held steps with measured tip force vectors since :meth:`reset`."""
-        self.closed_steps = 0
-        """Those of :attr:`held_steps` whose measured forces close the grasp."""
         self.object_gains = ObjectGains() if object_gains is None else object_gains
         if not isinstance(self.object_gains, ObjectGains):
             raise InvalidInput(f"object_gains must be ObjectGains, got {object_gains!r}")
@@ -166,30 +148,6 @@ class ObjectOuterLoop(OuterLoop):
         super().reset(trajectory)  # type: ignore[arg-type]
         self.estimator.reset()
         self._reset_carry()
-        self.held_steps = 0
-        self.closed_steps = 0
-
-    @property
-    def force_closure_fraction(self) -> float | None:
-        """Fraction of held steps whose measured forces close the grasp (None: none)."""
-        return self.closed_steps / self.held_steps if self.held_steps else None
-
-    def episode_info(self) -> dict[str, object]:
-        """The measured force closure of the episode so far."""
-        return {
-            "force_closure_fraction": self.force_closure_fraction,
-            "force_closure_steps": self.held_steps,
-        }
-
-    def _count_closure(self, tip_forces: np.ndarray | None, normals: np.ndarray) -> None:
-        if tip_forces is None or not np.any(tip_forces):
-            return
-        on_cube = -np.asarray(tip_forces, dtype=float)
-        normal = np.einsum("ij,ij->i", on_cube, normals)
-        tangential = np.linalg.norm(on_cube - normal[:, None] * normals, axis=1)
-        self.held_steps += 1
-        if np.all(normal >= 0.5 * self.f_min) and np.all(tangential <= self.friction * normal):
-            self.closed_steps += 1
 
     def command(self, observation: Observation, state: HandState) -> CartesianCommand:
         """The fingertip command, or in MoveToGoal the object command (see the module)."""
@@ -239,7 +197,6 @@ class ObjectOuterLoop(OuterLoop):
         )
         local_tips, local_normals = self._local
         normals = local_normals @ R.T
-        self._count_closure(observation.tip_forces, normals)
         return ObjectCommand(
             forces=cartesian.forces,
             phase=cartesian.phase,

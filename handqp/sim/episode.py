@@ -28,6 +28,7 @@ from handqp.sim.simulator import Simulator
 
 __all__ = [
     "LOG_KEYS",
+    "OPTIONAL_LOG_KEYS",
     "EpisodeLog",
     "EpisodeResult",
     "EpisodeSummary",
@@ -55,6 +56,14 @@ class EpisodeLog:
             :func:`run_episode`).
         tip_forces: contact force on each fingertip [N], shape (steps, m, 3) (NaN where
             the observation carries no force vector).
+        force_closure: the controller's measured force closure of the step's
+            observation (:attr:`ForceClosure.last_closed
+            <handqp.control.force_closure.ForceClosure.last_closed>`): 1 closed, 0 open,
+            NaN when the grasp was not held, nothing was measured or the controller has
+            no ``force_closure``.
+        force_error: the largest distance between a measured and a planned tip force
+            [N] (:attr:`ForceClosure.last_error
+            <handqp.control.force_closure.ForceClosure.last_error>`), NaN without a plan.
     """
 
     t: np.ndarray
@@ -67,6 +76,8 @@ class EpisodeLog:
     goal: np.ndarray
     reward: np.ndarray
     tip_forces: np.ndarray
+    force_closure: np.ndarray
+    force_error: np.ndarray
 
     @classmethod
     def allocate(cls, steps: int, nv: int, n_fingers: int) -> EpisodeLog:
@@ -83,6 +94,8 @@ class EpisodeLog:
             goal=np.full((steps, 3), nan),
             reward=np.full(steps, nan),
             tip_forces=np.full((steps, n_fingers, 3), nan),
+            force_closure=np.full(steps, nan),
+            force_error=np.full(steps, nan),
         )
 
     def truncated(self, steps: int) -> EpisodeLog:
@@ -133,7 +146,12 @@ _LOG_SHAPES: dict[str, tuple[int | str, ...]] = {
     "goal": (3,),
     "reward": (),
     "tip_forces": ("m", 3),
+    "force_closure": (),
+    "force_error": (),
 }
+
+OPTIONAL_LOG_KEYS: tuple[str, ...] = ("force_closure", "force_error")
+"""Arrays a log file may lack (files written before they existed): NaN when absent."""
 
 
 def log_path(path: str | Path) -> Path:
@@ -162,7 +180,7 @@ def read_log_arrays(path: str | Path) -> dict[str, np.ndarray]:
                 for info in archive.infolist()
                 if info.filename.endswith(".npy")
             }
-            missing = [k for k in LOG_KEYS if k not in members]
+            missing = [k for k in LOG_KEYS if k not in members and k not in OPTIONAL_LOG_KEYS]
             unknown = sorted(set(members) - set(LOG_KEYS))
             if missing or unknown:
                 raise InvalidLogFile(
@@ -172,7 +190,10 @@ def read_log_arrays(path: str | Path) -> dict[str, np.ndarray]:
                     + (f"unknown {', '.join(unknown)}" if unknown else "")
                     + f" (expected the arrays {', '.join(LOG_KEYS)})"
                 )
-            arrays = {k: _read_member(archive, members[k], name, k) for k in LOG_KEYS}
+            arrays = {k: _read_member(archive, members[k], name, k) for k in members}
+            steps = arrays["t"].shape[0] if arrays["t"].ndim == 1 else 0
+            for k in OPTIONAL_LOG_KEYS:
+                arrays.setdefault(k, np.full(steps, np.nan))
     except InvalidLogFile:
         raise
     except (
@@ -314,7 +335,7 @@ def run_episode(
         log = EpisodeLog.allocate(steps, nv, sim.hand.n_fingers)
         goals = trajectory.goals_for_steps(np.arange(steps))
     except MemoryError as err:
-        per_step = 8 * (4 * nv + 3 * sim.hand.n_fingers + 13)
+        per_step = 8 * (4 * nv + 3 * sim.hand.n_fingers + 15)
         raise InvalidInput(
             f"steps={steps}: the episode log needs {steps * per_step / 1e9:.3g} GB, more "
             f"memory than there is; run fewer steps (an RRC episode is {EPISODE_LENGTH})"
@@ -340,6 +361,8 @@ def run_episode(
         log.cube_orientation,
         log.tip_forces,
     )
+    closure = getattr(controller, "force_closure", None)
+    log_closure, log_force_error = log.force_closure, log.force_error
     # the goal changes a few times an episode: move the marker only then (reset put
     # it back to the model's default, so step 0 always sets it)
     goal_moves = [True, *np.any(goals[1:] != goals[:-1], axis=1).tolist()]
@@ -355,6 +378,9 @@ def run_episode(
                 step=k,
                 log=log.truncated(k),
             ) from err
+        if closure is not None:
+            log_closure[k] = closure.last_closed
+            log_force_error[k] = closure.last_error
         tau = np.asarray(tau, dtype=float) if tau is not None else np.full(nv, np.nan)
         if not checked_by_step and not _valid_torque(tau, nv):
             raise _invalid_torque(k, tau, log)
