@@ -211,6 +211,8 @@ class HandController:
             "step_time_median_us": float(np.median(times) * 1e6),
             "step_time_p99_us": float(np.percentile(times, 99) * 1e6),
             **self.force_closure.summary(),
+            # an outer loop's own counters (the whole-hand carry's slip guard)
+            **getattr(self.outer, "episode_info", dict)(),
         }
 
 
@@ -253,7 +255,8 @@ def _check_controller_arguments(hand: object, inner: object, options: dict) -> N
         from handqp.control.wholehand_inner_map import WholeHandInnerMap
 
         cls = WholeHandInnerMap
-        options = {k: v for k, v in options.items() if k not in ("object_gains", "estimator")}
+        outer_only = ("object_gains", "estimator", "slip")
+        options = {k: v for k, v in options.items() if k not in outer_only}
     else:
         raise InvalidInput(f"unknown inner map {inner!r}; valid: {', '.join(INNER_MAPS)}")
     valid = [
@@ -267,7 +270,7 @@ def _check_controller_arguments(hand: object, inner: object, options: dict) -> N
             f"make_controller: unknown option(s) {', '.join(unknown)} for inner={inner!r}; "
             f"valid: grasp, interpolation, yaw_aware, gains, state_machine"
             + (", solver" if inner != "pinv" else "")
-            + (", object_gains, estimator" if inner == "wholehand" else "")
+            + (", object_gains, estimator, slip" if inner == "wholehand" else "")
             + (f", {', '.join(valid)}" if valid else "")
         )
 
@@ -290,7 +293,7 @@ def make_controller(
         hand: the hand.
         inner: "pinv" (the seed's damped pseudo-inverse), "qp", or "wholehand" (the
             whole-hand QP with the object-level carry; its extra options
-            ``object_gains`` and ``estimator`` go to the
+            ``object_gains``, ``estimator`` and ``slip`` go to the
             :class:`~handqp.control.object_outer_loop.ObjectOuterLoop`).
         grasp: "triangle", "chuck" or "chuck-perimeter" (chuck, triangle beyond 0.12 m).
         interpolation: "none", "linear" (N equidistant sub-goals) or "moving" (7 cm).
@@ -315,10 +318,12 @@ def make_controller(
     }
     if inner == "wholehand":
         from handqp.control.object_outer_loop import ObjectOuterLoop
+        from handqp.control.slip import DEFAULT_SLIP
 
         outer: OuterLoop = ObjectOuterLoop(
             object_gains=inner_options.pop("object_gains", None),  # type: ignore[arg-type]
             estimator=inner_options.pop("estimator", None),  # type: ignore[arg-type]
+            slip=inner_options.pop("slip", DEFAULT_SLIP),  # type: ignore[arg-type]
             **outer_kwargs,  # type: ignore[arg-type]
         )
     else:

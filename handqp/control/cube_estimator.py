@@ -19,6 +19,11 @@ A delivery is recognised as a change of the observed pose. When the grasp closes
 pose in hand is taken to hold at that step (the cube rests in the closing grasp); a
 delivery whose capture step precedes the grasp is not used. Without a grasp the
 estimate is the observed pose with zero velocity.
+
+- **slip**: a delivered centre expressed in the tip frame of its capture step,
+  :math:`o = R_{k_c}^T (c_{obs} - \bar p_{k_c})`, against the same at the grasp,
+  :math:`\|o - o_0\|`: how far the cube has moved within the finger formation since
+  the grasp closed (a rigid grasp keeps it at 0), known one camera delay late.
 """
 
 from __future__ import annotations
@@ -104,12 +109,18 @@ class CubeEstimator:
         """Estimated cube centre velocity, shape (3,) [m/s]."""
         self.angular_velocity = np.zeros(3)
         """Estimated cube angular velocity, shape (3,) [rad/s]."""
+        self.slip = 0.0
+        """The last delivered pose's displacement within the grasp since it closed [m]
+        (see the module; 0 without a grasp)."""
+        self._offset: np.ndarray | None = None  # o_0, the grasp-time centre in the tip frame
 
     def release(self) -> None:
         """The grasp ended: the tips no longer tell where the cube is."""
         self._reference = None
         self._history.clear()
         self._capture = None
+        self._offset = None
+        self.slip = 0.0
 
     def update(
         self,
@@ -149,10 +160,14 @@ class CubeEstimator:
         if first:
             # the grasp closes on a cube at rest: the pose in hand holds now
             self._capture = (observed_position.copy(), observed_rotation.copy(), centroid, frame)
+            self._offset = frame.T @ (observed_position - centroid)
         elif arrived:
             captured = self._frame_at(step - self.pose_delay_steps)
             if captured is not None:
                 self._capture = (observed_position.copy(), observed_rotation.copy(), *captured)
+                offset = captured[1].T @ (observed_position - captured[0])
+                assert self._offset is not None
+                self.slip = float(np.linalg.norm(offset - self._offset))
         if self._capture is None:
             self.position = observed_position.copy()
             self.rotation = observed_rotation.copy()

@@ -27,7 +27,25 @@ import numpy as np
 from handqp.compiled import kernel
 from handqp.errors import InvalidInput
 
-__all__ = ["ForceClosure", "closes_grasp", "largest_force_error"]
+__all__ = ["ForceClosure", "closes_grasp", "friction_usage", "largest_force_error"]
+
+
+@kernel
+def friction_usage(tip_forces: np.ndarray, normals: np.ndarray, f_min: float) -> float:
+    """The largest ratio |f_t| / f_n over the fingers, where f_n and f_t are the normal
+    (along normals[i], unit, inward) and tangential parts of the finger's force on the
+    cube, -tip_forces[i] (both (m, 3) [N]); +inf when a finger presses with less than
+    f_min [N] (or pulls). A grasp slides at a finger whose usage reaches mu."""
+    worst = 0.0
+    for i in range(tip_forces.shape[0]):
+        fx, fy, fz = -tip_forces[i, 0], -tip_forces[i, 1], -tip_forces[i, 2]
+        nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
+        normal = fx * nx + fy * ny + fz * nz
+        if not (normal >= f_min and normal > 0.0):
+            return np.inf
+        tx, ty, tz = fx - normal * nx, fy - normal * ny, fz - normal * nz
+        worst = max(worst, math.sqrt(tx * tx + ty * ty + tz * tz) / normal)
+    return worst
 
 
 @kernel
@@ -36,15 +54,8 @@ def closes_grasp(
 ) -> bool:
     """True when every finger's force on the cube, -tip_forces[i] (m, 3) [N], has a
     normal part along normals[i] (unit, inward) of at least f_min [N] and a tangential
-    part of at most ``friction`` times it."""
-    for i in range(tip_forces.shape[0]):
-        fx, fy, fz = -tip_forces[i, 0], -tip_forces[i, 1], -tip_forces[i, 2]
-        nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
-        normal = fx * nx + fy * ny + fz * nz
-        tx, ty, tz = fx - normal * nx, fy - normal * ny, fz - normal * nz
-        if not (normal >= f_min and math.sqrt(tx * tx + ty * ty + tz * tz) <= friction * normal):
-            return False
-    return True
+    part of at most ``friction`` times it (:func:`friction_usage` <= friction)."""
+    return friction_usage(tip_forces, normals, f_min) <= friction
 
 
 @kernel

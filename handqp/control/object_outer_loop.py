@@ -25,7 +25,9 @@ orientation is held at the grasp-time one R_0:
 (log: the rotation vector), and every finger is asked for the normal force
 ``squeeze``. The grasp-time tips and face normals, stored in the cube frame when the
 grasp closes, are carried with the estimated pose (the inner map's grasp-holding
-targets and contact normals).
+targets and contact normals). A :class:`~handqp.control.slip.SlipGuard` watches the
+held grasp: during a slip it raises the squeeze and lowers v_max and a_max, and a large
+drift ends the grasp at the next step for a fresh one.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from handqp.control.cube_estimator import CubeEstimator
 from handqp.control.grasps import rotation_from_quaternion
 from handqp.control.object_command import ObjectCommand
 from handqp.control.outer_loop import OuterLoop
+from handqp.control.slip import DEFAULT_SLIP, SlipGuard, SlipSettings
 from handqp.errors import InvalidInput
 
 if TYPE_CHECKING:
@@ -119,6 +122,8 @@ class ObjectOuterLoop(OuterLoop):
         object_gains: the carry's gains and caps.
         estimator: the cube state estimator (default: the official camera's 90-step
             delay).
+        slip: the settings of the slip detection and answer
+            (:class:`~handqp.control.slip.SlipGuard`), or None for none.
         **outer_options: arguments of :class:`~handqp.control.outer_loop.OuterLoop`.
     """
 
@@ -127,6 +132,7 @@ class ObjectOuterLoop(OuterLoop):
         *args: object,
         object_gains: ObjectGains | None = None,
         estimator: CubeEstimator | None = None,
+        slip: SlipSettings | None = DEFAULT_SLIP,
         **outer_options: object,
     ) -> None:
         super().__init__(*args, **outer_options)  # type: ignore[arg-type]
@@ -134,6 +140,8 @@ class ObjectOuterLoop(OuterLoop):
         if not isinstance(self.object_gains, ObjectGains):
             raise InvalidInput(f"object_gains must be ObjectGains, got {object_gains!r}")
         self.estimator = CubeEstimator() if estimator is None else estimator
+        self.slip_guard = None if slip is None else SlipGuard(slip)
+        """The :class:`~handqp.control.slip.SlipGuard` of the held grasp, or None."""
         self._reset_carry()
 
     def _reset_carry(self) -> None:
@@ -147,10 +155,24 @@ class ObjectOuterLoop(OuterLoop):
         """Start an episode (see :meth:`OuterLoop.reset`)."""
         super().reset(trajectory)  # type: ignore[arg-type]
         self.estimator.reset()
+        if self.slip_guard is not None:
+            self.slip_guard.reset()
         self._reset_carry()
+
+    def episode_info(self) -> dict[str, object]:
+        """The slip guard's counters (``slips``, ``slip_releases``; None without one)."""
+        guard = self.slip_guard
+        return {
+            "slips": None if guard is None else guard.slips,
+            "slip_releases": None if guard is None else guard.releases,
+        }
 
     def command(self, observation: Observation, state: HandState) -> CartesianCommand:
         """The fingertip command, or in MoveToGoal the object command (see the module)."""
+        guard = self.slip_guard
+        if guard is not None and guard.release:  # the last step's drift ends the grasp
+            guard.release = False
+            self.state_machine.release(float(observation.t))
         cartesian = super().command(observation, state)
         held = self.grasp_held
         tips = state.tip_positions
@@ -163,6 +185,8 @@ class ObjectOuterLoop(OuterLoop):
         )  # fmt: skip
         if not held:
             self._reset_carry()
+            if guard is not None:
+                guard.grasp_ended()
             return cartesian
         est = self.estimator
         c, R = est.position, est.rotation
@@ -185,18 +209,22 @@ class ObjectOuterLoop(OuterLoop):
         error = target - c
         if np.linalg.norm(error) < gains.integral_zone:
             self._integral = self._integral + error * dt
-        v_des = _cap(gains.position_gain * error, gains.max_speed)
+        local_tips, local_normals = self._local
+        normals = local_normals @ R.T
+        squeeze, scale = gains.squeeze, 1.0
+        if guard is not None:
+            guard.update(t, est.slip, observation.tip_forces, normals)
+            squeeze, scale = guard.squeeze(squeeze), guard.cap_scale()
+        v_des = _cap(gains.position_gain * error, scale * gains.max_speed)
         acceleration = _cap(
             gains.velocity_gain * (v_des - est.velocity) + gains.integral_gain * self._integral,
-            gains.max_acceleration,
+            scale * gains.max_acceleration,
         )
         angular = _cap(
             gains.orientation_gain * rotation_vector(self._hold_rotation @ R.T)
             - gains.orientation_damping * est.angular_velocity,
             gains.max_angular_acceleration,
         )
-        local_tips, local_normals = self._local
-        normals = local_normals @ R.T
         return ObjectCommand(
             forces=cartesian.forces,
             phase=cartesian.phase,
@@ -211,6 +239,6 @@ class ObjectOuterLoop(OuterLoop):
             cube_angular_velocity=est.angular_velocity.copy(),
             acceleration=acceleration,
             angular_acceleration=angular,
-            squeeze=gains.squeeze,
+            squeeze=squeeze,
             tip_targets=c + local_tips @ R.T,
         )

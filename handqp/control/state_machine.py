@@ -106,7 +106,6 @@ class GraspStateMachine:
         self.grasps = 0
         """Number of completed grasps (entries into MoveToGoal)."""
 
-    # ------------------------------------------------------------------ properties
     @property
     def phase(self) -> Phase:
         """The phase to act in at this step."""
@@ -155,7 +154,13 @@ class GraspStateMachine:
         """Inward unit normals at :attr:`contact_points`, shape (m, 3)."""
         return None if self._contact_normals is None else self._contact_normals.copy()
 
-    # ------------------------------------------------------------------ stepping
+    def release(self, t: float) -> None:
+        """End a held grasp at time t [s] (a slip the drop check does not see): it
+        counts as a drop, and the next step starts over in GoToInit."""
+        if self.grasp_held:
+            self.drops += 1
+            self._enter(Phase.GO_TO_INIT, t)
+
     def _enter(self, phase: Phase, t: float) -> None:
         self._phase = phase
         self._phase_start = t

@@ -1,0 +1,145 @@
+r"""SlipGuard: a held grasp's slip, detected and answered.
+
+Under the official friction (tip-cube 0.5) the tips creep along the faces under
+tangential load, and the drop check (tip centroid 7 cm, Frobenius 0.10) misses a slide
+of several centimetres. Two signs reveal it earlier:
+
+- **drift**: the cube's displacement within the finger formation since the grasp
+  closed, from the delivered (late) camera pose
+  (:attr:`~handqp.control.cube_estimator.CubeEstimator.slip`);
+- **friction usage**: the measured tip forces (where force vectors are measured) at the
+  edge of the cone, :func:`~handqp.control.force_closure.friction_usage` of at least
+  ``usage`` times mu on ``usage_steps`` held steps in a row (a sliding contact's force
+  lies on the cone).
+
+A step with either sign starts (or extends) a slip episode of ``hold_time``. During it
+the carry asks every finger for ``squeeze_factor`` times its squeeze (the whole-hand QP
+gives what the torque limits allow) and scales its speed and acceleration caps by
+``slowdown``. A drift beyond ``regrasp_drift`` ends the grasp for a fresh one
+(:meth:`~handqp.control.state_machine.GraspStateMachine.release`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from handqp.control.force_closure import friction_usage
+from handqp.errors import InvalidInput
+
+__all__ = ["DEFAULT_SLIP", "SlipGuard", "SlipSettings"]
+
+
+@dataclass(frozen=True)
+class SlipSettings:
+    """Thresholds and answers of :class:`SlipGuard` (see the module).
+
+    Attributes:
+        drift_tolerance: a drift above this is a slip [m].
+        regrasp_drift: a drift above this ends the grasp [m] (inf: never).
+        usage: fraction of mu at which a finger's measured force counts as sliding.
+        usage_steps: held steps in a row at that usage that make a slip.
+        friction: mu of the tip-cube contact (official: 0.5).
+        f_min: normal force [N] below which a finger's usage is not read (a finger
+            lifting off is the drop check's business).
+        squeeze_factor: factor on the squeeze during a slip episode.
+        slowdown: factor on the carry's speed and acceleration caps during it.
+        hold_time: how long a slip episode lasts after its last sign [s].
+    """
+
+    drift_tolerance: float = 0.01
+    regrasp_drift: float = 0.03
+    usage: float = 0.9
+    usage_steps: int = 20
+    friction: float = 0.5
+    f_min: float = 0.15
+    squeeze_factor: float = 2.0
+    slowdown: float = 0.5
+    hold_time: float = 1.0
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            value = getattr(self, item.name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or value < 0:
+                raise InvalidInput(f"SlipSettings.{item.name} must be >= 0, got {value!r}")
+            if math.isnan(value) or (math.isinf(value) and item.name != "regrasp_drift"):
+                raise InvalidInput(f"SlipSettings.{item.name} must be finite, got {value!r}")
+        if self.regrasp_drift < self.drift_tolerance:
+            raise InvalidInput(
+                f"SlipSettings.regrasp_drift ({self.regrasp_drift}) must be at least "
+                f"drift_tolerance ({self.drift_tolerance})"
+            )
+        if self.friction <= 0 or self.slowdown > 1:
+            raise InvalidInput(
+                f"SlipSettings needs friction > 0 and slowdown <= 1, got {self.friction}, "
+                f"{self.slowdown}"
+            )
+
+
+DEFAULT_SLIP = SlipSettings()
+"""The default :class:`SlipSettings` (frozen, shared)."""
+
+
+class SlipGuard:
+    """Slip detection and answer for one held grasp at a time (see the module).
+
+    Args:
+        settings: the thresholds and answers.
+
+    Attributes:
+        slips: slip episodes started since :meth:`reset`.
+        releases: grasps ended for a regrasp since :meth:`reset`.
+        active: a slip episode is running.
+        release: the drift asks to end the grasp (read and cleared by the outer loop).
+    """
+
+    def __init__(self, settings: SlipSettings | None = None) -> None:
+        self.settings = SlipSettings() if settings is None else settings
+        if not isinstance(self.settings, SlipSettings):
+            raise InvalidInput(f"settings must be SlipSettings, got {settings!r}")
+        self.reset()
+
+    def reset(self) -> None:
+        """Start an episode."""
+        self.slips = 0
+        self.releases = 0
+        self.release = False
+        self.grasp_ended()
+
+    def grasp_ended(self) -> None:
+        """The grasp is no longer held: forget its slip episode."""
+        self.active = False
+        self._until = -math.inf
+        self._usage_run = 0
+
+    def update(
+        self, t: float, drift: float, tip_forces: np.ndarray | None, normals: np.ndarray
+    ) -> None:
+        """One held step at time t [s], with the drift [m], the measured tip forces
+        (m, 3) [N] or None, and the grasp's inward unit normals (m, 3)."""
+        cfg = self.settings
+        sliding = False
+        if tip_forces is not None:
+            usage = friction_usage(tip_forces, normals, cfg.f_min)
+            at_edge = cfg.usage * cfg.friction <= usage < np.inf
+            self._usage_run = self._usage_run + 1 if at_edge else 0
+            sliding = self._usage_run >= cfg.usage_steps
+        if sliding or drift > cfg.drift_tolerance:
+            if not self.active:
+                self.slips += 1
+            self._until = t + cfg.hold_time
+        self.active = t <= self._until
+        if drift > cfg.regrasp_drift:
+            self.release = True
+            self.releases += 1
+            self.grasp_ended()
+
+    def squeeze(self, squeeze: float) -> float:
+        """The squeeze to ask for [N]: ``squeeze`` times the factor during a slip."""
+        return squeeze * self.settings.squeeze_factor if self.active else squeeze
+
+    def cap_scale(self) -> float:
+        """The factor on the carry's speed and acceleration caps."""
+        return self.settings.slowdown if self.active else 1.0
