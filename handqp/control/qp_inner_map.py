@@ -209,6 +209,8 @@ class QPInnerMap:
         self.stats = {"steps": 0, "qp_solves": 0, "fallbacks": 0, "final_clips": 0}
         self._forces_shape = (hand.n_fingers, 3)
         self._no_normals = np.zeros((0, 3))
+        # the joints of each set of fingers in contact (qp_terms.contact_map)
+        self._contact_joints: dict[tuple[int, ...], tuple[np.ndarray, ...]] = {}
         self._zeros = np.zeros(hand.nv)
         self.default: DefaultQP | None = None
         if block_structure and DefaultQP.supports(hand):

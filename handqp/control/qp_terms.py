@@ -107,18 +107,28 @@ def _normals(qp: QPInnerMap, command: CartesianCommand) -> np.ndarray:
     return normals
 
 
-def contact_map(qp: QPInnerMap, state: HandState, command: CartesianCommand) -> ContactMap | None:
+def contact_map(
+    qp: QPInnerMap,
+    state: HandState,
+    command: CartesianCommand,
+    normals: np.ndarray | None = None,
+) -> ContactMap | None:
     """The contact map of the fingers in contact while a grasp is held, else None.
 
     A finger is in contact when its row of ``command.contact_normals`` is finite and
     non-zero; its point is the row of ``command.contact_points`` (or its tip). D, the
     points and the unit normals are computed when a task or constraint first reads them.
+    ``normals``: the step's checked contact normals when the caller has them.
     """
-    normals = _normals(qp, command)
+    if normals is None:
+        normals = _normals(qp, command)
     fingers = contact_fingers(normals)
     if fingers.shape[0] == 0:
         return None
-    joints = [qp.hand.finger_joints[i] for i in fingers]
+    listed = tuple(fingers.tolist())
+    joints = qp._contact_joints.get(listed)
+    if joints is None:  # at most 2^m keys
+        joints = qp._contact_joints[listed] = tuple(qp.hand.finger_joints[i] for i in listed)
 
     def unit_normals() -> np.ndarray:
         rows = normals[fingers]
@@ -180,12 +190,12 @@ def step_terms(
     ):
         return StepTerms(normals, qp._zeros if torque is None else torque, error)
     tasks = [t for t in (qp.wrench_task, qp.contact_force_task, *qp.extra_tasks) if t.weight > 0]
-    contacts = contact_map(qp, state, command)
+    contacts = contact_map(qp, state, command, normals)
     nv = state.q.shape[0]
     H = c = None
     for task in tasks:
         if task.is_active(command, contacts):
-            objective = task.compute_objective(state, command, contacts)
+            objective = task.active_objective(state, command, contacts)
             if H is None:
                 H, c = objective.H, objective.c
             else:
