@@ -314,6 +314,7 @@ class WholeHandInnerMap:
     def torque(self, state: HandState, command: object) -> TorqueResult:
         """The torque for this step; never raises (failures fall back, see the module)."""
         if not isinstance(command, ObjectCommand):
+            self.last_plan = None
             return self.fingertip.torque(state, command)  # type: ignore[arg-type]
         self.stats["steps"] += 1
         self.last_plan = None
