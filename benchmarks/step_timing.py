@@ -11,6 +11,12 @@ contact normals fixed per segment as the state machine would. After the run it c
 the machine's own hiccups (clock gaps over 100 us per second in a loop that only reads
 the clock), which set a floor under any p99 of a step this short.
 
+``wholehand`` is the whole-hand QP (:class:`WholeHandInnerMap`, the
+``wholehand-triangle`` configuration's inner map): on the held steps it gets an
+:class:`ObjectCommand` (the cube centred among the tips, at rest, asked for a small
+acceleration and the default 1 N squeeze), elsewhere the fingertip command. It is left
+out with ``--pair``.
+
 ``qp:user-task`` is the default QP with one task added through the public API (a
 ``Task`` subclass in plain numpy, :class:`JointEffortTask`): its cost against the
 default QP step is what a user's task costs. ``--json PATH`` writes every step's median
@@ -35,8 +41,11 @@ import numpy as np
 
 import handqp
 from handqp.control.command import CartesianCommand
+from handqp.control.object_command import ObjectCommand
 from handqp.control.pseudo_inverse import PseudoInverseInnerMap
 from handqp.control.qp_inner_map import QPInnerMap
+from handqp.control.wholehand_inner_map import WholeHandInnerMap
+from handqp.sim.simulator import RRC_JOINT_DAMPING
 from handqp.solvers import available_backends
 from handqp.solvers.proxsuite_backend import ProxsuiteBackend
 from handqp.tasks import Task
@@ -103,6 +112,29 @@ def trajectory(
     return cases
 
 
+def object_command(command: CartesianCommand, rng: np.random.Generator) -> ObjectCommand:
+    """The whole-hand command of a held step: the cube at the tips' centre, at rest,
+    asked for an acceleration of up to 1 m/s^2 and a 1 N squeeze per finger."""
+    tips = command.contact_points
+    assert tips is not None
+    return ObjectCommand(
+        forces=command.forces,
+        phase=command.phase,
+        grasp_held=True,
+        contact_points=tips,
+        contact_normals=command.contact_normals,
+        cube_position=command.cube_position,
+        contact_torque=command.contact_torque,
+        cube_rotation=np.eye(3),
+        cube_velocity=np.zeros(3),
+        cube_angular_velocity=np.zeros(3),
+        acceleration=rng.uniform(-1.0, 1.0, 3) / np.sqrt(3),
+        angular_acceleration=np.zeros(3),
+        squeeze=1.0,
+        tip_targets=tips,
+    )
+
+
 def clock_gaps(seconds: float = 1.0, threshold: float = 100e-6) -> float:
     """Gaps longer than ``threshold`` [s] per second in a loop that only reads the
     clock: the machine's own hiccups (preemption, interrupts, the hypervisor), which set
@@ -141,7 +173,10 @@ def main() -> None:
         maps[f"qp:{name}"] = QPInnerMap(hand, name)
     lower = [3 * i + 2 for i in range(hand.n_fingers)]
     maps["qp:user-task"] = QPInnerMap(hand, DEFAULT, tasks=[JointEffortTask(lower)])
+    commands = {}  # per map, when it takes other commands than the cases'
     if not args.pair:
+        maps["wholehand"] = WholeHandInnerMap(hand, joint_damping=RRC_JOINT_DAMPING)
+        commands["wholehand"] = [object_command(c, rng) if c.grasp_held else c for _, _, c in cases]
         if "proxsuite" in args.solvers.split(","):
             maps["qp:proxsuite-warm"] = QPInnerMap(hand, ProxsuiteBackend(warm_start=True))
         # variants of the default QP (DEFAULT's solver)
@@ -152,10 +187,13 @@ def main() -> None:
     times = {n: np.zeros(len(cases)) for n in names}
     taus = {n: np.zeros((len(cases), hand.nv)) for n in names}
     fallbacks = dict.fromkeys(names, 0)
-    for _ in range(200):  # warm-up
-        q, dq, command = cases[0]
+    for k in (0, 1000, 1001) * 70:  # warm-up, on a held step too
+        q, dq, command = cases[min(k, len(cases) - 1)]
         for n in names:
-            maps[n].torque(hand.state(q, dq), command)
+            own = commands.get(n)
+            maps[n].torque(
+                hand.state(q, dq), command if own is None else own[min(k, len(cases) - 1)]
+            )
     # like timeit: no garbage-collector pauses inside the timed calls
     gc.collect()
     gc.disable()
@@ -166,8 +204,10 @@ def main() -> None:
     for k, (q, dq, command) in enumerate(cases):
         for n in orders[k]:
             inner = maps[n]
+            own = commands.get(n)
+            step_command = command if own is None else own[k]
             start = time.perf_counter()
-            result = inner.torque(hand.state(q, dq), command)
+            result = inner.torque(hand.state(q, dq), step_command)
             times[n][k] = time.perf_counter() - start
             taus[n][k] = result.tau
             fallbacks[n] += result.fallback
@@ -181,6 +221,8 @@ def main() -> None:
     print(f"machine noise after the run: {noise:.0f} clock gaps > 100 us per second")
     table: dict[str, dict] = {}
     for label, mask in (("grasp off", ~grasp), ("grasp on", grasp), ("all", grasp | ~grasp)):
+        if not mask.any():  # fewer than 1 000 steps hold no grasp
+            continue
         base = np.median(times["pinv"][mask])
         qp_base = np.median(times[f"qp:{DEFAULT}"][mask])
         table[label] = {
