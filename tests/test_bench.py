@@ -101,6 +101,7 @@ def test_paired_comparisons_pair_seeds_with_the_matching_baseline() -> None:
     assert baseline_of("qp-triangle") == "pinv-triangle"
     assert baseline_of("qp-chuck") == "pinv-chuck"
     assert baseline_of("qp-triangle-nograsp") == "pinv-triangle"
+    assert baseline_of("wholehand-triangle") == "pinv-triangle-nointerp"
     assert baseline_of("pinv-triangle") is None
 
     def episode(config: str, seed: int, reward: float) -> dict[str, object]:

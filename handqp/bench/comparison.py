@@ -57,9 +57,12 @@ def paired_difference(candidate: Sequence[float], baseline: Sequence[float]) -> 
 
 def baseline_of(config: str) -> str | None:
     """The pseudo-inverse configuration with the QP configuration's grasp and
-    interpolation and no extra options, or None (not a QP, or no such baseline)."""
+    interpolation and no extra options, or None (not a QP, or no such baseline). A QP
+    configuration is one of the fingertip QP (``inner="qp"``) or of the whole-hand QP
+    (``"wholehand"``: ``wholehand-triangle`` runs without interpolation, so its
+    baseline is ``pinv-triangle-nointerp``)."""
     c = CONFIGS.get(config)
-    if c is None or c.inner != "qp":
+    if c is None or c.inner not in ("qp", "wholehand"):
         return None
     for name, other in CONFIGS.items():
         if (
