@@ -57,6 +57,17 @@ def test_drift_starts_a_slip_episode_that_squeezes_and_slows():
     assert (guard.slips, guard.releases, guard.release, guard.active) == (0, 0, False, False)
 
 
+def test_a_grasp_that_shifted_once_gives_one_sign_and_a_creeping_one_many():
+    shifted = SlipGuard(SlipSettings(drift_tolerance=0.01, hold_time=1.0))
+    for k in range(3000):  # 1.2 cm shift at t = 0.1 s, then held still
+        shifted.update(k * 1e-3, 0.0 if k < 100 else 0.012, None, NORMALS)
+    assert shifted.slips == 1 and not shifted.active
+    creeping = SlipGuard(SlipSettings(drift_tolerance=0.01, regrasp_drift=0.1, hold_time=0.2))
+    for k in range(3000):  # 1 cm/s for 3 s: a sign at 1 cm and at 2 cm of drift
+        creeping.update(k * 1e-3, 0.01 * k * 1e-3, None, NORMALS)
+    assert creeping.slips == 2
+
+
 def test_measured_forces_at_the_cone_edge_are_a_slip_after_usage_steps():
     guard = SlipGuard(SlipSettings(usage=0.9, usage_steps=20, friction=0.5))
     for k in range(19):

@@ -6,11 +6,13 @@ of several centimetres. Two signs reveal it earlier:
 
 - **drift**: the cube's displacement within the finger formation since the grasp
   closed, from the delivered (late) camera pose
-  (:attr:`~handqp.control.cube_estimator.CubeEstimator.slip`);
-- **friction usage**: the measured tip forces (where force vectors are measured) at the
-  edge of the cone, :func:`~handqp.control.force_closure.friction_usage` of at least
-  ``usage`` times mu on ``usage_steps`` held steps in a row (a sliding contact's force
-  lies on the cone).
+  (:attr:`~handqp.control.cube_estimator.CubeEstimator.slip`), grown by more than
+  ``drift_tolerance`` since the last sign (a grasp that shifted once and holds again
+  gives one sign, a creeping one a sign per ``drift_tolerance``);
+- **friction usage**: the measured tip forces (where force vectors are measured) on
+  the cone, :func:`~handqp.control.force_closure.friction_usage` of at least ``usage``
+  times mu on ``usage_steps`` held steps in a row (a sliding contact's force lies on
+  the cone; a sticking one, as the QP plans it, inside).
 
 A step with either sign starts (or extends) a slip episode of ``hold_time``. During it
 the carry asks every finger for ``squeeze_factor`` times its squeeze (the whole-hand QP
@@ -37,7 +39,8 @@ class SlipSettings:
     """Thresholds and answers of :class:`SlipGuard` (see the module).
 
     Attributes:
-        drift_tolerance: a drift above this is a slip [m].
+        drift_tolerance: a drift grown by more than this since the last sign is a
+            slip [m].
         regrasp_drift: a drift above this ends the grasp [m] (inf: never).
         usage: fraction of mu at which a finger's measured force counts as sliding.
         usage_steps: held steps in a row at that usage that make a slip.
@@ -51,7 +54,7 @@ class SlipSettings:
 
     drift_tolerance: float = 0.01
     regrasp_drift: float = 0.03
-    usage: float = 0.9
+    usage: float = 0.98
     usage_steps: int = 20
     friction: float = 0.5
     f_min: float = 0.15
@@ -113,6 +116,7 @@ class SlipGuard:
         self.active = False
         self._until = -math.inf
         self._usage_run = 0
+        self._anchor = 0.0  # the drift at the last sign
 
     def update(
         self, t: float, drift: float, tip_forces: np.ndarray | None, normals: np.ndarray
@@ -126,10 +130,11 @@ class SlipGuard:
             at_edge = cfg.usage * cfg.friction <= usage < np.inf
             self._usage_run = self._usage_run + 1 if at_edge else 0
             sliding = self._usage_run >= cfg.usage_steps
-        if sliding or drift > cfg.drift_tolerance:
+        if sliding or drift - self._anchor > cfg.drift_tolerance:
             if not self.active:
                 self.slips += 1
             self._until = t + cfg.hold_time
+            self._anchor = max(self._anchor, drift)
         self.active = t <= self._until
         if drift > cfg.regrasp_drift:
             self.release = True
