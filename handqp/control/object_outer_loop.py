@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from handqp.checks import check_nonnegative
 from handqp.control.command import CartesianCommand
 from handqp.control.cube_estimator import CubeEstimator
 from handqp.control.grasps import rotation_from_quaternion
@@ -89,9 +90,7 @@ class ObjectGains:
 
     def __post_init__(self) -> None:
         for item in fields(self):
-            value = getattr(self, item.name)
-            if not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
-                raise InvalidInput(f"{item.name} must be a finite number >= 0, got {value!r}")
+            check_nonnegative(item.name, getattr(self, item.name))
 
 
 def _cap(x: np.ndarray, limit: float) -> np.ndarray:

@@ -28,6 +28,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from handqp.checks import check_nonnegative
 from handqp.control.force_closure import friction_usage
 from handqp.errors import InvalidInput
 
@@ -64,11 +65,11 @@ class SlipSettings:
 
     def __post_init__(self) -> None:
         for item in fields(self):
-            value = getattr(self, item.name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or value < 0:
-                raise InvalidInput(f"SlipSettings.{item.name} must be >= 0, got {value!r}")
-            if math.isnan(value) or (math.isinf(value) and item.name != "regrasp_drift"):
-                raise InvalidInput(f"SlipSettings.{item.name} must be finite, got {value!r}")
+            name, value = f"SlipSettings.{item.name}", getattr(self, item.name)
+            if isinstance(value, bool):
+                raise InvalidInput(f"{name} must be a number, got {value!r}")
+            if not (item.name == "regrasp_drift" and value == math.inf):  # inf: never
+                check_nonnegative(name, value)
         if self.regrasp_drift < self.drift_tolerance:
             raise InvalidInput(
                 f"SlipSettings.regrasp_drift ({self.regrasp_drift}) must be at least "
