@@ -24,6 +24,7 @@ __all__ = [
     "cross",
     "cholesky_solve",
     "damped_least_squares",
+    "null_space",
     "spd_inverse",
     "spd_inverse3",
     "spd_solve",
@@ -212,6 +213,75 @@ def spd_inverse3(a00: float, a01: float, a02: float, a11: float, a12: float, a22
     ok1, _, c11, c21 = spd_solve3(a00, a01, a02, a11, a12, a22, 0.0, 1.0, 0.0)
     ok2, _, _, c22 = spd_solve3(a00, a01, a02, a11, a12, a22, 0.0, 0.0, 1.0)
     return ok and ok1 and ok2, c00, c10, c20, c11, c21, c22
+
+
+@kernel
+def null_space(A: np.ndarray, b: np.ndarray, tol: float) -> tuple:
+    """The least-norm solution x0 of A x = b and an orthonormal basis Z of A's null
+    space, for A (r, k) of full row rank r <= k, by Householder QR of A^T.
+
+    Returns:
+        (ok, x0 (k,), Z (k, k - r)); ok is False (x0, Z unusable) when some |R_jj| is at
+        most ``tol`` times the largest: A is numerically rank deficient.
+    """
+    r, k = A.shape
+    M = np.ascontiguousarray(A.T)
+    V = np.zeros((k, r))
+    beta = np.zeros(r)
+    x0 = np.zeros(k)
+    Z = np.zeros((k, k - r))
+    if r > k:
+        return False, x0, Z
+    largest = 0.0
+    for j in range(r):
+        norm = 0.0
+        for i in range(j, k):
+            norm += M[i, j] * M[i, j]
+        norm = math.sqrt(norm)
+        alpha = -norm if M[j, j] >= 0.0 else norm
+        v_norm = 0.0
+        for i in range(j, k):
+            V[i, j] = M[i, j]
+        V[j, j] -= alpha
+        for i in range(j, k):
+            v_norm += V[i, j] * V[i, j]
+        if v_norm > 0.0:
+            beta[j] = 2.0 / v_norm
+            for c in range(j + 1, r):
+                s = 0.0
+                for i in range(j, k):
+                    s += V[i, j] * M[i, c]
+                s *= beta[j]
+                for i in range(j, k):
+                    M[i, c] -= s * V[i, j]
+        M[j, j] = alpha
+        largest = max(largest, abs(alpha))
+    for j in range(r):
+        if not abs(M[j, j]) > tol * largest:
+            return False, x0, Z
+    # x0 = Q [w; 0] with R^T w = b (R: the upper triangle of M)
+    for i in range(r):
+        s = b[i]
+        for j in range(i):
+            s -= M[j, i] * x0[j]
+        x0[i] = s / M[i, i]
+    for a in range(k - r):
+        Z[r + a, a] = 1.0
+    for j in range(r - 1, -1, -1):
+        s = 0.0
+        for i in range(j, k):
+            s += V[i, j] * x0[i]
+        s *= beta[j]
+        for i in range(j, k):
+            x0[i] -= s * V[i, j]
+        for a in range(k - r):
+            s = 0.0
+            for i in range(j, k):
+                s += V[i, j] * Z[i, a]
+            s *= beta[j]
+            for i in range(j, k):
+                Z[i, a] -= s * V[i, j]
+    return True, x0, Z
 
 
 def spd_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:

@@ -28,7 +28,30 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["WholeHandStep", "WholeHandVariables"]
+from handqp.compiled import kernel
+
+__all__ = [
+    "ACCELERATION", "ANGULAR", "CONTACT_SLACK", "FORCES", "JOINT_SLACK", "SIZE", "TABLE",
+    "WholeHandStep", "WholeHandVariables", "wholehand_offsets",
+]  # fmt: skip
+
+FORCES, ACCELERATION, ANGULAR, TABLE, CONTACT_SLACK, JOINT_SLACK, SIZE = range(7)
+"""Indices into :attr:`WholeHandVariables.offsets`: where f, a, alpha, f_t, s_c and s_q
+start, and n."""
+
+
+@kernel
+def wholehand_offsets(nv: int, n_fingers: int, table: bool) -> tuple:
+    """Where each block of x starts (ddq starts at 0): (forces, acceleration,
+    angular_acceleration, table_force, contact_slack, joint_slack, n), n the length."""
+    forces = nv
+    acceleration = forces + 3 * n_fingers
+    angular = acceleration + 3
+    table_force = angular + 3
+    contact_slack = table_force + (1 if table else 0)
+    joint_slack = contact_slack + n_fingers
+    return (forces, acceleration, angular, table_force, contact_slack, joint_slack,
+            joint_slack + nv)  # fmt: skip
 
 
 class WholeHandVariables:
@@ -48,27 +71,21 @@ class WholeHandVariables:
         contact_slack: the slice of the friction rows' slacks (m) [N].
         joint_slack: the slice of the joint-limit rows' slacks (nv).
         n: number of variables.
+        offsets: :func:`wholehand_offsets` as an int64 array (what compiled code takes).
     """
 
     def __init__(self, nv: int, n_fingers: int, table: bool) -> None:
         self.nv = int(nv)
         self.n_fingers = int(n_fingers)
         self.table = bool(table)
-        sizes = (
-            ("ddq", self.nv),
-            ("forces", 3 * self.n_fingers),
-            ("acceleration", 3),
-            ("angular_acceleration", 3),
-            ("table_force", 1 if self.table else 0),
-            ("contact_slack", self.n_fingers),
-            ("joint_slack", self.nv),
-        )
-        start = 0
-        self.blocks: dict[str, slice] = {}
-        for name, size in sizes:
-            self.blocks[name] = slice(start, start + size)
-            start += size
-        self.n = start
+        starts = (0, *wholehand_offsets(self.nv, self.n_fingers, self.table))
+        self.offsets = np.array(starts[1:], dtype=np.int64)
+        names = ("ddq", "forces", "acceleration", "angular_acceleration", "table_force",
+                 "contact_slack", "joint_slack")  # fmt: skip
+        self.blocks: dict[str, slice] = {
+            name: slice(starts[k], starts[k + 1]) for k, name in enumerate(names)
+        }
+        self.n = starts[-1]
         self.ddq = self.blocks["ddq"]
         self.forces = self.blocks["forces"]
         self.acceleration = self.blocks["acceleration"]

@@ -6,15 +6,49 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint, LinearConstraint
-from handqp.constraints.friction_cone import FrictionCone
+from handqp.constraints.friction_cone import FrictionCone, pyramid_row
+from handqp.solvers.build_qp import add_slack
+from handqp.wholehand_variables import CONTACT_SLACK, FORCES
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
     from handqp.wholehand_variables import WholeHandStep
 
-__all__ = ["ContactForceCone"]
+__all__ = ["ContactForceCone", "force_cone_rows"]
+
+
+@kernel(error_model="numpy")
+def force_cone_rows(
+    G: np.ndarray,
+    h: np.ndarray,
+    row: int,
+    offsets: np.ndarray,
+    normals: np.ndarray,
+    cos: np.ndarray,
+    sin: np.ndarray,
+    slope: float,
+    f_min: float,
+    f_max: float,
+) -> None:
+    """:class:`ContactForceCone`'s rows on the force variables, without their slack
+    columns (:func:`~handqp.solvers.build_qp.add_slack` adds those), into G[row:row + m
+    (n_faces + 2)] (zero elsewhere in those rows beforehand) and h: per finger i the
+    :func:`~handqp.constraints.friction_cone.pyramid_row` rows of ``normals[i]``."""
+    n_rows = cos.shape[0] + 2
+    for i in range(normals.shape[0]):
+        x, y, z = normals[i, 0], normals[i, 1], normals[i, 2]
+        column = offsets[FORCES] + 3 * i
+        for r in range(n_rows):
+            k = row + i * n_rows + r
+            G[k, column], G[k, column + 1], G[k, column + 2] = pyramid_row(
+                r, x, y, z, cos, sin, slope
+            )
+            h[k] = 0.0
+        h[row + i * n_rows + n_rows - 2] = -f_min
+        h[row + i * n_rows + n_rows - 1] = f_max
 
 
 class ContactForceCone(Constraint):
@@ -63,14 +97,22 @@ class ContactForceCone(Constraint):
         """(n_faces + 2) rows per finger over x; the slacks' bounds s_c >= 0."""
         step = cast("WholeHandStep", command)
         var = step.variables
-        C, b = self.cone.force_rows(step.contact_normals)
-        k = C.shape[1]
-        m = var.n_fingers
-        G = np.zeros((m * k, var.n))
-        h = np.tile(b, m)
-        for i in range(m):
-            G[i * k : (i + 1) * k, var.force(i)] = C[i]
-            G[i * k : (i + 1) * k, var.contact_slack.start + i] = -1.0
-        lb = np.full(var.n, -np.inf)
-        lb[var.contact_slack] = 0.0
+        cone = self.cone
+        n_rows = cone.n_faces + 2
+        G = np.zeros((var.n_fingers * n_rows, var.n))
+        h = np.empty(G.shape[0])
+        cos, sin = cone.face_angles
+        force_cone_rows(
+            G, h, 0, var.offsets, np.ascontiguousarray(step.contact_normals, dtype=float),
+            cos, sin, cone.slope, cone.f_min, cone.f_max,
+        )  # fmt: skip
+        lb, ub = np.full(var.n, -np.inf), np.full(var.n, np.inf)
+        add_slack(
+            0, self.slack_index(var.n_fingers), int(var.offsets[CONTACT_SLACK]), var.n_fingers,
+            self.slack_weight, np.zeros((var.n, var.n)), G, lb, ub,
+        )  # fmt: skip
         return LinearConstraint(G, h, lb=lb)
+
+    def slack_index(self, n_fingers: int) -> np.ndarray:
+        """Each row's slack: finger i's rows share s_c,i (int64, m (n_faces + 2))."""
+        return np.repeat(np.arange(n_fingers, dtype=np.int64), self.cone.n_faces + 2)

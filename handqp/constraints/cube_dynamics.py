@@ -6,15 +6,51 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.constraints.equality_constraint import EqualityConstraint, LinearEquality
-from handqp.linalg import cross
 from handqp.tasks.object_wrench_task import GRAVITY
+from handqp.wholehand_variables import ACCELERATION, ANGULAR, CONTACT_SLACK, FORCES, TABLE
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.wholehand_variables import WholeHandStep
 
-__all__ = ["CubeDynamics"]
+__all__ = ["CubeDynamics", "cube_dynamics_rows"]
+
+
+@kernel
+def cube_dynamics_rows(
+    A: np.ndarray,
+    b: np.ndarray,
+    row: int,
+    offsets: np.ndarray,
+    grasp: np.ndarray,
+    mass: float,
+    inertia: np.ndarray,
+    omega: np.ndarray,
+    gravity: np.ndarray,
+) -> None:
+    """:class:`CubeDynamics`' six rows into A[row:row + 6] (zero elsewhere in those rows
+    beforehand) and b[row:row + 6]; ``offsets``: :attr:`WholeHandVariables.offsets`,
+    ``grasp``: G at the contact points (6, 3 m), ``inertia``: I_c (world)."""
+    forces = offsets[FORCES]
+    for r in range(6):
+        for k in range(grasp.shape[1]):
+            A[row + r, forces + k] = -grasp[r, k]
+    for r in range(3):
+        A[row + r, offsets[ACCELERATION] + r] = mass
+        for k in range(3):
+            A[row + 3 + r, offsets[ANGULAR] + k] = inertia[r, k]
+    if offsets[CONTACT_SLACK] > offsets[TABLE]:
+        A[row + 2, offsets[TABLE]] = -1.0
+    l0 = inertia[0, 0] * omega[0] + inertia[0, 1] * omega[1] + inertia[0, 2] * omega[2]
+    l1 = inertia[1, 0] * omega[0] + inertia[1, 1] * omega[1] + inertia[1, 2] * omega[2]
+    l2 = inertia[2, 0] * omega[0] + inertia[2, 1] * omega[1] + inertia[2, 2] * omega[2]
+    for r in range(3):
+        b[row + r] = mass * gravity[r]
+    b[row + 3] = -(omega[1] * l2 - omega[2] * l1)
+    b[row + 4] = -(omega[2] * l0 - omega[0] * l2)
+    b[row + 5] = -(omega[0] * l1 - omega[1] * l0)
 
 
 class CubeDynamics(EqualityConstraint):
@@ -43,13 +79,10 @@ class CubeDynamics(EqualityConstraint):
         step = cast("WholeHandStep", step)
         var = step.variables
         A = np.zeros((6, var.n))
-        A[:, var.forces] = -step.grasp_matrix  # (6, 3 m): [I ..; [rho_i]x ..]
-        A[:3, var.acceleration] = step.cube_mass * np.eye(3)
-        A[3:, var.angular_acceleration] = step.cube_inertia
-        if var.table:
-            A[2, var.table_force] = -1.0
-        omega = step.cube_angular_velocity
-        b = np.concatenate(
-            [step.cube_mass * self.gravity, -cross(omega, step.cube_inertia @ omega)]
-        )
+        b = np.empty(6)
+        cube_dynamics_rows(
+            A, b, 0, var.offsets, np.ascontiguousarray(step.grasp_matrix), float(step.cube_mass),
+            np.ascontiguousarray(step.cube_inertia, dtype=float),
+            np.ascontiguousarray(step.cube_angular_velocity, dtype=float), self.gravity,
+        )  # fmt: skip
         return LinearEquality(A, b)

@@ -6,7 +6,9 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint, LinearConstraint
+from handqp.wholehand_variables import FORCES
 
 if TYPE_CHECKING:
     from handqp.hand_model import HandModel
@@ -14,7 +16,60 @@ if TYPE_CHECKING:
     from handqp.tasks.contact_map import ContactMap
     from handqp.wholehand_variables import WholeHandStep
 
-__all__ = ["DynamicTorqueLimit", "bias_torque", "joint_torque"]
+__all__ = [
+    "DynamicTorqueLimit",
+    "bias_torque",
+    "dynamic_torque_rows",
+    "joint_torque",
+    "write_joint_torque",
+]
+
+
+@kernel
+def write_joint_torque(
+    M: np.ndarray,
+    bias: np.ndarray,
+    J: np.ndarray,
+    x: np.ndarray,
+    forces: int,
+    out: np.ndarray,
+) -> None:
+    """:func:`joint_torque` into out (nv,): M x[:nv] + bias + J^T x[forces:forces + 3 m],
+    with bias = h + D dq and J the stacked tip Jacobian (3 m, nv)."""
+    nv = M.shape[0]
+    for a in range(nv):
+        total = bias[a]
+        for j in range(nv):
+            total += M[a, j] * x[j]
+        for k in range(J.shape[0]):
+            total += J[k, a] * x[forces + k]
+        out[a] = total
+
+
+@kernel
+def dynamic_torque_rows(
+    G: np.ndarray,
+    h: np.ndarray,
+    row: int,
+    offsets: np.ndarray,
+    M: np.ndarray,
+    J: np.ndarray,
+    bias: np.ndarray,
+    tau_max: np.ndarray,
+) -> None:
+    """:class:`DynamicTorqueLimit`'s 2 nv rows into G[row:row + 2 nv] (zero elsewhere in
+    those rows beforehand) and h; bias = h + D dq, J the stacked tip Jacobian."""
+    nv = M.shape[0]
+    forces = offsets[FORCES]
+    for a in range(nv):
+        for j in range(nv):
+            G[row + a, j] = M[a, j]
+            G[row + nv + a, j] = -M[a, j]
+        for k in range(J.shape[0]):
+            G[row + a, forces + k] = J[k, a]
+            G[row + nv + a, forces + k] = -J[k, a]
+        h[row + a] = tau_max[a] - bias[a]
+        h[row + nv + a] = tau_max[a] + bias[a]
 
 
 def joint_torque(
@@ -28,7 +83,17 @@ def joint_torque(
     tip with :math:`-f_i`, whose joint torque is :math:`-J_i^T f_i`) and D = diag(
     ``damping``) the joints' viscous friction [N m s/rad] (None: zero).
     """
-    return state.M @ ddq + bias_torque(state, damping) + state.jacobian.T @ np.ravel(forces)
+    x = np.concatenate([np.ravel(ddq), np.ravel(forces)]).astype(float)
+    out = np.empty(state.q.shape[0])
+    write_joint_torque(
+        state.M,
+        bias_torque(state, damping),
+        state.jacobian,
+        x,
+        x.shape[0] - state.jacobian.shape[0],
+        out,
+    )
+    return out
 
 
 def bias_torque(state: HandState, damping: np.ndarray | None = None) -> np.ndarray:
@@ -54,11 +119,8 @@ class DynamicTorqueLimit(Constraint):
         """[M J^T; -M -J^T] x <= [tau_max - b; tau_max + b], b = h + D dq."""
         step = cast("WholeHandStep", command)
         var = step.variables
-        nv = var.nv
-        rows = np.zeros((nv, var.n))
-        rows[:, var.ddq] = state.M
-        rows[:, var.forces] = state.jacobian.T
-        G = np.vstack([rows, -rows])
+        G = np.zeros((2 * var.nv, var.n))
+        h = np.empty(2 * var.nv)
         bias = bias_torque(state, step.joint_damping)
-        h = np.concatenate([self.tau_max - bias, self.tau_max + bias])
+        dynamic_torque_rows(G, h, 0, var.offsets, state.M, state.jacobian, bias, self.tau_max)
         return LinearConstraint(G, h)

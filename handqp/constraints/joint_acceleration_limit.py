@@ -6,8 +6,13 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint, LinearConstraint
-from handqp.constraints.joint_limit import JointLimit
+from handqp.constraints.joint_limit import JointLimit, joint_bounds
+from handqp.errors import InvalidInput
+from handqp.linalg import spd_inverse
+from handqp.solvers.build_qp import add_slack
+from handqp.wholehand_variables import JOINT_SLACK
 
 if TYPE_CHECKING:
     from handqp.hand_model import HandModel
@@ -15,7 +20,39 @@ if TYPE_CHECKING:
     from handqp.tasks.contact_map import ContactMap
     from handqp.wholehand_variables import WholeHandStep
 
-__all__ = ["JointAccelerationLimit"]
+__all__ = ["JointAccelerationLimit", "joint_acceleration_rows"]
+
+
+@kernel
+def joint_acceleration_rows(
+    G: np.ndarray,
+    h: np.ndarray,
+    row: int,
+    M: np.ndarray,
+    q: np.ndarray,
+    dq: np.ndarray,
+    c_pos: float,
+    c_vel: float,
+    table: np.ndarray,
+    group: np.ndarray,
+) -> bool:
+    """:class:`JointAccelerationLimit`'s 2 nv rows on ddq (column 0 on), without their
+    slack columns (:func:`~handqp.solvers.build_qp.add_slack` adds those), into
+    G[row:row + 2 nv] (zero elsewhere in those rows beforehand) and h; c_pos, c_vel,
+    table: :attr:`JointLimit.constants`, group: a joint's finger (the blocks of M^-1).
+    False when M is not numerically positive definite."""
+    nv = q.shape[0]
+    m_inv = np.empty((nv, nv))
+    if not spd_inverse(M, m_inv, group):
+        return False
+    for j in range(nv):
+        lower, upper = joint_bounds(j, q, dq, m_inv[j, j], c_pos, c_vel, table)
+        scale = M[j, j]
+        G[row + j, j] = scale
+        G[row + nv + j, j] = -scale
+        h[row + j] = scale * upper
+        h[row + nv + j] = -scale * lower
+    return True
 
 
 class JointAccelerationLimit(Constraint):
@@ -52,6 +89,8 @@ class JointAccelerationLimit(Constraint):
     ) -> None:
         super().__init__(soft=True, slack_weight=slack_weight)
         self.limits = JointLimit(hand, horizon=horizon, margin=margin, braking=braking)
+        self.slack_index = np.tile(np.arange(hand.nv, dtype=np.int64), 2)
+        """Each row's slack: joint j's two rows share s_q,j (int64, 2 nv)."""
 
     def compute(
         self, state: HandState, command: object, contacts: ContactMap | None = None
@@ -60,15 +99,15 @@ class JointAccelerationLimit(Constraint):
         step = cast("WholeHandStep", command)
         var = step.variables
         nv = var.nv
-        lower, upper = self.limits.acceleration_bounds(state)
-        scale = np.diag(state.M).copy()
         G = np.zeros((2 * nv, var.n))
-        joints = np.arange(nv)
-        G[joints, var.ddq.start + joints] = scale
-        G[nv + joints, var.ddq.start + joints] = -scale
-        G[joints, var.joint_slack.start + joints] = -1.0
-        G[nv + joints, var.joint_slack.start + joints] = -1.0
-        h = np.concatenate([scale * upper, -scale * lower])
-        lb = np.full(var.n, -np.inf)
-        lb[var.joint_slack] = 0.0
+        h = np.empty(2 * nv)
+        if not joint_acceleration_rows(
+            G, h, 0, state.M, state.q, state.dq, *self.limits.constants, self.limits.group
+        ):
+            raise InvalidInput("M is not numerically positive definite")
+        lb, ub = np.full(var.n, -np.inf), np.full(var.n, np.inf)
+        add_slack(
+            0, self.slack_index, int(var.offsets[JOINT_SLACK]), nv, self.slack_weight,
+            np.zeros((var.n, var.n)), G, lb, ub,
+        )  # fmt: skip
         return LinearConstraint(G, h, lb=lb)

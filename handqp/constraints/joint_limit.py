@@ -240,7 +240,7 @@ class JointLimit(Constraint):
         self._constants = (c_pos, 2.0 / horizon, table)
         self._braking = braking
         # One slack per finger (a joint belongs to the first finger that moves it).
-        group = np.full(nv, -1, dtype=int)
+        group = np.full(nv, -1, dtype=np.int64)
         for i, joints in enumerate(hand.finger_joints):
             free = joints[group[joints] < 0]
             group[free] = i
@@ -263,9 +263,21 @@ class JointLimit(Constraint):
         """The position margin per joint [rad] (fixed at construction, as the horizon)."""
         return self._margin.copy()
 
+    @property
+    def group(self) -> np.ndarray:
+        """Each joint's finger (int64, nv; joints no finger moves form one more group)."""
+        return self._group
+
     def acceleration_bounds(self, state: HandState) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper joint acceleration bounds [rad/s^2], lower <= upper always."""
-        mobility = np.diag(np.linalg.inv(state.M)).copy()
+        """Lower and upper joint acceleration bounds [rad/s^2], lower <= upper always.
+
+        Raises:
+            InvalidInput: M is not numerically positive definite.
+        """
+        m_inv = np.empty_like(state.M)
+        if not spd_inverse(state.M, m_inv, self._group):
+            raise InvalidInput("M is not numerically positive definite")
+        mobility = np.diag(m_inv).copy()
         lower = np.empty(state.q.shape[0])
         upper = np.empty(state.q.shape[0])
         acceleration_bounds(state.q, state.dq, mobility, *self._constants, lower, upper)

@@ -6,14 +6,25 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint, LinearConstraint
+from handqp.wholehand_variables import ACCELERATION, CONTACT_SLACK, TABLE
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
     from handqp.wholehand_variables import WholeHandStep
 
-__all__ = ["TableSupport"]
+__all__ = ["TableSupport", "table_bounds"]
+
+
+@kernel
+def table_bounds(lb: np.ndarray, offsets: np.ndarray) -> None:
+    """:class:`TableSupport`'s bounds into lb: 0 <= f_t and 0 <= a_z while f_t is a
+    variable (``offsets``: :attr:`WholeHandVariables.offsets`), nothing otherwise."""
+    if offsets[CONTACT_SLACK] > offsets[TABLE]:
+        lb[offsets[TABLE]] = 0.0
+        lb[offsets[ACCELERATION] + 2] = 0.0
 
 
 class TableSupport(Constraint):
@@ -34,7 +45,5 @@ class TableSupport(Constraint):
         step = cast("WholeHandStep", command)
         var = step.variables
         lb = np.full(var.n, -np.inf)
-        if var.table:
-            lb[var.table_force] = 0.0
-            lb[var.acceleration.start + 2] = 0.0
+        table_bounds(lb, var.offsets)
         return LinearConstraint(np.zeros((0, var.n)), np.zeros(0), lb=lb)

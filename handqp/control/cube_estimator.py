@@ -32,37 +32,62 @@ from collections import deque
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.errors import InvalidInput
 from handqp.linalg import cross
 
 __all__ = ["CubeEstimator", "rigid_rotation", "rigid_velocity"]
 
 
+@kernel
 def rigid_rotation(reference: np.ndarray, points: np.ndarray) -> np.ndarray:
     """The rotation R (3, 3) that best maps the centred ``reference`` points onto the
     centred ``points`` (both (m, 3)), least squares (Kabsch)."""
-    a = reference - reference.mean(axis=0)
-    b = points - points.mean(axis=0)
-    U, _, Vt = np.linalg.svd(a.T @ b)
-    d = np.sign(np.linalg.det(Vt.T @ U.T))
-    return Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
+    m = reference.shape[0]
+    ref_mean = np.zeros(3)
+    mean = np.zeros(3)
+    for i in range(m):
+        for k in range(3):
+            ref_mean[k] += reference[i, k] / m
+            mean[k] += points[i, k] / m
+    H = np.zeros((3, 3))
+    for i in range(m):
+        for r in range(3):
+            for c in range(3):
+                H[r, c] += (reference[i, r] - ref_mean[r]) * (points[i, c] - mean[c])
+    U, _, Vt = np.linalg.svd(H)
+    d = 1.0 if np.linalg.det(Vt.T @ U.T) >= 0.0 else -1.0
+    for r in range(3):
+        Vt[2, r] *= d
+    return np.ascontiguousarray(Vt.T) @ np.ascontiguousarray(U.T)
 
 
-def rigid_velocity(points: np.ndarray, velocities: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+@kernel
+def rigid_velocity(points: np.ndarray, velocities: np.ndarray) -> tuple:
     r"""(v, omega): the rigid motion of the point set's centroid that best explains the
-    point velocities, least squares with a 1e-12 damping on omega [m/s], [rad/s]."""
-    centre = points.mean(axis=0)
+    point velocities (both (m, 3)), least squares with a 1e-12 damping on omega [m/s],
+    [rad/s]."""
     m = points.shape[0]
+    centre = np.zeros(3)
+    for i in range(m):
+        for k in range(3):
+            centre[k] += points[i, k] / m
     A = np.zeros((3 * m, 6))
-    for i, p in enumerate(points - centre):
-        A[3 * i : 3 * i + 3, :3] = np.eye(3)
+    for i in range(m):
+        x = points[i, 0] - centre[0]
+        y = points[i, 1] - centre[1]
+        z = points[i, 2] - centre[2]
+        for k in range(3):
+            A[3 * i + k, k] = 1.0
         # omega x r = -[r]x omega
-        A[3 * i : 3 * i + 3, 3:] = np.array(
-            [[0.0, p[2], -p[1]], [-p[2], 0.0, p[0]], [p[1], -p[0], 0.0]]
-        )
-    H = A.T @ A + 1e-12 * np.diag([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])
-    x = np.linalg.solve(H, A.T @ velocities.ravel())
-    return x[:3], x[3:]
+        A[3 * i, 4], A[3 * i, 5] = z, -y
+        A[3 * i + 1, 3], A[3 * i + 1, 5] = -z, x
+        A[3 * i + 2, 3], A[3 * i + 2, 4] = y, -x
+    H = A.T @ A
+    for k in range(3, 6):
+        H[k, k] += 1e-12
+    x = np.linalg.solve(H, A.T @ np.ascontiguousarray(velocities).ravel())
+    return x[:3].copy(), x[3:].copy()
 
 
 class CubeEstimator:

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from time import perf_counter
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -50,6 +51,7 @@ from handqp.constraints.contact_force_cone import ContactForceCone
 from handqp.constraints.contact_kinematics import ContactKinematics
 from handqp.constraints.cube_dynamics import CubeDynamics
 from handqp.constraints.dynamic_torque_limit import DynamicTorqueLimit, joint_torque
+from handqp.constraints.equality_constraint import LinearEquality
 from handqp.constraints.joint_acceleration_limit import JointAccelerationLimit
 from handqp.constraints.table_support import TableSupport
 from handqp.control.command import CartesianCommand
@@ -61,13 +63,20 @@ from handqp.errors import HandQPError, InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
 from handqp.solvers.backend import QPBackend
-from handqp.solvers.equality_qp import (
-    EqualityQP,
-    ReducedQP,
-    build_equality_qp,
-    eliminate_equalities,
-)
+from handqp.solvers.equality_qp import EqualityQP, ReducedQP, eliminate_equalities
+from handqp.solvers.goldfarb_idnani import STATUS, GoldfarbIdnaniBackend
+from handqp.solvers.qp_problem import QPProblem
 from handqp.solvers.registry import get_backend
+from handqp.solvers.wholehand_step import (
+    CONSISTENCY,
+    INCONSISTENT,
+    NOT_FINITE_PLAN,
+    NOT_POSITIVE_DEFINITE,
+    OK,
+    SOLVER_FAILED,
+    assemble_wholehand,
+    solve_wholehand,
+)
 from handqp.tasks.object_acceleration_task import ObjectAccelerationTask
 from handqp.tasks.object_wrench_task import grasp_matrix
 from handqp.tasks.regularization_task import RegularizationTask
@@ -101,7 +110,9 @@ class WholeHandInnerMap:
     Args:
         hand: the hand.
         solver: backend name or a :class:`~handqp.solvers.backend.QPBackend` (default
-            "daqp").
+            "goldfarb-idnani": the compiled step
+            :func:`~handqp.solvers.wholehand_step.solve_wholehand`; any other backend
+            solves the same reduced QP from Python).
         cube_mass: the model's cube mass m_o [kg].
         cube_inertia: the cube's moment of inertia about each axis [kg m^2], or its
             (3, 3) inertia in the cube frame.
@@ -141,7 +152,7 @@ class WholeHandInnerMap:
     def __init__(
         self,
         hand: HandModel,
-        solver: str | QPBackend = "daqp",
+        solver: str | QPBackend = "goldfarb-idnani",
         *,
         cube_mass: float = 0.094,
         cube_inertia: float | np.ndarray = OFFICIAL_CUBE_INERTIA_KG_M2,
@@ -221,6 +232,7 @@ class WholeHandInnerMap:
         self.fingertip = QPInnerMap(hand, **dict(fingertip_options or {}))  # type: ignore[arg-type]
         self._data = hand.model.createData()
         self._variables: dict[bool, WholeHandVariables] = {}
+        self._contact_slack_index = self.force_cone.slack_index(hand.n_fingers)
         self.stats = {"steps": 0, "plans": 0, "fallbacks": 0}
         self.last_plan: dict[str, np.ndarray] | None = None
         self.last_reduced: ReducedQP | None = None
@@ -264,11 +276,8 @@ class WholeHandInnerMap:
             raise InvalidInput(f"squeeze must be finite [N], got {command.squeeze!r}")
         acceleration = _vector(command.acceleration, (3,), "acceleration")
         # the table pushes only a cube that stays on it: no support for a lift
-        table = bool(c[2] <= self.cube_half_size + self.table_margin and acceleration[2] <= 0.0)
+        variables = self._layout(c, acceleration)
         points = state.tip_positions + self.hand.tip_radius * normals
-        variables = self._variables.get(table)
-        if variables is None:
-            variables = self._variables[table] = WholeHandVariables(self.hand.nv, m, table)
         return WholeHandStep(
             variables=variables,
             cube_position=c,
@@ -294,17 +303,33 @@ class WholeHandInnerMap:
         )
 
     def problem(self, state: HandState, step: WholeHandStep) -> EqualityQP:
-        """The step's QP with its equalities (before elimination)."""
-        return build_equality_qp(
-            state, step, step.variables.n, self.tasks, self.constraints, self.equalities
-        )
+        """The step's QP with its equalities (before elimination), by
+        :func:`~handqp.solvers.wholehand_step.assemble_wholehand`: the same QP as
+        :func:`~handqp.solvers.equality_qp.build_equality_qp` of :attr:`tasks`,
+        :attr:`constraints` and :attr:`equalities`.
+
+        Raises:
+            InvalidInput: a field is not finite, or M is not positive definite.
+        """
+        arguments = self._arguments(
+            state, step.variables, step.cube_position, np.eye(3), step.cube_velocity,
+            step.cube_angular_velocity, step.contact_normals, step.squeeze,
+            step.acceleration_ref, step.angular_acceleration_ref, step.tip_targets,
+            step.tip_bias, body_inertia=step.cube_inertia,
+        )  # fmt: skip
+        status, P, q, G, h, lb, ub, A, b = assemble_wholehand(*arguments)
+        if status == NOT_POSITIVE_DEFINITE:
+            raise InvalidInput("M is not numerically positive definite")
+        if status != OK:
+            raise InvalidInput("the whole-hand step's data are not finite")
+        return EqualityQP(QPProblem(P, q, G, h, lb, ub, n_u=q.shape[0]), LinearEquality(A, b))
 
     def plan(self, state: HandState, step: WholeHandStep) -> tuple[np.ndarray | None, str]:
-        """Solve the step's QP: (x, "") or (None, what went wrong)."""
+        """Solve the step's QP with the backend: (x, "") or (None, what went wrong)."""
         reduced = eliminate_equalities(self.problem(state, step))
         self.last_reduced = reduced
         scale = 1.0 + float(np.max(np.abs(reduced.x0)))
-        if reduced.residual > 1e-8 * scale:
+        if reduced.residual > CONSISTENCY * scale:
             return None, f"contact equations inconsistent (residual {reduced.residual:.3g})"
         result = self.backend.solve(reduced.problem)
         if not result.found:
@@ -320,25 +345,21 @@ class WholeHandInnerMap:
         self.last_plan = None
         start = perf_counter()
         try:
-            step = self.step_data(state, command)
-            x, reason = self.plan(state, step)
+            solve = (
+                self._solve_compiled
+                if isinstance(self.backend, GoldfarbIdnaniBackend)
+                else self._solve_backend
+            )
+            variables, x, tau, clipping, contact_slack, joint_slack, reason = solve(state, command)
         except (HandQPError, np.linalg.LinAlgError, ValueError) as err:
             x, reason = None, f"{type(err).__name__}: {err}"
         solve_time = perf_counter() - start
-        if x is None or not np.isfinite(x).all():
-            return self._fallback(state, command, reason or "non-finite plan")
+        if x is None:
+            return self._fallback(state, command, reason)
         self.stats["plans"] += 1
-        parts = step.variables.split(x)
-        self.last_plan = parts
-        raw = joint_torque(state, parts["ddq"], parts["forces"], self.joint_damping)
-        if not np.isfinite(raw).all():
-            return self._fallback(state, command, "non-finite torque")
-        tau = self.hand.clip_torque(raw)
-        excess = float(np.max(np.abs(tau - raw)))
-        contact_slack = float(np.max(parts["contact_slack"], initial=0.0))
-        joint_slack = float(np.max(parts["joint_slack"], initial=0.0))
+        self.last_plan = variables.split(x)
         slack = max(contact_slack, joint_slack)
-        if excess > 1e-9:
+        if clipping > 1e-9:
             return TorqueResult(tau, Status.CLIPPED, True, False, slack, solve_time)
         if slack > self.slack_tolerance:
             detail = (
@@ -349,10 +370,124 @@ class WholeHandInnerMap:
             return TorqueResult(tau, Status.SLACK, False, False, slack, solve_time, detail)
         return TorqueResult(tau, Status.OK, False, False, slack, solve_time)
 
+    def _solve_compiled(self, state: HandState, command: ObjectCommand) -> tuple:
+        """The held step by :func:`~handqp.solvers.wholehand_step.solve_wholehand`:
+        (variables, x, tau, clipping, contact slack, joint slack, "") or, when it
+        cannot plan, x = None and the reason last."""
+        m = self.hand.n_fingers
+        center = _array(command.cube_position, (3,), "cube_position")
+        acceleration = _array(command.acceleration, (3,), "acceleration")
+        variables = self._layout(center, acceleration)
+        squeeze = command.squeeze
+        squeeze = (
+            np.full(m, float(squeeze)) if isinstance(squeeze, int | float)
+            else np.broadcast_to(np.asarray(squeeze, dtype=float), (m,)).copy()
+        )  # fmt: skip
+        arguments = self._arguments(
+            state, variables, center, _array(command.cube_rotation, (3, 3), "cube_rotation"),
+            _array(command.cube_velocity, (3,), "cube_velocity"),
+            _array(command.cube_angular_velocity, (3,), "cube_angular_velocity"),
+            _array(command.contact_normals, (m, 3), "contact_normals"), squeeze, acceleration,
+            _array(command.angular_acceleration, (3,), "angular_acceleration"),
+            _array(command.tip_targets, (m, 3), "tip_targets"),
+            tip_bias_accelerations(self.hand, self._data, state.q, state.dq),
+        )  # fmt: skip
+        backend = cast(GoldfarbIdnaniBackend, self.backend)
+        x = np.empty(variables.n)
+        tau = np.empty(self.hand.nv)
+        status, solver, residual, clipping, contact_slack, joint_slack = solve_wholehand(
+            *arguments, backend.tol, backend.max_iter, x, tau
+        )
+        if status == OK:
+            return variables, x, tau, clipping, contact_slack, joint_slack, ""
+        if status == INCONSISTENT:
+            reason = f"contact equations inconsistent (residual {residual:.3g})"
+        elif status == SOLVER_FAILED:
+            reason = f"{backend.name}: {STATUS[solver]}"
+        elif status == NOT_POSITIVE_DEFINITE:
+            reason = "M is not numerically positive definite"
+        elif status == NOT_FINITE_PLAN:
+            reason = "non-finite plan"
+        else:
+            self.step_data(state, command)  # raises the specific InvalidInput
+            reason = "the hand state is not finite"
+        return variables, None, None, 0.0, 0.0, 0.0, reason
+
+    def _solve_backend(self, state: HandState, command: ObjectCommand) -> tuple:
+        """The held step by :meth:`plan` with the backend: what :meth:`_solve_compiled`
+        returns."""
+        step = self.step_data(state, command)
+        x, reason = self.plan(state, step)
+        if x is None or not np.isfinite(x).all():
+            return step.variables, None, None, 0.0, 0.0, 0.0, reason or "non-finite plan"
+        parts = step.variables.split(x)
+        raw = joint_torque(state, parts["ddq"], parts["forces"], self.joint_damping)
+        if not np.isfinite(raw).all():
+            return step.variables, None, None, 0.0, 0.0, 0.0, "non-finite torque"
+        tau = self.hand.clip_torque(raw)
+        return (
+            step.variables, x, tau, float(np.max(np.abs(tau - raw))),
+            float(np.max(parts["contact_slack"], initial=0.0)),
+            float(np.max(parts["joint_slack"], initial=0.0)), "",
+        )  # fmt: skip
+
+    def _layout(self, center: np.ndarray, acceleration: np.ndarray) -> WholeHandVariables:
+        """The variables of a step: with the table force while the cube is at the floor
+        and the reference does not lift it (a_ref_z <= 0)."""
+        table = bool(
+            center[2] <= self.cube_half_size + self.table_margin and acceleration[2] <= 0.0
+        )
+        variables = self._variables.get(table)
+        if variables is None:
+            variables = self._variables[table] = WholeHandVariables(
+                self.hand.nv, self.hand.n_fingers, table
+            )
+        return variables
+
+    def _arguments(
+        self, state: HandState, variables: WholeHandVariables, center, rotation, velocity,
+        omega, normals, squeeze, acceleration, angular_acceleration, targets, tip_bias,
+        body_inertia: np.ndarray | None = None,
+    ) -> tuple:  # fmt: skip
+        """The arguments of :func:`~handqp.solvers.wholehand_step.assemble_wholehand`,
+        the weights and settings read from the tasks and constraints now (the cube's
+        inertia in its frame: ``body_inertia``, default :attr:`cube_inertia`)."""
+        task = self.object_task
+        active = task.weight > 0.0
+        regularization = self.regularization_task
+        cone = self.force_cone.cone
+        cos, sin = cone.face_angles
+        limits = self.joint_limit.limits
+        return (
+            variables.offsets, state.M, state.h + self.joint_damping * state.dq,
+            state.jacobian, state.q, state.dq, state.tip_positions, tip_bias,
+            self.hand.tip_radius, center, rotation, velocity, omega, normals, squeeze,
+            acceleration, angular_acceleration, targets, self.cube_mass,
+            self.cube_inertia if body_inertia is None else body_inertia,
+            self.cube_dynamics.gravity, self.grasp_stiffness, self.grasp_damping,
+            task.weight if active else 0.0, task.angular_weight if active else 0.0,
+            self.squeeze_task.weight, regularization.weight,
+            regularization.table_weight if regularization.weight > 0.0 else 0.0,
+            cos, sin, cone.slope, cone.f_min, cone.f_max,
+            self._contact_slack_index, self.force_cone.slack_weight,
+            *limits.constants, limits.group, self.joint_limit.slack_index,
+            self.joint_limit.slack_weight, self.torque_limit.tau_max,
+        )  # fmt: skip
+
     def _fallback(self, state: HandState, command: CartesianCommand, reason: str) -> TorqueResult:
         self.stats["fallbacks"] += 1
         self.last_plan = None
         return fallback(self.fingertip, state, command, f"whole-hand QP: {reason}")
+
+
+def _array(value: object, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """value as a float64 array of ``shape`` (its finiteness is checked in compiled code)."""
+    array = value if type(value) is np.ndarray and value.dtype == np.float64 else (
+        np.asarray(value, dtype=float)
+    )  # fmt: skip
+    if array.shape != shape:
+        raise InvalidInput(f"{name} must be finite with shape {shape}, got {value!r:.80}")
+    return array
 
 
 def _vector(value: object, shape: tuple[int, ...], name: str) -> np.ndarray:

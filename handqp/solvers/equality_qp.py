@@ -8,9 +8,11 @@ r"""EqualityQP: a QP with equality rows, and its reduction to an inequality-only
 :func:`build_equality_qp` assembles it from tasks (``compute_objective``), inequality
 constraints (``compute``) and equality constraints (``compute``) over one decision
 vector of n entries. :func:`eliminate_equalities` removes the equalities by the
-null-space method: with the SVD :math:`A = U \Sigma V^T` of rank r,
-:math:`x = x_0 + Z y`, :math:`x_0 = V_r \Sigma_r^{-1} U_r^T b` (the least-norm
-solution) and Z the last n - r columns of V, the QP in y reads
+null-space method: :math:`x = x_0 + Z y` with :math:`x_0` the least-norm solution of
+A x = b and Z an orthonormal basis of A's null space, from the Householder QR of
+:math:`A^T` (:func:`~handqp.linalg.null_space`) when A has full row rank, else from
+its SVD :math:`A = U \Sigma V^T` of numerical rank r (:math:`x_0 = V_r \Sigma_r^{-1}
+U_r^T b`, Z the last n - r columns of V). The QP in y reads
 
 .. math::
 
@@ -31,16 +33,20 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint
 from handqp.constraints.equality_constraint import EqualityConstraint, LinearEquality
 from handqp.errors import InvalidInput
+from handqp.linalg import null_space
 from handqp.solvers.qp_problem import QPProblem
 from handqp.tasks.task import Task
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
 
-__all__ = ["EqualityQP", "ReducedQP", "build_equality_qp", "eliminate_equalities"]
+__all__ = [
+    "EqualityQP", "ReducedQP", "build_equality_qp", "eliminate", "eliminate_equalities",
+]  # fmt: skip
 
 RANK_TOLERANCE = 1e-10
 """A singular value below this times the largest one counts as zero."""
@@ -138,8 +144,77 @@ def build_equality_qp(
     return EqualityQP(QPProblem(P, q, G, h, lb, ub, n_u=n), LinearEquality(A, b))
 
 
+@kernel
+def eliminate(P, q, G, h, lb, ub, A, b):
+    """The null-space reduction of the module, compiled: (P_y, q_y, G_y, h_y, lb_y,
+    ub_y, x0, Z, residual, rank) for the QP (P, q, G, h, lb, ub) over x with A x = b
+    (see :func:`eliminate_equalities`; A, b finite)."""
+    n = q.shape[0]
+    used = np.zeros(n, dtype=np.bool_)
+    for r in range(A.shape[0]):
+        for j in range(n):
+            if A[r, j] != 0.0:
+                used[j] = True
+    used_idx = np.flatnonzero(used)
+    free_idx = np.flatnonzero(~used)
+    x0 = np.zeros(n)
+    rank = 0
+    k_used = 0
+    Z_used = np.zeros((used_idx.shape[0], 0))
+    if used_idx.shape[0] > 0:
+        A_used = np.ascontiguousarray(A[:, used_idx])
+        full_rank, x_used, Z_used = null_space(A_used, b, RANK_TOLERANCE)
+        if full_rank:
+            rank = A.shape[0]
+        else:  # rank deficient: the SVD's rank and least-norm solution
+            U, S, Vt = np.linalg.svd(A_used)
+            if S.shape[0] > 0 and S[0] > 0:
+                for value in S:
+                    if value > RANK_TOLERANCE * S[0]:
+                        rank += 1
+            coefficients = (np.ascontiguousarray(U[:, :rank].T) @ b) / S[:rank]
+            x_used = np.ascontiguousarray(Vt[:rank].T) @ coefficients
+            Z_used = np.ascontiguousarray(Vt[rank:].T)
+        x0[used_idx] = x_used
+        k_used = Z_used.shape[1]
+    k = k_used + free_idx.shape[0]
+    Z = np.zeros((n, k))
+    for a in range(used_idx.shape[0]):
+        for c in range(k_used):
+            Z[used_idx[a], c] = Z_used[a, c]
+    for a in range(free_idx.shape[0]):
+        Z[free_idx[a], k_used + a] = 1.0
+    residual = 0.0
+    if A.shape[0] > 0:
+        residual = np.max(np.abs(A @ x0 - b))
+    PZ = P @ Z
+    P_y = Z.T @ PZ
+    P_y = 0.5 * (P_y + P_y.T)
+    q_y = Z.T @ (P @ x0 + q)
+    lower = used_idx[np.isfinite(lb[used_idx])]
+    upper = used_idx[np.isfinite(ub[used_idx])]
+    r = G.shape[0]
+    G_y = np.empty((r + lower.shape[0] + upper.shape[0], k))
+    h_y = np.empty(G_y.shape[0])
+    G_y[:r] = G @ Z
+    h_y[:r] = h - G @ x0
+    for a in range(lower.shape[0]):
+        G_y[r + a] = -Z[lower[a]]
+        h_y[r + a] = x0[lower[a]] - lb[lower[a]]
+    r += lower.shape[0]
+    for a in range(upper.shape[0]):
+        G_y[r + a] = Z[upper[a]]
+        h_y[r + a] = ub[upper[a]] - x0[upper[a]]
+    lb_y = np.full(k, -np.inf)
+    ub_y = np.full(k, np.inf)
+    lb_y[k_used:] = lb[free_idx]
+    ub_y[k_used:] = ub[free_idx]
+    return P_y, q_y, G_y, h_y, lb_y, ub_y, x0, Z, residual, rank
+
+
 def eliminate_equalities(qp: EqualityQP) -> ReducedQP:
-    """The QP in y = the null-space coordinates of A x = b (see the module).
+    """The QP in y = the null-space coordinates of A x = b (see the module), by
+    :func:`eliminate`.
 
     Only the variables that appear in A are transformed: the others (slack variables,
     say) stay as they are, y's last entries, with their bounds kept as bounds.
@@ -149,36 +224,9 @@ def eliminate_equalities(qp: EqualityQP) -> ReducedQP:
     """
     A, b = qp.equality
     p = qp.problem
-    n = p.q.shape[0]
     if not (np.isfinite(A).all() and np.isfinite(b).all()):
         raise InvalidInput("the equality rows A x = b are not finite")
-    in_A = np.any(A != 0.0, axis=0)
-    used, free = np.flatnonzero(in_A), np.flatnonzero(~in_A)
-    x0 = np.zeros(n)
-    rank = 0
-    if used.size:
-        U, S, Vt = np.linalg.svd(A[:, used], full_matrices=True)
-        rank = int(np.sum(S > RANK_TOLERANCE * S[0])) if S[0] > 0 else 0
-        x0[used] = Vt[:rank].T @ ((U[:, :rank].T @ b) / S[:rank])
-        Z_used = Vt[rank:].T
-    else:
-        Z_used = np.zeros((0, 0))
-    k_used = Z_used.shape[1]
-    Z = np.zeros((n, k_used + free.size))
-    Z[used, :k_used] = Z_used
-    Z[free, k_used + np.arange(free.size)] = 1.0
-    residual = float(np.max(np.abs(A @ x0 - b))) if A.shape[0] else 0.0
-    P = Z.T @ p.P @ Z
-    P = 0.5 * (P + P.T)
-    q = Z.T @ (p.P @ x0 + p.q)
-    # bounds on the transformed variables become rows; the others stay bounds
-    lower = used[np.isfinite(p.lb[used])]
-    upper = used[np.isfinite(p.ub[used])]
-    G = np.ascontiguousarray(np.vstack([p.G @ Z, -Z[lower], Z[upper]]))
-    h = np.concatenate([p.h - p.G @ x0, x0[lower] - p.lb[lower], p.ub[upper] - x0[upper]])
-    k = Z.shape[1]
-    lb, ub = np.full(k, -np.inf), np.full(k, np.inf)
-    lb[k_used:] = p.lb[free]
-    ub[k_used:] = p.ub[free]
-    reduced = QPProblem(P, q, G, h, lb, ub, n_u=k)
-    return ReducedQP(reduced, x0, Z, residual, rank)
+    P, q, G, h, lb, ub, x0, Z, residual, rank = eliminate(
+        *(np.ascontiguousarray(a, dtype=float) for a in (p.P, p.q, p.G, p.h, p.lb, p.ub, A, b))
+    )
+    return ReducedQP(QPProblem(P, q, G, h, lb, ub, n_u=q.shape[0]), x0, Z, float(residual), rank)

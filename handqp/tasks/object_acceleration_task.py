@@ -6,14 +6,36 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from handqp.tasks.task import Task, check_weight
+from handqp.compiled import kernel
+from handqp.tasks.task import Objective, Task, check_weight
+from handqp.wholehand_variables import ACCELERATION, ANGULAR
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
     from handqp.wholehand_variables import WholeHandStep
 
-__all__ = ["ObjectAccelerationTask"]
+__all__ = ["ObjectAccelerationTask", "add_object_acceleration_objective"]
+
+
+@kernel
+def add_object_acceleration_objective(
+    H: np.ndarray,
+    c: np.ndarray,
+    offsets: np.ndarray,
+    weight: float,
+    angular_weight: float,
+    acceleration_ref: np.ndarray,
+    angular_acceleration_ref: np.ndarray,
+) -> None:
+    """Add :class:`ObjectAccelerationTask`'s objective to H (n, n) and c (n,): 2 w on the
+    diagonal of a and 2 w_r on that of alpha; -2 w a_ref and -2 w_r alpha_ref."""
+    a, alpha = offsets[ACCELERATION], offsets[ANGULAR]
+    for r in range(3):
+        H[a + r, a + r] += 2.0 * weight
+        c[a + r] -= 2.0 * weight * acceleration_ref[r]
+        H[alpha + r, alpha + r] += 2.0 * angular_weight
+        c[alpha + r] -= 2.0 * angular_weight * angular_acceleration_ref[r]
 
 
 class ObjectAccelerationTask(Task):
@@ -60,3 +82,17 @@ class ObjectAccelerationTask(Task):
         A[:3, var.acceleration] = np.eye(3)
         A[3:, var.angular_acceleration] = self._ratio() * np.eye(3)
         return A
+
+    def active_objective(
+        self, state: HandState, command: object, contacts: ContactMap | None = None
+    ) -> Objective:
+        """The objective by :func:`add_object_acceleration_objective` on zeros."""
+        step = cast("WholeHandStep", command)
+        n = step.variables.n
+        objective = Objective(np.zeros((n, n)), np.zeros(n))
+        add_object_acceleration_objective(
+            objective.H, objective.c, step.variables.offsets, self.weight, self.angular_weight,
+            np.ascontiguousarray(step.acceleration_ref, dtype=float),
+            np.ascontiguousarray(step.angular_acceleration_ref, dtype=float),
+        )  # fmt: skip
+        return objective

@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.errors import InvalidInput
 from handqp.tasks.task import Task, check_weight
 
@@ -13,13 +14,25 @@ if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["ObjectWrenchTask", "grasp_matrix"]
+__all__ = ["ObjectWrenchTask", "grasp_matrix", "write_grasp_matrix"]
 
 GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2]
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+@kernel
+def write_grasp_matrix(points: np.ndarray, center: np.ndarray, G: np.ndarray) -> None:
+    """Write the grasp matrix of :func:`grasp_matrix` into G, shape (6, 3 k)."""
+    G[:] = 0.0
+    for i in range(points.shape[0]):
+        x = points[i, 0] - center[0]
+        y = points[i, 1] - center[1]
+        z = points[i, 2] - center[2]
+        col = 3 * i
+        for r in range(3):
+            G[r, col + r] = 1.0
+        G[3, col + 1], G[3, col + 2] = -z, y
+        G[4, col], G[4, col + 2] = z, -x
+        G[5, col], G[5, col + 1] = -y, x
 
 
 def grasp_matrix(points: np.ndarray, center: np.ndarray) -> np.ndarray:
@@ -29,12 +42,9 @@ def grasp_matrix(points: np.ndarray, center: np.ndarray) -> np.ndarray:
         points: contact points p_i in the world, shape (k, 3) [m].
         center: object centre c, shape (3,) [m].
     """
-    points = np.asarray(points, dtype=float).reshape(-1, 3)
-    k = points.shape[0]
-    G = np.zeros((6, 3 * k))
-    for i in range(k):
-        G[:3, 3 * i : 3 * i + 3] = np.eye(3)
-        G[3:, 3 * i : 3 * i + 3] = _skew(points[i] - center)
+    points = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
+    G = np.empty((6, 3 * points.shape[0]))
+    write_grasp_matrix(points, np.ascontiguousarray(center, dtype=float), G)
     return G
 
 

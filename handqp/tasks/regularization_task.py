@@ -6,14 +6,28 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from handqp.tasks.task import Task, check_weight
+from handqp.compiled import kernel
+from handqp.tasks.task import Objective, Task, check_weight
+from handqp.wholehand_variables import CONTACT_SLACK, TABLE
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
     from handqp.wholehand_variables import WholeHandStep
 
-__all__ = ["RegularizationTask"]
+__all__ = ["RegularizationTask", "add_regularization_objective"]
+
+
+@kernel
+def add_regularization_objective(
+    H: np.ndarray, offsets: np.ndarray, nv: int, weight: float, table_weight: float
+) -> None:
+    """Add :class:`RegularizationTask`'s objective to H (n, n): 2 w on the diagonal of
+    ddq (x[:nv]) and 2 w_t on f_t's, if it is a variable."""
+    for j in range(nv):
+        H[j, j] += 2.0 * weight
+    if offsets[CONTACT_SLACK] > offsets[TABLE]:
+        H[offsets[TABLE], offsets[TABLE]] += 2.0 * table_weight
 
 
 class RegularizationTask(Task):
@@ -57,3 +71,14 @@ class RegularizationTask(Task):
         if var.table:
             A[var.nv, var.table_force] = np.sqrt(self.table_weight / self.weight)
         return A
+
+    def active_objective(
+        self, state: HandState, command: object, contacts: ContactMap | None = None
+    ) -> Objective:
+        """The objective by :func:`add_regularization_objective` on zeros."""
+        var = cast("WholeHandStep", command).variables
+        objective = Objective(np.zeros((var.n, var.n)), np.zeros(var.n))
+        add_regularization_objective(
+            objective.H, var.offsets, var.nv, self.weight, self.table_weight
+        )
+        return objective

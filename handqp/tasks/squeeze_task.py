@@ -6,14 +6,63 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
+from handqp.compiled import kernel
+from handqp.linalg import cholesky, cholesky_solve
 from handqp.tasks.task import Objective, Task
+from handqp.wholehand_variables import FORCES
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
     from handqp.wholehand_variables import WholeHandStep
 
-__all__ = ["SqueezeTask", "internal_projection"]
+__all__ = [
+    "SqueezeTask", "add_squeeze_objective", "internal_projection", "write_internal_projection",
+]  # fmt: skip
+
+
+@kernel
+def write_internal_projection(grasp: np.ndarray, out: np.ndarray) -> None:
+    """:func:`internal_projection` of the grasp matrix G (6, 3 m) into out (3 m, 3 m):
+    G^+ = G^T (G G^T)^-1 when G G^T is numerically positive definite, else the SVD
+    pseudo-inverse."""
+    k = grasp.shape[1]
+    gram = grasp @ grasp.T
+    L = np.empty((6, 6))
+    if cholesky(gram, L):
+        solved = grasp.copy()
+        cholesky_solve(L, solved)  # (G G^T)^-1 G
+        projection = grasp.T @ solved
+    else:
+        projection = np.linalg.pinv(grasp) @ grasp
+    for a in range(k):
+        for b in range(k):
+            out[a, b] = (1.0 if a == b else 0.0) - projection[a, b]
+
+
+@kernel
+def add_squeeze_objective(
+    H: np.ndarray,
+    c: np.ndarray,
+    offsets: np.ndarray,
+    weight: float,
+    grasp: np.ndarray,
+    normals: np.ndarray,
+    squeeze: np.ndarray,
+) -> None:
+    """Add :class:`SqueezeTask`'s objective to H (n, n) and c (n,): with N the internal
+    projection of G and f* the stacked s_i n_i, 2 w N on the force block and -2 w N f*
+    (N is symmetric and idempotent: N^T N = N)."""
+    k = grasp.shape[1]
+    N = np.empty((k, k))
+    write_internal_projection(grasp, N)
+    forces = offsets[FORCES]
+    for a in range(k):
+        target = 0.0
+        for b in range(k):
+            H[forces + a, forces + b] += 2.0 * weight * N[a, b]
+            target += N[a, b] * squeeze[b // 3] * normals[b // 3, b % 3]
+        c[forces + a] -= 2.0 * weight * target
 
 
 class SqueezeTask(Task):
@@ -32,28 +81,24 @@ class SqueezeTask(Task):
         weight: w [1/N^2].
     """
 
-    _projection: tuple[WholeHandStep, np.ndarray] | None = None
-
     def n_variables(self, state: HandState, command: object) -> int:
         """The whole-hand vector's length."""
         return command.variables.n  # type: ignore[attr-defined]
 
-    def compute_objective(
+    def active_objective(
         self, state: HandState, command: object, contacts: ContactMap | None = None
     ) -> Objective:
-        """The base's objective, N computed once for both of its factors."""
+        """The objective by :func:`add_squeeze_objective` on zeros."""
         step = cast("WholeHandStep", command)
-        self._projection = (step, internal_projection(step))
-        try:
-            return super().compute_objective(state, command, contacts)
-        finally:
-            self._projection = None
-
-    def _internal(self, step: WholeHandStep) -> np.ndarray:
-        cached = self._projection
-        if cached is not None and cached[0] is step:
-            return cached[1]
-        return internal_projection(step)
+        n = step.variables.n
+        objective = Objective(np.zeros((n, n)), np.zeros(n))
+        add_squeeze_objective(
+            objective.H, objective.c, step.variables.offsets, self.weight,
+            np.ascontiguousarray(step.grasp_matrix, dtype=float),
+            np.ascontiguousarray(step.contact_normals, dtype=float),
+            np.ascontiguousarray(step.squeeze, dtype=float),
+        )  # fmt: skip
+        return objective
 
     def compute_error(
         self, state: HandState, command: object, contacts: ContactMap | None = None
@@ -61,7 +106,7 @@ class SqueezeTask(Task):
         """N f*, shape (3 m,) [N]."""
         step = cast("WholeHandStep", command)
         target = (step.squeeze[:, None] * step.contact_normals).ravel()
-        return self._internal(step) @ target
+        return internal_projection(step) @ target
 
     def compute_jacobian(
         self, state: HandState, command: object, contacts: ContactMap | None = None
@@ -70,7 +115,7 @@ class SqueezeTask(Task):
         step = cast("WholeHandStep", command)
         var = step.variables
         A = np.zeros((3 * var.n_fingers, var.n))
-        A[:, var.forces] = self._internal(step)
+        A[:, var.forces] = internal_projection(step)
         return A
 
 
@@ -81,9 +126,7 @@ def internal_projection(step: WholeHandStep) -> np.ndarray:
     G^+ = G^T (G G^T)^-1 when G has full row rank (three or more contacts not on one
     line), else the SVD pseudo-inverse.
     """
-    G = step.grasp_matrix
-    try:
-        projection = G.T @ np.linalg.solve(G @ G.T, G)
-    except np.linalg.LinAlgError:
-        projection = np.linalg.pinv(G) @ G
-    return np.eye(G.shape[1]) - projection
+    grasp = np.ascontiguousarray(step.grasp_matrix, dtype=float)
+    out = np.empty((grasp.shape[1], grasp.shape[1]))
+    write_internal_projection(grasp, out)
+    return out
