@@ -24,6 +24,7 @@ __all__ = [
     "cross",
     "cholesky_solve",
     "damped_least_squares",
+    "norm",
     "null_space",
     "spd_inverse",
     "spd_inverse3",
@@ -306,6 +307,16 @@ def damped_least_squares(jacobian: np.ndarray, target: np.ndarray, damping: floa
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product a x b of (3,) or (k, 3) arrays (broadcast), the values of
     ``np.cross`` without its axis handling (which costs more than the arithmetic)."""
+    if a.ndim == 1 and b.ndim == 1:
+        a0, a1, a2 = a.tolist()
+        b0, b1, b2 = b.tolist()
+        return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def norm(x: np.ndarray) -> float:
+    """The Euclidean norm of a vector, as ``np.linalg.norm`` computes it (sqrt(x . x))
+    without its argument handling."""
+    return math.sqrt(x.dot(x))

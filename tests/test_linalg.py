@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from handqp.constraints.friction_cone import FrictionCone
-from handqp.linalg import block_diagonal, spd_inverse
+from handqp.linalg import block_diagonal, cross, norm, spd_inverse
 from handqp.tasks.task import least_squares_objective
 
 RNG_SEED = 5
@@ -85,3 +85,12 @@ def test_friction_cone_rows_follow_settings_changed_after_construction():
     fresh_C, fresh_b = FrictionCone(friction=1.0, n_faces=8).force_rows(normals)
     np.testing.assert_array_equal(C8, fresh_C)
     np.testing.assert_array_equal(b8, fresh_b)
+
+
+def test_cross_and_norm_of_vectors_match_numpy():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        a, b = rng.normal(size=3), rng.normal(size=3)
+        np.testing.assert_allclose(cross(a, b), np.cross(a, b), rtol=1e-15, atol=1e-15)
+        np.testing.assert_allclose(cross(a[None], b), np.cross(a, b)[None], rtol=1e-15, atol=1e-15)
+        assert norm(a) == pytest.approx(float(np.linalg.norm(a)), rel=1e-15)

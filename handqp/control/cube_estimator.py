@@ -167,7 +167,8 @@ class CubeEstimator:
             held: whether the grasp holds this step.
         """
         observed = np.concatenate([observed_position, observed_rotation.ravel()])
-        arrived = self._last_observed is None or not np.array_equal(observed, self._last_observed)
+        last = self._last_observed
+        arrived = last is None or bool((observed != last).any())
         self._last_observed = observed
         if not held:
             self.release()
@@ -179,7 +180,7 @@ class CubeEstimator:
         first = self._reference is None
         if first:
             self._reference = tips.copy()
-        centroid = tips.mean(axis=0)
+        centroid = tips.sum(axis=0) / tips.shape[0]  # tips.mean(axis=0), cheaper
         frame = rigid_rotation(self._reference, tips)  # type: ignore[arg-type]
         self._history.append((step, centroid, frame))
         if first:

@@ -46,6 +46,7 @@ from handqp.control.object_command import ObjectCommand
 from handqp.control.outer_loop import OuterLoop
 from handqp.control.slip import DEFAULT_SLIP, SlipGuard, SlipSettings
 from handqp.errors import InvalidInput
+from handqp.linalg import norm as _norm
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
@@ -94,7 +95,7 @@ class ObjectGains:
 
 
 def _cap(x: np.ndarray, limit: float) -> np.ndarray:
-    norm = float(np.linalg.norm(x))
+    norm = _norm(x)
     return x * (limit / norm) if norm > limit else x
 
 
@@ -199,14 +200,14 @@ class ObjectOuterLoop(OuterLoop):
         gains = self.object_gains
         goal = self.goal if self.goal is not None else c
         target = self.subgoal if self.subgoal is not None else goal
-        if self._integral_goal is None or np.linalg.norm(goal - self._integral_goal) > 0.01:
+        if self._integral_goal is None or _norm(goal - self._integral_goal) > 0.01:
             self._integral = np.zeros(3)
             self._integral_goal = goal.copy()
-        if np.linalg.norm(goal[:2] - c[:2]) > gains.integral_zone:
+        if _norm(goal[:2] - c[:2]) > gains.integral_zone:
             target = target.copy()
             target[2] = max(target[2], gains.rest_height + gains.clearance)
         error = target - c
-        if np.linalg.norm(error) < gains.integral_zone:
+        if _norm(error) < gains.integral_zone:
             self._integral = self._integral + error * dt
         local_tips, local_normals = self._local
         normals = local_normals @ R.T
