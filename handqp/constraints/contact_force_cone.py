@@ -74,6 +74,7 @@ class ContactForceCone(Constraint):
         slack_weight: penalty on the slack [1/N^2].
     """
 
+    _slack_index: np.ndarray | None = None
     slack_block = "contact_slack"
     """The slack variables of the rows (:class:`~handqp.wholehand_variables.WholeHandVariables`)."""
 
@@ -115,4 +116,8 @@ class ContactForceCone(Constraint):
 
     def slack_index(self, n_fingers: int) -> np.ndarray:
         """Each row's slack: finger i's rows share s_c,i (int64, m (n_faces + 2))."""
-        return np.repeat(np.arange(n_fingers, dtype=np.int64), self.cone.n_faces + 2)
+        index = self._slack_index
+        if index is None or index.shape[0] != n_fingers * (self.cone.n_faces + 2):
+            index = np.repeat(np.arange(n_fingers, dtype=np.int64), self.cone.n_faces + 2)
+            self._slack_index = index
+        return index

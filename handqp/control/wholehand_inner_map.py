@@ -45,7 +45,6 @@ from time import perf_counter
 from typing import cast
 
 import numpy as np
-import pinocchio as pin
 
 from handqp.constraints.contact_force_cone import ContactForceCone
 from handqp.constraints.contact_kinematics import ContactKinematics
@@ -59,6 +58,13 @@ from handqp.control.inner_map import Status, TorqueResult
 from handqp.control.object_command import ObjectCommand
 from handqp.control.qp_inner_map import QPInnerMap
 from handqp.control.qp_terms import fallback
+from handqp.control.wholehand_inputs import (
+    command_arrays,
+    command_layout_fields,
+    held_step,
+    kernel_arguments,
+    tip_bias_accelerations,
+)
 from handqp.errors import HandQPError, InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
@@ -78,7 +84,6 @@ from handqp.solvers.wholehand_step import (
     solve_wholehand,
 )
 from handqp.tasks.object_acceleration_task import ObjectAccelerationTask
-from handqp.tasks.object_wrench_task import grasp_matrix
 from handqp.tasks.regularization_task import RegularizationTask
 from handqp.tasks.squeeze_task import SqueezeTask
 from handqp.tasks.task import check_weight
@@ -88,20 +93,6 @@ __all__ = ["OFFICIAL_CUBE_INERTIA_KG_M2", "WholeHandInnerMap", "tip_bias_acceler
 
 OFFICIAL_CUBE_INERTIA_KG_M2 = 7.8976e-5
 """The RRC cube's moment of inertia about each axis in the official simulator [kg m^2]."""
-
-
-def tip_bias_accelerations(hand: HandModel, data: pin.Data, q, dq) -> np.ndarray:
-    r"""Each tip's acceleration at zero joint acceleration, :math:`\dot J_i \dot q`,
-    world frame, shape (m, 3) [m/s^2] (the classical acceleration of the tip frame's
-    origin, Pinocchio, LOCAL_WORLD_ALIGNED)."""
-    model = hand.model
-    pin.forwardKinematics(model, data, q, dq, np.zeros(hand.nv))
-    out = np.empty((hand.n_fingers, 3))
-    for i, fid in enumerate(hand.tip_frame_ids):
-        out[i] = pin.getFrameClassicalAcceleration(
-            model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        ).linear
-    return out
 
 
 class WholeHandInnerMap:
@@ -232,7 +223,6 @@ class WholeHandInnerMap:
         self.fingertip = QPInnerMap(hand, **dict(fingertip_options or {}))  # type: ignore[arg-type]
         self._data = hand.model.createData()
         self._variables: dict[bool, WholeHandVariables] = {}
-        self._contact_slack_index = self.force_cone.slack_index(hand.n_fingers)
         self.stats = {"steps": 0, "plans": 0, "fallbacks": 0}
         self.last_plan: dict[str, np.ndarray] | None = None
         self.last_reduced: ReducedQP | None = None
@@ -258,49 +248,17 @@ class WholeHandInnerMap:
         self.last_reduced = None
 
     def step_data(self, state: HandState, command: ObjectCommand) -> WholeHandStep:
-        """The :class:`~handqp.wholehand_variables.WholeHandStep` of a command.
+        """The :class:`~handqp.wholehand_variables.WholeHandStep` of a command
+        (:func:`~handqp.control.wholehand_inputs.held_step`).
 
         Raises:
             InvalidInput: a field of the command is not finite or has the wrong shape.
         """
-        m = self.hand.n_fingers
-        c = _vector(command.cube_position, (3,), "cube_position")
-        rotation = _vector(command.cube_rotation, (3, 3), "cube_rotation")
-        normals = _vector(command.contact_normals, (m, 3), "contact_normals")
-        lengths = np.linalg.norm(normals, axis=1)
-        if np.any(lengths < 1e-9):
-            raise InvalidInput("contact_normals must be non-zero (one per finger)")
-        normals = normals / lengths[:, None]
-        squeeze = np.broadcast_to(np.asarray(command.squeeze, dtype=float), (m,)).copy()
-        if not np.isfinite(squeeze).all():
-            raise InvalidInput(f"squeeze must be finite [N], got {command.squeeze!r}")
-        acceleration = _vector(command.acceleration, (3,), "acceleration")
-        # the table pushes only a cube that stays on it: no support for a lift
-        variables = self._layout(c, acceleration)
-        points = state.tip_positions + self.hand.tip_radius * normals
-        return WholeHandStep(
-            variables=variables,
-            cube_position=c,
-            cube_velocity=_vector(command.cube_velocity, (3,), "cube_velocity"),
-            cube_angular_velocity=_vector(
-                command.cube_angular_velocity, (3,), "cube_angular_velocity"
-            ),
-            cube_mass=self.cube_mass,
-            cube_inertia=rotation @ self.cube_inertia @ rotation.T,
-            tip_bias=tip_bias_accelerations(self.hand, self._data, state.q, state.dq),
-            contact_points=points,
-            contact_normals=normals,
-            grasp_matrix=grasp_matrix(points, c),
-            tip_targets=_vector(command.tip_targets, (m, 3), "tip_targets"),
-            acceleration_ref=acceleration,
-            angular_acceleration_ref=_vector(
-                command.angular_acceleration, (3,), "angular_acceleration"
-            ),
-            squeeze=squeeze,
-            grasp_stiffness=self.grasp_stiffness,
-            grasp_damping=self.grasp_damping,
-            joint_damping=self.joint_damping,
-        )
+        variables = self._layout(*command_layout_fields(command))
+        return held_step(
+            self.hand, self._data, state, command, variables, self.cube_mass,
+            self.cube_inertia, self.grasp_stiffness, self.grasp_damping, self.joint_damping,
+        )  # fmt: skip
 
     def problem(self, state: HandState, step: WholeHandStep) -> EqualityQP:
         """The step's QP with its equalities (before elimination), by
@@ -374,22 +332,10 @@ class WholeHandInnerMap:
         """The held step by :func:`~handqp.solvers.wholehand_step.solve_wholehand`:
         (variables, x, tau, clipping, contact slack, joint slack, "") or, when it
         cannot plan, x = None and the reason last."""
-        m = self.hand.n_fingers
-        center = _array(command.cube_position, (3,), "cube_position")
-        acceleration = _array(command.acceleration, (3,), "acceleration")
-        variables = self._layout(center, acceleration)
-        squeeze = command.squeeze
-        squeeze = (
-            np.full(m, float(squeeze)) if isinstance(squeeze, int | float)
-            else np.broadcast_to(np.asarray(squeeze, dtype=float), (m,)).copy()
-        )  # fmt: skip
+        fields = command_arrays(command, self.hand.n_fingers)
+        variables = self._layout(fields[0], fields[6])
         arguments = self._arguments(
-            state, variables, center, _array(command.cube_rotation, (3, 3), "cube_rotation"),
-            _array(command.cube_velocity, (3,), "cube_velocity"),
-            _array(command.cube_angular_velocity, (3,), "cube_angular_velocity"),
-            _array(command.contact_normals, (m, 3), "contact_normals"), squeeze, acceleration,
-            _array(command.angular_acceleration, (3,), "angular_acceleration"),
-            _array(command.tip_targets, (m, 3), "tip_targets"),
+            state, variables, *fields,
             tip_bias_accelerations(self.hand, self._data, state.q, state.dq),
         )  # fmt: skip
         backend = cast(GoldfarbIdnaniBackend, self.backend)
@@ -444,54 +390,11 @@ class WholeHandInnerMap:
             )
         return variables
 
-    def _arguments(
-        self, state: HandState, variables: WholeHandVariables, center, rotation, velocity,
-        omega, normals, squeeze, acceleration, angular_acceleration, targets, tip_bias,
-        body_inertia: np.ndarray | None = None,
-    ) -> tuple:  # fmt: skip
-        """The arguments of :func:`~handqp.solvers.wholehand_step.assemble_wholehand`,
-        the weights and settings read from the tasks and constraints now (the cube's
-        inertia in its frame: ``body_inertia``, default :attr:`cube_inertia`)."""
-        task = self.object_task
-        active = task.weight > 0.0
-        regularization = self.regularization_task
-        cone = self.force_cone.cone
-        cos, sin = cone.face_angles
-        limits = self.joint_limit.limits
-        return (
-            variables.offsets, state.M, state.h + self.joint_damping * state.dq,
-            state.jacobian, state.q, state.dq, state.tip_positions, tip_bias,
-            self.hand.tip_radius, center, rotation, velocity, omega, normals, squeeze,
-            acceleration, angular_acceleration, targets, self.cube_mass,
-            self.cube_inertia if body_inertia is None else body_inertia,
-            self.cube_dynamics.gravity, self.grasp_stiffness, self.grasp_damping,
-            task.weight if active else 0.0, task.angular_weight if active else 0.0,
-            self.squeeze_task.weight, regularization.weight,
-            regularization.table_weight if regularization.weight > 0.0 else 0.0,
-            cos, sin, cone.slope, cone.f_min, cone.f_max,
-            self._contact_slack_index, self.force_cone.slack_weight,
-            *limits.constants, limits.group, self.joint_limit.slack_index,
-            self.joint_limit.slack_weight, self.torque_limit.tau_max,
-        )  # fmt: skip
+    def _arguments(self, state: HandState, variables: WholeHandVariables, *fields, **options):
+        """:func:`~handqp.control.wholehand_inputs.kernel_arguments` of this map."""
+        return kernel_arguments(self, state, variables, *fields, **options)
 
     def _fallback(self, state: HandState, command: CartesianCommand, reason: str) -> TorqueResult:
         self.stats["fallbacks"] += 1
         self.last_plan = None
         return fallback(self.fingertip, state, command, f"whole-hand QP: {reason}")
-
-
-def _array(value: object, shape: tuple[int, ...], name: str) -> np.ndarray:
-    """value as a float64 array of ``shape`` (its finiteness is checked in compiled code)."""
-    array = value if type(value) is np.ndarray and value.dtype == np.float64 else (
-        np.asarray(value, dtype=float)
-    )  # fmt: skip
-    if array.shape != shape:
-        raise InvalidInput(f"{name} must be finite with shape {shape}, got {value!r:.80}")
-    return array
-
-
-def _vector(value: object, shape: tuple[int, ...], name: str) -> np.ndarray:
-    array = np.asarray(value, dtype=float)
-    if array.shape != shape or not np.isfinite(array).all():
-        raise InvalidInput(f"{name} must be finite with shape {shape}, got {value!r:.80}")
-    return array
