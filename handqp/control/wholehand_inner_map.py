@@ -342,7 +342,7 @@ class WholeHandInnerMap:
         x = np.empty(variables.n)
         tau = np.empty(self.hand.nv)
         status, solver, residual, clipping, contact_slack, joint_slack = solve_wholehand(
-            *arguments, backend.tol, backend.max_iter, x, tau
+            arguments, backend.tol, backend.max_iter, x, tau
         )
         if status == OK:
             return variables, x, tau, clipping, contact_slack, joint_slack, ""

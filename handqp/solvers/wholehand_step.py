@@ -156,20 +156,12 @@ def assemble_wholehand(
 
 
 @kernel
-def solve_wholehand(
-    offsets, M, bias, J, q, dq, tips, tip_bias, tip_radius,
-    center, rotation, velocity, omega, normals, squeeze, acceleration_ref,
-    angular_acceleration_ref, targets, mass, body_inertia, gravity, stiffness, damping,
-    acceleration_weight, angular_weight, squeeze_weight, regularization, table_weight,
-    face_cos, face_sin, slope, f_min, f_max, contact_slack_index, contact_slack_weight,
-    c_pos, c_vel, limit_table, joint_group, joint_slack_index, joint_slack_weight, tau_max,
-    tol, max_iter, x, tau,
-):  # fmt: skip
+def solve_wholehand(arguments, tol, max_iter, x, tau):
     """:func:`assemble_wholehand`, reduced and solved: the plan into x (n,) and its joint
     torque M ddq + bias + J^T f, clipped to +-tau_max, into tau (nv,).
 
-    The arguments before ``tol`` are :func:`assemble_wholehand`'s; ``tol``, ``max_iter``:
-    :func:`~handqp.solvers.goldfarb_idnani.solve_dense`'s.
+    ``arguments``: the tuple of :func:`assemble_wholehand`'s arguments; ``tol``,
+    ``max_iter``: :func:`~handqp.solvers.goldfarb_idnani.solve_dense`'s.
 
     Returns:
         (status, solver status, equality residual, clipping, contact slack, joint
@@ -178,14 +170,9 @@ def solve_wholehand(
         are written only with OK; clipping: the largest |clipped - unclipped| torque [N
         m]; the slacks: the largest s_c [N] and s_q [N m].
     """
-    status, P, qv, G, h, lb, ub, A, b = assemble_wholehand(
-        offsets, M, bias, J, q, dq, tips, tip_bias, tip_radius,
-        center, rotation, velocity, omega, normals, squeeze, acceleration_ref,
-        angular_acceleration_ref, targets, mass, body_inertia, gravity, stiffness, damping,
-        acceleration_weight, angular_weight, squeeze_weight, regularization, table_weight,
-        face_cos, face_sin, slope, f_min, f_max, contact_slack_index, contact_slack_weight,
-        c_pos, c_vel, limit_table, joint_group, joint_slack_index, joint_slack_weight, tau_max,
-    )  # fmt: skip
+    status, P, qv, G, h, lb, ub, A, b = assemble_wholehand(*arguments)
+    offsets, M, bias, J, q = arguments[0], arguments[1], arguments[2], arguments[3], arguments[4]
+    tau_max = arguments[-1]
     if status != OK:
         return status, 0, 0.0, 0.0, 0.0, 0.0
     P_y, q_y, G_y, h_y, lb_y, ub_y, x0, Z, residual, rank = eliminate(P, qv, G, h, lb, ub, A, b)
