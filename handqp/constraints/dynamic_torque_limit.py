@@ -83,16 +83,10 @@ def joint_torque(
     tip with :math:`-f_i`, whose joint torque is :math:`-J_i^T f_i`) and D = diag(
     ``damping``) the joints' viscous friction [N m s/rad] (None: zero).
     """
+    nv = state.q.shape[0]
     x = np.concatenate([np.ravel(ddq), np.ravel(forces)]).astype(float)
-    out = np.empty(state.q.shape[0])
-    write_joint_torque(
-        state.M,
-        bias_torque(state, damping),
-        state.jacobian,
-        x,
-        x.shape[0] - state.jacobian.shape[0],
-        out,
-    )
+    out = np.empty(nv)
+    write_joint_torque(state.M, bias_torque(state, damping), state.jacobian, x, nv, out)
     return out
 
 

@@ -27,15 +27,18 @@ subject to
 
 Sign convention: f_i is the force of tip i on the cube; the cube pushes the tip back
 with -f_i, so the finger dynamics read :math:`M \ddot q + h = \tau - J^T f`. The
-equalities are eliminated (:func:`~handqp.solvers.equality_qp.eliminate_equalities`)
-and the remaining QP goes to the backend. The command is :math:`\tau = M \ddot q + h +
-D \dot q + J^T f` of the solution (D: the joints' viscous friction, ``joint_damping``).
+equalities are eliminated (:func:`~handqp.solvers.equality_qp.eliminate`) and the
+remaining QP is solved: with the default solver all of it is one compiled call
+(:func:`~handqp.solvers.wholehand_step.solve_wholehand`), with any other backend the
+same QP (:meth:`WholeHandInnerMap.problem`) goes to that backend. The command is
+:math:`\tau = M \ddot q + h + D \dot q + J^T f` of the solution (D: the joints' viscous
+friction, ``joint_damping``).
 Any failure (a failed solve, inconsistent equations, bad data) gives the clipped
 closed form of the step's fingertip command, ``Status.FALLBACK``.
 
 Any other command (the approach phases' :class:`~handqp.control.command.CartesianCommand`)
-goes to a :class:`~handqp.control.qp_inner_map.QPInnerMap` (the fingertip tasks).
-The derivation: ``docs/guides/wholehand.md``.
+goes to a :class:`~handqp.control.qp_inner_map.QPInnerMap` (the fingertip tasks); the
+derivation is in ``docs/guides/wholehand.md``.
 """
 
 from __future__ import annotations
@@ -378,8 +381,7 @@ class WholeHandInnerMap:
         )  # fmt: skip
 
     def _layout(self, center: np.ndarray, acceleration: np.ndarray) -> WholeHandVariables:
-        """The variables of a step: with the table force while the cube is at the floor
-        and the reference does not lift it (a_ref_z <= 0)."""
+        """The step's variables: with f_t at the floor unless the reference lifts (a_z > 0)."""
         table = bool(
             center[2] <= self.cube_half_size + self.table_margin and acceleration[2] <= 0.0
         )
@@ -391,7 +393,6 @@ class WholeHandInnerMap:
         return variables
 
     def _arguments(self, state: HandState, variables: WholeHandVariables, *fields, **options):
-        """:func:`~handqp.control.wholehand_inputs.kernel_arguments` of this map."""
         return kernel_arguments(self, state, variables, *fields, **options)
 
     def _fallback(self, state: HandState, command: CartesianCommand, reason: str) -> TorqueResult:
