@@ -77,11 +77,11 @@ class ObjectGains:
     """
 
     position_gain: float = 3.0
-    max_speed: float = 0.3
+    max_speed: float = 0.2
     velocity_gain: float = 20.0
     integral_gain: float = 20.0
     integral_zone: float = 0.02
-    max_acceleration: float = 3.0
+    max_acceleration: float = 2.0
     orientation_gain: float = 100.0
     orientation_damping: float = 20.0
     max_angular_acceleration: float = 50.0
