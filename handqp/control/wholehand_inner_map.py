@@ -272,8 +272,8 @@ class WholeHandInnerMap:
         Raises:
             InvalidInput: a field is not finite, or M is not positive definite.
         """
-        arguments = self._arguments(
-            state, step.variables, step.cube_position, np.eye(3), step.cube_velocity,
+        arguments = kernel_arguments(
+            self, state, step.variables, step.cube_position, np.eye(3), step.cube_velocity,
             step.cube_angular_velocity, step.contact_normals, step.squeeze,
             step.acceleration_ref, step.angular_acceleration_ref, step.tip_targets,
             step.tip_bias, body_inertia=step.cube_inertia,
@@ -337,8 +337,8 @@ class WholeHandInnerMap:
         cannot plan, x = None and the reason last."""
         fields = command_arrays(command, self.hand.n_fingers)
         variables = self._layout(fields[0], fields[6])
-        arguments = self._arguments(
-            state, variables, *fields,
+        arguments = kernel_arguments(
+            self, state, variables, *fields,
             tip_bias_accelerations(self.hand, self._data, state.q, state.dq),
         )  # fmt: skip
         backend = cast(GoldfarbIdnaniBackend, self.backend)
@@ -391,9 +391,6 @@ class WholeHandInnerMap:
                 self.hand.nv, self.hand.n_fingers, table
             )
         return variables
-
-    def _arguments(self, state: HandState, variables: WholeHandVariables, *fields, **options):
-        return kernel_arguments(self, state, variables, *fields, **options)
 
     def _fallback(self, state: HandState, command: CartesianCommand, reason: str) -> TorqueResult:
         self.stats["fallbacks"] += 1

@@ -57,7 +57,14 @@ def command_layout_fields(command: ObjectCommand) -> tuple[np.ndarray, np.ndarra
     )
 
 
-def command_arrays(command: ObjectCommand, n_fingers: int) -> tuple[np.ndarray, ...]:
+CommandArrays = tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+    np.ndarray, np.ndarray,
+]  # fmt: skip
+"""What :func:`command_arrays` returns."""
+
+
+def command_arrays(command: ObjectCommand, n_fingers: int) -> CommandArrays:
     """(cube_position, cube_rotation, cube_velocity, cube_angular_velocity,
     contact_normals, squeeze (m,), acceleration, angular_acceleration, tip_targets) as
     float64 arrays of their shapes, not checked for finiteness.
