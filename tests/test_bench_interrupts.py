@@ -111,9 +111,9 @@ def test_sigkill_leaves_no_worker_and_the_resume_equals_an_uninterrupted_run(tmp
 
 def test_sigint_exits_within_5_s_keeps_finished_episodes_and_no_temporary_files(tmp_path):
     out = tmp_path / "b"
-    # 16 short episodes: the bench cannot finish before the signal lands, and the
-    # episodes running when it does are short
-    bench = start_bench(out, "--episodes", "8", "--steps", "500")
+    # 16 episodes of 1 500 steps: the 500-step ones could all finish before the signal
+    # landed; the bench answers the signal when a running episode ends, so they stay short
+    bench = start_bench(out, "--episodes", "8", "--steps", "1500")
     try:
         assert wait_for(lambda: episode_files(out), 300)
         kept = {p: p.read_text() for p in episode_files(out)}
