@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -13,7 +14,7 @@ if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["Constraint", "LinearConstraint"]
+__all__ = ["Constraint", "LinearConstraint", "active_rows"]
 
 
 class LinearConstraint(NamedTuple):
@@ -104,3 +105,26 @@ class Constraint(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(soft={self.soft}, slack_weight={self.slack_weight})"
+
+
+def active_rows(
+    constraints: Sequence[Constraint],
+    state: HandState,
+    command: object,
+    contacts: ContactMap | None,
+) -> list[tuple[int, Constraint, LinearConstraint]]:
+    """(index, constraint, its rows) of the active constraints, in order.
+
+    Raises:
+        InvalidInput: a constraint's G is not (r, nv).
+    """
+    nv = state.q.shape[0]
+    active = []
+    for index, constraint in enumerate(constraints):
+        if not constraint.is_active(command, contacts):
+            continue
+        lin = constraint.compute(state, command, contacts)
+        if lin.G.shape != (lin.n_rows, nv):
+            raise InvalidInput(f"{constraint!r}: G has shape {lin.G.shape}, expected (r, {nv})")
+        active.append((index, constraint, lin))
+    return active

@@ -9,7 +9,7 @@ import numpy as np
 from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint, LinearConstraint
 from handqp.constraints.friction_cone import FrictionCone, pyramid_row
-from handqp.solvers.build_qp import add_slack
+from handqp.constraints.slack import add_slack
 from handqp.wholehand_variables import CONTACT_SLACK, FORCES
 
 if TYPE_CHECKING:
@@ -34,7 +34,7 @@ def force_cone_rows(
     f_max: float,
 ) -> None:
     """:class:`ContactForceCone`'s rows on the force variables, without their slack
-    columns (:func:`~handqp.solvers.build_qp.add_slack` adds those), into G[row:row + m
+    columns (:func:`~handqp.constraints.slack.add_slack` adds those), into G[row:row + m
     (n_faces + 2)] (zero elsewhere in those rows beforehand) and h: per finger i the
     :func:`~handqp.constraints.friction_cone.pyramid_row` rows of ``normals[i]``."""
     n_rows = cos.shape[0] + 2

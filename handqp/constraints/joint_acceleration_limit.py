@@ -9,9 +9,9 @@ import numpy as np
 from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint, LinearConstraint
 from handqp.constraints.joint_limit import JointLimit, joint_bounds
+from handqp.constraints.slack import add_slack
 from handqp.errors import InvalidInput
 from handqp.linalg import spd_inverse
-from handqp.solvers.build_qp import add_slack
 from handqp.wholehand_variables import JOINT_SLACK
 
 if TYPE_CHECKING:
@@ -37,7 +37,7 @@ def joint_acceleration_rows(
     group: np.ndarray,
 ) -> bool:
     """:class:`JointAccelerationLimit`'s 2 nv rows on ddq (column 0 on), without their
-    slack columns (:func:`~handqp.solvers.build_qp.add_slack` adds those), into
+    slack columns (:func:`~handqp.constraints.slack.add_slack` adds those), into
     G[row:row + 2 nv] (zero elsewhere in those rows beforehand) and h; c_pos, c_vel,
     table: :attr:`JointLimit.constants`, group: a joint's finger (the blocks of M^-1).
     False when M is not numerically positive definite."""

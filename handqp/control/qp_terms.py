@@ -9,9 +9,9 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from handqp.constraints.constraint import active_rows
 from handqp.control.inner_map import Status, TorqueResult
 from handqp.errors import InvalidInput
-from handqp.solvers.build_qp import active_rows
 from handqp.solvers.qp_problem import QPProblem
 from handqp.solvers.qp_step import (
     NOT_POSITIVE_DEFINITE,

@@ -17,8 +17,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from handqp.compiled import kernel
-from handqp.constraints.constraint import Constraint, LinearConstraint
+from handqp.constraints.constraint import Constraint, LinearConstraint, active_rows
+from handqp.constraints.slack import add_slack
 from handqp.errors import InvalidInput
 from handqp.solvers.qp_problem import QPProblem
 from handqp.tasks.task import Task
@@ -27,30 +27,7 @@ if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.tasks.contact_map import ContactMap
 
-__all__ = ["QPWorkspace", "active_rows", "add_slack", "build_qp"]
-
-
-@kernel
-def add_slack(
-    row: int,
-    slack_index: np.ndarray,
-    column: int,
-    n_slack: int,
-    weight: float,
-    P: np.ndarray,
-    G: np.ndarray,
-    lb: np.ndarray,
-    ub: np.ndarray,
-) -> None:
-    """The slack block of soft rows G[row:row + r] (r = len(slack_index)): row j reads
-    G_j u - s_{slack_index[j]} <= h_j, with the slacks s in x[column:column + n_slack],
-    penalised by weight ||s||^2 (P_ss = 2 weight I) and bounded by 0 <= s."""
-    for j in range(slack_index.shape[0]):
-        G[row + j, column + slack_index[j]] = -1.0
-    for a in range(column, column + n_slack):
-        P[a, a] = 2.0 * weight
-        lb[a] = 0.0
-        ub[a] = np.inf
+__all__ = ["QPWorkspace", "build_qp"]
 
 
 class QPWorkspace:
@@ -74,29 +51,6 @@ class QPWorkspace:
             )
             self._buffers[key] = buffers
         return buffers
-
-
-def active_rows(
-    constraints: Sequence[Constraint],
-    state: HandState,
-    command: object,
-    contacts: ContactMap | None,
-) -> list[tuple[int, Constraint, LinearConstraint]]:
-    """(index, constraint, its rows) of the active constraints, in order.
-
-    Raises:
-        InvalidInput: a constraint's G is not (r, nv).
-    """
-    nv = state.q.shape[0]
-    active = []
-    for index, constraint in enumerate(constraints):
-        if not constraint.is_active(command, contacts):
-            continue
-        lin = constraint.compute(state, command, contacts)
-        if lin.G.shape != (lin.n_rows, nv):
-            raise InvalidInput(f"{constraint!r}: G has shape {lin.G.shape}, expected (r, {nv})")
-        active.append((index, constraint, lin))
-    return active
 
 
 def build_qp(

@@ -13,7 +13,7 @@ classes call:
   the contact map D) and :func:`~handqp.constraints.friction_cone.add_friction_rows`
   (n_faces + 2 rows), one slack per contact;
 * :func:`~handqp.constraints.torque_limit.torque_bounds`;
-* the slack blocks by :func:`~handqp.solvers.build_qp.add_slack`.
+* the slack blocks by :func:`~handqp.constraints.slack.add_slack`.
 
 The variables are x = [u (nv); joint-limit slacks (m); friction slacks (k)], the rows
 2 nv joint-limit rows, then n_faces + 2 per contact, as :func:`~handqp.solvers.
@@ -30,9 +30,9 @@ import numpy as np
 from handqp.compiled import kernel
 from handqp.constraints.friction_cone import add_friction_rows
 from handqp.constraints.joint_limit import add_joint_limit_rows
+from handqp.constraints.slack import add_slack
 from handqp.constraints.torque_limit import torque_bounds
 from handqp.linalg import block_diagonal
-from handqp.solvers.build_qp import add_slack
 from handqp.solvers.goldfarb_idnani import solve_dense
 from handqp.solvers.separable import separable_size, solve_separable
 from handqp.tasks.contact_map import contact_block
@@ -192,7 +192,7 @@ def add_terms(
     methods) to a QP whose first n0 variables and r0 rows are written: the objective
     (H, c) on u, rows G_x u <= h_x (r_x, nv) at rows r0.., soft where ``slack_x`` >= 0
     (row j then uses the slack x[n0 + slack_x[j]], weight ``slack_weights[..]``, by
-    :func:`~handqp.solvers.build_qp.add_slack`), and the bounds lb_x <= u <= ub_x."""
+    :func:`~handqp.constraints.slack.add_slack`), and the bounds lb_x <= u <= ub_x."""
     for a in range(nv):
         qv[a] += c[a]
         for b in range(nv):

@@ -12,7 +12,7 @@ by composing the kernels its tasks and constraints call, in the order
 * rows: :func:`~handqp.constraints.contact_force_cone.force_cone_rows`,
   :func:`~handqp.constraints.dynamic_torque_limit.dynamic_torque_rows`,
   :func:`~handqp.constraints.joint_acceleration_limit.joint_acceleration_rows`, the
-  slack blocks by :func:`~handqp.solvers.build_qp.add_slack`, then
+  slack blocks by :func:`~handqp.constraints.slack.add_slack`, then
   :func:`~handqp.constraints.table_support.table_bounds`;
 * equalities: :func:`~handqp.constraints.cube_dynamics.cube_dynamics_rows`, then
   :func:`~handqp.constraints.contact_kinematics.contact_kinematics_rows` (with
@@ -34,8 +34,8 @@ from handqp.constraints.contact_kinematics import contact_kinematics_rows, grasp
 from handqp.constraints.cube_dynamics import cube_dynamics_rows
 from handqp.constraints.dynamic_torque_limit import dynamic_torque_rows, write_joint_torque
 from handqp.constraints.joint_acceleration_limit import joint_acceleration_rows
+from handqp.constraints.slack import add_slack
 from handqp.constraints.table_support import table_bounds
-from handqp.solvers.build_qp import add_slack
 from handqp.solvers.equality_qp import eliminate
 from handqp.solvers.goldfarb_idnani import OPTIMAL, solve_dense
 from handqp.tasks.object_acceleration_task import add_object_acceleration_objective
