@@ -1,9 +1,9 @@
 """Ready-made hands: the TriFingerPro and TriFingerEdu from ``robot-properties-fingers``.
 
 The URDFs' effort and velocity limits (1000) are placeholders; the real limits are set
-here. TriFingerPro: 0.397 N m (0.396 N m rated, with float margin as in the RRC
-simulator), 10 rad/s, joints [-0.33, 0, -2.7] .. [1.0, 1.57, 0] per finger, default
-pose [0, 0.9, -1.7] per finger.
+here. TriFingerPro: 0.396 N m (the platform's clip,
+:data:`handqp.rrc.world.TORQUE_CLIP`), 10 rad/s, joints [-0.33, 0, -2.7] .. [1.0, 1.57,
+0] per finger, default pose [0, 0.9, -1.7] per finger.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ import numpy as np
 from robot_properties_fingers import get_urdf_base_path
 
 from handqp.hand_model import HandModel
+from handqp.rrc.world import TORQUE_CLIP
 
 __all__ = [
     "TRIFINGERPRO_DEFAULT_POSE",
-    "OFFICIAL_TORQUE_LIMIT",
     "TRIFINGERPRO_TORQUE_LIMIT",
     "trifingeredu",
     "trifingerpro",
@@ -25,9 +25,8 @@ __all__ = [
 ]
 
 TRIFINGER_TIPS = ("finger_tip_link_0", "finger_tip_link_120", "finger_tip_link_240")
-TRIFINGERPRO_TORQUE_LIMIT = 0.397  # [N m]
-OFFICIAL_TORQUE_LIMIT = 0.396
-"""The official RRC simulator's torque clip (``SimFinger.max_motor_torque``) [N m]."""
+TRIFINGERPRO_TORQUE_LIMIT = TORQUE_CLIP
+"""The TriFingerPro's joint torque limit: the platform's clip [N m]."""
 TRIFINGERPRO_VELOCITY_LIMIT = 10.0  # [rad/s]
 TRIFINGERPRO_DEFAULT_POSE = np.tile([0.0, 0.9, -1.7], 3)
 TRIFINGEREDU_TORQUE_LIMIT = 0.36  # [N m], trifinger_simulation's value for the Edu motors

@@ -27,9 +27,9 @@ def test_pseudo_inverse_matches_explicit_formula(pro: handqp.HandModel) -> None:
         expected = state.h + J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(9)) @ forces.ravel()
         result = inner.torque(state, CartesianCommand(forces=forces))
         np.testing.assert_allclose(
-            result.tau, np.clip(expected, -0.397, 0.397), rtol=1e-9, atol=1e-12
+            result.tau, np.clip(expected, -0.396, 0.396), rtol=1e-9, atol=1e-12
         )
-        assert result.clipped == bool(np.any(np.abs(expected) > 0.397))
+        assert result.clipped == bool(np.any(np.abs(expected) > 0.396))
 
 
 def test_pseudo_inverse_is_the_seed_formula_bit_for_bit(pro: handqp.HandModel) -> None:

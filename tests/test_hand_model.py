@@ -26,7 +26,7 @@ def test_missing_urdf_is_a_clear_error(tmp_path) -> None:
 
 def test_trifingerpro_real_limits(pro: handqp.HandModel) -> None:
     assert pro.nv == 9 and pro.n_fingers == 3
-    np.testing.assert_array_equal(pro.tau_max, np.full(9, 0.397))
+    np.testing.assert_array_equal(pro.tau_max, np.full(9, 0.396))
     np.testing.assert_array_equal(pro.v_max, np.full(9, 10.0))
     np.testing.assert_array_equal(pro.q_min, np.tile([-0.33, 0.0, -2.7], 3))
     np.testing.assert_array_equal(pro.q_max, np.tile([1.0, 1.57, 0.0], 3))

@@ -22,7 +22,6 @@ from handqp.errors import (
 )
 from handqp.rrc.trajectory import (
     ARENA_RADIUS,
-    CUBE_SIZE,
     EPISODE_LENGTH,
     FIRST_GOAL_DURATION,
     GOAL_DURATION,
@@ -33,6 +32,7 @@ from handqp.rrc.trajectory import (
     sample_goal,
     sample_trajectory,
 )
+from handqp.rrc.world import CUBE_SIZE
 
 RRC_STARTS = [0, 30_000, 40_000, 50_000, 60_000, 70_000, 80_000, 90_000, 100_000, 110_000]
 

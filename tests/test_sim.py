@@ -10,7 +10,8 @@ import handqp
 from handqp.bench.configs import CONFIGS, VARIANTS, variant_trajectory
 from handqp.control.controller import make_controller
 from handqp.errors import InvalidInput, TimestepMismatch
-from handqp.sim.actuation import RRC_JOINT_DAMPING, apply_torque, damped_command
+from handqp.rrc.world import JOINT_DAMPING
+from handqp.sim.actuation import apply_torque, damped_command
 from handqp.sim.scene import SceneConfig
 from handqp.sim.simulator import Simulator
 from handqp.sim.tip_contacts import FIRST_CONTACT_ROW, HAS_ADHESION
@@ -25,7 +26,7 @@ def test_same_joint_order(sim: Simulator, pro: handqp.HandModel) -> None:
     names = [sim.model.joint(j).name for j in range(pro.nv)]
     assert names == pro.joint_names
     assert [sim.model.actuator(a).trnid[0] for a in range(pro.nv)] == list(range(pro.nv))
-    # the official simulator's clip (SimFinger.max_motor_torque) caps the hand's 0.397
+    # the official simulator's clip (SimFinger.max_motor_torque) equals the hand limit
     np.testing.assert_allclose(sim.model.actuator_ctrlrange[:, 1], np.minimum(pro.tau_max, 0.396))
 
 
@@ -91,7 +92,7 @@ def test_damping_is_applied_after_clipping(sim: Simulator) -> None:
     sim.step(np.full(9, 0.1))
     # ctrl held the last physics step's command: clip(0.1 - kd * dq), dq before the step
     assert np.all(sim.data.ctrl[:9] < 0.1)
-    np.testing.assert_allclose(RRC_JOINT_DAMPING[:3], [0.08, 0.08, 0.04])
+    np.testing.assert_allclose(JOINT_DAMPING[:3], [0.08, 0.08, 0.04])
 
 
 def test_tip_force_points_away_from_the_surface(sim: Simulator, pro: handqp.HandModel) -> None:

@@ -12,8 +12,8 @@ from handqp.control.slip import SlipGuard, SlipSettings
 from handqp.errors import InvalidInput
 from handqp.hands import trifingerpro
 from handqp.rrc.trajectory import Trajectory
+from handqp.rrc.world import JOINT_DAMPING
 from handqp.sim import Simulator
-from handqp.sim.simulator import RRC_JOINT_DAMPING
 
 NORMALS = np.array([[1.0, 0.0, 0.0], [-0.5, np.sqrt(3) / 2, 0.0], [-0.5, -np.sqrt(3) / 2, 0.0]])
 TIPS = 0.04 * -NORMALS + np.array([0.0, 0.0, 0.05])
@@ -108,7 +108,7 @@ def scripted_slip(slip: SlipSettings | None, push: float = 1.0, after: int = 800
         hand,
         inner="wholehand",
         grasp="triangle",
-        joint_damping=RRC_JOINT_DAMPING,
+        joint_damping=JOINT_DAMPING,
         estimator=CubeEstimator(pose_delay_steps=0),
         slip=slip,
     )

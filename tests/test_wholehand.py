@@ -18,7 +18,8 @@ from handqp.control.qp_inner_map import QPInnerMap
 from handqp.control.wholehand_inner_map import WholeHandInnerMap, tip_bias_accelerations
 from handqp.hands import trifingerpro
 from handqp.rrc.trajectory import Trajectory
-from handqp.sim import RRC_JOINT_DAMPING, Simulator
+from handqp.rrc.world import JOINT_DAMPING
+from handqp.sim import Simulator
 from handqp.solvers.backend import QPBackend, RawSolution
 from handqp.solvers.equality_qp import EqualityQP, eliminate_equalities
 from handqp.solvers.qp_problem import QPProblem
@@ -376,7 +377,7 @@ def test_wholehand_controller_carries_the_cube(pro):
         hand,
         inner="wholehand",
         grasp="triangle",
-        joint_damping=RRC_JOINT_DAMPING,
+        joint_damping=JOINT_DAMPING,
         estimator=CubeEstimator(pose_delay_steps=0),
     )
     goal = np.array([0.0, 0.06, 0.07])

@@ -11,7 +11,7 @@ from test_wholehand import centred_grasp, in_limits
 from handqp.control.inner_map import Status
 from handqp.control.wholehand_inner_map import WholeHandInnerMap
 from handqp.linalg import null_space
-from handqp.sim import RRC_JOINT_DAMPING
+from handqp.rrc.world import JOINT_DAMPING
 from handqp.solvers.equality_qp import build_equality_qp, eliminate
 from handqp.solvers.goldfarb_idnani import GoldfarbIdnaniBackend
 
@@ -68,9 +68,9 @@ def test_compiled_qp_is_the_term_classes_qp(pro, which):
 def test_compiled_step_plans_as_a_backend_does(pro):
     """The fused Goldfarb-Idnani step and daqp on the same reduced QP give the same
     torque and plan."""
-    compiled = WholeHandInnerMap(pro, joint_damping=RRC_JOINT_DAMPING)
+    compiled = WholeHandInnerMap(pro, joint_damping=JOINT_DAMPING)
     assert isinstance(compiled.backend, GoldfarbIdnaniBackend)
-    daqp = WholeHandInnerMap(pro, "daqp", joint_damping=RRC_JOINT_DAMPING)
+    daqp = WholeHandInnerMap(pro, "daqp", joint_damping=JOINT_DAMPING)
     for state, command in moving_grasps(pro, 30, seed=1):
         a, b = compiled.torque(state, command), daqp.torque(state, command)
         assert a.status == b.status, (a.detail, b.detail)

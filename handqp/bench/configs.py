@@ -18,13 +18,12 @@ from handqp.control.pid import PIDGains
 from handqp.control.state_machine import StateMachineConfig
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
-from handqp.hands import OFFICIAL_TORQUE_LIMIT, trifingerpro
+from handqp.hands import trifingerpro
+from handqp.rrc import world
 from handqp.rrc.trajectory import GOAL_RADIUS, Trajectory, sample_trajectory
-from handqp.sim.simulator import RRC_JOINT_DAMPING
 
 __all__ = [
     "CONFIGS",
-    "OFFICIAL_TORQUE_LIMIT",
     "DEFAULT_CONFIGS",
     "COMPARISON_CONFIGS",
     "VARIANTS",
@@ -70,7 +69,7 @@ CONFIGS: dict[str, ControllerConfig] = {
             "wholehand",
             "triangle",
             "none",
-            {"joint_damping": RRC_JOINT_DAMPING},
+            {"joint_damping": world.JOINT_DAMPING},
         ),
         # ablations of the QP: the Cartesian metric ||J_i u - F_i||^2 with a 4-face
         # pyramid and equal slack weights, the Cartesian metric with the default pyramid
@@ -150,20 +149,24 @@ class Variant:
 
     name: str
     torque_scale: float = 1.0
-    cube_mass: float = 0.094
-    cube_friction: float = 1.0
+    cube_mass: float = world.CUBE_MASS
+    cube_friction: float = world.CUBE_FRICTION
     perimeter: bool = False
     camera: bool = True
 
     def hand(self) -> HandModel:
         """The TriFingerPro with this variant's torque limit."""
         # the official clip: the controller never plans with more than is applied
-        return trifingerpro(tau_max=OFFICIAL_TORQUE_LIMIT * self.torque_scale)
+        return trifingerpro(tau_max=world.TORQUE_CLIP * self.torque_scale)
 
     @property
     def official_scene(self) -> bool:
         """True if the scene is the official one (the pybullet engine runs only these)."""
-        return self.cube_mass == 0.094 and self.cube_friction == 1.0 and self.camera
+        return (
+            self.cube_mass == world.CUBE_MASS
+            and self.cube_friction == world.CUBE_FRICTION
+            and self.camera
+        )
 
 
 VARIANTS: dict[str, Variant] = {

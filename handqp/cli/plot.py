@@ -53,8 +53,8 @@ def add_parser(sub: argparse._SubParsersAction[arguments.Parser], common: argume
 
 def command(args: argparse.Namespace) -> int:
     """Write the figure of the log; returns the exit status."""
-    from handqp.hands import TRIFINGERPRO_TORQUE_LIMIT
     from handqp.plots import write_episode_plot
+    from handqp.rrc.world import TORQUE_CLIP
     from handqp.sim.episode import EpisodeLog
 
     bounds = force_bounds(args.force_bounds)
@@ -66,7 +66,7 @@ def command(args: argparse.Namespace) -> int:
     if len(log) == 0:
         raise InvalidInput(f"log: {args.log!r} holds no step; nothing to plot")
     written = write_episode_plot(
-        log_file, out, tau_max=TRIFINGERPRO_TORQUE_LIMIT, force_bounds=bounds, log=log
+        log_file, out, tau_max=TORQUE_CLIP, force_bounds=bounds, log=log
     )
     print(f"plot written to {written}")
     return 0

@@ -10,6 +10,7 @@ from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint, LinearConstraint
 from handqp.constraints.friction_cone import FrictionCone, pyramid_row
 from handqp.constraints.slack import add_slack
+from handqp.rrc.world import TIP_CUBE_FRICTION
 from handqp.wholehand_variables import CONTACT_SLACK, FORCES
 
 if TYPE_CHECKING:
@@ -80,7 +81,7 @@ class ContactForceCone(Constraint):
 
     def __init__(
         self,
-        friction: float = 0.5,
+        friction: float = TIP_CUBE_FRICTION,
         n_faces: int = 4,
         f_min: float = 0.3,
         f_max: float = 5.0,

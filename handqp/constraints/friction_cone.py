@@ -10,6 +10,7 @@ import numpy as np
 from handqp.compiled import kernel
 from handqp.constraints.constraint import Constraint, LinearConstraint
 from handqp.errors import InvalidInput
+from handqp.rrc.world import TIP_CUBE_FRICTION
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
@@ -170,7 +171,7 @@ class FrictionCone(Constraint):
 
     def __init__(
         self,
-        friction: float = 1.0,
+        friction: float = TIP_CUBE_FRICTION,
         n_faces: int = 4,
         f_min: float = 0.3,
         f_max: float = 5.0,

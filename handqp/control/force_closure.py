@@ -26,6 +26,7 @@ import numpy as np
 
 from handqp.compiled import kernel
 from handqp.errors import InvalidInput
+from handqp.rrc.world import TIP_CUBE_FRICTION
 
 __all__ = ["ForceClosure", "closes_grasp", "friction_usage", "largest_force_error"]
 
@@ -87,7 +88,7 @@ class ForceClosure:
             plan of the step before.
     """
 
-    def __init__(self, friction: float = 0.5, f_min: float = 0.3) -> None:
+    def __init__(self, friction: float = TIP_CUBE_FRICTION, f_min: float = 0.3) -> None:
         if not (math.isfinite(friction) and friction > 0 and math.isfinite(f_min) and f_min >= 0):
             raise InvalidInput(
                 f"ForceClosure needs friction > 0 and f_min >= 0 [N], got {friction}, {f_min}"

@@ -31,9 +31,9 @@ import numpy as np
 from handqp.checks import all_finite
 from handqp.compiled import kernel
 from handqp.errors import InvalidInput
+from handqp.rrc.world import CUBE_HALF_SIZE
 
 __all__ = [
-    "CUBE_HALF_SIZE",
     "FINGERTIP_RADIUS",
     "Grasp",
     "GraspTargets",
@@ -44,9 +44,6 @@ __all__ = [
     "cube_yaw",
     "rotation_from_quaternion",
 ]
-
-CUBE_HALF_SIZE: float = 0.0325
-"""Half the cube edge [m] (the RRC 2021 cube is 65 mm)."""
 
 FINGERTIP_RADIUS: float = 0.01
 """Radius of the TriFingerPro fingertip sphere [m]."""

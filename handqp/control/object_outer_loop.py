@@ -47,6 +47,7 @@ from handqp.control.outer_loop import OuterLoop
 from handqp.control.slip import DEFAULT_SLIP, SlipGuard, SlipSettings
 from handqp.errors import InvalidInput
 from handqp.linalg import norm as _norm
+from handqp.rrc.world import CUBE_HALF_SIZE
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
@@ -87,7 +88,7 @@ class ObjectGains:
     max_angular_acceleration: float = 50.0
     squeeze: float = 1.0
     clearance: float = 0.01
-    rest_height: float = 0.0325
+    rest_height: float = CUBE_HALF_SIZE
 
     def __post_init__(self) -> None:
         for item in fields(self):

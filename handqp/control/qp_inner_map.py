@@ -46,6 +46,7 @@ from handqp.control.qp_terms import StepTerms, fallback, solve_problem, step_res
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
+from handqp.rrc import world
 from handqp.solvers.backend import QPBackend
 from handqp.solvers.build_qp import QPWorkspace, build_qp
 from handqp.solvers.default_qp import DefaultQP
@@ -136,9 +137,9 @@ class QPInnerMap:
         posture_weight: float = 0.0,
         posture_reference: Sequence[float] | np.ndarray | None = None,
         wrench_weight: float = 0.0,
-        object_mass: float = 0.094,
+        object_mass: float = world.CUBE_MASS,
         contact_force_weight: float = 0.0,
-        friction: float = 1.0,
+        friction: float = world.TIP_CUBE_FRICTION,
         n_faces: int = 8,
         f_min: float = 0.3,
         f_max: float = 5.0,

@@ -31,6 +31,7 @@ import numpy as np
 from handqp.checks import check_nonnegative
 from handqp.control.force_closure import friction_usage
 from handqp.errors import InvalidInput
+from handqp.rrc.world import TIP_CUBE_FRICTION
 
 __all__ = ["DEFAULT_SLIP", "SlipGuard", "SlipSettings"]
 
@@ -57,7 +58,7 @@ class SlipSettings:
     regrasp_drift: float = 0.03
     usage: float = 0.98
     usage_steps: int = 20
-    friction: float = 0.5
+    friction: float = TIP_CUBE_FRICTION
     f_min: float = 0.15
     squeeze_factor: float = 2.0
     slowdown: float = 0.5

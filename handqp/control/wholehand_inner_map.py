@@ -71,6 +71,7 @@ from handqp.control.wholehand_inputs import (
 from handqp.errors import HandQPError, InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
+from handqp.rrc import world
 from handqp.solvers.backend import QPBackend
 from handqp.solvers.equality_qp import EqualityQP, ReducedQP, eliminate_equalities
 from handqp.solvers.goldfarb_idnani import STATUS, GoldfarbIdnaniBackend
@@ -92,10 +93,7 @@ from handqp.tasks.squeeze_task import SqueezeTask
 from handqp.tasks.task import check_weight
 from handqp.wholehand_variables import WholeHandStep, WholeHandVariables
 
-__all__ = ["OFFICIAL_CUBE_INERTIA_KG_M2", "WholeHandInnerMap", "tip_bias_accelerations"]
-
-OFFICIAL_CUBE_INERTIA_KG_M2 = 7.8976e-5
-"""The RRC cube's moment of inertia about each axis in the official simulator [kg m^2]."""
+__all__ = ["WholeHandInnerMap", "tip_bias_accelerations"]
 
 
 class WholeHandInnerMap:
@@ -148,10 +146,10 @@ class WholeHandInnerMap:
         hand: HandModel,
         solver: str | QPBackend = "goldfarb-idnani",
         *,
-        cube_mass: float = 0.094,
-        cube_inertia: float | np.ndarray = OFFICIAL_CUBE_INERTIA_KG_M2,
-        cube_half_size: float = 0.0325,
-        friction: float = 0.5,
+        cube_mass: float = world.CUBE_MASS,
+        cube_inertia: float | np.ndarray = world.CUBE_INERTIA,
+        cube_half_size: float = world.CUBE_HALF_SIZE,
+        friction: float = world.TIP_CUBE_FRICTION,
         friction_margin: float = 0.8,
         n_faces: int = 8,
         f_min: float = 0.3,

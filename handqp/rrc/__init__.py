@@ -18,7 +18,6 @@ rewards (:func:`cumulative_reward`).
 
 from handqp.rrc.goal_space import (
     ARENA_RADIUS,
-    CUBE_SIZE,
     GOAL_RADIUS,
     GOAL_TOLERANCE,
     GOAL_Z_MAX,
@@ -36,7 +35,6 @@ from handqp.rrc.trajectory import (
 
 __all__ = [
     "ARENA_RADIUS",
-    "CUBE_SIZE",
     "EPISODE_LENGTH",
     "FIRST_GOAL_DURATION",
     "GOAL_DURATION",

@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 
 from handqp.errors import GoalOutOfRange, InvalidInput
+from handqp.rrc.world import CUBE_HALF_SIZE, CUBE_SIZE
 
 __all__ = [
     "ARENA_RADIUS",
-    "CUBE_SIZE",
     "GOAL_RADIUS",
     "GOAL_TOLERANCE",
     "GOAL_Z_MAX",
@@ -29,13 +29,10 @@ __all__ = [
 ARENA_RADIUS: float = 0.195
 """Radius of the arena floor [m]."""
 
-CUBE_SIZE: float = 0.065
-"""Edge length of the cube [m]."""
-
 GOAL_RADIUS: float = ARENA_RADIUS - CUBE_SIZE * math.sqrt(3) / 2
 """Radius of the disc the goal's x, y must lie in [m] (about 0.1387)."""
 
-GOAL_Z_MIN: float = CUBE_SIZE / 2
+GOAL_Z_MIN: float = CUBE_HALF_SIZE
 """Lowest goal height [m]: the cube resting on the floor."""
 
 GOAL_Z_MAX: float = 0.1

@@ -35,7 +35,6 @@ from handqp.errors import (
     NonIncreasingTime,
 )
 from handqp.rrc.goal_space import ARENA_RADIUS as ARENA_RADIUS
-from handqp.rrc.goal_space import CUBE_SIZE as CUBE_SIZE
 from handqp.rrc.goal_space import GOAL_RADIUS as GOAL_RADIUS
 from handqp.rrc.goal_space import GOAL_TOLERANCE as GOAL_TOLERANCE
 from handqp.rrc.goal_space import GOAL_Z_MAX as GOAL_Z_MAX

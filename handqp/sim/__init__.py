@@ -18,12 +18,11 @@ from handqp.sim.engine import ENGINES, make_simulator
 from handqp.sim.episode import EpisodeLog, EpisodeResult, EpisodeSummary, run_episode
 from handqp.sim.perturbation import Perturbation
 from handqp.sim.scene import SceneConfig, build_scene
-from handqp.sim.simulator import RRC_JOINT_DAMPING, Simulator
+from handqp.sim.simulator import Simulator
 
 __all__ = [
     "ENGINES",
     "OFFICIAL_CAMERA",
-    "RRC_JOINT_DAMPING",
     "CameraProtocol",
     "CubeTracker",
     "EpisodeLog",

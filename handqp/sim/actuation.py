@@ -13,9 +13,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["RRC_JOINT_DAMPING", "apply_torque", "damped_command"]
+__all__ = ["apply_torque", "damped_command"]
 
-RRC_JOINT_DAMPING = np.tile([0.08, 0.08, 0.04], 3)  # [N m s/rad], TriFingerPro
 
 
 @njit(cache=True)

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from handqp.errors import InvalidInput
+from handqp.rrc.world import CUBE_MASS
 
 __all__ = [
     "FRICTION_SPREAD",
@@ -86,7 +87,10 @@ class Perturbation:
     cube_delay_s: float = 0.025
     cube_position_std_m: float = 0.001
     cube_orientation_std_rad: float = 0.02
-    cube_mass_range_kg: tuple[float, float] | None = (0.094 * 0.85, 0.094 * 1.15)  # MASS_SPREAD
+    cube_mass_range_kg: tuple[float, float] | None = (
+        CUBE_MASS * MASS_SPREAD[0],
+        CUBE_MASS * MASS_SPREAD[1],
+    )
     cube_friction_range: tuple[float, float] | None = (0.7, 1.0)  # FRICTION_SPREAD * 1.0
     torque_noise_std_Nm: float = 0.005
     actuator_delay_steps: int = 1

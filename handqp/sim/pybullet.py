@@ -33,6 +33,7 @@ import numpy as np
 from handqp.errors import EngineNotAvailable, InvalidInput
 from handqp.hand_model import HandModel
 from handqp.observation import Observation
+from handqp.rrc.world import CUBE_HALF_SIZE
 from handqp.sim.camera import OFFICIAL_CAMERA
 from handqp.sim.episode_start import Vector, cube_start_position
 
@@ -117,7 +118,7 @@ class PyBulletSimulator:
         ``cube_position`` [m] (default: the task's (0, 0, 0.0325)) turned by
         ``cube_yaw`` [rad]; returns the observation of time index 0."""
         q = self.hand.q_default if q is None else self.hand.check_vector(q, "q")
-        position = cube_start_position(cube_position, [0.0, 0.0, 0.0325])
+        position = cube_start_position(cube_position, [0.0, 0.0, CUBE_HALF_SIZE])
         orientation = np.array([0.0, 0.0, math.sin(cube_yaw / 2), math.cos(cube_yaw / 2)])
         self._close()
         platform = self._platform_module.TriFingerPlatform(

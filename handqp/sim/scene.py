@@ -38,21 +38,15 @@ import numpy as np
 
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
-from handqp.hands import OFFICIAL_TORQUE_LIMIT
+from handqp.rrc import world
 
-__all__ = ["OFFICIAL_CUBE_INERTIA", "SceneConfig", "build_scene", "package_root"]
+__all__ = ["SceneConfig", "build_scene", "package_root"]
 
 _PACKAGE_PREFIX = "package://"
 # contype/conaffinity bits: cube-world, hand-cube, tip-world contacts
 _CUBE_WORLD_BIT, _HAND_CUBE_BIT, _TIP_WORLD_BIT = 1, 2, 4
 # geom priorities: the higher one's friction acts in a contact
 _CUBE_PRIORITY, _HAND_PRIORITY, _WORLD_PRIORITY = 0, 1, 2
-
-OFFICIAL_CUBE_INERTIA = 7.8976e-5
-"""Cube moment of inertia about each axis in the official simulator [kg m^2]
-(``pybullet.getDynamicsInfo`` of ``ColoredCubeV2``: Bullet computes it from the
-collision mesh; the URDF's m a^2 / 6 is 6.62e-5)."""
-
 
 @dataclass(frozen=True)
 class SceneConfig:
@@ -98,14 +92,14 @@ class SceneConfig:
     """
 
     timestep: float = 0.001
-    cube_size: float = 0.065
-    cube_mass: float = 0.094
-    cube_friction: float = 1.0
-    tip_friction: float = 0.5
-    link_friction: float = 0.5
-    table_friction: float = 1.0
-    boundary_friction: float = 0.5
-    cube_inertia: float | None = OFFICIAL_CUBE_INERTIA
+    cube_size: float = world.CUBE_SIZE
+    cube_mass: float = world.CUBE_MASS
+    cube_friction: float = world.CUBE_FRICTION
+    tip_friction: float = world.TIP_FRICTION
+    link_friction: float = world.LINK_FRICTION
+    table_friction: float = world.TABLE_FRICTION
+    boundary_friction: float = world.BOUNDARY_FRICTION
+    cube_inertia: float | None = world.CUBE_INERTIA
     tip_collision: str = "sphere"
     arena_radius: float = 0.195
     boundary_height: float = 0.175
@@ -115,7 +109,7 @@ class SceneConfig:
     impratio: float = 1.0
     noslip_iterations: int = 5
     joint_limit_timeconst: float = 0.02
-    motor_torque_limit: float | None = OFFICIAL_TORQUE_LIMIT
+    motor_torque_limit: float | None = world.TORQUE_CLIP
 
     def __post_init__(self) -> None:
         if self.tip_collision not in ("sphere", "mesh"):

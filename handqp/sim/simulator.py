@@ -30,7 +30,8 @@ import numpy as np
 from handqp.errors import InvalidInput, TimestepMismatch
 from handqp.hand_model import HandModel
 from handqp.observation import Observation
-from handqp.sim.actuation import RRC_JOINT_DAMPING, apply_torque, damped_command
+from handqp.rrc.world import JOINT_DAMPING
+from handqp.sim.actuation import apply_torque, damped_command
 from handqp.sim.camera import CameraProtocol, CubeTracker
 from handqp.sim.episode_start import Vector, cube_start_position
 from handqp.sim.perturbation import Perturbation
@@ -39,7 +40,7 @@ from handqp.sim.scene import SceneConfig, build_scene
 from handqp.sim.tip_contacts import TipContacts
 from handqp.tip_sensor import sensor_reading
 
-__all__ = ["RRC_JOINT_DAMPING", "TIP_SENSORS", "Simulator"]
+__all__ = ["TIP_SENSORS", "Simulator"]
 
 TIP_SENSORS = ("vector", "scalar", "none")
 """Valid ``tip_sensor`` settings of :class:`Simulator`."""
@@ -87,7 +88,7 @@ class Simulator:
         self.data = mujoco.MjData(self.model)
         nv = hand.nv
         if joint_damping is None:
-            joint_damping = RRC_JOINT_DAMPING if nv == 9 else np.zeros(nv)
+            joint_damping = JOINT_DAMPING if nv == 9 else np.zeros(nv)
         self.joint_damping = hand.check_vector(joint_damping, "joint_damping")
         ratio = control_dt / self.config.timestep
         if not np.isfinite(ratio) or ratio < 1 or abs(ratio - round(ratio)) > 1e-9:

@@ -8,6 +8,7 @@ import numpy as np
 
 from handqp.compiled import kernel
 from handqp.errors import InvalidInput
+from handqp.rrc.world import CUBE_MASS
 from handqp.tasks.task import Task, check_weight
 
 if TYPE_CHECKING:
@@ -69,7 +70,7 @@ class ObjectWrenchTask(Task):
     def __init__(
         self,
         weight: float = 1.0,
-        object_mass: float = 0.094,
+        object_mass: float = CUBE_MASS,
         gravity: np.ndarray | None = None,
     ) -> None:
         super().__init__(weight)
