@@ -109,28 +109,83 @@ def test_sigkill_leaves_no_worker_and_the_resume_equals_an_uninterrupted_run(tmp
     assert temporary_files(out) == []
 
 
-def test_sigint_exits_within_5_s_keeps_finished_episodes_and_no_temporary_files(tmp_path):
+def start_logged_bench(out: Path, *options: str) -> tuple[subprocess.Popen, Path]:
+    """``handqp bench`` with ``options`` (two workers), its stdout and stderr written to
+    files beside ``out`` (a pipe nobody reads could stall it); returns it and the
+    stderr file."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    err = out.parent / "stderr.txt"
+    with open(out.parent / "stdout.txt", "w") as stdout, open(err, "w") as stderr:
+        bench = subprocess.Popen(
+            [sys.executable, "-m", "handqp", "bench", *options, "--workers", "2", "--no-plots"]
+            + ["--out", str(out)],
+            stdout=stdout,
+            stderr=stderr,
+        )
+    return bench, err
+
+
+def interrupt(bench: subprocess.Popen) -> tuple[float, list[int]]:
+    """Send SIGINT; the time from the signal to the bench's exit [s], and the
+    processes it had started that are still alive then."""
+    started = children(bench.pid)
+    signal_time = time.monotonic()
+    bench.send_signal(signal.SIGINT)
+    bench.wait(60)
+    elapsed = time.monotonic() - signal_time
+    return elapsed, [p for p in started if alive(p)]
+
+
+def test_sigint_ends_120_000_step_episodes_within_2_s(tmp_path):
+    """Ctrl-C while the workers run long episodes: exit 130 within 2 s of the signal,
+    the running episodes discarded, no temporary file.
+
+    The clock starts at the signal, once the bench has said on stderr that it runs the
+    episodes, and the signal lands during the workers' start or their episodes alike:
+    the bound holds for both, so when it lands does not matter."""
     out = tmp_path / "b"
-    # 16 episodes of 1 500 steps: the 500-step ones could all finish before the signal
-    # landed; the bench answers the signal when a running episode ends, so they stay short
-    bench = start_bench(out, "--episodes", "8", "--steps", "1500")
+    bench, err = start_logged_bench(
+        out, "--episodes", "2", "--steps", "120000", "--configs", CONFIGS
+    )
     try:
-        assert wait_for(lambda: episode_files(out), 300)
-        kept = {p: p.read_text() for p in episode_files(out)}
-        bench.send_signal(signal.SIGINT)
-        start = time.monotonic()
-        _, err = bench.communicate(timeout=10)
-        elapsed = time.monotonic() - start
+        assert wait_for(lambda: "running 4 episodes" in err.read_text(), 300), err.read_text()
+        time.sleep(1.0)  # most often inside the episodes; the bound does not depend on it
+        elapsed, left = interrupt(bench)
     finally:
         bench.kill()
         bench.wait()
-    assert elapsed < 5.0
-    assert bench.returncode == 130
-    assert "interrupted" in err and "rerun the same command to resume" in err
-    assert "Traceback" not in err
-    assert all(p.read_text() == text for p, text in kept.items())
+    text = err.read_text()
+    assert elapsed < 2.0, (elapsed, text)
+    assert bench.returncode == 130, text
+    assert "interrupted: 0 finished episodes are kept" in text
+    assert "rerun the same command to resume" in text and "Traceback" not in text, text
+    assert wait_for(lambda: not any(alive(p) for p in left), 2.0), left
+    assert episode_files(out) == [] and temporary_files(out) == []
+
+
+def test_sigint_keeps_the_finished_episodes(tmp_path):
+    """Ctrl-C once an episode file is stored: exit 130 within 2 s, every file stored
+    before the signal unchanged and readable, the running episodes discarded."""
+    out = tmp_path / "b"
+    bench, err = start_logged_bench(out, "--episodes", "8", "--steps", "1500", "--configs", CONFIGS)
+    try:
+        assert wait_for(lambda: episode_files(out), 300), err.read_text()
+        kept = {p: p.read_text() for p in episode_files(out)}
+        elapsed, left = interrupt(bench)
+    finally:
+        bench.kill()
+        bench.wait()
+    text = err.read_text()
+    assert elapsed < 2.0, (elapsed, text)
+    assert bench.returncode == 130, text
+    assert "interrupted" in text and "Traceback" not in text, text
+    assert wait_for(lambda: not any(alive(p) for p in left), 2.0), left
+    assert all(p.read_text() == old for p, old in kept.items())
+    stored = episode_files(out)
+    assert set(kept) <= set(stored) and len(stored) < 16
+    for path in stored:  # whole files only: the running episodes left nothing
+        assert json.loads(path.read_text())["steps"] == 1500
     assert temporary_files(out) == []
-    assert len(episode_files(out)) < 16
 
 
 def test_a_second_bench_on_the_same_folder_is_refused(tmp_path, capsys):

@@ -10,7 +10,10 @@ ones abandoned at once: within about a second, whatever the episode length.
   processes started with ``spawn`` (``workers == 1``: in this process). Each worker
   ignores SIGINT (the parent decides), asks Linux to kill it when its parent dies
   (``prctl(PR_SET_PDEATHSIG, SIGKILL)``) and also watches its parent's process id,
-  so that no worker outlives a killed benchmark.
+  so that no worker outlives a killed benchmark. The parent records every process the
+  pool spawns (SIGINT is held back while a job is submitted, so a process is never
+  half-started), and on an error or Ctrl-C kills them all, also the ones still
+  starting, so that the interpreter's exit never waits for a worker.
 - ``"ray"``: Ray tasks (``pip install 'handqp[ray]'``) on a local Ray instance of
   ``workers`` CPUs started for the run and shut down after it, or on a running
   cluster given by ``address`` (e.g. ``"auto"`` or ``"ray://head:10001"``), which is
@@ -62,34 +65,53 @@ def _watch_parent(parent: int) -> None:
         time.sleep(_PARENT_POLL_S)
 
 
-def _worker_start(parent: int, pids: multiprocessing.SimpleQueue) -> None:
+def _worker_start(parent: int) -> None:
     """Initialiser of a pool worker: ignore SIGINT and die with the parent."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # spawned while the parent held SIGINT back (inherited mask): ignored from now on
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     if sys.platform.startswith("linux"):
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
     if os.getppid() != parent:  # the parent died before prctl took effect
         os._exit(1)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
-    pids.put(os.getpid())
 
 
-def _in_process(jobs: Sequence[J], task: Callable[[J], R]) -> Generator[tuple[J, R], None, None]:
+def _in_process(
+    jobs: Sequence[J], task: Callable[[J], R], on_started: Callable[[], None] | None
+) -> Generator[tuple[J, R], None, None]:
+    if on_started is not None:
+        on_started()
     for job in jobs:
         yield job, task(job)
 
 
+class _SigintHeld:
+    """Hold SIGINT back (in the main thread) while the block runs; a Ctrl-C pressed
+    meanwhile is delivered when it ends."""
+
+    def __enter__(self) -> None:
+        self.held = threading.current_thread() is threading.main_thread()
+        if self.held:
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+
+    def __exit__(self, *exc: object) -> None:
+        if self.held:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def _process_pool(
-    jobs: Sequence[J], task: Callable[[J], R], workers: int
+    jobs: Sequence[J], task: Callable[[J], R], workers: int, on_started: Callable[[], None] | None
 ) -> Generator[tuple[J, R], None, None]:
     context = multiprocessing.get_context("spawn")
-    pids: multiprocessing.SimpleQueue = context.SimpleQueue()
     pool = ProcessPoolExecutor(
         max_workers=workers,
         mp_context=context,
         initializer=_worker_start,
-        initargs=(os.getpid(), pids),
+        initargs=(os.getpid(),),
     )
+    spawned: set[multiprocessing.process.BaseProcess] = set()
     queue = iter(jobs)
     running: dict[Future[R], J] = {}
     finished = False
@@ -97,11 +119,17 @@ def _process_pool(
     def submit() -> None:
         job = next(queue, None)
         if job is not None:
-            running[pool.submit(task, job)] = job
+            # the pool spawns its worker processes in submit (start method "spawn")
+            with _SigintHeld():
+                before = set(multiprocessing.active_children())
+                running[pool.submit(task, job)] = job
+                spawned.update(set(multiprocessing.active_children()) - before)
 
     try:
         for _ in range(workers):
             submit()
+        if on_started is not None:
+            on_started()
         while running:
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in done:
@@ -120,24 +148,27 @@ def _process_pool(
         if finished:
             pool.shutdown(wait=True)
         else:
-            _abandon(pool, pids)
+            _abandon(pool, spawned)
 
 
-def _abandon(pool: ProcessPoolExecutor, pids: multiprocessing.SimpleQueue) -> None:
-    """Cancel the queued jobs and kill the pool's workers (running jobs are abandoned)."""
-    pool.shutdown(wait=False, cancel_futures=True)
-    ours: set[int] = set()
-    while not pids.empty():
-        ours.add(pids.get())
-    workers = [p for p in multiprocessing.active_children() if p.pid in ours]
-    for process in workers:
-        process.kill()
-    for process in workers:
-        process.join(timeout=5.0)
+def _abandon(pool: ProcessPoolExecutor, workers: set[multiprocessing.process.BaseProcess]) -> None:
+    """Cancel the queued jobs and kill the pool's workers, the running and the starting
+    ones (their jobs are abandoned)."""
+    with _SigintHeld():
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in workers:
+            if process.is_alive():
+                process.kill()
+        for process in workers:
+            process.join(timeout=5.0)
 
 
 def _ray_tasks(
-    jobs: Sequence[J], task: Callable[[J], R], workers: int, address: str | None
+    jobs: Sequence[J],
+    task: Callable[[J], R],
+    workers: int,
+    address: str | None,
+    on_started: Callable[[], None] | None,
 ) -> Generator[tuple[J, R], None, None]:
     try:
         import ray
@@ -163,6 +194,8 @@ def _ray_tasks(
     try:
         for _ in range(window):
             submit()
+        if on_started is not None:
+            on_started()
         while running:
             ready, _ = ray.wait(list(running), num_returns=1)
             job = running.pop(ready[0])
@@ -196,6 +229,7 @@ def run_jobs(
     executor: str = "process",
     workers: int = 1,
     address: str | None = None,
+    on_started: Callable[[], None] | None = None,
 ) -> Generator[tuple[J, R], None, None]:
     """Run ``task(job)`` for every job; yield ``(job, result)`` as each one finishes.
 
@@ -206,6 +240,8 @@ def run_jobs(
         workers: worker processes, or the CPUs of a local Ray instance.
         address: the Ray cluster's address (``executor="ray"`` only; None: a local
             instance).
+        on_started: called once the first jobs are handed to the workers (at the
+            generator's first step), before any result is waited for.
 
     Raises:
         InvalidInput: an unknown executor, an address without Ray, Ray not installed.
@@ -217,9 +253,9 @@ def run_jobs(
     if address is not None and executor != "ray":
         raise InvalidInput("--address: a Ray cluster address needs --executor ray")
     if not jobs:
-        return _in_process(jobs, task)
+        return _in_process(jobs, task, on_started)
     if executor == "ray":
-        return _ray_tasks(jobs, task, workers, address)
+        return _ray_tasks(jobs, task, workers, address, on_started)
     if workers == 1:
-        return _in_process(jobs, task)
-    return _process_pool(jobs, task, min(workers, len(jobs)))
+        return _in_process(jobs, task, on_started)
+    return _process_pool(jobs, task, min(workers, len(jobs)), on_started)

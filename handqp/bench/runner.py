@@ -132,6 +132,7 @@ def run_benchmark(
     on_start: Callable[[int], None] | None = None,
     on_done: Callable[[dict[str, object]], None] | None = None,
     on_message: Callable[[str], None] | None = None,
+    on_running: Callable[[int], None] | None = None,
 ) -> list[dict[str, object]]:
     """Run (or resume) the benchmark and return every episode's metrics.
 
@@ -158,6 +159,9 @@ def run_benchmark(
         on_done: called with each episode's metrics as it is stored or read back.
         on_message: called with each notice (a damaged file set aside); default: a
             :class:`UserWarning`.
+        on_running: called with the number of episodes to run once the compiled code
+            is loaded and the first of them are handed to the workers (not called when
+            every episode is stored).
 
     Raises:
         InvalidInput: an argument out of range (before anything runs).
@@ -203,8 +207,16 @@ def run_benchmark(
         # the slower QP episodes first, so that the last episodes to finish (while the
         # other workers may already idle) are the shorter ones
         todo.sort(key=lambda job: CONFIGS[job.config].inner != "qp")
+        started = None if on_running is None else lambda: on_running(len(todo))
         with closing(
-            run_jobs(todo, _compute, executor=executor, workers=workers, address=address)
+            run_jobs(
+                todo,
+                _compute,
+                executor=executor,
+                workers=workers,
+                address=address,
+                on_started=started if todo else None,
+            )
         ) as finished:
             for job, metrics in finished:
                 log = metrics.pop("log", None)

@@ -147,6 +147,7 @@ def command(args: argparse.Namespace) -> int:
             on_start=start,
             on_done=done,
             on_message=note,
+            on_running=lambda n: note(f"running {n} episodes, {args.workers} at a time"),
             engine=args.engine,
         )
     except KeyboardInterrupt:

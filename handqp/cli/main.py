@@ -81,12 +81,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(argv: Sequence[str] | None) -> int:
-    top = parser()
     try:
-        args = top.parse_args(argv)
+        args = parser().parse_args(argv)
     except UsageError as err:
         print(_one_line(str(err)), file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:  # while the subcommands' modules load
+        print("handqp: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     args.argv = None if argv is None else list(argv)[1:]
     prog = f"handqp {args.command}"
     try:
