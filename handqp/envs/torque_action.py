@@ -1,0 +1,68 @@
+"""Torque action: the agent commands the 9 joint torques directly [N m].
+
+Values outside the torque limit are clipped to it, as the platform does (the
+simulator clips again, to the same limit); the torque is held over the ``step_size``
+control steps of an action.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from handqp.envs.action_check import checked_action
+from handqp.hand_model import HandModel
+from handqp.observation import Observation
+from handqp.rrc.trajectory import Trajectory
+
+__all__ = ["HeldTorque", "TorqueAction"]
+
+
+class HeldTorque:
+    """A controller that returns the same torque at every step until told another.
+
+    Attributes:
+        torque: the torque it returns, shape (nv,) [N m] (zero after :meth:`reset`).
+    """
+
+    def __init__(self, nv: int) -> None:
+        self.torque = np.zeros(nv)
+
+    def reset(self, trajectory: Trajectory) -> None:
+        """Start an episode with zero torque."""
+        self.torque = np.zeros_like(self.torque)
+
+    def step(self, observation: Observation) -> np.ndarray:
+        """The held torque [N m]."""
+        return self.torque
+
+
+class TorqueAction:
+    """The ``"torque"`` action space: joint torques in [-tau_max, tau_max] [N m].
+
+    Args:
+        hand: the hand (its torque limit bounds the space).
+    """
+
+    name = "torque"
+
+    def __init__(self, hand: HandModel) -> None:
+        self.hand = hand
+        limit = np.asarray(hand.tau_max, dtype=float)
+        bound = limit.astype(np.float32)
+        self.space = gym.spaces.Box(-bound, bound, dtype=np.float32)
+        self.controller = HeldTorque(hand.nv)
+
+    def new_controller(self) -> HeldTorque:
+        """A fresh controller for a new episode (also kept as :attr:`controller`)."""
+        self.controller = HeldTorque(self.hand.nv)
+        return self.controller
+
+    def set(self, action: object) -> None:
+        """Hold ``action`` [N m], clipped to the torque limit, for the next steps.
+
+        Raises:
+            InvalidInput: not 9 finite numbers.
+        """
+        tau = checked_action(action, self.hand.nv, self.name)
+        self.controller.torque = self.hand.clip_torque(tau)
