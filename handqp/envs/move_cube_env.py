@@ -200,9 +200,9 @@ class MoveCubeOnTrajectoryEnv(gym.Env):
 
     def _goal(self) -> np.ndarray:
         """The goal active at the next control step [m] (the last one at the end)."""
-        assert self.stepper is not None and self._trajectory is not None
-        k = min(self.stepper.k, self.stepper.steps - 1)
-        return self._trajectory.goal_at(k)
+        stepper = self.stepper
+        assert stepper is not None
+        return stepper.goals[min(stepper.k, stepper.steps - 1)]
 
     def _observation(self) -> dict[str, object]:
         assert self.stepper is not None and self._sim is not None

@@ -1,0 +1,174 @@
+"""Steps per second of handqp's Gymnasium environment and of the official one.
+
+Usage: python benchmarks/env_speed.py [--control-steps N] [--step-sizes 1 10]
+
+Both environments get the same random torque actions (uniform in +-0.396 N m, one
+seeded stream per worker), with the same ``step_size``, in one run of this script:
+
+- ``handqp``: ``handqp/MoveCubeOnTrajectory-v0`` with ``action_type="torque"`` in the
+  official world (``world="nominal"``: MuJoCo, the official camera protocol), made
+  with ``gymnasium.make``;
+- ``official``: ``trifinger_simulation``'s ``CubeTrajectoryEnv`` (PyBullet, ``gym``),
+  ``ActionType.TORQUE`` with a random trajectory (extra ``handqp[pybullet]``).
+
+"1 env" is one process stepping one environment; "2 envs" is two processes, each
+stepping its own, started together (the rate is the sum of theirs). A row
+``handqp AsyncVectorEnv`` steps two handqp environments through
+``gymnasium.vector.AsyncVectorEnv``. Each worker first resets and runs a few actions
+(not timed), then times ``N / step_size`` actions. The table is printed in Markdown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import platform
+import time
+import warnings
+from importlib import metadata
+
+import numpy as np
+
+TORQUE = 0.396
+"""Bound of the random torques [N m] (inside both environments' torque limits)."""
+
+WARM_UP_ACTIONS = 5
+
+
+def _handqp_env(step_size: int):  # noqa: ANN202 (a gymnasium.Env)
+    import gymnasium
+
+    import handqp.envs
+
+    env = gymnasium.make(handqp.envs.ENV_ID, action_type="torque", step_size=step_size)
+    env.reset(seed=0)
+    return env
+
+
+def _official_env(step_size: int):  # noqa: ANN202 (a gym.Env)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from trifinger_simulation.gym_wrapper.envs import cube_trajectory_env as cte
+
+    env = cte.CubeTrajectoryEnv(
+        cte.RandomInitializer(), cte.ActionType.TORQUE, step_size=step_size
+    )
+    env.reset()
+    return env
+
+
+def _worker(args: tuple[str, int, int, int, object]) -> tuple[int, float]:
+    """Build the environment, wait for the others, time the actions: (actions, seconds)."""
+    kind, step_size, actions, seed, barrier = args
+    env = _handqp_env(step_size) if kind == "handqp" else _official_env(step_size)
+    rng = np.random.default_rng(seed)
+    torques = rng.uniform(-TORQUE, TORQUE, (actions + WARM_UP_ACTIONS, 9))
+    for tau in torques[:WARM_UP_ACTIONS]:
+        env.step(tau)
+    if barrier is not None:
+        barrier.wait()  # type: ignore[attr-defined]
+    start = time.perf_counter()
+    for tau in torques[WARM_UP_ACTIONS:]:
+        env.step(tau)
+    return actions, time.perf_counter() - start
+
+
+def processes_rate(kind: str, n_envs: int, step_size: int, actions: int) -> float:
+    """Actions per second of ``n_envs`` processes, each stepping its own environment."""
+    ctx = mp.get_context("spawn")
+    with ctx.Manager() as manager:
+        barrier = manager.Barrier(n_envs) if n_envs > 1 else None
+        with ctx.Pool(n_envs) as pool:
+            results = pool.map(
+                _worker, [(kind, step_size, actions, seed, barrier) for seed in range(n_envs)]
+            )
+    return sum(n / seconds for n, seconds in results)
+
+
+def async_vector_rate(step_size: int, actions: int) -> float:
+    """Actions per second of two handqp environments in an ``AsyncVectorEnv`` (each of
+    its steps is one action of each)."""
+    import gymnasium
+
+    import handqp.envs
+
+    def factory():  # noqa: ANN202
+        return gymnasium.make(handqp.envs.ENV_ID, action_type="torque", step_size=step_size)
+
+    envs = gymnasium.vector.AsyncVectorEnv([factory, factory])
+    try:
+        envs.reset(seed=[0, 1])
+        rng = np.random.default_rng(0)
+        torques = rng.uniform(-TORQUE, TORQUE, (actions + WARM_UP_ACTIONS, 2, 9))
+        for tau in torques[:WARM_UP_ACTIONS]:
+            envs.step(tau)
+        start = time.perf_counter()
+        for tau in torques[WARM_UP_ACTIONS:]:
+            envs.step(tau)
+        return 2 * actions / (time.perf_counter() - start)
+    finally:
+        envs.close()
+
+
+def _version(name: str) -> str:
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def main(control_steps: int = 5000, step_sizes: tuple[int, ...] = (1, 10)) -> list[dict]:
+    rows: list[dict] = []
+    for step_size in step_sizes:
+        actions = max(1, control_steps // step_size)
+        rates: dict[tuple[str, int], float] = {}
+        for n_envs in (1, 2):
+            for kind in ("handqp", "official"):
+                rates[kind, n_envs] = processes_rate(kind, n_envs, step_size, actions)
+        for n_envs in (1, 2):
+            for kind in ("handqp", "official"):
+                rate = rates[kind, n_envs]
+                rows.append(
+                    {
+                        "env": kind,
+                        "envs": n_envs,
+                        "step_size": step_size,
+                        "actions_per_s": rate,
+                        "control_steps_per_s": rate * step_size,
+                        "vs_official": rate / rates["official", n_envs],
+                    }
+                )
+        rate = async_vector_rate(step_size, actions)
+        rows.append(
+            {
+                "env": "handqp AsyncVectorEnv",
+                "envs": 2,
+                "step_size": step_size,
+                "actions_per_s": rate,
+                "control_steps_per_s": rate * step_size,
+                "vs_official": rate / rates["official", 2],
+            }
+        )
+    print("| environment | envs | step_size | actions/s | control steps/s | x official |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['env']} | {r['envs']} | {r['step_size']} | {r['actions_per_s']:.0f} | "
+            f"{r['control_steps_per_s']:.0f} | {r['vs_official']:.2f} |"
+        )
+    packages = ("handqp", "gymnasium", "mujoco", "trifinger-simulation", "pybullet", "gym")
+    print(
+        f"\nPython {platform.python_version()}, {mp.cpu_count()} cores; "
+        + ", ".join(f"{p} {_version(p)}" for p in packages)
+    )
+    return rows
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--control-steps", type=int, default=5000, help="control steps timed per worker"
+    )
+    parser.add_argument("--step-sizes", type=int, nargs="+", default=[1, 10])
+    args = parser.parse_args()
+    main(args.control_steps, tuple(args.step_sizes))
