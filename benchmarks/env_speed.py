@@ -50,9 +50,7 @@ def _official_env(step_size: int):  # noqa: ANN202 (a gym.Env)
         warnings.simplefilter("ignore")
         from trifinger_simulation.gym_wrapper.envs import cube_trajectory_env as cte
 
-    env = cte.CubeTrajectoryEnv(
-        cte.RandomInitializer(), cte.ActionType.TORQUE, step_size=step_size
-    )
+    env = cte.CubeTrajectoryEnv(cte.RandomInitializer(), cte.ActionType.TORQUE, step_size=step_size)
     env.reset()
     return env
 
