@@ -128,7 +128,16 @@ class HandState:
             np.empty((nv, nv)),
         )
         _fill(
-            q, dq, *views[1:], support, state.q, state.dq, state.h, state.g,
-            state.tip_positions, state.jacobian, state.M,
-        )  # fmt: skip
+            q,
+            dq,
+            *views[1:],
+            support,
+            state.q,
+            state.dq,
+            state.h,
+            state.g,
+            state.tip_positions,
+            state.jacobian,
+            state.M,
+        )
         return state

@@ -191,9 +191,16 @@ def _cholesky3(a00: float, a01: float, a02: float, a11: float, a12: float, a22: 
 
 @kernel
 def spd_solve3(
-    a00: float, a01: float, a02: float, a11: float, a12: float, a22: float,
-    b0: float, b1: float, b2: float,
-) -> tuple:  # fmt: skip
+    a00: float,
+    a01: float,
+    a02: float,
+    a11: float,
+    a12: float,
+    a22: float,
+    b0: float,
+    b1: float,
+    b2: float,
+) -> tuple:
     """(ok, x0, x1, x2): the solution of A x = b for a 3 x 3 SPD A given by its upper
     triangle (Cholesky); ok False when A is not numerically positive definite."""
     ok, l00, l10, l11, l20, l21, l22 = _cholesky3(a00, a01, a02, a11, a12, a22)

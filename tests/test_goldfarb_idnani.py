@@ -10,15 +10,11 @@ import pytest
 from handqp.errors import InvalidInput
 from handqp.solvers import QPProblem, get_backend
 from handqp.solvers.goldfarb_idnani import (
-    INFEASIBLE,
-    ITERATION_LIMIT,
-    NOT_FINITE,
-    NOT_POSITIVE_DEFINITE,
-    OPTIMAL,
     GoldfarbIdnaniBackend,
     solve_dense,
     workspace,
 )
+from handqp.solvers.status import SolveStatus
 
 
 def _random_qp(rng: np.random.Generator, n: int, r: int, diagonal: bool) -> QPProblem:
@@ -56,7 +52,7 @@ def test_random_qps_match_daqp_and_satisfy_the_kkt_conditions(diagonal):
     for _ in range(100):
         problem = _random_qp(rng, int(rng.integers(2, 16)), int(rng.integers(0, 40)), diagonal)
         status, iterations, objective, x = _solve(problem)
-        assert status == OPTIMAL
+        assert status == SolveStatus.OK
         reference = daqp.solve(problem)
         assert reference.found
         np.testing.assert_allclose(x, reference.x, atol=1e-8)
@@ -86,7 +82,7 @@ def test_duplicate_rows_are_harmless():
     )
     status, _, objective, x = _solve(problem)
     status2, _, objective2, x2 = _solve(doubled)
-    assert status == status2 == OPTIMAL
+    assert status == status2 == SolveStatus.OK
     np.testing.assert_allclose(x2, x, atol=1e-10)
 
 
@@ -94,27 +90,27 @@ def test_failures_have_a_status():
     one = np.eye(1)
     # x <= -1 and x >= 0: no point
     infeasible = QPProblem(one, np.zeros(1), one, -np.ones(1), np.zeros(1), np.full(1, np.inf), 1)
-    assert _solve(infeasible)[0] == INFEASIBLE
+    assert _solve(infeasible)[0] == SolveStatus.INFEASIBLE
     indefinite = replace(infeasible, P=-one, h=np.ones(1))
-    assert _solve(indefinite)[0] == NOT_POSITIVE_DEFINITE
+    assert _solve(indefinite)[0] == SolveStatus.NOT_POSITIVE_DEFINITE
     dense_indefinite = replace(
         indefinite, P=np.array([[1.0, 2.0], [2.0, 1.0]]), q=np.zeros(2), G=np.zeros((1, 2)),
         lb=np.full(2, -np.inf), ub=np.full(2, np.inf),
     )  # fmt: skip
-    assert _solve(dense_indefinite)[0] == NOT_POSITIVE_DEFINITE
-    assert _solve(replace(infeasible, G=np.full((1, 1), np.nan)))[0] == NOT_FINITE
-    assert _solve(replace(infeasible, lb=np.ones(1), ub=np.zeros(1)))[0] == NOT_FINITE
-    assert _solve(replace(infeasible, q=np.full(1, np.inf)))[0] == NOT_FINITE
+    assert _solve(dense_indefinite)[0] == SolveStatus.NOT_POSITIVE_DEFINITE
+    assert _solve(replace(infeasible, G=np.full((1, 1), np.nan)))[0] == SolveStatus.NOT_FINITE
+    assert _solve(replace(infeasible, lb=np.ones(1), ub=np.zeros(1)))[0] == SolveStatus.NOT_FINITE
+    assert _solve(replace(infeasible, q=np.full(1, np.inf)))[0] == SolveStatus.NOT_FINITE
     wide = _random_qp(np.random.default_rng(6), 8, 30, diagonal=False)
     for row, bad in ((5, np.inf), (29, np.nan)):  # in a block of four rows, in the tail
         G = wide.G.copy()
         G[row, 2] = bad
-        assert _solve(replace(wide, G=G))[0] == NOT_FINITE
+        assert _solve(replace(wide, G=G))[0] == SolveStatus.NOT_FINITE
     rng = np.random.default_rng(1)
     problem = _random_qp(rng, 8, 30, diagonal=True)
     status, iterations, *_ = _solve(problem)
-    assert status == OPTIMAL and iterations >= 2
-    assert _solve(problem, max_iter=1)[0] == ITERATION_LIMIT
+    assert status == SolveStatus.OK and iterations >= 2
+    assert _solve(problem, max_iter=1)[0] == SolveStatus.ITERATION_LIMIT
     backend = GoldfarbIdnaniBackend()
     result = backend.solve(infeasible)
     assert not result.found and result.status == "infeasible" and np.all(np.isnan(result.x))

@@ -13,14 +13,12 @@ from solver_cases import FALSE_INFEASIBLE, kkt_residuals, objective_scale
 
 from handqp.solvers import QPProblem
 from handqp.solvers.goldfarb_idnani import (
-    INFEASIBLE,
-    NOT_FINITE,
-    OPTIMAL,
     GoldfarbIdnaniBackend,
     solve_dense,
     solve_dense_duals,
     workspace,
 )
+from handqp.solvers.status import SolveStatus
 
 
 def _solve(problem: QPProblem, tol: float = 1e-10) -> tuple[int, np.ndarray, np.ndarray, float]:
@@ -48,7 +46,7 @@ def _daqp(problem: QPProblem) -> tuple[int, np.ndarray, float]:
 def test_false_infeasible_reproducers_solve_to_kkt_residuals_of_1e_9(name):
     problem = FALSE_INFEASIBLE[name]
     status, x, y, objective = _solve(problem)
-    assert status == OPTIMAL
+    assert status == SolveStatus.OK
     residuals = kkt_residuals(problem, x, y)
     assert max(residuals.values()) <= 1e-9, residuals
     exitflag, x_daqp, objective_daqp = _daqp(problem)
@@ -59,7 +57,7 @@ def test_false_infeasible_reproducers_solve_to_kkt_residuals_of_1e_9(name):
     # the same x without the multipliers
     x_plain = np.empty(problem.n)
     arrays = (problem.P, problem.q, problem.G, problem.h, problem.lb, problem.ub)
-    assert solve_dense(*arrays, x_plain, *workspace(problem.n, problem.n_rows))[0] == OPTIMAL
+    assert solve_dense(*arrays, x_plain, *workspace(problem.n, problem.n_rows))[0] == SolveStatus.OK
     np.testing.assert_array_equal(x_plain, x)
 
 
@@ -74,15 +72,15 @@ def test_fixed_variables_hold_exactly_with_a_multiplier_of_either_sign():
     ub = np.array([0.5, 0.25 * (1 + 1e-12), np.inf])
     problem = QPProblem(P, q, G, h, lb, ub, n_u=3)
     status, x, y, _ = _solve(problem)
-    assert status == OPTIMAL
+    assert status == SolveStatus.OK
     assert x[0] == 0.5 and lb[1] <= x[1] <= ub[1]
     assert y[1] > 0 and y[2] < 0  # at the "upper" side of x0, the "lower" side of x1
     assert max(kkt_residuals(problem, x, y).values()) <= 1e-12
     wide = QPProblem(P, q, G, h, lb, np.array([0.5 + 1e-6, 0.25, np.inf]), n_u=3)
     status, x, y, _ = _solve(wide)
-    assert status == OPTIMAL and x[0] == 0.5 + 1e-6 and y[1] > 0
+    assert status == SolveStatus.OK and x[0] == 0.5 + 1e-6 and y[1] > 0
     crossed = QPProblem(P, q, G, h, lb, np.array([0.5 - 1e-6, 0.25, np.inf]), n_u=3)
-    assert _solve(crossed)[0] == NOT_FINITE
+    assert _solve(crossed)[0] == SolveStatus.NOT_FINITE
 
 
 def test_opposite_rows_are_an_equality_and_a_gap_between_them_is_infeasible():
@@ -99,13 +97,13 @@ def test_opposite_rows_are_an_equality_and_a_gap_between_them_is_infeasible():
     free = np.full(5, np.inf)
     problem = QPProblem(P, q, G, h, -free, free, n_u=5)
     status, x, y, _ = _solve(problem)
-    assert status == OPTIMAL
+    assert status == SolveStatus.OK
     assert g @ x == pytest.approx(1.0, rel=1e-12)
     assert max(kkt_residuals(problem, x, y).values()) <= 1e-9
     assert _daqp(problem)[0] == 1
     for gap in (1e-6, 1e-3):  # DAQP's default primal tolerance is 1e-6 (absolute)
         apart = QPProblem(P, q, G, h - np.array([0.0, gap, 0.0, 0.0, 0.0]), -free, free, n_u=5)
-        assert _solve(apart)[0] == INFEASIBLE
+        assert _solve(apart)[0] == SolveStatus.INFEASIBLE
     assert _daqp(apart)[0] == -1
 
 
@@ -171,7 +169,7 @@ def test_random_qps_agree_with_daqp_on_status_and_solution(case):
     problem, feasible, cond = case
     status, x, y, objective = _solve(problem)
     exitflag, x_daqp, objective_daqp = _daqp(problem)
-    assert status == (OPTIMAL if feasible else INFEASIBLE)
+    assert status == (SolveStatus.OK if feasible else SolveStatus.INFEASIBLE)
     assert exitflag == (1 if feasible else -1)
     if not feasible:
         return
@@ -197,7 +195,7 @@ def test_a_tighter_parallel_row_replaces_the_active_one():
     problem = QPProblem(P, q, G, h, -free, free, n_u=3)
     x, y = np.empty(3), np.empty(6)
     status, iterations, _ = solve_dense_duals(P, q, G, h, -free, free, x, y, *workspace(3, 3))
-    assert status == OPTIMAL and iterations == 3  # add row 0, drop it, add row 1
+    assert status == SolveStatus.OK and iterations == 3  # add row 0, drop it, add row 1
     np.testing.assert_allclose(x, [0.75, 0.0, 0.0], rtol=0, atol=1e-15)
     assert y[0] == 0.0 and y[1] == pytest.approx(9.25 / 0.5, rel=1e-14) and y[2] == 0.0
     assert max(kkt_residuals(problem, x, y).values()) <= 1e-15

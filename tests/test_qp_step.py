@@ -3,6 +3,8 @@ readable route (build_qp of the class methods) and against the terms' own math."
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 import pytest
 
@@ -10,8 +12,9 @@ from handqp.constraints.constraint import Constraint, LinearConstraint
 from handqp.control.command import CartesianCommand
 from handqp.control.inner_map import Status
 from handqp.control.qp_inner_map import QPInnerMap
-from handqp.solvers.goldfarb_idnani import workspace
-from handqp.solvers.qp_step import solver_workspace_size
+from handqp.solvers import qp_step
+from handqp.solvers.qp_step import StepInputs, solve_step
+from handqp.solvers.status import SolveStatus
 from handqp.tasks.task import Task
 
 
@@ -174,8 +177,63 @@ def test_settings_changed_after_construction_reach_the_step(pro):
     assert np.abs(after - before).max() > 1e-6
 
 
-def test_solver_workspace_sizes_agree(pro):
-    """The compiled step allocates what goldfarb_idnani.workspace says the solver needs."""
-    for n, r in ((12, 18), (15, 48)):
-        work, iwork = workspace(n, r)
-        assert solver_workspace_size(n, r) == (work.shape[0], iwork.shape[0])
+def test_the_solver_settings_reach_the_compiled_step(pro):
+    """The backend's iteration cap is read by the compiled step: with one iteration the
+    grasp step's QP (whose rows bind) stops at the limit and falls back, saying why."""
+    state, command = _cases(pro, np.random.default_rng(3))[1]
+    qp = QPInnerMap(pro)
+    assert not qp.torque(state, command).fallback
+    qp.backend.max_iter = 1
+    result = qp.torque(state, command)
+    assert result.fallback and "iteration limit" in result.detail
+
+
+def test_compiled_steps_take_few_positional_arguments():
+    """The settings cross as one structure, the user's terms as another: no kernel of
+    the step takes more than the nine per-step arrays and those two."""
+    kernels = [
+        kernel
+        for kernel in vars(qp_step).values()
+        if getattr(getattr(kernel, "py_func", None), "__module__", None) == qp_step.__name__
+    ]
+    assert len(kernels) >= 7
+    for kernel in kernels:
+        parameters = inspect.signature(kernel.py_func).parameters
+        assert len(parameters) <= 11, f"{kernel.__name__} takes {len(parameters)}"
+
+
+def test_step_inputs_are_read_by_name(pro):
+    """solve_step reads each named input: the same step with the posture error or the
+    external torque changed (posture task on) gives another torque, and NaN in either
+    gives NOT_FINITE_INPUT."""
+    qp = QPInnerMap(pro, posture_weight=1.0)
+    state, command = _cases(pro, np.random.default_rng(5))[0]
+    forces = np.ascontiguousarray(command.forces, dtype=float)
+    zeros = np.zeros(pro.nv)
+    inputs = StepInputs(
+        state.jacobian,
+        state.M,
+        state.h,
+        state.q,
+        state.dq,
+        forces,
+        np.zeros((0, 3)),
+        zeros,
+        zeros,
+    )
+    settings = qp.default.compiled()
+
+    def tau_of(step_inputs):
+        answer = solve_step(settings, *step_inputs)
+        return answer[0], answer[-1]
+
+    status, base = tau_of(inputs)
+    assert status == SolveStatus.OK
+    error = np.full(pro.nv, 0.01)
+    status, moved = tau_of(inputs._replace(posture_error=error))
+    assert status == SolveStatus.OK
+    # the posture term pulls u toward its error: u moves by about w e / (w + 1) per joint
+    assert np.all(moved - base > 0)
+    for field in ("posture_error", "external_torque"):
+        bad = inputs._replace(**{field: np.full(pro.nv, np.nan)})
+        assert tau_of(bad)[0] == SolveStatus.NOT_FINITE_INPUT

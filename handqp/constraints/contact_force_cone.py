@@ -105,14 +105,29 @@ class ContactForceCone(Constraint):
         h = np.empty(G.shape[0])
         cos, sin = cone.face_angles
         force_cone_rows(
-            G, h, 0, var.offsets, np.ascontiguousarray(step.contact_normals, dtype=float),
-            cos, sin, cone.slope, cone.f_min, cone.f_max,
-        )  # fmt: skip
+            G,
+            h,
+            0,
+            var.offsets,
+            np.ascontiguousarray(step.contact_normals, dtype=float),
+            cos,
+            sin,
+            cone.slope,
+            cone.f_min,
+            cone.f_max,
+        )
         lb, ub = np.full(var.n, -np.inf), np.full(var.n, np.inf)
         add_slack(
-            0, self.slack_index(var.n_fingers), int(var.offsets[CONTACT_SLACK]), var.n_fingers,
-            self.slack_weight, np.zeros((var.n, var.n)), G, lb, ub,
-        )  # fmt: skip
+            0,
+            self.slack_index(var.n_fingers),
+            int(var.offsets[CONTACT_SLACK]),
+            var.n_fingers,
+            self.slack_weight,
+            np.zeros((var.n, var.n)),
+            G,
+            lb,
+            ub,
+        )
         return LinearConstraint(G, h, lb=lb)
 
     def slack_index(self, n_fingers: int) -> np.ndarray:

@@ -15,8 +15,11 @@ if TYPE_CHECKING:
     from handqp.wholehand_variables import WholeHandStep
 
 __all__ = [
-    "ContactKinematics", "contact_kinematics_rows", "grasp_holding", "grasp_holding_acceleration",
-]  # fmt: skip
+    "ContactKinematics",
+    "contact_kinematics_rows",
+    "grasp_holding",
+    "grasp_holding_acceleration",
+]
 
 
 @kernel
@@ -104,10 +107,17 @@ def grasp_holding_acceleration(state: HandState, step: WholeHandStep) -> np.ndar
     """
     out = np.empty((step.tip_targets.shape[0], 3))
     grasp_holding(
-        state.jacobian, state.dq, state.tip_positions, _f64(step.tip_targets),
-        _f64(step.cube_position), _f64(step.cube_velocity), _f64(step.cube_angular_velocity),
-        float(step.grasp_stiffness), float(step.grasp_damping), out,
-    )  # fmt: skip
+        state.jacobian,
+        state.dq,
+        state.tip_positions,
+        _f64(step.tip_targets),
+        _f64(step.cube_position),
+        _f64(step.cube_velocity),
+        _f64(step.cube_angular_velocity),
+        float(step.grasp_stiffness),
+        float(step.grasp_damping),
+        out,
+    )
     return out
 
 
@@ -138,8 +148,15 @@ class ContactKinematics(EqualityConstraint):
         A = np.zeros((3 * m, var.n))
         b = np.empty(3 * m)
         contact_kinematics_rows(
-            A, b, 0, var.offsets, state.jacobian, state.tip_positions, _f64(step.cube_position),
-            _f64(step.cube_angular_velocity), _f64(step.tip_bias),
+            A,
+            b,
+            0,
+            var.offsets,
+            state.jacobian,
+            state.tip_positions,
+            _f64(step.cube_position),
+            _f64(step.cube_angular_velocity),
+            _f64(step.tip_bias),
             grasp_holding_acceleration(state, step),
-        )  # fmt: skip
+        )
         return LinearEquality(A, b)

@@ -81,8 +81,14 @@ class CubeDynamics(EqualityConstraint):
         A = np.zeros((6, var.n))
         b = np.empty(6)
         cube_dynamics_rows(
-            A, b, 0, var.offsets, np.ascontiguousarray(step.grasp_matrix), float(step.cube_mass),
+            A,
+            b,
+            0,
+            var.offsets,
+            np.ascontiguousarray(step.grasp_matrix),
+            float(step.cube_mass),
             np.ascontiguousarray(step.cube_inertia, dtype=float),
-            np.ascontiguousarray(step.cube_angular_velocity, dtype=float), self.gravity,
-        )  # fmt: skip
+            np.ascontiguousarray(step.cube_angular_velocity, dtype=float),
+            self.gravity,
+        )
         return LinearEquality(A, b)

@@ -260,9 +260,19 @@ class FrictionCone(Constraint):
         cos, sin = self.face_angles
         for c in range(k):
             add_friction_rows(
-                normals, c, D, 3 * c, cos, sin, slope, self.f_min, self.f_max,
-                G, h, c * n_rows,
-            )  # fmt: skip
+                normals,
+                c,
+                D,
+                3 * c,
+                cos,
+                sin,
+                slope,
+                self.f_min,
+                self.f_max,
+                G,
+                h,
+                c * n_rows,
+            )
         if not self.soft:
             return LinearConstraint(G, h)
         slack_index = np.repeat(np.arange(k), n_rows)

@@ -107,7 +107,14 @@ class JointAccelerationLimit(Constraint):
             raise InvalidInput("M is not numerically positive definite")
         lb, ub = np.full(var.n, -np.inf), np.full(var.n, np.inf)
         add_slack(
-            0, self.slack_index, int(var.offsets[JOINT_SLACK]), nv, self.slack_weight,
-            np.zeros((var.n, var.n)), G, lb, ub,
-        )  # fmt: skip
+            0,
+            self.slack_index,
+            int(var.offsets[JOINT_SLACK]),
+            nv,
+            self.slack_weight,
+            np.zeros((var.n, var.n)),
+            G,
+            lb,
+            ub,
+        )
         return LinearConstraint(G, h, lb=lb)

@@ -350,9 +350,16 @@ class JointLimit(Constraint):
         G = np.empty((2 * nv, nv))
         h = np.empty(2 * nv)
         if not add_joint_limit_rows(
-            state.M, state.q, state.dq, np.zeros(nv) if torque is None else torque,
-            *self._constants, self._group, G, h, 0,
-        ):  # fmt: skip
+            state.M,
+            state.q,
+            state.dq,
+            np.zeros(nv) if torque is None else torque,
+            *self._constants,
+            self._group,
+            G,
+            h,
+            0,
+        ):
             raise InvalidInput("M is not numerically positive definite")
         if not self.soft:
             return LinearConstraint(G, h)

@@ -30,6 +30,7 @@ from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
 from handqp.linalg import cholesky, cholesky_solve
+from handqp.solvers.status import SolveStatus
 
 __all__ = [
     "PseudoInverseController",
@@ -37,16 +38,6 @@ __all__ = [
     "damped_command",
     "damped_pseudo_inverse_torque",
 ]
-
-UNCLIPPED = 0
-"""Status of :func:`damped_command`: tau written, clipping changed nothing."""
-CLIPPED = 1
-"""Status of :func:`damped_command`: tau written, clipping changed some entry."""
-NOT_POSITIVE_DEFINITE = 2
-"""Status of :func:`damped_command`: J J^T + lambda I not numerically positive definite
-(or not finite); tau not written."""
-INVALID_WORKSPACE = 3
-"""Status of :func:`damped_command`: ``work`` is shorter than 2 n^2 + n; nothing written."""
 
 
 def damped_pseudo_inverse_torque(
@@ -81,15 +72,16 @@ def damped_command(
         work: workspace, at least 2 n^2 + n floats for n = 3 m.
 
     Returns:
-        UNCLIPPED or CLIPPED (whether the clip changed an entry; a NaN entry of
-        bias + u stays NaN and counts as clipped, as with np.clip), or
-        NOT_POSITIVE_DEFINITE when the Cholesky factorisation of J J^T + damping I
-        fails (a pivot <= 0 or NaN) or its solution is not finite; tau is then not
-        written and the caller evaluates the numpy formula; INVALID_WORKSPACE.
+        A :class:`~handqp.solvers.status.SolveStatus`: OK or CLIPPED (whether the clip
+        changed an entry; a NaN entry of bias + u stays NaN and counts as clipped, as
+        with np.clip), or NOT_POSITIVE_DEFINITE when the Cholesky factorisation of
+        J J^T + damping I fails (a pivot <= 0 or NaN) or its solution is not finite (tau
+        is then not written and the caller evaluates the numpy formula), or
+        INVALID_WORKSPACE (``work`` shorter than 2 n^2 + n; nothing written).
     """
     n, nv = jacobian.shape
     if work.shape[0] < 2 * n * n + n:
-        return INVALID_WORKSPACE
+        return SolveStatus.INVALID_WORKSPACE.value
     gram = work[: n * n].reshape((n, n))
     for a in range(n):
         for b in range(a + 1):
@@ -100,15 +92,15 @@ def damped_command(
         gram[a, a] += damping
     factor = work[n * n : 2 * n * n].reshape((n, n))
     if not cholesky(gram, factor):
-        return NOT_POSITIVE_DEFINITE
+        return SolveStatus.NOT_POSITIVE_DEFINITE.value
     x = work[2 * n * n : 2 * n * n + n].reshape((n, 1))
     for a in range(n):
         x[a, 0] = forces[a // 3, a % 3]
     cholesky_solve(factor, x)
     for a in range(n):
         if not np.isfinite(x[a, 0]):
-            return NOT_POSITIVE_DEFINITE
-    status = UNCLIPPED
+            return SolveStatus.NOT_POSITIVE_DEFINITE.value
+    status = SolveStatus.OK.value
     for j in range(nv):
         u = 0.0
         for a in range(n):
@@ -122,7 +114,7 @@ def damped_command(
         elif raw < -limit:
             clipped = -limit
         if clipped != raw:
-            status = CLIPPED
+            status = SolveStatus.CLIPPED.value
         tau[j] = clipped
     return status
 
@@ -169,7 +161,7 @@ class PseudoInverseInnerMap:
         h = state.h
         jacobian = state.jacobian
         tau = np.empty(h.shape[0])
-        status = NOT_POSITIVE_DEFINITE
+        status = _NOT_POSITIVE_DEFINITE
         if (
             jacobian.dtype == np.float64
             and jacobian.shape == (forces.size, h.shape[0])
@@ -178,7 +170,7 @@ class PseudoInverseInnerMap:
             status = damped_command(
                 jacobian, forces, h, self.damping, self._tau_max, tau, self._work
             )
-        if status != UNCLIPPED and status != CLIPPED:
+        if status != _OK and status != _CLIPPED:
             # the numpy formula: its result, or its LinAlgError for a singular system
             raw = h + damped_pseudo_inverse_torque(jacobian, forces, self.damping)
             tau = self.hand.clip_torque(raw)
@@ -186,9 +178,14 @@ class PseudoInverseInnerMap:
             # itself), without numpy's comparison and reduction calls
             clipped = tau.tolist() != raw.tolist()
         else:
-            clipped = status == CLIPPED
+            clipped = status == _CLIPPED
         return TorqueResult(tau, Status.CLIPPED if clipped else Status.OK, clipped)
 
 
 PseudoInverseController = PseudoInverseInnerMap
 """Alias of :class:`PseudoInverseInnerMap`."""
+
+
+# read once, not per step
+_OK, _CLIPPED = SolveStatus.OK.value, SolveStatus.CLIPPED.value
+_NOT_POSITIVE_DEFINITE = SolveStatus.NOT_POSITIVE_DEFINITE.value

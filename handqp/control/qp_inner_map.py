@@ -31,18 +31,20 @@ through :func:`~handqp.solvers.build_qp.build_qp`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from time import perf_counter
+from typing import NamedTuple
 
 import numpy as np
 
-from handqp.constraints.constraint import Constraint
+from handqp.constraints.constraint import Constraint, active_rows
 from handqp.constraints.friction_cone import FrictionCone
 from handqp.constraints.joint_limit import JointLimit
 from handqp.constraints.torque_limit import TorqueLimit
 from handqp.control.command import CartesianCommand
-from handqp.control.inner_map import TorqueResult
-from handqp.control.qp_terms import StepTerms, fallback, solve_problem, step_result, step_terms
+from handqp.control.inner_map import Status, TorqueResult
+from handqp.control.pseudo_inverse import damped_pseudo_inverse_torque
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
@@ -50,14 +52,24 @@ from handqp.rrc import world
 from handqp.solvers.backend import QPBackend
 from handqp.solvers.build_qp import QPWorkspace, build_qp
 from handqp.solvers.default_qp import DefaultQP
-from handqp.solvers.goldfarb_idnani import OPTIMAL as GI_OPTIMAL
-from handqp.solvers.goldfarb_idnani import STATUS as GI_STATUS
 from handqp.solvers.goldfarb_idnani import GoldfarbIdnaniBackend
 from handqp.solvers.qp_problem import QPProblem
 from handqp.solvers.qp_result import QPResult
-from handqp.solvers.qp_step import OK, solve_step, solve_step_with_terms
+from handqp.solvers.qp_step import (
+    QPTerms,
+    StepInputs,
+    add_terms,
+    assemble,
+    clip_command,
+    contact_fingers,
+    qp_shape,
+    solve_step,
+    solve_step_with_terms,
+)
 from handqp.solvers.registry import get_backend
+from handqp.solvers.status import SolveStatus
 from handqp.tasks.contact_force_task import ContactForceTask
+from handqp.tasks.contact_map import ContactMap
 from handqp.tasks.damping_task import DampingTask
 from handqp.tasks.fingertip_task import FingertipTask
 from handqp.tasks.object_wrench_task import ObjectWrenchTask
@@ -65,6 +77,28 @@ from handqp.tasks.posture_task import PostureTask
 from handqp.tasks.task import Task, check_weight
 
 __all__ = ["QPInnerMap"]
+
+
+class _StepTerms(NamedTuple):
+    """What a step of the default QP reads beside the state and the forces.
+
+    Attributes:
+        normals: the command's contact normals (m, 3) while a grasp is held and the
+            grasp term is on, else (0, 3).
+        external_torque: tau_ext of the joint-limit rows (nv,) [N m] (zeros: none).
+        posture_error: the posture task's e (nv,) [N m] (zeros while it is off).
+        extra: the other tasks' and constraints' :class:`~handqp.solvers.qp_step.QPTerms`,
+            or None.
+        n_slack: slack variables of ``extra``.
+        layout: their slack blocks, by constraint name (columns after the default QP's).
+    """
+
+    normals: np.ndarray
+    external_torque: np.ndarray
+    posture_error: np.ndarray
+    extra: QPTerms | None = None
+    n_slack: int = 0
+    layout: dict | None = None
 
 
 class QPInnerMap:
@@ -210,9 +244,21 @@ class QPInnerMap:
         self.stats = {"steps": 0, "qp_solves": 0, "fallbacks": 0, "final_clips": 0}
         self._forces_shape = (hand.n_fingers, 3)
         self._no_normals = np.zeros((0, 3))
-        # the joints of each set of fingers in contact (qp_terms.contact_map)
+        # the joints of each set of fingers in contact (contact_map)
         self._contact_joints: dict[tuple[int, ...], tuple[np.ndarray, ...]] = {}
         self._zeros = np.zeros(hand.nv)
+        # the empty terms (only ever read): no rows, no slack, bounds -inf and +inf
+        nv = hand.nv
+        self._no_terms = QPTerms(
+            H=np.zeros((nv, nv)),
+            c=self._zeros,
+            G=np.zeros((0, nv)),
+            h=np.zeros(0),
+            slack_index=np.zeros(0, dtype=np.int64),
+            slack_weights=np.zeros(0),
+            lb=np.full(nv, -np.inf),
+            ub=np.full(nv, np.inf),
+        )
         self.default: DefaultQP | None = None
         if block_structure and DefaultQP.supports(hand):
             self.default = DefaultQP(
@@ -224,6 +270,7 @@ class QPInnerMap:
                 self.friction_cone,
                 self.torque_limit,
                 self.contact_damping,
+                self.backend if isinstance(self.backend, GoldfarbIdnaniBackend) else None,
             )
         self._warm_up()
 
@@ -291,47 +338,44 @@ class QPInnerMap:
             if self.default is None:
                 return self._general(state, command, forces)
             if not self._fused():
-                return self._assembled(state, command, forces, step_terms(self, state, command))
+                terms = self._step_terms(state, command)
+                return self._assembled(state, command, forces, terms)
             # the compiled step checks the inputs' finiteness
-            terms = step_terms(self, state, command, check_finite=False)
-            nv = state.q.shape[0]
-            x = np.empty(nv + 2 * forces.shape[0] + terms.n_slack)
-            tau = np.empty(nv)
-            # the fused step runs only with goldfarb-idnani (_fused), whose settings these are
-            backend: GoldfarbIdnaniBackend = self.backend  # type: ignore[assignment]
-            settings = self.default.arguments()
+            terms = self._step_terms(state, command, check_finite=False)
+            settings = self.default.compiled()
+            inputs = (
+                state.jacobian,
+                state.M,
+                state.h,
+                state.q,
+                state.dq,
+                forces,
+                terms.normals,
+                terms.external_torque,
+                terms.posture_error,
+            )  # the fields of qp_step.StepInputs
             start = perf_counter()
             if terms.extra is None:
-                answer = solve_step(
-                    state.jacobian, state.M, state.h, state.q, state.dq, forces, terms.normals,
-                    terms.external_torque, terms.posture_error, *settings,
-                    backend.tol, backend.max_iter, x, tau,
-                )  # fmt: skip
+                answer = solve_step(settings, *inputs)
             else:
-                answer = solve_step_with_terms(
-                    state.jacobian, state.M, state.h, state.q, state.dq, forces, terms.normals,
-                    terms.external_torque, terms.posture_error, *settings, *terms.extra,
-                    backend.tol, backend.max_iter, x, tau,
-                )  # fmt: skip
+                answer = solve_step_with_terms(settings, terms.extra, *inputs)
             solve_time = perf_counter() - start
-            status, k, code, iterations, objective, slack, joint_slack, excess = answer
-            if status != OK:
-                return fallback(
-                    self,
-                    state,
-                    command,
-                    "M or a tip's J J^T is not positive definite"
-                    if status == 1
-                    else "non-finite command.forces or command.contact_torque",
-                )
+            status, k, code, iterations, objective, slack, joint_slack, excess, x, tau = answer
+            if status != _OK:
+                if status == SolveStatus.NOT_POSITIVE_DEFINITE:
+                    reason = "M or a tip's J J^T is not positive definite"
+                else:
+                    reason = "non-finite command.forces or command.contact_torque"
+                return self.fallback(state, command, reason)
             stats["qp_solves"] += 1
-            self._last = (x, nv + forces.shape[0] + k + terms.n_slack, code, objective, slack,
-                          iterations, solve_time)  # fmt: skip
-            if code != GI_OPTIMAL:
-                return fallback(self, state, command, f"{self.backend.name}: {GI_STATUS[code]}")
-            return step_result(self, state, command, tau, excess, slack, joint_slack, solve_time)
+            n = state.q.shape[0] + forces.shape[0] + k + terms.n_slack
+            self._last = (x, n, code, objective, slack, iterations, solve_time)
+            if code != _OK:
+                message = SolveStatus(code).message
+                return self.fallback(state, command, f"{self.backend.name}: {message}")
+            return self._step_result(state, command, tau, excess, slack, joint_slack, solve_time)
         except Exception as err:  # the control loop must never see an exception
-            return fallback(self, state, command, f"{type(err).__name__}: {err}")
+            return self.fallback(state, command, f"{type(err).__name__}: {err}")
 
     def problem(self, state: HandState, command: CartesianCommand) -> QPProblem:
         """The QP of a step at ``state`` for ``command`` (what :meth:`torque` solves).
@@ -345,7 +389,7 @@ class QPInnerMap:
         if self.default is None:
             contacts = self.contact_map(state, command) if self.grasp_term else None
             return build_qp(state, command, self.tasks, self.constraints, contacts)
-        return step_terms(self, state, command).problem(self, state, forces)
+        return self._problem(state, forces, self._step_terms(state, command))
 
     def last_problem(self) -> QPProblem | None:
         """The QP of the last :meth:`torque` step (rebuilt), or None before the first."""
@@ -362,38 +406,298 @@ class QPInnerMap:
             return last
         x, n, code, objective, slack, iterations, solve_time = last
         x = x[:n].copy()
-        found = code == GI_OPTIMAL
+        found = code == SolveStatus.OK
         self._last = QPResult(
-            found, x if found else np.full(x.shape[0], np.nan), self.hand.nv, GI_STATUS[code],
-            self.backend.name, objective, slack, iterations, 0.0, solve_time,
-        )  # fmt: skip
+            found,
+            x if found else np.full(x.shape[0], np.nan),
+            self.hand.nv,
+            SolveStatus(code).message,
+            self.backend.name,
+            objective,
+            slack,
+            iterations,
+            0.0,
+            solve_time,
+        )
         return self._last
 
     @last_result.setter
     def last_result(self, result: QPResult | None) -> None:
         self._last = result
 
+    def fallback(self, state: HandState, command: CartesianCommand, reason: str) -> TorqueResult:
+        """The step's fallback: the clipped closed form of the seed (zero torque if that
+        is not finite), counted in ``stats["fallbacks"]``, with ``reason`` as detail."""
+        self.stats["fallbacks"] += 1
+        forces = np.asarray(command.forces, dtype=float)
+        raw = state.h.copy()
+        if forces.shape == self._forces_shape and np.isfinite(forces).all():
+            try:
+                u = damped_pseudo_inverse_torque(state.jacobian, forces, self.damping)
+            except np.linalg.LinAlgError:
+                u = np.zeros(self.hand.nv)
+            if np.isfinite(u).all():
+                raw += u
+        tau = self.hand.clip_torque(raw) if np.isfinite(raw).all() else np.zeros(self.hand.nv)
+        return TorqueResult(
+            tau=tau,
+            status=Status.FALLBACK,
+            clipped=bool(np.any(tau != raw)),
+            fallback=True,
+            detail=reason,
+        )
+
+    def contact_map(
+        self,
+        state: HandState,
+        command: CartesianCommand,
+        normals: np.ndarray | None = None,
+    ) -> ContactMap | None:
+        """The contact map of the fingers in contact while a grasp is held, else None.
+
+        A finger is in contact when its row of ``command.contact_normals`` is finite and
+        non-zero; its point is the row of ``command.contact_points`` (or its tip). D, the
+        points and the unit normals are computed when a task or constraint first reads
+        them. ``normals``: the step's checked contact normals when the caller has them.
+        """
+        if normals is None:
+            normals = self._normals(command)
+        fingers = contact_fingers(normals)
+        if fingers.shape[0] == 0:
+            return None
+        listed = tuple(fingers.tolist())
+        joints = self._contact_joints.get(listed)
+        if joints is None:  # at most 2^m keys
+            joints = tuple(self.hand.finger_joints[i] for i in listed)
+            self._contact_joints[listed] = joints
+
+        def unit_normals() -> np.ndarray:
+            rows = normals[fingers]
+            return rows / np.sqrt((rows * rows).sum(axis=1))[:, None]
+
+        def points() -> np.ndarray:
+            if command.contact_points is not None:
+                return np.asarray(command.contact_points, dtype=float)[fingers]
+            return state.tip_positions[fingers]
+
+        def matrix() -> np.ndarray:
+            return ContactMap.from_state(
+                state,
+                self.hand.finger_joints,
+                fingers,  # type: ignore[arg-type]
+                damping=self.contact_damping,
+            ).matrix
+
+        return ContactMap(matrix, fingers, joints, points=points, normals=unit_normals)  # type: ignore[arg-type]
+
+    def _normals(self, command: CartesianCommand) -> np.ndarray:
+        """The command's contact normals (m, 3) while a grasp is held, else (0, 3).
+
+        Raises:
+            InvalidInput: the normals have another shape.
+        """
+        normals = command.contact_normals
+        if not (self.grasp_term and command.grasp_held) or normals is None:
+            return self._no_normals
+        if type(normals) is not np.ndarray or normals.dtype != np.float64:
+            normals = np.asarray(normals, dtype=float)
+        if normals.shape != self._forces_shape:
+            raise InvalidInput(f"contact_normals must have shape ({self.hand.n_fingers}, 3)")
+        if not normals.flags.c_contiguous:
+            normals = np.ascontiguousarray(normals)
+        return normals
+
+    def _step_terms(
+        self, state: HandState, command: CartesianCommand, check_finite: bool = True
+    ) -> _StepTerms:
+        """The step's inputs beside the state and the forces, and the terms of the tasks
+        and constraints outside the default set (by their class methods).
+
+        ``check_finite=False`` leaves the finiteness of the measured contact torque to the
+        caller (the compiled step checks it).
+
+        Raises:
+            InvalidInput: a measurement or the normals are malformed, or a task or
+                constraint rejects the step.
+        """
+        normals = self._normals(command)
+        torque = self.joint_limit.external_torque(state, command, check_finite)
+        torque = self._zeros if torque is None else torque
+        posture = self.posture_task
+        error = posture.compute_error(state, command) if posture.weight > 0 else self._zeros
+        constraints = self.extra_constraints
+        if not (
+            constraints
+            or self.extra_tasks
+            or self.wrench_task.weight > 0
+            or self.contact_force_task.weight > 0
+        ):
+            return _StepTerms(normals, torque, error)
+        tasks = [
+            t
+            for t in (self.wrench_task, self.contact_force_task, *self.extra_tasks)
+            if t.weight > 0
+        ]
+        contacts = self.contact_map(state, command, normals)
+        H = c = None
+        for task in tasks:
+            if task.is_active(command, contacts):
+                objective = task.active_objective(state, command, contacts)
+                if H is None:
+                    H, c = objective.H, objective.c
+                else:
+                    H, c = H + objective.H, c + objective.c
+        none = self._no_terms
+        H = none.H if H is None else np.ascontiguousarray(H, dtype=float)
+        c = none.c if c is None else np.ascontiguousarray(c, dtype=float)
+        if not constraints:
+            return _StepTerms(normals, torque, error, none._replace(H=H, c=c), 0, {})
+        rows_G: list[np.ndarray] = []
+        rows_h: list[np.ndarray] = []
+        rows_slack: list[np.ndarray] = []
+        weights: list[float] = []
+        lb, ub = none.lb.copy(), none.ub.copy()
+        layout = {}
+        for index, constraint, lin in active_rows(constraints, state, command, contacts):
+            rows_G.append(lin.G)
+            rows_h.append(lin.h)
+            if lin.slack_index is None:
+                rows_slack.append(np.full(lin.n_rows, -1, dtype=np.int64))
+            else:
+                rows_slack.append(len(weights) + np.asarray(lin.slack_index, dtype=np.int64))
+                layout[f"{index + 3}:{type(constraint).__name__}"] = slice(
+                    len(weights), len(weights) + lin.n_slack
+                )
+                weights.extend([constraint.slack_weight] * lin.n_slack)
+            if lin.lb is not None:
+                np.maximum(lb, lin.lb, out=lb)
+            if lin.ub is not None:
+                np.minimum(ub, lin.ub, out=ub)
+        extra = QPTerms(
+            H=H,
+            c=c,
+            G=np.ascontiguousarray(np.vstack(rows_G)) if rows_G else none.G,
+            h=np.concatenate(rows_h) if rows_h else none.h,
+            slack_index=np.concatenate(rows_slack) if rows_slack else none.slack_index,
+            slack_weights=np.array(weights, dtype=float),
+            lb=lb,
+            ub=ub,
+        )
+        return _StepTerms(normals, torque, error, extra, len(weights), layout)
+
+    def _problem(self, state: HandState, forces: np.ndarray, terms: _StepTerms) -> QPProblem:
+        """The step's QP as a :class:`QPProblem` (for a backend's solve or inspection).
+
+        Raises:
+            InvalidInput: M or a tip's J J^T is not numerically positive definite.
+        """
+        nv, m = self.hand.nv, self.hand.n_fingers
+        fingers = contact_fingers(terms.normals)
+        k = fingers.shape[0]
+        n0, r0 = qp_shape(nv, m, k, self.friction_cone.n_faces)
+        n = n0 + terms.n_slack
+        r = r0 + (0 if terms.extra is None else terms.extra.h.shape[0])
+        P, q, G, h = np.empty((n, n)), np.empty(n), np.empty((r, n)), np.empty(r)
+        lb, ub = np.empty(n), np.empty(n)
+        inputs = StepInputs(
+            state.jacobian,
+            state.M,
+            state.h,
+            state.q,
+            state.dq,
+            forces,
+            terms.normals if k else np.zeros((m, 3)),
+            terms.external_torque,
+            terms.posture_error,
+        )
+        settings = self.default.compiled()  # type: ignore[union-attr]
+        if assemble(settings, inputs, fingers, P, q, G, h, lb, ub) != _OK:
+            raise InvalidInput("M or a tip's J J^T is not numerically positive definite")
+        if terms.extra is not None:
+            add_terms(terms.extra, nv, n0, r0, P, q, G, h, lb, ub)
+        layout = {"1:JointLimit": slice(nv, nv + m)}
+        if k:
+            layout["2:FrictionCone"] = slice(nv + m, n0)
+        for name, block in (terms.layout or {}).items():
+            layout[name] = slice(n0 + block.start, n0 + block.stop)
+        return QPProblem(P, q, G, h, lb, ub, n_u=nv, slack_layout=layout)
+
     def _general(self, state: HandState, command: CartesianCommand, forces) -> TorqueResult:
         """The step by :func:`~handqp.solvers.build_qp.build_qp` of every task and
         constraint (hands whose fingers share joints, or ``block_structure=False``)."""
         if not np.isfinite(forces).all():
-            return fallback(self, state, command, "invalid command")
+            return self.fallback(state, command, "invalid command")
         contacts = self.contact_map(state, command) if self.grasp_term else None
         problem = build_qp(state, command, self.tasks, self.constraints, contacts, self.workspace)
-        return solve_problem(self, state, command, problem)
+        return self._solve_problem(state, command, problem)
 
     def _assembled(
-        self, state: HandState, command: CartesianCommand, forces, terms: StepTerms
+        self, state: HandState, command: CartesianCommand, forces, terms: _StepTerms
     ) -> TorqueResult:
         """The step by the default kernels and the backend's solve (another backend, or
         ``closed_form_first``)."""
         if not np.isfinite(forces).all():
-            return fallback(self, state, command, "invalid command")
-        return solve_problem(self, state, command, terms.problem(self, state, forces))
+            return self.fallback(state, command, "invalid command")
+        return self._solve_problem(state, command, self._problem(state, forces, terms))
 
-    def contact_map(self, state: HandState, command: CartesianCommand):
-        """The contact map of the fingers in contact while a grasp is held, else None
-        (:func:`~handqp.control.qp_terms.contact_map`)."""
-        from handqp.control.qp_terms import contact_map
+    def _solve_problem(
+        self, state: HandState, command: CartesianCommand, problem: QPProblem
+    ) -> TorqueResult:
+        """The step by the backend's solve of ``problem`` (or the feasible closed form,
+        with ``closed_form_first``), clipped."""
+        u = _feasible_closed_form(problem) if self.closed_form_first else None
+        slack = joint_slack = solve_time = 0.0
+        if u is None:
+            self.stats["qp_solves"] += 1
+            start = perf_counter()
+            result = self.backend.solve(problem)
+            solve_time = perf_counter() - start
+            self.last_result = result
+            if not result.found:
+                return self.fallback(state, command, f"{self.backend.name}: {result.status}")
+            u = result.x[: result.n_u]
+            slack = result.max_slack
+            block = problem.slack_layout.get("1:JointLimit")
+            if block is not None and block.stop > block.start:
+                joint_slack = float(np.max(result.x[block]))
+        tau = np.empty(self.hand.nv)
+        excess = clip_command(state.h, np.ascontiguousarray(u), self.hand.tau_max, tau)
+        return self._step_result(state, command, tau, excess, slack, joint_slack, solve_time)
 
-        return contact_map(self, state, command)
+    def _step_result(
+        self,
+        state: HandState,
+        command: CartesianCommand,
+        tau: np.ndarray,
+        excess: float,
+        slack: float,
+        joint_slack: float,
+        solve_time: float,
+    ) -> TorqueResult:
+        """The step's result from the clipped torque and the QP's slacks."""
+        if not math.isfinite(excess):
+            return self.fallback(state, command, "non-finite torque")
+        if excess > 1e-9:
+            self.stats["final_clips"] += 1
+            return TorqueResult(tau, Status.CLIPPED, True, False, slack, solve_time)
+        if joint_slack > self.slack_tolerance:
+            detail = f"the joint-limit rows needed {joint_slack:.3g} N m of slack"
+            return TorqueResult(tau, Status.SLACK, False, False, slack, solve_time, detail)
+        return TorqueResult(tau, Status.OK, False, False, slack, solve_time)
+
+
+_OK = SolveStatus.OK.value  # read once, not per step
+
+
+def _feasible_closed_form(problem: QPProblem) -> np.ndarray | None:
+    """The unconstrained minimiser of ``problem``'s u block when it meets every row and
+    bound with zero slack (it is then the QP's optimum), else None."""
+    nv = problem.n_u
+    u0 = np.linalg.solve(problem.P[:nv, :nv], -problem.q[:nv])
+    feasible = (
+        np.isfinite(u0).all()
+        and not (u0 < problem.lb[:nv]).any()
+        and not (u0 > problem.ub[:nv]).any()
+        and not (problem.G[:, :nv] @ u0 > problem.h).any()
+    )
+    return u0 if feasible else None

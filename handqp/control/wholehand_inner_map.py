@@ -60,7 +60,6 @@ from handqp.control.command import CartesianCommand
 from handqp.control.inner_map import Status, TorqueResult
 from handqp.control.object_command import ObjectCommand
 from handqp.control.qp_inner_map import QPInnerMap
-from handqp.control.qp_terms import fallback
 from handqp.control.wholehand_inputs import (
     command_arrays,
     command_layout_fields,
@@ -393,4 +392,4 @@ class WholeHandInnerMap:
     def _fallback(self, state: HandState, command: CartesianCommand, reason: str) -> TorqueResult:
         self.stats["fallbacks"] += 1
         self.last_plan = None
-        return fallback(self.fingertip, state, command, f"whole-hand QP: {reason}")
+        return self.fingertip.fallback(state, command, f"whole-hand QP: {reason}")

@@ -30,23 +30,29 @@ links touch only the cube; the cube touches everything.
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from handqp.errors import InvalidInput
+from handqp.errors import HandQPError, HandQPWarning, InvalidInput
 from handqp.hand_model import HandModel
 from handqp.rrc import world
 
-__all__ = ["SceneConfig", "build_scene", "package_root"]
+__all__ = ["INERTIA_FLOOR", "SceneConfig", "build_scene", "package_root", "repair_inertias"]
 
 _PACKAGE_PREFIX = "package://"
 # contype/conaffinity bits: cube-world, hand-cube, tip-world contacts
 _CUBE_WORLD_BIT, _HAND_CUBE_BIT, _TIP_WORLD_BIT = 1, 2, 4
 # geom priorities: the higher one's friction acts in a contact
 _CUBE_PRIORITY, _HAND_PRIORITY, _WORLD_PRIORITY = 0, 1, 2
+
+INERTIA_FLOOR = 1e-3
+"""A link's principal moment of inertia below this fraction of its largest one is
+raised to it when the MuJoCo model is built (:func:`repair_inertias`)."""
+
 
 @dataclass(frozen=True)
 class SceneConfig:
@@ -203,6 +209,62 @@ def _hand_spec(hand: HandModel) -> mujoco.MjSpec:
     return spec
 
 
+def repair_inertias(spec: mujoco.MjSpec) -> list[str]:
+    r"""Make every link's inertia one MuJoCo accepts; returns the links changed.
+
+    MuJoCo needs each body's inertia tensor positive definite and its principal moments
+    to satisfy the triangle inequality :math:`I_1 \le I_2 + I_3`. A URDF may round a
+    small moment to zero (the TriFingerEdu's ``finger_lower_link_*`` give
+    ``izz="0.00000"``); Pinocchio accepts it, MuJoCo does not. Each principal moment
+    is raised to at least :data:`INERTIA_FLOOR` times the largest one, about the same
+    principal axes, and a :class:`~handqp.errors.HandQPWarning` names the link and the
+    moments before and after [kg m^2].
+
+    Raises:
+        HandQPError: a link's inertia is not finite, has no positive moment, or breaks
+            the triangle inequality (the fix: correct the link's ``<inertia>`` in the
+            URDF).
+    """
+    changed = []
+    for body in spec.bodies:
+        full = np.array(body.fullinertia, dtype=float)  # ixx iyy izz ixy ixz iyz
+        if np.isnan(full[0]):
+            continue  # no full inertia: MuJoCo's diagonal one, or from the geometry
+        ixx, iyy, izz, ixy, ixz, iyz = full
+        tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        if not np.isfinite(tensor).all():
+            raise HandQPError(
+                f"link {body.name!r}: its inertia is not finite; correct its <inertia> in the URDF"
+            )
+        moments, axes = np.linalg.eigh(tensor)
+        largest = moments[-1]
+        if not largest > 0:
+            raise HandQPError(
+                f"link {body.name!r}: its inertia has no positive principal moment "
+                f"({moments} kg m^2); correct its <inertia> in the URDF"
+            )
+        repaired = np.maximum(moments, INERTIA_FLOOR * largest)
+        if repaired[2] > (repaired[0] + repaired[1]) * (1 + 1e-9):
+            raise HandQPError(
+                f"link {body.name!r}: its principal moments {repaired} kg m^2 break the "
+                "triangle inequality I_1 <= I_2 + I_3 that MuJoCo requires; correct its "
+                "<inertia> in the URDF"
+            )
+        if np.array_equal(repaired, moments):
+            continue
+        new = axes @ np.diag(repaired) @ axes.T
+        body.fullinertia = [new[0, 0], new[1, 1], new[2, 2], new[0, 1], new[0, 2], new[1, 2]]
+        changed.append(body.name)
+        warnings.warn(
+            f"link {body.name!r}: principal moments of inertia {moments} kg m^2 raised to "
+            f"{repaired} for MuJoCo (it needs them positive); correct the link's <inertia> "
+            "in the URDF to silence this",
+            HandQPWarning,
+            stacklevel=3,
+        )
+    return changed
+
+
 def _tip_bodies(spec: mujoco.MjSpec, hand: HandModel) -> list[tuple[mujoco.MjsBody, np.ndarray]]:
     """Body holding each tip frame and the frame's position in it."""
     out = []
@@ -313,6 +375,7 @@ def build_scene(hand: HandModel, config: SceneConfig | None = None) -> mujoco.Mj
     """
     config = config or SceneConfig()
     spec = _hand_spec(hand)
+    repair_inertias(spec)
     spec.option.timestep = config.timestep
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST

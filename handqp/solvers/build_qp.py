@@ -111,9 +111,16 @@ def build_qp(
             np.minimum(ub[:nv], lin.ub, out=ub[:nv])
         if lin.slack_index is not None:
             add_slack(
-                row, np.asarray(lin.slack_index, dtype=np.int64), col, lin.n_slack,
-                constraint.slack_weight, P, G, lb, ub,
-            )  # fmt: skip
+                row,
+                np.asarray(lin.slack_index, dtype=np.int64),
+                col,
+                lin.n_slack,
+                constraint.slack_weight,
+                P,
+                G,
+                lb,
+                ub,
+            )
             layout[name] = slice(col, col + lin.n_slack)
             col += lin.n_slack
         row += r

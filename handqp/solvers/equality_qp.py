@@ -45,8 +45,12 @@ if TYPE_CHECKING:
     from handqp.hand_state import HandState
 
 __all__ = [
-    "EqualityQP", "ReducedQP", "build_equality_qp", "eliminate", "eliminate_equalities",
-]  # fmt: skip
+    "EqualityQP",
+    "ReducedQP",
+    "build_equality_qp",
+    "eliminate",
+    "eliminate_equalities",
+]
 
 RANK_TOLERANCE = 1e-10
 """A singular value below this times the largest one counts as zero."""

@@ -40,19 +40,22 @@ from handqp.errors import InvalidInput
 from handqp.linalg import cholesky as _cholesky
 from handqp.solvers.backend import QPBackend, RawSolution
 from handqp.solvers.qp_problem import QPProblem
+from handqp.solvers.status import SolveStatus
 
 __all__ = [
-    "INFEASIBLE", "ITERATION_LIMIT", "NOT_FINITE", "NOT_POSITIVE_DEFINITE", "OPTIMAL", "STATUS",
-    "TOL", "GoldfarbIdnaniBackend", "solve_dense", "solve_dense_duals", "workspace",
-]  # fmt: skip
+    "STATUS",
+    "TOL",
+    "GoldfarbIdnaniBackend",
+    "solve_dense",
+    "solve_dense_duals",
+    "workspace",
+    "workspace_size",
+]
 
-OPTIMAL, INFEASIBLE, ITERATION_LIMIT, NOT_POSITIVE_DEFINITE, NOT_FINITE = 1, -1, -2, -3, -4
 
-STATUS = {
-    OPTIMAL: "optimal", INFEASIBLE: "infeasible", ITERATION_LIMIT: "iteration limit",
-    NOT_POSITIVE_DEFINITE: "P is not positive definite", NOT_FINITE: "non-finite data or lb > ub",
-}  # fmt: skip
-"""Status code of :func:`solve_dense` -> status string."""
+STATUS = {status: status.message for status in SolveStatus}
+"""Status code -> the :class:`~handqp.solvers.status.SolveStatus` message (for callers
+that hold the code as an int)."""
 
 TOL = 1e-10
 """Default relative tolerance of :func:`solve_dense` (see the module)."""
@@ -132,6 +135,14 @@ def _residuals(c, A, v, out) -> None:
 
 
 @kernel
+def workspace_size(n: int, r: int) -> tuple[int, int]:
+    """(floats, ints): the lengths of the ``work`` and ``iwork`` arrays
+    :func:`solve_dense` needs for n variables and r rows, 3 n^2 + 5 n + r and 3 n + r
+    (the layout of the workspace is :func:`solve_dense_duals`')."""
+    return 3 * n * n + 5 * n + r, 3 * n + r
+
+
+@kernel
 def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0):
     """Solve the QP of the module into x (n,) and, if y has r + n entries, y.
 
@@ -141,15 +152,20 @@ def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0
         x, y: outputs: x (n,); y (r + n,) the rows' multipliers (>= 0), then the
             bounds' (> 0 at an upper bound, < 0 at a lower one), P x + q + G^T y[:r] +
             y[r:] = 0; or y empty (no multipliers).
-        work, iwork: the :func:`workspace` of (n, r); tol: the module's (relative);
+        work, iwork: float and int64 arrays of at least :func:`workspace_size` (n, r)
+            entries (:func:`workspace` allocates them); tol: the module's (relative);
         max_iter: cap on added plus dropped constraints (0: 10 (n + r + 2 n)).
 
     Returns:
-        (status, iterations, objective): OPTIMAL, INFEASIBLE, ITERATION_LIMIT,
-        NOT_POSITIVE_DEFINITE or NOT_FINITE (also lb > ub, lb = +inf, ub = -inf); the
-        added plus dropped constraints; the objective at x (NaN unless OPTIMAL).
+        (status, iterations, objective): a :class:`~handqp.solvers.status.SolveStatus`,
+        OK, INFEASIBLE, ITERATION_LIMIT, NOT_POSITIVE_DEFINITE, NOT_FINITE (also lb > ub,
+        lb = +inf, ub = -inf) or INVALID_WORKSPACE (nothing written); the added plus
+        dropped constraints; the objective at x (NaN unless OK).
     """
     n, r = q.shape[0], h.shape[0]
+    floats, ints = workspace_size(n, r)
+    if work.shape[0] < floats or iwork.shape[0] < ints:
+        return SolveStatus.INVALID_WORKSPACE.value, 0, np.nan
     m = r + 2 * n
     max_iter = max_iter if max_iter > 0 else 10 * (n + m)
     active, is_active = iwork[:n], iwork[n : n + m]
@@ -165,11 +181,11 @@ def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0
         total += P[a, a]
         low, high = lb[a], ub[a]
         if np.isnan(low) or np.isnan(high) or low == np.inf or high == -np.inf:
-            return NOT_FINITE, 0, np.nan
+            return SolveStatus.NOT_FINITE.value, 0, np.nan
         if low > -np.inf and high < np.inf and abs(high - low) <= tol * (abs(low) + abs(high)):
             is_active[r + a], is_active[r + n + a] = _TO_FIX, _TWIN
         elif low > high:
-            return NOT_FINITE, 0, np.nan
+            return SolveStatus.NOT_FINITE.value, 0, np.nan
     L = work[: n * n].reshape((n, n))
     # T = J^T = L^-1 (lower triangular, T^T T = P^-1): J's columns in rows, contiguous
     T = work[n * n : 2 * n * n].reshape((n, n))
@@ -188,18 +204,18 @@ def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0
     for k in range(r):
         total += slacks[k]
         if np.isnan(h[k]) or h[k] == -np.inf:
-            return NOT_FINITE, 0, np.nan
+            return SolveStatus.NOT_FINITE.value, 0, np.nan
     if not np.isfinite(total):
-        return NOT_FINITE, 0, np.nan
+        return SolveStatus.NOT_FINITE.value, 0, np.nan
     T[:, :] = 0.0  # and x = -T^T T q, the unconstrained minimiser
     if diagonal:
         for a in range(n):
             if not P[a, a] > 0.0:
-                return NOT_POSITIVE_DEFINITE, 0, np.nan
+                return SolveStatus.NOT_POSITIVE_DEFINITE.value, 0, np.nan
             T[a, a] = 1.0 / np.sqrt(P[a, a])
             x[a] = 0.0 - (T[a, a] * q[a]) * T[a, a]
     elif not _cholesky(P, L):
-        return NOT_POSITIVE_DEFINITE, 0, np.nan
+        return SolveStatus.NOT_POSITIVE_DEFINITE.value, 0, np.nan
     else:
         for c in range(n):
             T[c, c] = 1.0 / L[c, c]
@@ -244,7 +260,7 @@ def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0
         u_p, first = 0.0, True
         while True:
             if iterations >= max_iter:
-                return ITERATION_LIMIT, iterations + 1, np.nan
+                return SolveStatus.ITERATION_LIMIT.value, iterations + 1, np.nan
             # d = J^T c_p; primal direction z = J2 d2, dual one step = R^-1 d1
             if p < r:
                 _residuals(zeros, T, G[p], d)
@@ -287,7 +303,7 @@ def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0
                         t1, drop = ratio, i
             t = min(t1, t2)
             if t == np.inf:
-                return INFEASIBLE, iterations, np.nan
+                return SolveStatus.INFEASIBLE.value, iterations, np.nan
             iterations += 1
             if t2 < np.inf:
                 for a in range(n):
@@ -349,7 +365,7 @@ def solve_dense_duals(P, q, G, h, lb, ub, x, y, work, iwork, tol=TOL, max_iter=0
         for b in range(a):
             s += P[a, b] * x[b]
         objective += x[a] * (s + q[a])
-    return OPTIMAL, iterations, objective
+    return SolveStatus.OK.value, iterations, objective
 
 
 @kernel
@@ -359,8 +375,10 @@ def solve_dense(P, q, G, h, lb, ub, x, work, iwork, tol=TOL, max_iter=0):
 
 
 def workspace(n: int, r: int) -> tuple[np.ndarray, np.ndarray]:
-    """The (work, iwork) arrays :func:`solve_dense` needs for n variables and r rows."""
-    return np.empty(3 * n * n + 5 * n + r), np.empty(3 * n + r, dtype=np.int64)
+    """The (work, iwork) arrays :func:`solve_dense` needs for n variables and r rows,
+    of :func:`workspace_size` entries."""
+    floats, ints = workspace_size(n, r)
+    return np.empty(floats), np.empty(ints, dtype=np.int64)
 
 
 class GoldfarbIdnaniBackend(QPBackend):
@@ -393,7 +411,18 @@ class GoldfarbIdnaniBackend(QPBackend):
             work = self._workspaces.setdefault(problem.G.shape, workspace(*problem.G.shape[::-1]))
         x = np.empty(problem.q.shape[0])
         status, iterations, objective = solve_dense(
-            problem.P, problem.q, problem.G, problem.h, problem.lb, problem.ub, x, *work,
-            self.tol, self.max_iter,
-        )  # fmt: skip
-        return RawSolution(x, status == OPTIMAL, STATUS[status], iterations, 0.0, 0.0, objective)
+            problem.P,
+            problem.q,
+            problem.G,
+            problem.h,
+            problem.lb,
+            problem.ub,
+            x,
+            *work,
+            self.tol,
+            self.max_iter,
+        )
+        status = SolveStatus(status)
+        return RawSolution(
+            x, status == SolveStatus.OK, status.message, iterations, 0.0, 0.0, objective
+        )

@@ -25,6 +25,8 @@ clipped torque, so that a control step crosses from Python into compiled code on
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from handqp.compiled import kernel
@@ -33,17 +35,17 @@ from handqp.constraints.joint_limit import add_joint_limit_rows
 from handqp.constraints.slack import add_slack
 from handqp.constraints.torque_limit import torque_bounds
 from handqp.linalg import block_diagonal
-from handqp.solvers.goldfarb_idnani import solve_dense
+from handqp.solvers.goldfarb_idnani import solve_dense, workspace_size
 from handqp.solvers.separable import separable_size, solve_separable
+from handqp.solvers.status import SolveStatus
 from handqp.tasks.contact_map import contact_block
 from handqp.tasks.damping_task import add_damping_objective
 from handqp.tasks.fingertip_task import add_fingertip_objective
 from handqp.tasks.posture_task import add_posture_objective
 
 __all__ = [
-    "NOT_FINITE_INPUT",
-    "NOT_POSITIVE_DEFINITE",
-    "OK",
+    "QPTerms",
+    "StepInputs",
     "add_terms",
     "assemble",
     "clip_command",
@@ -51,15 +53,57 @@ __all__ = [
     "qp_shape",
     "solve_step",
     "solve_step_with_terms",
-    "solver_workspace_size",
 ]
 
-OK = 0
-"""The QP is written (and, for :func:`solve_step`, solved)."""
-NOT_POSITIVE_DEFINITE = 1
-"""M or a tip's J J^T is not numerically positive definite: no QP."""
-NOT_FINITE_INPUT = 2
-"""The forces or the external torque are not finite: no QP."""
+
+class StepInputs(NamedTuple):
+    """The per-step arrays of the default QP: the hand state's and the command's.
+
+    Attributes:
+        jacobian: the stacked tip Jacobians J, (3 m, nv).
+        M: the joint-space inertia, (nv, nv).
+        bias: the nonlinear effects h, (nv,) [N m].
+        q, dq: joint positions [rad] and velocities [rad/s], (nv,).
+        forces: the Cartesian commands F, (m, 3) [N].
+        normals: contact normals (m, 3): a finger is in contact when its row is finite
+            and non-zero (:func:`contact_fingers`); (0, 3) for no contact.
+        external_torque: tau_ext of the joint-limit rows, (nv,) [N m].
+        posture_error: the posture task's e, (nv,) [N m] (read when its weight is > 0).
+    """
+
+    jacobian: np.ndarray
+    M: np.ndarray
+    bias: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    forces: np.ndarray
+    normals: np.ndarray
+    external_torque: np.ndarray
+    posture_error: np.ndarray
+
+
+class QPTerms(NamedTuple):
+    """Terms computed outside the default set (a user's tasks and constraints, by their
+    class methods), on u (nv,): the objective (H, c), rows G u <= h, soft where
+    ``slack_index`` >= 0, and bounds lb <= u <= ub.
+
+    Attributes:
+        H: (nv, nv); c: (nv,).
+        G: (r, nv); h: (r,).
+        slack_index: (r,) int64: row j uses the slack variable ``slack_index[j]`` of
+            these terms (-1: a hard row).
+        slack_weights: (s,), the weight of each slack variable.
+        lb, ub: (nv,) bounds on u [N m] (+-inf: none).
+    """
+
+    H: np.ndarray
+    c: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    slack_index: np.ndarray
+    slack_weights: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
 
 
 @kernel
@@ -84,88 +128,107 @@ def contact_fingers(normals: np.ndarray) -> np.ndarray:
 
 
 @kernel
-def solver_workspace_size(n: int, r: int) -> tuple:
-    """(floats, ints) of :func:`~handqp.solvers.goldfarb_idnani.solve_dense`'s
-    workspace, the sizes :func:`~handqp.solvers.goldfarb_idnani.workspace` allocates."""
-    return 3 * n * n + 5 * n + r, 3 * n + r
-
-
-@kernel
 def qp_shape(nv: int, m: int, k: int, n_faces: int) -> tuple:
     """(n, r): variables and rows of the default QP with k contacts."""
     return nv + m + k, 2 * nv + k * (n_faces + 2)
 
 
 @kernel
-def assemble(
-    J, M, bias, q, dq, forces, normals, fingers, external_torque, posture_error,
-    tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
-    c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
-    face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
-    contact_damping, singular_threshold, singular_damping,
-    P, qv, G, h, lb, ub,
-) -> int:  # fmt: skip
+def assemble(settings, inputs, fingers, P, qv, G, h, lb, ub) -> int:
     """Write the default QP (see the module) into P, qv, G, h, lb, ub; a status.
 
     Args:
-        J, M, bias, q, dq: the :class:`~handqp.hand_state.HandState` (jacobian, M, h, q,
-            dq); forces: commands F (m, 3); normals: contact normals (m, 3) (the rows
-            of ``fingers`` are read); fingers: the fingers in contact (k,);
-        external_torque: tau_ext of the joint-limit rows (nv,) [N m];
-        posture_error: the posture task's e (nv,) [N m] (read when its weight is > 0);
-        tip_weights (m,), joint_finger (nv,), joint_metric, tip_damping: the fingertip
-            tasks; damping_weight, posture_weight: those tasks' weights;
-        c_pos, c_vel, limit_table, joint_slack_weight: the joint limit
-            (:attr:`~handqp.constraints.JointLimit.constants`, its slack weight);
-        tau_max: torque limits (nv,) [N m];
-        face_cos, face_sin, slope, f_min, f_max, friction_slack_weight: the friction
-            cone; contact_damping, singular_threshold, singular_damping: the contact
-            map's eps_0, sigma_0, eps_sing;
-        P, qv, G, h, lb, ub: the QP of :func:`qp_shape` (n, r), overwritten.
+        settings: the :class:`~handqp.solvers.default_qp.CompiledSettings` of the
+            tasks and constraints.
+        inputs: the step's :class:`StepInputs` (the rows of ``inputs.normals`` listed in
+            ``fingers`` are read).
+        fingers: the fingers in contact, (k,) int64.
+        P, qv, G, h, lb, ub: the QP of :func:`qp_shape` (n, r) (or larger), overwritten.
 
     Returns:
-        OK, or NOT_POSITIVE_DEFINITE (the arrays partly written).
+        a :class:`~handqp.solvers.status.SolveStatus`: OK, or NOT_POSITIVE_DEFINITE (M or
+        a tip's J J^T; the arrays partly written).
     """
+    J, M, q = inputs.jacobian, inputs.M, inputs.q
+    forces, normals = inputs.forces, inputs.normals
     nv = q.shape[0]
     m = forces.shape[0]
     k = fingers.shape[0]
-    n_rows = face_cos.shape[0] + 2
+    n_rows = settings.face_cos.shape[0] + 2
+    joint_finger = settings.joint_finger
     P[:, :] = 0.0
     qv[:] = 0.0
     G[:, :] = 0.0
     lb[:] = -np.inf
     ub[:] = np.inf
     for i in range(m):
-        if tip_weights[i] > 0.0 and not add_fingertip_objective(
-            J, forces, i, tip_weights[i], joint_metric, tip_damping, joint_finger, P, qv
+        weight = settings.tip_weights[i]
+        if weight > 0.0 and not add_fingertip_objective(
+            J,
+            forces,
+            i,
+            weight,
+            settings.joint_metric,
+            settings.tip_damping,
+            joint_finger,
+            P,
+            qv,
         ):
-            return NOT_POSITIVE_DEFINITE
-    add_damping_objective(damping_weight, nv, P)
-    if posture_weight > 0.0:
-        add_posture_objective(posture_weight, posture_error, P, qv)
+            return SolveStatus.NOT_POSITIVE_DEFINITE.value
+    add_damping_objective(settings.damping_weight, nv, P)
+    if settings.posture_weight > 0.0:
+        add_posture_objective(settings.posture_weight, inputs.posture_error, P, qv)
     if not add_joint_limit_rows(
-        M, q, dq, external_torque, c_pos, c_vel, limit_table, joint_finger, G, h, 0
+        M,
+        q,
+        inputs.dq,
+        inputs.external_torque,
+        settings.c_pos,
+        settings.c_vel,
+        settings.limit_table,
+        joint_finger,
+        G,
+        h,
+        0,
     ):
-        return NOT_POSITIVE_DEFINITE
+        return SolveStatus.NOT_POSITIVE_DEFINITE.value
     slack_index = np.empty(2 * nv, dtype=np.int64)
     for a in range(nv):
         slack_index[a] = joint_finger[a]
         slack_index[nv + a] = joint_finger[a]
-    add_slack(0, slack_index, nv, m, joint_slack_weight, P, G, lb, ub)
+    add_slack(0, slack_index, nv, m, settings.joint_slack_weight, P, G, lb, ub)
     D = np.empty((3, nv))
     contact_slack = np.zeros(n_rows, dtype=np.int64)
     for c in range(k):
         if not contact_block(
-            J, 3 * fingers[c], contact_damping, singular_threshold, singular_damping, D, 0
+            J,
+            3 * fingers[c],
+            settings.contact_damping,
+            settings.singular_threshold,
+            settings.singular_damping,
+            D,
+            0,
         ):
-            return NOT_POSITIVE_DEFINITE
+            return SolveStatus.NOT_POSITIVE_DEFINITE.value
         row = 2 * nv + c * n_rows
         add_friction_rows(
-            normals, fingers[c], D, 0, face_cos, face_sin, slope, f_min, f_max, G, h, row
+            normals,
+            fingers[c],
+            D,
+            0,
+            settings.face_cos,
+            settings.face_sin,
+            settings.slope,
+            settings.f_min,
+            settings.f_max,
+            G,
+            h,
+            row,
         )
-        add_slack(row, contact_slack, nv + m + c, 1, friction_slack_weight, P, G, lb, ub)
-    torque_bounds(bias, tau_max, lb, ub)
-    return OK
+        weight = settings.friction_slack_weight
+        add_slack(row, contact_slack, nv + m + c, 1, weight, P, G, lb, ub)
+    torque_bounds(inputs.bias, settings.tau_max, lb, ub)
+    return SolveStatus.OK.value
 
 
 @kernel
@@ -185,42 +248,40 @@ def clip_command(bias: np.ndarray, u: np.ndarray, tau_max: np.ndarray, tau: np.n
 
 
 @kernel
-def add_terms(
-    H, c, G_x, h_x, slack_x, slack_weights, lb_x, ub_x, nv, n0, r0, P, qv, G, h, lb, ub
-) -> None:  # fmt: skip
-    """Add terms computed outside (the tasks and constraints of a user, by their class
-    methods) to a QP whose first n0 variables and r0 rows are written: the objective
-    (H, c) on u, rows G_x u <= h_x (r_x, nv) at rows r0.., soft where ``slack_x`` >= 0
-    (row j then uses the slack x[n0 + slack_x[j]], weight ``slack_weights[..]``, by
-    :func:`~handqp.constraints.slack.add_slack`), and the bounds lb_x <= u <= ub_x."""
+def add_terms(terms, nv, n0, r0, P, qv, G, h, lb, ub) -> None:
+    """Add :class:`QPTerms` to a QP whose first n0 variables and r0 rows are written:
+    the objective on u, the rows at rows r0.. (a soft row j uses the slack
+    x[n0 + terms.slack_index[j]], by :func:`~handqp.constraints.slack.add_slack`), and
+    the bounds on u."""
+    H, c, G_x, h_x = terms.H, terms.c, terms.G, terms.h
+    slack_x, slack_weights = terms.slack_index, terms.slack_weights
     for a in range(nv):
         qv[a] += c[a]
         for b in range(nv):
             P[a, b] += H[a, b]
-        lb[a] = max(lb[a], lb_x[a])
-        ub[a] = min(ub[a], ub_x[a])
+        lb[a] = max(lb[a], terms.lb[a])
+        ub[a] = min(ub[a], terms.ub[a])
     one = np.zeros(1, dtype=np.int64)
     for j in range(h_x.shape[0]):
         for b in range(nv):
             G[r0 + j, b] = G_x[j, b]
         h[r0 + j] = h_x[j]
         if slack_x[j] >= 0:
-            add_slack(r0 + j, one, n0 + slack_x[j], 1, slack_weights[slack_x[j]], P, G, lb, ub)
+            weight = slack_weights[slack_x[j]]
+            add_slack(r0 + j, one, n0 + slack_x[j], 1, weight, P, G, lb, ub)
 
 
 @kernel
-def _step(
-    J, M, bias, q, dq, forces, normals, external_torque, posture_error,
-    tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
-    c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
-    face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
-    contact_damping, singular_threshold, singular_damping,
-    H, c, G_x, h_x, slack_x, slack_weights, lb_x, ub_x, with_terms,
-    tol, max_iter, x, tau,
-) -> tuple:  # fmt: skip
+def _step(settings, inputs, terms, with_terms, x, tau) -> tuple:
     """:func:`solve_step_with_terms`, or :func:`solve_step` when ``with_terms`` is
-    False (the term arrays are then not read)."""
-    nv = q.shape[0]
+    False (``terms`` is then not read)."""
+    forces, external_torque, posture_error = (
+        inputs.forces,
+        inputs.external_torque,
+        inputs.posture_error,
+    )
+    M, joint_finger = inputs.M, settings.joint_finger
+    nv = inputs.q.shape[0]
     m = forces.shape[0]
     total = 0.0
     for i in range(m):
@@ -228,123 +289,123 @@ def _step(
     for j in range(nv):
         total += external_torque[j] + posture_error[j]
     if not np.isfinite(total):
-        return NOT_FINITE_INPUT, 0, 0, 0, np.nan, np.nan, np.nan, np.nan
-    fingers = contact_fingers(normals)
+        return SolveStatus.NOT_FINITE_INPUT.value, 0, 0, 0, np.nan, np.nan, np.nan, np.nan
+    fingers = contact_fingers(inputs.normals)
     k = fingers.shape[0]
-    n_faces = face_cos.shape[0]
+    n_faces = settings.face_cos.shape[0]
     n, r = qp_shape(nv, m, k, n_faces)
     n0, r0 = n, r
     if with_terms:
-        n += slack_weights.shape[0]
-        r += h_x.shape[0]
+        n += terms.slack_weights.shape[0]
+        r += terms.h.shape[0]
     P = np.empty((n, n))
     qv = np.empty(n)
     G = np.empty((r, n))
     h = np.empty(r)
     lb = np.empty(n)
     ub = np.empty(n)
-    status = assemble(
-        J, M, bias, q, dq, forces, normals, fingers, external_torque, posture_error,
-        tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
-        c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
-        face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
-        contact_damping, singular_threshold, singular_damping,
-        P, qv, G, h, lb, ub,
-    )  # fmt: skip
-    if status != OK:
+    status = assemble(settings, inputs, fingers, P, qv, G, h, lb, ub)
+    if status != SolveStatus.OK:
         return status, k, 0, 0, np.nan, np.nan, np.nan, np.nan
     if with_terms:
-        add_terms(
-            H, c, G_x, h_x, slack_x, slack_weights, lb_x, ub_x, nv, n0, r0, P, qv, G, h, lb, ub
-        )
+        add_terms(terms, nv, n0, r0, P, qv, G, h, lb, ub)
     separable = block_diagonal(M, joint_finger)
     if with_terms:  # the terms keep it separable if they add objective blocks per finger only
-        separable = separable and h_x.shape[0] == 0 and block_diagonal(H, joint_finger)
+        separable = separable and terms.h.shape[0] == 0 and block_diagonal(terms.H, joint_finger)
+    tol, max_iter = settings.tol, settings.max_iter
     if separable:  # one QP per finger
         n_work, n_iwork = separable_size(nv, n_faces + 2)
+        work, iwork = np.empty(n_work), np.empty(n_iwork, dtype=np.int64)
         solved, iterations, objective = solve_separable(
-            P, qv, G, h, lb, ub, x[:n], joint_finger, fingers, m, n_faces + 2,
-            np.empty(n_work), np.empty(n_iwork, dtype=np.int64), tol, max_iter,
-        )  # fmt: skip
+            P,
+            qv,
+            G,
+            h,
+            lb,
+            ub,
+            x[:n],
+            joint_finger,
+            fingers,
+            m,
+            n_faces + 2,
+            work,
+            iwork,
+            tol,
+            max_iter,
+        )
     else:  # M or the terms couple the fingers: one QP
-        n_work, n_iwork = solver_workspace_size(n, r)
+        n_work, n_iwork = workspace_size(n, r)
+        work, iwork = np.empty(n_work), np.empty(n_iwork, dtype=np.int64)
         solved, iterations, objective = solve_dense(
-            P, qv, G, h, lb, ub, x[:n], np.empty(n_work), np.empty(n_iwork, dtype=np.int64),
-            tol, max_iter,
-        )  # fmt: skip
+            P, qv, G, h, lb, ub, x[:n], work, iwork, tol, max_iter
+        )
     joint_slack = 0.0
     for a in range(nv, nv + m):
         joint_slack = max(joint_slack, x[a])
     slack = joint_slack
     for a in range(nv + m, n):
         slack = max(slack, x[a])
-    excess = clip_command(bias, x, tau_max, tau)
-    return OK, k, solved, iterations, objective, slack, joint_slack, excess
+    excess = clip_command(inputs.bias, x, settings.tau_max, tau)
+    return SolveStatus.OK.value, k, solved, iterations, objective, slack, joint_slack, excess
 
 
 @kernel
 def solve_step(
-    J, M, bias, q, dq, forces, normals, external_torque, posture_error,
-    tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
-    c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
-    face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
-    contact_damping, singular_threshold, singular_damping,
-    tol, max_iter, x, tau,
-) -> tuple:  # fmt: skip
+    settings, jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error
+) -> tuple:
     """One QP step: :func:`assemble` (with the fingers in contact found from
-    ``normals``, (m, 3), or none when it has no rows), the solve and the clipped
-    command, in one call.
-
-    The arguments are :func:`assemble`'s (but ``fingers``), then:
+    ``normals``), the solve and the clipped command, in one call.
 
     Args:
-        tol: the solver's relative tolerance.
-        max_iter: the solver's iteration limit.
-        x: (nv + 2 m,), the solution is written into its first n entries.
-        tau: (nv,), the torque clip(h + u) [N m] is written into it.
+        settings: the :class:`~handqp.solvers.default_qp.CompiledSettings` (the tasks'
+            and constraints' settings, the solver's ``tol`` and ``max_iter``).
+        jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error: the
+            step's arrays, the fields of :class:`StepInputs` (the per-step arrays cross
+            from Python one by one: numba checks the type of a named tuple argument in
+            Python, 1 to 3 us a call; it checks arrays in C).
 
     Returns:
         (status, k, solver status, iterations, objective, largest slack, largest
-        joint-limit slack, excess): status OK, NOT_POSITIVE_DEFINITE or
+        joint-limit slack, excess, x, tau): status a
+        :class:`~handqp.solvers.status.SolveStatus`, OK, NOT_POSITIVE_DEFINITE or
         NOT_FINITE_INPUT; k the contacts (n = nv + m + k); then as
         :func:`~handqp.solvers.goldfarb_idnani.solve_dense`; the slacks; the excess
-        max(|h + u| - tau_max) [N m] (the figures after k are 0 and NaN unless OK).
+        max(|h + u| - tau_max) [N m] (the figures after k are 0 and NaN unless OK); x
+        (nv + 2 m,), the solution in its first n entries; tau (nv,), the torque
+        clip(h + u) [N m] (x and tau are meaningless unless both statuses are OK).
     """
-    none2 = np.empty((0, 0))
-    none1 = np.empty(0)
-    return _step(
-        J, M, bias, q, dq, forces, normals, external_torque, posture_error,
-        tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
-        c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
-        face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
-        contact_damping, singular_threshold, singular_damping,
-        none2, none1, none2, none1, np.empty(0, dtype=np.int64), none1, none1, none1, False,
-        tol, max_iter, x, tau,
-    )  # fmt: skip
+    inputs = StepInputs(jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error)
+    nv, m = q.shape[0], forces.shape[0]
+    no_rows, no_vector = np.empty((0, nv)), np.empty(0)
+    none = QPTerms(
+        H=np.empty((0, 0)),
+        c=no_vector,
+        G=no_rows,
+        h=no_vector,
+        slack_index=np.empty(0, dtype=np.int64),
+        slack_weights=no_vector,
+        lb=no_vector,
+        ub=no_vector,
+    )
+    x, tau = np.empty(nv + 2 * m), np.empty(nv)
+    status, k, solved, iterations, objective, slack, joint_slack, excess = _step(
+        settings, inputs, none, False, x, tau
+    )
+    return status, k, solved, iterations, objective, slack, joint_slack, excess, x, tau
 
 
 @kernel
 def solve_step_with_terms(
-    J, M, bias, q, dq, forces, normals, external_torque, posture_error,
-    tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
-    c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
-    face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
-    contact_damping, singular_threshold, singular_damping,
-    H, c, G_x, h_x, slack_x, slack_weights, lb_x, ub_x,
-    tol, max_iter, x, tau,
-) -> tuple:  # fmt: skip
-    """:func:`solve_step` with terms added by :func:`add_terms` (H (nv, nv), c (nv,),
-    G_x (r_x, nv), h_x, slack_x (r_x,) ints, slack_weights (s,), lb_x, ub_x (nv,)).
-    ``x`` has nv + 2 m + s entries; the
-    slacks of the terms follow the default QP's; returns as :func:`solve_step`. Solved
-    finger by finger when the terms add no row and H is block diagonal by finger, else
-    whole."""
-    return _step(
-        J, M, bias, q, dq, forces, normals, external_torque, posture_error,
-        tip_weights, joint_finger, joint_metric, tip_damping, damping_weight, posture_weight,
-        c_pos, c_vel, limit_table, joint_slack_weight, tau_max,
-        face_cos, face_sin, slope, f_min, f_max, friction_slack_weight,
-        contact_damping, singular_threshold, singular_damping,
-        H, c, G_x, h_x, slack_x, slack_weights, lb_x, ub_x, True,
-        tol, max_iter, x, tau,
-    )  # fmt: skip
+    settings, terms, jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error
+) -> tuple:
+    """:func:`solve_step` with :class:`QPTerms` added by :func:`add_terms`; returns as
+    :func:`solve_step`, with x of nv + 2 m + s entries (s: the terms' slack variables,
+    after the default QP's). Solved finger by finger when the terms add no row and H is
+    block diagonal by finger, else whole."""
+    inputs = StepInputs(jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error)
+    nv, m = q.shape[0], forces.shape[0]
+    x, tau = np.empty(nv + 2 * m + terms.slack_weights.shape[0]), np.empty(nv)
+    status, k, solved, iterations, objective, slack, joint_slack, excess = _step(
+        settings, inputs, terms, True, x, tau
+    )
+    return status, k, solved, iterations, objective, slack, joint_slack, excess, x, tau

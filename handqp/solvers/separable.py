@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from handqp.compiled import kernel
-from handqp.solvers.goldfarb_idnani import OPTIMAL, solve_dense
+from handqp.solvers.goldfarb_idnani import solve_dense, workspace_size
+from handqp.solvers.status import SolveStatus
 
 __all__ = ["joints_of", "separable_size", "solve_separable"]
 
@@ -34,10 +35,13 @@ def joints_of(group: np.ndarray, g: int, out: np.ndarray) -> int:
 @kernel
 def separable_size(nv: int, n_rows: int) -> tuple[int, int]:
     """(floats, ints) of :func:`solve_separable`'s workspace for nv joints and n_rows
-    friction rows per contact (room for a finger with every joint)."""
+    friction rows per contact (room for a finger with every joint): one finger's QP
+    (ns = nv + 2 variables, rs = 2 nv + n_rows rows) and its column and row indices,
+    then :func:`~handqp.solvers.goldfarb_idnani.workspace_size` (ns, rs)."""
     ns = nv + 2
     rs = 2 * nv + n_rows
-    return ns * ns + 4 * ns + rs * ns + rs + 3 * ns * ns + 5 * ns + rs, ns + rs + 3 * ns + rs
+    solver_floats, solver_ints = workspace_size(ns, rs)
+    return ns * ns + 4 * ns + rs * ns + rs + solver_floats, ns + rs + solver_ints
 
 
 @kernel
@@ -76,7 +80,7 @@ def solve_separable(
 
     Returns:
         (status, iterations, objective) as ``solve_dense``'s: the first finger's status
-        that is not OPTIMAL, else OPTIMAL; iterations and objective summed over fingers.
+        that is not OK, else OK; iterations and objective summed over fingers.
     """
     nv = joint_group.shape[0]
     k = fingers.shape[0]
@@ -85,7 +89,7 @@ def solve_separable(
     cols = iwork[:ns_max]
     rows = iwork[ns_max : ns_max + rs_max]
     sub_iwork = iwork[ns_max + rs_max :]
-    status = OPTIMAL
+    status = SolveStatus.OK.value
     iterations = 0
     objective = 0.0
     for g in range(m):
@@ -139,14 +143,14 @@ def solve_separable(
             sub_P, sub_q, sub_G, sub_h, sub_lb, sub_ub, sub_x, work[o:], sub_iwork, tol, max_iter
         )
         iterations += its
-        if solved != OPTIMAL:
-            if status == OPTIMAL:
+        if solved != SolveStatus.OK:
+            if status == SolveStatus.OK:
                 status = solved
             objective = np.nan
             continue
         objective += value
         for i in range(ns):
             x[cols[i]] = sub_x[i]
-    if status != OPTIMAL:
+    if status != SolveStatus.OK:
         objective = np.nan
     return status, iterations, objective

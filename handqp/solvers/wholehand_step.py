@@ -37,7 +37,8 @@ from handqp.constraints.joint_acceleration_limit import joint_acceleration_rows
 from handqp.constraints.slack import add_slack
 from handqp.constraints.table_support import table_bounds
 from handqp.solvers.equality_qp import eliminate
-from handqp.solvers.goldfarb_idnani import OPTIMAL, solve_dense
+from handqp.solvers.goldfarb_idnani import solve_dense, workspace_size
+from handqp.solvers.status import SolveStatus
 from handqp.tasks.object_acceleration_task import add_object_acceleration_objective
 from handqp.tasks.object_wrench_task import write_grasp_matrix
 from handqp.tasks.regularization_task import add_regularization_objective
@@ -49,18 +50,13 @@ __all__ = [
     "SOLVER_FAILED", "assemble_wholehand", "solve_wholehand",
 ]  # fmt: skip
 
-OK = 0
-"""The QP is written (and, for :func:`solve_wholehand`, solved)."""
-NOT_POSITIVE_DEFINITE = 1
-"""M is not numerically positive definite: no QP."""
-NOT_FINITE_INPUT = 2
-"""An input is not finite, or a contact normal is zero: no QP."""
-INCONSISTENT = 3
-"""The equalities have no solution (their least-squares residual is too large)."""
-SOLVER_FAILED = 4
-"""The solver found no solution (its own status is returned beside)."""
-NOT_FINITE_PLAN = 5
-"""The solution or its torque is not finite."""
+# the statuses of this module's kernels, also read by their caller
+OK = SolveStatus.OK.value
+NOT_POSITIVE_DEFINITE = SolveStatus.NOT_POSITIVE_DEFINITE.value
+NOT_FINITE_INPUT = SolveStatus.NOT_FINITE_INPUT.value
+INCONSISTENT = SolveStatus.INCONSISTENT.value
+SOLVER_FAILED = SolveStatus.SOLVER_FAILED.value
+NOT_FINITE_PLAN = SolveStatus.NOT_FINITE_PLAN.value
 
 CONSISTENCY = 1e-8
 """The equalities hold when their residual is at most this times 1 + max |x0|."""
@@ -179,13 +175,14 @@ def solve_wholehand(arguments, tol, max_iter, x, tau):
     if residual > CONSISTENCY * (1.0 + np.max(np.abs(x0))):
         return INCONSISTENT, 0, residual, 0.0, 0.0, 0.0
     k, rows = q_y.shape[0], h_y.shape[0]
-    work = np.empty(3 * k * k + 5 * k + rows)
-    iwork = np.empty(3 * k + rows, dtype=np.int64)
+    floats, ints = workspace_size(k, rows)
+    work = np.empty(floats)
+    iwork = np.empty(ints, dtype=np.int64)
     y = np.empty(k)
     solver, iterations, objective = solve_dense(
         P_y, q_y, G_y, h_y, lb_y, ub_y, y, work, iwork, tol, max_iter
     )
-    if solver != OPTIMAL:
+    if solver != OK:
         return SOLVER_FAILED, solver, residual, 0.0, 0.0, 0.0
     plan = x0 + Z @ y
     nv = q.shape[0]

@@ -176,9 +176,16 @@ class FingertipTask(Task):
         H = np.zeros((nv, nv))
         c = np.zeros(nv)
         if not add_fingertip_objective(
-            np.ascontiguousarray(state.jacobian), forces, self.finger, weight,
-            self.metric == "joint", self.damping, joint_finger, H, c,
-        ):  # fmt: skip
+            np.ascontiguousarray(state.jacobian),
+            forces,
+            self.finger,
+            weight,
+            self.metric == "joint",
+            self.damping,
+            joint_finger,
+            H,
+            c,
+        ):
             raise InvalidInput(f"finger {self.finger}: J J^T + damping I is not positive definite")
         return H, c
 

@@ -91,8 +91,12 @@ class ObjectAccelerationTask(Task):
         n = step.variables.n
         objective = Objective(np.zeros((n, n)), np.zeros(n))
         add_object_acceleration_objective(
-            objective.H, objective.c, step.variables.offsets, self.weight, self.angular_weight,
+            objective.H,
+            objective.c,
+            step.variables.offsets,
+            self.weight,
+            self.angular_weight,
             np.ascontiguousarray(step.acceleration_ref, dtype=float),
             np.ascontiguousarray(step.angular_acceleration_ref, dtype=float),
-        )  # fmt: skip
+        )
         return objective

@@ -17,8 +17,11 @@ if TYPE_CHECKING:
     from handqp.wholehand_variables import WholeHandStep
 
 __all__ = [
-    "SqueezeTask", "add_squeeze_objective", "internal_projection", "write_internal_projection",
-]  # fmt: skip
+    "SqueezeTask",
+    "add_squeeze_objective",
+    "internal_projection",
+    "write_internal_projection",
+]
 
 
 @kernel
@@ -93,11 +96,14 @@ class SqueezeTask(Task):
         n = step.variables.n
         objective = Objective(np.zeros((n, n)), np.zeros(n))
         add_squeeze_objective(
-            objective.H, objective.c, step.variables.offsets, self.weight,
+            objective.H,
+            objective.c,
+            step.variables.offsets,
+            self.weight,
             np.ascontiguousarray(step.grasp_matrix, dtype=float),
             np.ascontiguousarray(step.contact_normals, dtype=float),
             np.ascontiguousarray(step.squeeze, dtype=float),
-        )  # fmt: skip
+        )
         return objective
 
     def compute_error(
