@@ -190,7 +190,7 @@ def test_the_solver_settings_reach_the_compiled_step(pro):
 
 def test_compiled_steps_take_few_positional_arguments():
     """The settings cross as one structure, the user's terms as another: no kernel of
-    the step takes more than the nine per-step arrays and those two."""
+    the step takes more than those two, the nine per-step arrays and the two outputs."""
     kernels = [
         kernel
         for kernel in vars(qp_step).values()
@@ -199,7 +199,7 @@ def test_compiled_steps_take_few_positional_arguments():
     assert len(kernels) >= 7
     for kernel in kernels:
         parameters = inspect.signature(kernel.py_func).parameters
-        assert len(parameters) <= 11, f"{kernel.__name__} takes {len(parameters)}"
+        assert len(parameters) <= 13, f"{kernel.__name__} takes {len(parameters)}"
 
 
 def test_step_inputs_are_read_by_name(pro):
@@ -224,8 +224,8 @@ def test_step_inputs_are_read_by_name(pro):
     settings = qp.default.compiled()
 
     def tau_of(step_inputs):
-        answer = solve_step(settings, *step_inputs)
-        return answer[0], answer[-1]
+        x, tau = np.empty(pro.nv + 2 * pro.n_fingers), np.empty(pro.nv)
+        return solve_step(settings, *step_inputs, x, tau)[0], tau
 
     status, base = tau_of(inputs)
     assert status == SolveStatus.OK

@@ -343,24 +343,44 @@ class QPInnerMap:
             # the compiled step checks the inputs' finiteness
             terms = self._step_terms(state, command, check_finite=False)
             settings = self.default.compiled()
-            inputs = (
-                state.jacobian,
-                state.M,
-                state.h,
-                state.q,
-                state.dq,
-                forces,
-                terms.normals,
-                terms.external_torque,
-                terms.posture_error,
-            )  # the fields of qp_step.StepInputs
+            nv = state.q.shape[0]
+            x, tau = np.empty(nv + 2 * forces.shape[0] + terms.n_slack), np.empty(nv)
             start = perf_counter()
+            # the arrays in the order of qp_step.StepInputs' fields
             if terms.extra is None:
-                answer = solve_step(settings, *inputs)
+                status, k, code, iterations, objective, slack, joint_slack, excess = solve_step(
+                    settings,
+                    state.jacobian,
+                    state.M,
+                    state.h,
+                    state.q,
+                    state.dq,
+                    forces,
+                    terms.normals,
+                    terms.external_torque,
+                    terms.posture_error,
+                    x,
+                    tau,
+                )
             else:
-                answer = solve_step_with_terms(settings, terms.extra, *inputs)
+                status, k, code, iterations, objective, slack, joint_slack, excess = (
+                    solve_step_with_terms(
+                        settings,
+                        terms.extra,
+                        state.jacobian,
+                        state.M,
+                        state.h,
+                        state.q,
+                        state.dq,
+                        forces,
+                        terms.normals,
+                        terms.external_torque,
+                        terms.posture_error,
+                        x,
+                        tau,
+                    )
+                )
             solve_time = perf_counter() - start
-            status, k, code, iterations, objective, slack, joint_slack, excess, x, tau = answer
             if status != _OK:
                 if status == SolveStatus.NOT_POSITIVE_DEFINITE:
                     reason = "M or a tip's J J^T is not positive definite"

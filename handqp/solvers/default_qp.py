@@ -183,7 +183,8 @@ class DefaultQP:
             cone.f_max,
             cone.slack_weight,
             self.contact_damping,
-            *self._solver_settings(),
+            None if self.solver is None else self.solver.tol,
+            None if self.solver is None else self.solver.max_iter,
         ]
 
     def _solver_settings(self) -> tuple[float, int]:

@@ -351,7 +351,7 @@ def _step(settings, inputs, terms, with_terms, x, tau) -> tuple:
 
 @kernel
 def solve_step(
-    settings, jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error
+    settings, jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error, x, tau
 ) -> tuple:
     """One QP step: :func:`assemble` (with the fingers in contact found from
     ``normals``), the solve and the clipped command, in one call.
@@ -360,22 +360,23 @@ def solve_step(
         settings: the :class:`~handqp.solvers.default_qp.CompiledSettings` (the tasks'
             and constraints' settings, the solver's ``tol`` and ``max_iter``).
         jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error: the
-            step's arrays, the fields of :class:`StepInputs` (the per-step arrays cross
-            from Python one by one: numba checks the type of a named tuple argument in
-            Python, 1 to 3 us a call; it checks arrays in C).
+            step's arrays, the fields of :class:`StepInputs`.
+        x: (nv + 2 m,), the solution is written into its first n entries.
+        tau: (nv,), the torque clip(h + u) [N m] is written into it.
+
+    The arrays cross from Python one by one, and the outputs are passed in: numba types
+    a named tuple argument in Python (1 to 3 us a call) where it types arrays in C, and
+    returning two arrays costs about 0.5 us more than filling them.
 
     Returns:
         (status, k, solver status, iterations, objective, largest slack, largest
-        joint-limit slack, excess, x, tau): status a
-        :class:`~handqp.solvers.status.SolveStatus`, OK, NOT_POSITIVE_DEFINITE or
-        NOT_FINITE_INPUT; k the contacts (n = nv + m + k); then as
-        :func:`~handqp.solvers.goldfarb_idnani.solve_dense`; the slacks; the excess
-        max(|h + u| - tau_max) [N m] (the figures after k are 0 and NaN unless OK); x
-        (nv + 2 m,), the solution in its first n entries; tau (nv,), the torque
-        clip(h + u) [N m] (x and tau are meaningless unless both statuses are OK).
+        joint-limit slack, excess): status a :class:`~handqp.solvers.status.SolveStatus`,
+        OK, NOT_POSITIVE_DEFINITE or NOT_FINITE_INPUT; k the contacts (n = nv + m + k);
+        then as :func:`~handqp.solvers.goldfarb_idnani.solve_dense`; the slacks; the
+        excess max(|h + u| - tau_max) [N m] (the figures after k are 0 and NaN unless OK).
     """
     inputs = StepInputs(jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error)
-    nv, m = q.shape[0], forces.shape[0]
+    nv = q.shape[0]
     no_rows, no_vector = np.empty((0, nv)), np.empty(0)
     none = QPTerms(
         H=np.empty((0, 0)),
@@ -387,25 +388,28 @@ def solve_step(
         lb=no_vector,
         ub=no_vector,
     )
-    x, tau = np.empty(nv + 2 * m), np.empty(nv)
-    status, k, solved, iterations, objective, slack, joint_slack, excess = _step(
-        settings, inputs, none, False, x, tau
-    )
-    return status, k, solved, iterations, objective, slack, joint_slack, excess, x, tau
+    return _step(settings, inputs, none, False, x, tau)
 
 
 @kernel
 def solve_step_with_terms(
-    settings, terms, jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error
+    settings,
+    terms,
+    jacobian,
+    M,
+    bias,
+    q,
+    dq,
+    forces,
+    normals,
+    external_torque,
+    posture_error,
+    x,
+    tau,
 ) -> tuple:
-    """:func:`solve_step` with :class:`QPTerms` added by :func:`add_terms`; returns as
-    :func:`solve_step`, with x of nv + 2 m + s entries (s: the terms' slack variables,
-    after the default QP's). Solved finger by finger when the terms add no row and H is
-    block diagonal by finger, else whole."""
+    """:func:`solve_step` with :class:`QPTerms` added by :func:`add_terms`; ``x`` has
+    nv + 2 m + s entries (s: the terms' slack variables, after the default QP's);
+    returns as :func:`solve_step`. Solved finger by finger when the terms add no row and
+    H is block diagonal by finger, else whole."""
     inputs = StepInputs(jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error)
-    nv, m = q.shape[0], forces.shape[0]
-    x, tau = np.empty(nv + 2 * m + terms.slack_weights.shape[0]), np.empty(nv)
-    status, k, solved, iterations, objective, slack, joint_slack, excess = _step(
-        settings, inputs, terms, True, x, tau
-    )
-    return status, k, solved, iterations, objective, slack, joint_slack, excess, x, tau
+    return _step(settings, inputs, terms, True, x, tau)
