@@ -46,23 +46,44 @@ def test_every_kernel_reports_the_same_code_for_the_same_failure(pro):
     indefinite = -np.eye(2)
     x = np.zeros(2)
     status = solve_dense(
-        indefinite, np.zeros(2), np.zeros((0, 2)), np.zeros(0), np.full(2, -np.inf),
-        np.full(2, np.inf), x, *workspace(2, 0),
-    )[0]  # fmt: skip
+        indefinite,
+        np.zeros(2),
+        np.zeros((0, 2)),
+        np.zeros(0),
+        np.full(2, -np.inf),
+        np.full(2, np.inf),
+        x,
+        *workspace(2, 0),
+    )[0]
     assert status == SolveStatus.NOT_POSITIVE_DEFINITE
     nv = pro.nv
     closed_form = damped_command(
-        np.zeros((9, nv)), np.ones((3, 3)), np.zeros(nv), 0.0, pro.tau_max,
-        np.empty(nv), np.empty(2 * 81 + 9),
-    )  # fmt: skip
+        np.zeros((9, nv)),
+        np.ones((3, 3)),
+        np.zeros(nv),
+        0.0,
+        pro.tau_max,
+        np.empty(nv),
+        np.empty(2 * 81 + 9),
+    )
     assert closed_form == SolveStatus.NOT_POSITIVE_DEFINITE
     state = pro.state(pro.q_default, np.zeros(nv))
     forces = np.full((3, 3), np.nan)
     settings = QPInnerMap(pro).default.compiled()
     answer = solve_step(
-        settings, state.jacobian, state.M, state.h, state.q, state.dq, forces,
-        np.zeros((0, 3)), np.zeros(nv), np.zeros(nv),
-    )  # fmt: skip
+        settings,
+        state.jacobian,
+        state.M,
+        state.h,
+        state.q,
+        state.dq,
+        forces,
+        np.zeros((0, 3)),
+        np.zeros(nv),
+        np.zeros(nv),
+        np.empty(nv + 6),
+        np.empty(nv),
+    )
     assert answer[0] == SolveStatus.NOT_FINITE_INPUT
     assert len({int(s) for s in SolveStatus}) == len(SolveStatus)
 
