@@ -217,15 +217,15 @@ def repair_inertias(spec: mujoco.MjSpec) -> list[str]:
     small moment to zero (the TriFingerEdu's ``finger_lower_link_*`` give
     ``izz="0.00000"``); Pinocchio accepts it, MuJoCo does not. Each principal moment
     is raised to at least :data:`INERTIA_FLOOR` times the largest one, about the same
-    principal axes, and a :class:`~handqp.errors.HandQPWarning` names the link and the
-    moments before and after [kg m^2].
+    principal axes, and one :class:`~handqp.errors.HandQPWarning` names the links and
+    their moments before and after [kg m^2].
 
     Raises:
         HandQPError: a link's inertia is not finite, has no positive moment, or breaks
             the triangle inequality (the fix: correct the link's ``<inertia>`` in the
             URDF).
     """
-    changed = []
+    changed, details = [], []
     for body in spec.bodies:
         full = np.array(body.fullinertia, dtype=float)  # ixx iyy izz ixy ixz iyz
         if np.isnan(full[0]):
@@ -255,10 +255,12 @@ def repair_inertias(spec: mujoco.MjSpec) -> list[str]:
         new = axes @ np.diag(repaired) @ axes.T
         body.fullinertia = [new[0, 0], new[1, 1], new[2, 2], new[0, 1], new[0, 2], new[1, 2]]
         changed.append(body.name)
+        details.append(f"{body.name!r}: {moments} raised to {repaired}")
+    if changed:
         warnings.warn(
-            f"link {body.name!r}: principal moments of inertia {moments} kg m^2 raised to "
-            f"{repaired} for MuJoCo (it needs them positive); correct the link's <inertia> "
-            "in the URDF to silence this",
+            "principal moments of inertia [kg m^2] raised for MuJoCo, which needs them "
+            f"positive: {'; '.join(details)}; correct the links' <inertia> in the URDF to "
+            "silence this",
             HandQPWarning,
             stacklevel=3,
         )
