@@ -9,7 +9,7 @@ import pytest
 
 import handqp
 from handqp.control.command import CartesianCommand
-from handqp.control.controller import make_controller
+from handqp.control.controller import HandController, make_controller
 from handqp.control.pseudo_inverse import PseudoInverseInnerMap, damped_pseudo_inverse_torque
 from handqp.errors import InvalidInput
 from handqp.observation import Observation
@@ -99,3 +99,45 @@ def test_closed_loop_lifts_the_cube(pro: handqp.HandModel, inner: str) -> None:
     assert z.max() > 0.05, f"cube never lifted (max z {z.max():.4f} m)"
     assert z[-1] > 0.05
     assert np.all(np.abs(result.log.tau) <= 0.397)
+
+
+@pytest.mark.parametrize("grasp", ["triangle", "chuck", "chuck-perimeter"])
+def test_grasps_plan_with_the_hands_tip_radius(edu: handqp.HandModel, grasp: str) -> None:
+    """make_controller's grasps read hand.tip_radius (the TriFingerEdu's 9.5 mm): each
+    tip target sits that far from its contact point, against the face normal."""
+    controller = make_controller(edu, inner="pinv", grasp=grasp)
+    chosen = controller.outer.state_machine.grasp
+    assert chosen.tip_radius == edu.tip_radius == 0.0095
+    targets = chosen.targets(np.array([0.02, -0.01, 0.0325]), np.array([0.0, 0.0, 0.0, 1.0]))
+    offsets = targets.contact_points - targets.tip_targets
+    np.testing.assert_allclose(np.linalg.norm(offsets, axis=1), edu.tip_radius, rtol=1e-12)
+    np.testing.assert_allclose(offsets, edu.tip_radius * targets.contact_normals, atol=1e-15)
+
+
+def test_a_grasp_for_another_fingertip_is_refused(edu: handqp.HandModel) -> None:
+    """A HandController whose grasp was built for another fingertip radius raises,
+    naming both radii."""
+    from handqp.control.grasps import TriangleGrasp
+    from handqp.control.outer_loop import OuterLoop
+
+    outer = OuterLoop(grasp=TriangleGrasp(tip_radius=0.01))
+    with pytest.raises(InvalidInput, match=r"0\.01 m fingertip.*0\.0095 m"):
+        HandController(edu, outer, PseudoInverseInnerMap(edu))
+
+
+def test_make_controller_forwards_the_outer_settings(pro: handqp.HandModel) -> None:
+    """init_tip_positions reaches the state machine (its first targets) and
+    force_closure the controller; the whole-hand controller's slip settings reach its
+    outer loop's slip guard."""
+    from handqp.control.force_closure import ForceClosure
+    from handqp.control.slip import SlipSettings
+
+    start = np.array([[0.0, 0.1, 0.15], [0.09, -0.05, 0.15], [-0.09, -0.05, 0.15]])
+    meter = ForceClosure(friction=0.8, f_min=0.2)
+    controller = make_controller(pro, init_tip_positions=start, force_closure=meter)
+    np.testing.assert_array_equal(controller.outer.state_machine.init_tip_positions, start)
+    assert controller.force_closure is meter
+    slip = SlipSettings()
+    whole = make_controller(pro, inner="wholehand", slip=slip, init_tip_positions=start)
+    assert whole.outer.slip_guard is not None and whole.outer.slip_guard.settings is slip
+    np.testing.assert_array_equal(whole.outer.state_machine.init_tip_positions, start)

@@ -17,7 +17,7 @@ from handqp.control.grasps import (
 from handqp.errors import InvalidInput
 
 H = 0.0325
-R_TIP = 0.01
+R_TIP = 0.01  # the TriFingerPro's fingertip radius, handqp.trifingerpro().tip_radius [m]
 CUBE = np.array([0.03, -0.02, 0.0325])
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -53,7 +53,7 @@ def check_contacts_on_faces(targets, centre, quaternion):
 
 
 def test_triangle_above_lowered_geometry():
-    t = TriangleGrasp().targets(CUBE, IDENTITY)
+    t = TriangleGrasp(tip_radius=R_TIP).targets(CUBE, IDENTITY)
     assert t.name == "triangle"
     radius = np.linalg.norm((t.above - CUBE)[:, :2], axis=1)
     np.testing.assert_allclose(radius, 0.052, atol=1e-15)
@@ -66,7 +66,7 @@ def test_triangle_above_lowered_geometry():
 
 
 def test_triangle_contacts_and_normals():
-    t = TriangleGrasp().targets(CUBE, IDENTITY)
+    t = TriangleGrasp(tip_radius=R_TIP).targets(CUBE, IDENTITY)
     np.testing.assert_allclose(t.contact_normals, [[0, -1, 0], [-1, 0, 0], [1, 0, 0]], atol=1e-15)
     offside = -(H + R_TIP) * math.tan(math.radians(30.0))  # -0.024537 m
     np.testing.assert_allclose(
@@ -83,7 +83,7 @@ def test_triangle_contacts_and_normals():
 
 
 def test_chuck_geometry():
-    t = ThreeJawChuckGrasp().targets(CUBE, IDENTITY)
+    t = ThreeJawChuckGrasp(tip_radius=R_TIP).targets(CUBE, IDENTITY)
     assert t.name == "three_jaw_chuck"
     d = 0.15 * H  # 4.875 mm
     assert d == pytest.approx(0.0049, abs=1e-4)
@@ -122,8 +122,8 @@ def test_cube_yaw_reduction():
 @pytest.mark.parametrize("grasp_cls", [TriangleGrasp, ThreeJawChuckGrasp])
 def test_yaw_aware_rotates_with_a_30_degree_cube(grasp_cls):
     quaternion = yaw_quaternion(30.0)
-    fixed = grasp_cls().targets(CUBE, IDENTITY)
-    aware = grasp_cls(yaw_aware=True).targets(CUBE, quaternion)
+    fixed = grasp_cls(tip_radius=R_TIP).targets(CUBE, IDENTITY)
+    aware = grasp_cls(yaw_aware=True, tip_radius=R_TIP).targets(CUBE, quaternion)
     rotation = rotation_from_quaternion(quaternion)
     for name in ("above", "lowered", "contact_points", "tip_targets"):
         np.testing.assert_allclose(
@@ -132,12 +132,12 @@ def test_yaw_aware_rotates_with_a_30_degree_cube(grasp_cls):
     np.testing.assert_allclose(aware.contact_normals, fixed.contact_normals @ rotation.T)
     check_contacts_on_faces(aware, CUBE, quaternion)
     # the seed's (yaw-blind) targets do not move with the cube
-    blind = grasp_cls().targets(CUBE, quaternion)
+    blind = grasp_cls(tip_radius=R_TIP).targets(CUBE, quaternion)
     np.testing.assert_allclose(blind.above, fixed.above)
 
 
 def test_yaw_aware_triangle_angles_at_30_degrees():
-    t = TriangleGrasp(yaw_aware=True).targets(CUBE, yaw_quaternion(30.0))
+    t = TriangleGrasp(yaw_aware=True, tip_radius=R_TIP).targets(CUBE, yaw_quaternion(30.0))
     np.testing.assert_allclose(angles_deg(t.above, CUBE), [120.0, 0.0, -120.0], atol=1e-12)
     np.testing.assert_allclose(
         t.contact_normals[0], [math.sin(math.radians(30)), -math.cos(math.radians(30)), 0.0]
@@ -145,7 +145,7 @@ def test_yaw_aware_triangle_angles_at_30_degrees():
 
 
 def test_perimeter_switch():
-    rule = PerimeterGrasp(ThreeJawChuckGrasp())
+    rule = PerimeterGrasp(ThreeJawChuckGrasp(tip_radius=R_TIP))
     assert rule.radius == 0.12
     assert isinstance(rule.outer, TriangleGrasp)
     inside = np.array([0.08, 0.08, H])  # 0.113 m from the centre
@@ -154,7 +154,9 @@ def test_perimeter_switch():
     assert isinstance(rule.choose(outside, IDENTITY), TriangleGrasp)
     assert rule.targets(inside, IDENTITY).name == "three_jaw_chuck"
     assert rule.targets(outside, IDENTITY).name == "triangle"
-    custom = PerimeterGrasp(TriangleGrasp(), ThreeJawChuckGrasp(), radius=0.05)
+    custom = PerimeterGrasp(
+        TriangleGrasp(tip_radius=R_TIP), ThreeJawChuckGrasp(tip_radius=R_TIP), radius=0.05
+    )
     assert custom.targets(np.array([0.06, 0.0, H]), IDENTITY).name == "three_jaw_chuck"
 
 
@@ -170,26 +172,26 @@ def test_rotation_from_quaternion():
 
 def test_grasp_validation():
     with pytest.raises(InvalidInput):
-        TriangleGrasp(yaw_aware=1)  # type: ignore[arg-type]
+        TriangleGrasp(yaw_aware=1, tip_radius=R_TIP)  # type: ignore[arg-type]
     with pytest.raises(InvalidInput):
         TriangleGrasp(tip_radius=-0.01)
     with pytest.raises(InvalidInput):
-        ThreeJawChuckGrasp(offset=0.04)
+        ThreeJawChuckGrasp(offset=0.04, tip_radius=R_TIP)
     with pytest.raises(InvalidInput):
         PerimeterGrasp("chuck")  # type: ignore[arg-type]
     with pytest.raises(InvalidInput):
-        TriangleGrasp().targets(np.array([0.0, np.nan, 0.0]), IDENTITY)
+        TriangleGrasp(tip_radius=R_TIP).targets(np.array([0.0, np.nan, 0.0]), IDENTITY)
 
 
 def test_fixed_pattern_is_computed_once_and_not_shared():
     # non-yaw-aware targets reuse the rotated pattern: same values as a fresh grasp,
     # and a caller editing the returned arrays does not change the next targets
-    grasp = TriangleGrasp()
+    grasp = TriangleGrasp(tip_radius=R_TIP)
     quaternion = np.array([0.0, 0.0, 0.0, 1.0])
     first = grasp.targets(CUBE, quaternion)
     for field in ("above", "lowered", "contact_points", "contact_normals", "tip_targets"):
         getattr(first, field)[:] = np.nan
     again = grasp.targets(CUBE, quaternion)
-    fresh = TriangleGrasp().targets(CUBE, quaternion)
+    fresh = TriangleGrasp(tip_radius=R_TIP).targets(CUBE, quaternion)
     for field in ("above", "lowered", "contact_points", "contact_normals", "tip_targets"):
         assert np.array_equal(getattr(again, field), getattr(fresh, field))

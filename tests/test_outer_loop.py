@@ -20,6 +20,8 @@ from handqp.hand_state import HandState
 from handqp.observation import Observation
 from handqp.rrc.trajectory import Trajectory
 
+TIP = 0.01  # the TriFingerPro's fingertip radius, handqp.trifingerpro().tip_radius [m]
+
 START_TIPS = np.array([[0.086, 0.061, 0.079], [0.010, -0.105, 0.079], [-0.096, 0.044, 0.079]])
 CUBE = np.array([0.0, 0.0, 0.0325])
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
@@ -84,7 +86,7 @@ def run(loop: OuterLoop, goal: np.ndarray, steps: int, gain: float = 0.05):
 )
 def test_full_sequence_reaches_the_goal(interpolator):
     goal = np.array([0.05, 0.03, 0.07])
-    loop = OuterLoop(grasp=TriangleGrasp(), interpolator=interpolator)
+    loop = OuterLoop(grasp=TriangleGrasp(tip_radius=TIP), interpolator=interpolator)
     phases, commands, cube = run(loop, goal, 4000)
     assert phases == ["go_to_init", "align", "lower", "into", "move_to_goal"]
     assert np.linalg.norm(cube - goal) < 0.005
@@ -100,7 +102,7 @@ def test_full_sequence_reaches_the_goal(interpolator):
 
 
 def test_go_to_init_command_is_the_seed_tip_pd():
-    loop = OuterLoop(grasp=ThreeJawChuckGrasp())
+    loop = OuterLoop(grasp=ThreeJawChuckGrasp(tip_radius=TIP))
     loop.reset(Trajectory(start_steps=np.array([0]), goals=CUBE[None, :]))
     obs = Observation(
         t=0.0,
@@ -118,7 +120,7 @@ def test_go_to_init_command_is_the_seed_tip_pd():
 
 
 def test_measured_contacts_pass_into_the_command():
-    loop = OuterLoop(grasp=ThreeJawChuckGrasp())
+    loop = OuterLoop(grasp=ThreeJawChuckGrasp(tip_radius=TIP))
     loop.reset(Trajectory(start_steps=np.array([0]), goals=CUBE[None, :]))
     forces, torque = np.full((3, 3), 0.5), np.linspace(-0.1, 0.1, 9)
     obs = Observation(0.0, 0, np.zeros(9), np.zeros(9), np.zeros(9), CUBE, IDENTITY, forces, torque)
@@ -138,16 +140,16 @@ def test_measured_contacts_pass_into_the_command():
 
 
 def test_outer_loop_validation():
-    loop = OuterLoop()
+    loop = OuterLoop(grasp=TriangleGrasp(tip_radius=TIP))
     obs = Observation(0.0, 0, np.zeros(9), np.zeros(9), np.zeros(9), CUBE, IDENTITY, None)
     with pytest.raises(InvalidInput):
         loop.command(obs, hand_state(START_TIPS))  # no reset(trajectory) yet
     with pytest.raises(InvalidInput):
         loop.reset(object())  # type: ignore[arg-type]
     with pytest.raises(InvalidInput):
-        OuterLoop(n_fingers=4)
+        OuterLoop(n_fingers=4, grasp=TriangleGrasp(tip_radius=TIP))
     with pytest.raises(InvalidInput):
-        OuterLoop(interpolator="linear")  # type: ignore[arg-type]
+        OuterLoop(grasp=TriangleGrasp(tip_radius=TIP), interpolator="linear")  # type: ignore[arg-type]
 
 
 def test_command_from_fields_is_the_dataclass():
@@ -177,7 +179,7 @@ def test_bad_inputs_are_named_in_order():
     trajectory = Trajectory(start_steps=np.array([0]), goals=CUBE[None, :])
 
     def command(t=0.0, tips=START_TIPS, cube=CUBE, quaternion=IDENTITY, tip_forces=forces):
-        loop = OuterLoop()
+        loop = OuterLoop(grasp=TriangleGrasp(tip_radius=TIP))
         loop.reset(trajectory)
         obs = Observation(t, 0, np.zeros(9), np.zeros(9), np.zeros(9), cube, quaternion, tip_forces)
         return loop.command(obs, hand_state(tips))

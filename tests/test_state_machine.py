@@ -21,6 +21,8 @@ from handqp.control.state_machine import (
 )
 from handqp.errors import HandQPWarning, InvalidInput
 
+TIP = 0.01  # the TriFingerPro's fingertip radius, handqp.trifingerpro().tip_radius [m]
+
 DT = 0.001
 CUBE = np.array([0.0, 0.0, 0.0325])
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
@@ -78,7 +80,7 @@ def test_init_tips_match_forward_kinematics():
 
 
 def test_go_to_init_then_align_with_2cm_stacked_tolerance():
-    m = GraspStateMachine(TriangleGrasp())
+    m = GraspStateMachine(TriangleGrasp(tip_radius=TIP))
     d = Driver(m)
     assert m.phase is Phase.GO_TO_INIT and not m.grasp_held
     np.testing.assert_array_equal(m.tip_targets, INIT)
@@ -90,11 +92,13 @@ def test_go_to_init_then_align_with_2cm_stacked_tolerance():
     assert d.step(off) is Phase.ALIGN
     assert m.phase_changed
     assert isinstance(m.active_grasp, TriangleGrasp)
-    np.testing.assert_allclose(m.tip_targets, TriangleGrasp().targets(CUBE, IDENTITY).above)
+    np.testing.assert_allclose(
+        m.tip_targets, TriangleGrasp(tip_radius=TIP).targets(CUBE, IDENTITY).above
+    )
 
 
 def test_align_and_lower_tolerances():
-    m = GraspStateMachine(TriangleGrasp())
+    m = GraspStateMachine(TriangleGrasp(tip_radius=TIP))
     d = Driver(m)
     d.step(INIT)
     above = m.targets.above
@@ -110,7 +114,7 @@ def test_align_and_lower_tolerances():
 
 
 def test_into_needs_every_tip_force_on_more_than_50_steps():
-    m = GraspStateMachine(TriangleGrasp())
+    m = GraspStateMachine(TriangleGrasp(tip_radius=TIP))
     d = Driver(m)
     d.step(INIT)
     d.step(m.targets.above)
@@ -135,7 +139,7 @@ def test_into_needs_every_tip_force_on_more_than_50_steps():
     ids=["align", "lower", "into"],
 )
 def test_timeouts_in_simulated_time(phase_steps, timeout):
-    m = GraspStateMachine(TriangleGrasp())
+    m = GraspStateMachine(TriangleGrasp(tip_radius=TIP))
     d = Driver(m)
     d.step(INIT)
     if phase_steps >= 1:
@@ -155,7 +159,7 @@ def test_timeouts_in_simulated_time(phase_steps, timeout):
 
 
 def test_timeout_uses_observation_time_not_step_count():
-    m = GraspStateMachine(TriangleGrasp())
+    m = GraspStateMachine(TriangleGrasp(tip_radius=TIP))
     m.update(0.0, INIT, CUBE, IDENTITY, None)
     assert m.phase is Phase.ALIGN
     assert m.update(4.9, INIT, CUBE, IDENTITY, None) is Phase.ALIGN
@@ -163,7 +167,7 @@ def test_timeout_uses_observation_time_not_step_count():
 
 
 def test_drop_after_five_failing_checks_in_a_row_then_regrasp():
-    m = GraspStateMachine(TriangleGrasp())
+    m = GraspStateMachine(TriangleGrasp(tip_radius=TIP))
     d = Driver(m)
     tips = grasp_to_hold(d)
     # the hand carries the cube: 5 cm up and a 30 deg yaw, tips moving with it
@@ -175,11 +179,15 @@ def test_drop_after_five_failing_checks_in_a_row_then_regrasp():
     for _ in range(20):
         assert d.step(carried, cube, quat) is Phase.MOVE_TO_GOAL
     # contacts and normals carried with the cube
-    normals = TriangleGrasp().targets(CUBE, IDENTITY).contact_normals @ rotation.T
+    normals = TriangleGrasp(tip_radius=TIP).targets(CUBE, IDENTITY).contact_normals @ rotation.T
     np.testing.assert_allclose(m.contact_normals, normals, atol=1e-12)
     expected = (
         cube
-        + (tips + 0.01 * TriangleGrasp().targets(CUBE, IDENTITY).contact_normals - CUBE)
+        + (
+            tips
+            + TIP * TriangleGrasp(tip_radius=TIP).targets(CUBE, IDENTITY).contact_normals
+            - CUBE
+        )
         @ rotation.T
     )
     np.testing.assert_allclose(m.contact_points, expected, atol=1e-12)
@@ -199,7 +207,7 @@ def test_drop_after_five_failing_checks_in_a_row_then_regrasp():
 
 
 def test_drop_check_thresholds():
-    m = GraspStateMachine(TriangleGrasp())
+    m = GraspStateMachine(TriangleGrasp(tip_radius=TIP))
     d = Driver(m)
     tips = grasp_to_hold(d)
     # one finger 20.7 cm off: centroid 6.9 cm < 7 cm passes, Frobenius 0.207 > 0.10 fails
@@ -221,7 +229,7 @@ def test_drop_check_thresholds():
 
 
 def test_perimeter_grasp_is_chosen_once_per_attempt():
-    m = GraspStateMachine(PerimeterGrasp(ThreeJawChuckGrasp()))
+    m = GraspStateMachine(PerimeterGrasp(ThreeJawChuckGrasp(tip_radius=TIP)))
     d = Driver(m)
     near_edge = np.array([0.125, 0.0, 0.0325])
     d.step(INIT, near_edge)
@@ -237,7 +245,7 @@ def test_perimeter_grasp_is_chosen_once_per_attempt():
 
 
 def test_reset_and_validation():
-    m = GraspStateMachine(TriangleGrasp())
+    m = GraspStateMachine(TriangleGrasp(tip_radius=TIP))
     d = Driver(m)
     grasp_to_hold(d)
     m.reset()
@@ -253,7 +261,7 @@ def test_reset_and_validation():
     with pytest.raises(InvalidInput):
         StateMachineConfig(align_timeout=-1.0)
     with pytest.raises(InvalidInput):
-        GraspStateMachine(TriangleGrasp(), init_tip_positions=np.zeros((2, 3)))
+        GraspStateMachine(TriangleGrasp(tip_radius=TIP), init_tip_positions=np.zeros((2, 3)))
 
 
 # ------------------------------------------------- tip force kinds and fresh plans
@@ -269,7 +277,7 @@ def into(driver: Driver, cube=CUBE) -> np.ndarray:
 
 
 def test_into_closes_on_position_without_force_information():
-    m = GraspStateMachine(TriangleGrasp())
+    m = GraspStateMachine(TriangleGrasp(tip_radius=TIP))
     d = Driver(m)
     tips = into(d)
     normals = m.targets.contact_normals
@@ -284,7 +292,7 @@ def test_into_closes_on_position_without_force_information():
 
 
 def test_zero_forces_count_as_unknown_but_a_nonzero_force_does_not():
-    m = GraspStateMachine(TriangleGrasp())
+    m = GraspStateMachine(TriangleGrasp(tip_radius=TIP))
     d = Driver(m)
     tips = into(d)
     with pytest.warns(HandQPWarning):
@@ -300,7 +308,7 @@ def test_zero_forces_count_as_unknown_but_a_nonzero_force_does_not():
 
 
 def test_into_closes_on_normal_forces_per_finger():
-    m = GraspStateMachine(TriangleGrasp())
+    m = GraspStateMachine(TriangleGrasp(tip_radius=TIP))
     d = Driver(m)
     tips = into(d)
     normal = np.array([0.3, 0.3, 0.05])  # the third finger below 0.1 N
@@ -321,7 +329,7 @@ face 1 cm from the boundary, out of the chuck's reach."""
 def test_failed_attempts_time_out_into_turned_plans():
     """Tips that never reach their targets: every phase times out, and each new attempt
     turns the grasp pattern (0, 90, -90, 180 deg), also when GoToInit is unreachable."""
-    m = GraspStateMachine(ThreeJawChuckGrasp())
+    m = GraspStateMachine(ThreeJawChuckGrasp(tip_radius=TIP))
     d = Driver(m)
     stuck = INIT + 0.05  # far from every target, GoToInit's included
     changes, plans = [], []
@@ -348,7 +356,7 @@ def test_failed_attempts_time_out_into_turned_plans():
 
 
 def test_a_completed_grasp_resets_the_plan_cycle():
-    m = GraspStateMachine(TriangleGrasp())
+    m = GraspStateMachine(TriangleGrasp(tip_radius=TIP))
     d = Driver(m)
     d.step(INIT)
     for _ in range(int(5.0 / DT) + 1):  # Align times out
@@ -419,7 +427,7 @@ def test_replay_of_the_stuck_cube_in_mujoco_never_stalls(cube, stall):
 def test_align_ends_on_a_stalled_error_below_the_stall_tolerance():
     cfg = StateMachineConfig()
     for offset, stalls in ((0.03, True), (0.06, False)):
-        m = GraspStateMachine(TriangleGrasp(), config=cfg)
+        m = GraspStateMachine(TriangleGrasp(tip_radius=TIP), config=cfg)
         d = Driver(m)
         d.step(INIT)
         stuck = nudge(m.targets.above, [offset, 0.0, 0.0])  # stacked error = offset
@@ -437,7 +445,7 @@ def test_align_ends_on_a_stalled_error_below_the_stall_tolerance():
 
 
 def test_a_slowly_closing_error_is_not_a_stall():
-    m = GraspStateMachine(TriangleGrasp())
+    m = GraspStateMachine(TriangleGrasp(tip_radius=TIP))
     d = Driver(m)
     d.step(INIT)
     above = m.targets.above

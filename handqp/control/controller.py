@@ -107,6 +107,12 @@ class HandController:
             raise InvalidInput(
                 f"outer loop has {outer.n_fingers} fingers, the hand {hand.n_fingers}"
             )
+        grasp_radius = outer.state_machine.grasp.tip_radius
+        if grasp_radius != hand.tip_radius:
+            raise InvalidInput(
+                f"the outer loop's grasp plans for a {grasp_radius} m fingertip, the hand's "
+                f"is {hand.tip_radius} m; build the grasp with tip_radius=hand.tip_radius"
+            )
         self.hand = hand
         self.outer = outer
         self.inner = inner
@@ -216,13 +222,16 @@ class HandController:
         }
 
 
-def _grasp(name: str, yaw_aware: bool) -> Grasp:
+def _grasp(name: str, yaw_aware: bool, tip_radius: float) -> Grasp:
     if name == "triangle":
-        return TriangleGrasp(yaw_aware=yaw_aware)
+        return TriangleGrasp(yaw_aware=yaw_aware, tip_radius=tip_radius)
     if name == "chuck":
-        return ThreeJawChuckGrasp(yaw_aware=yaw_aware)
+        return ThreeJawChuckGrasp(yaw_aware=yaw_aware, tip_radius=tip_radius)
     if name == "chuck-perimeter":
-        return PerimeterGrasp(ThreeJawChuckGrasp(yaw_aware=yaw_aware), TriangleGrasp(yaw_aware))
+        return PerimeterGrasp(
+            ThreeJawChuckGrasp(yaw_aware=yaw_aware, tip_radius=tip_radius),
+            TriangleGrasp(yaw_aware, tip_radius=tip_radius),
+        )
     raise InvalidInput(f"unknown grasp {name!r}; valid: {', '.join(GRASPS)}")
 
 
@@ -268,7 +277,8 @@ def _check_controller_arguments(hand: object, inner: object, options: dict) -> N
     if unknown:
         raise InvalidInput(
             f"make_controller: unknown option(s) {', '.join(unknown)} for inner={inner!r}; "
-            f"valid: grasp, interpolation, yaw_aware, gains, state_machine"
+            "valid: grasp, interpolation, yaw_aware, gains, state_machine, "
+            "init_tip_positions, force_closure"
             + (", solver" if inner != "pinv" else "")
             + (", object_gains, estimator, slip" if inner == "wholehand" else "")
             + (f", {', '.join(valid)}" if valid else "")
@@ -285,6 +295,8 @@ def make_controller(
     gains: PIDGains = SEED_SIM_GAINS,
     solver: str = "goldfarb-idnani",
     state_machine: StateMachineConfig | None = None,
+    init_tip_positions: np.ndarray | None = None,
+    force_closure: ForceClosure | None = None,
     **inner_options: object,
 ) -> HandController:
     """Build a controller by names: the seed's (``inner="pinv"``) or the QP's.
@@ -301,7 +313,13 @@ def make_controller(
         gains: MoveToGoal PID gains.
         solver: QP backend name (for ``inner="qp"`` and ``"wholehand"``).
         state_machine: exits, timeouts and plans of the grasp state machine.
+        init_tip_positions: GoToInit tip targets, shape (m, 3) [m] (None: the
+            TriFingerPro's, :data:`~handqp.control.phases.TRIFINGERPRO_INIT_TIP_POSITIONS`).
+        force_closure: the :class:`~handqp.control.force_closure.ForceClosure` meter
+            (friction and normal-force bound it counts against; None: the default).
         inner_options: keyword arguments of the inner map.
+
+    The grasps are built with the hand's fingertip radius, ``hand.tip_radius``.
 
     Raises:
         InvalidInput: ``hand`` is not a :class:`HandModel`, a name is unknown, or an
@@ -311,11 +329,13 @@ def make_controller(
     _check_controller_arguments(hand, inner, inner_options)
     outer_kwargs = {
         "n_fingers": hand.n_fingers,
-        "grasp": _grasp(grasp, yaw_aware),
+        "grasp": _grasp(grasp, yaw_aware, hand.tip_radius),
         "interpolator": _interpolator(interpolation),
         "gains": gains,
         "config": state_machine,
     }
+    if init_tip_positions is not None:
+        outer_kwargs["init_tip_positions"] = np.asarray(init_tip_positions, dtype=float)
     if inner == "wholehand":
         from handqp.control.object_outer_loop import ObjectOuterLoop
         from handqp.control.slip import DEFAULT_SLIP
@@ -340,4 +360,4 @@ def make_controller(
         inner_map = WholeHandInnerMap(hand, solver, **inner_options)  # type: ignore[arg-type]
     else:
         raise InvalidInput(f"unknown inner map {inner!r}; valid: {', '.join(INNER_MAPS)}")
-    return HandController(hand, outer, inner_map)
+    return HandController(hand, outer, inner_map, force_closure=force_closure)

@@ -34,7 +34,6 @@ from handqp.errors import InvalidInput
 from handqp.rrc.world import CUBE_HALF_SIZE
 
 __all__ = [
-    "FINGERTIP_RADIUS",
     "Grasp",
     "GraspTargets",
     "PerimeterGrasp",
@@ -44,9 +43,6 @@ __all__ = [
     "cube_yaw",
     "rotation_from_quaternion",
 ]
-
-FINGERTIP_RADIUS: float = 0.01
-"""Radius of the TriFingerPro fingertip sphere [m]."""
 
 
 def rotation_from_quaternion(quaternion: np.ndarray) -> np.ndarray:
@@ -156,7 +152,7 @@ class Grasp(ABC):
         yaw_aware: rotate the pattern with the cube's yaw (mod 90 deg); False is the
             seed's behaviour (fixed world directions).
         half_size: cube half size [m].
-        tip_radius: fingertip radius [m].
+        tip_radius: the hand's fingertip radius [m], ``hand.tip_radius``.
     """
 
     name: str = "grasp"
@@ -166,13 +162,15 @@ class Grasp(ABC):
         self,
         yaw_aware: bool = False,
         half_size: float = CUBE_HALF_SIZE,
-        tip_radius: float = FINGERTIP_RADIUS,
+        *,
+        tip_radius: float,
     ) -> None:
         if not isinstance(yaw_aware, bool):
             raise InvalidInput(f"yaw_aware must be a bool, got {yaw_aware!r}")
-        for label, value in (("half_size", half_size), ("tip_radius", tip_radius)):
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise InvalidInput(f"{label} must be a finite number > 0 [m], got {value!r}")
+        if not isinstance(half_size, (int, float)) or not 0 < half_size < math.inf:
+            raise InvalidInput(f"half_size must be a finite number > 0 [m], got {half_size!r}")
+        if not isinstance(tip_radius, (int, float)) or not 0 <= tip_radius < math.inf:
+            raise InvalidInput(f"tip_radius must be a finite number >= 0 [m], got {tip_radius!r}")
         self.yaw_aware = yaw_aware
         self.half_size = float(half_size)
         self.tip_radius = float(tip_radius)
@@ -297,7 +295,8 @@ class ThreeJawChuckGrasp(Grasp):
         yaw_aware: bool = False,
         offset: float | None = None,
         half_size: float = CUBE_HALF_SIZE,
-        tip_radius: float = FINGERTIP_RADIUS,
+        *,
+        tip_radius: float,
     ) -> None:
         super().__init__(yaw_aware=yaw_aware, half_size=half_size, tip_radius=tip_radius)
         offset = 0.15 * self.half_size if offset is None else offset
@@ -325,16 +324,23 @@ class PerimeterGrasp(Grasp):
 
     Args:
         inner: grasp used within ``radius`` (e.g. ThreeJawChuckGrasp()).
-        outer: grasp used beyond it (TriangleGrasp() by default).
+        outer: grasp used beyond it (default: a :class:`TriangleGrasp` with inner's
+            tip radius).
         radius: switching distance from the arena centre [m].
     """
 
     name = "perimeter"
 
     def __init__(self, inner: Grasp, outer: Grasp | None = None, radius: float = 0.12) -> None:
-        outer = TriangleGrasp() if outer is None else outer
-        if not isinstance(inner, Grasp) or not isinstance(outer, Grasp):
+        if not isinstance(inner, Grasp) or not (outer is None or isinstance(outer, Grasp)):
             raise InvalidInput("inner and outer must be Grasp instances")
+        if outer is None:
+            outer = TriangleGrasp(tip_radius=inner.tip_radius)
+        if outer.tip_radius != inner.tip_radius:
+            raise InvalidInput(
+                f"inner and outer grasps differ in tip_radius ({inner.tip_radius} m, "
+                f"{outer.tip_radius} m); both are the hand's"
+            )
         if not isinstance(radius, (int, float)) or not math.isfinite(radius) or radius < 0:
             raise InvalidInput(f"radius must be a finite number >= 0 [m], got {radius!r}")
         self.inner = inner

@@ -23,7 +23,7 @@ import numpy as np
 
 from handqp.checks import all_finite, finite_array
 from handqp.control.command import CartesianCommand
-from handqp.control.grasps import Grasp, TriangleGrasp, _rotation, rotation_from_quaternion
+from handqp.control.grasps import Grasp, _rotation, rotation_from_quaternion
 from handqp.control.interpolation import Interpolator, MovingSubgoal
 from handqp.control.phases import TRIFINGERPRO_INIT_TIP_POSITIONS, Phase, StateMachineConfig
 from handqp.control.pid import SEED_SIM_GAINS, CubePID, PIDGains
@@ -68,8 +68,9 @@ class OuterLoop:
 
     Args:
         n_fingers: number of fingers m of the hand (3 for the TriFinger).
-        grasp: grasp rule; :class:`~handqp.control.grasps.TriangleGrasp` by default
-            (the seed's real-robot grasp).
+        grasp: grasp rule, built with the hand's tip radius, e.g.
+            ``TriangleGrasp(tip_radius=hand.tip_radius)`` (the seed's real-robot grasp);
+            required (None raises).
         interpolator: sub-goal generator; :class:`~handqp.control.interpolation.MovingSubgoal`
             (7 cm, the seed code's) by default.
         gains: MoveToGoal PID gains (:data:`~handqp.control.pid.SEED_SIM_GAINS`).
@@ -92,7 +93,11 @@ class OuterLoop:
         lower_gains: TipGains = SEED_SIM_LOWER_GAINS,
         into_gains: TipGains = SEED_SIM_INTO_GAINS,
     ) -> None:
-        grasp = TriangleGrasp() if grasp is None else grasp
+        if grasp is None:
+            raise InvalidInput(
+                "OuterLoop needs a grasp built with the hand's tip radius, e.g. "
+                "TriangleGrasp(tip_radius=hand.tip_radius)"
+            )
         interpolator = MovingSubgoal() if interpolator is None else interpolator
         if not isinstance(interpolator, Interpolator):
             raise InvalidInput(f"interpolator must be an Interpolator, got {interpolator!r}")
