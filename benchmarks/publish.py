@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
+import shlex
 import sys
 from pathlib import Path
 
@@ -38,6 +38,22 @@ seed paper reports them. Each table states the command, the date, the engine and
 world it ran in and the package versions. The worlds are described in
 [The official world](official_world.md).
 """
+
+FOLDER_OPTIONS = {"--out": "OUT", "--report": "DIR"}
+"""The bench options that name a folder, and the placeholder a published command shows
+for an absolute one (a folder of the machine that ran it)."""
+
+
+def public_command(command: str) -> str:
+    """``command`` with every absolute folder of ``--out`` and ``--report`` replaced by
+    its placeholder (:data:`FOLDER_OPTIONS`), so that a page names no machine's path."""
+    words = shlex.split(command)
+    for i, word in enumerate(words[:-1]):
+        folder = words[i + 1]
+        if word in FOLDER_OPTIONS and (folder.startswith(("/", "~")) or ":\\" in folder):
+            words[i + 1] = FOLDER_OPTIONS[word]
+    return shlex.join(words)
+
 
 CORE_PACKAGES = ("handqp", "numpy", "scipy", "numba", "pin", "daqp", "robot-properties-fingers")
 ENGINE_PACKAGES = {"mujoco": ("mujoco",), "pybullet": ("trifinger-simulation", "pybullet")}
@@ -74,8 +90,9 @@ def provenance(results: dict[str, object]) -> str:
     core = versions(
         ("handqp", "numpy", "scipy", "numba", "pin", "daqp", "robot-properties-fingers")
     )
+    command = public_command(str(results.get("command", "?")))
     return (
-        f"Command: `{results.get('command', '?')}` · date {env.get('date', 'not recorded')} · "  # type: ignore[union-attr]
+        f"Command: `{command}` · date {env.get('date', 'not recorded')} · "  # type: ignore[union-attr]
         f"engine: {engine_text} · Python {env.get('python', '?')} · packages: {core}"  # type: ignore[union-attr]
     )
 
@@ -146,7 +163,8 @@ def _add(args: argparse.Namespace) -> int:
     if "summary" not in results:
         raise SystemExit(f"publish: {source} is not a handqp bench results.json")
     RESULTS.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(source, RESULTS / f"{args.name}.json")
+    results["command"] = public_command(str(results.get("command", "?")))
+    (RESULTS / f"{args.name}.json").write_text(json.dumps(results, indent=1) + "\n")
     entries = [e for e in load_manifest() if e["name"] != args.name]
     entries.append(
         {
