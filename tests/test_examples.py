@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import importlib.util
 from pathlib import Path
 
 import numpy as np
+
+from handqp.bench.configs import CONFIGS, VARIANTS
+from handqp.control.controller import make_controller
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples"
 
@@ -19,7 +24,14 @@ def load(name: str):
 
 def test_every_example_is_tested():
     names = {p.stem for p in EXAMPLES.glob("*.py")}
-    assert names == {"qp_step", "pinv_vs_qp", "episode", "custom_task", "custom_hand"}
+    assert names == {
+        "qp_step",
+        "pinv_vs_qp",
+        "episode",
+        "custom_task",
+        "custom_hand",
+        "wholehand",
+    }
 
 
 def test_qp_step():
@@ -50,3 +62,49 @@ def test_custom_task_scales_the_lower_joint_offsets_as_its_math_says():
 def test_custom_hand():
     tau = load("custom_hand").main(steps=5)
     assert tau.shape == (12,) and np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= 0.5)
+
+
+def settings(value: object, seen: frozenset = frozenset()) -> object:
+    """Every setting reachable from ``value``, as plain data: the public attributes of
+    handqp's objects (recursively; per-episode state such as ``stats`` and ``last_*``
+    left out), dataclass fields, numbers, strings and arrays; other objects (Pinocchio's
+    model, compiled functions) by their type."""
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    if isinstance(value, enum.Enum):
+        return value.value
+    if isinstance(value, np.ndarray):
+        return (value.shape, value.ravel().tolist())
+    if id(value) in seen:
+        return "<cycle>"
+    seen = seen | {id(value)}
+    if isinstance(value, (list, tuple)):
+        return [settings(v, seen) for v in value]
+    if isinstance(value, dict):
+        return {str(k): settings(v, seen) for k, v in sorted(value.items(), key=str)}
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        fields = dataclasses.fields(value)
+        return {f.name: settings(getattr(value, f.name), seen) for f in fields}
+    kind = type(value)
+    if not kind.__module__.startswith("handqp") or isinstance(value, type):
+        return kind.__qualname__
+    public = {
+        name: attribute
+        for name, attribute in vars(value).items()
+        if not name.startswith(("_", "last_")) and name != "stats"
+    }
+    return {"type": kind.__qualname__, **{k: settings(v, seen) for k, v in public.items()}}
+
+
+def test_the_wholehand_guide_builds_the_benchmarked_controller():
+    """The guide's snippet (docs/examples/wholehand.py) and the benchmark's
+    wholehand-triangle in its nominal variant give controllers with equal settings,
+    hand, outer loop and inner map alike; the comparison sees a changed option."""
+    guide = load("wholehand").build()
+    hand = VARIANTS["nominal"].hand()
+    options = CONFIGS["wholehand-triangle"].controller_kwargs()
+    benchmarked = make_controller(hand, **options)
+    assert settings(guide) == settings(benchmarked)
+    for change in ({"interpolation": "linear"}, {"joint_damping": 0.0}):
+        other = make_controller(hand, **{**options, **change})
+        assert settings(other) != settings(benchmarked), change
