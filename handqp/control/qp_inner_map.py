@@ -366,7 +366,7 @@ class QPInnerMap:
                 status, k, code, iterations, objective, slack, joint_slack, excess = (
                     solve_step_with_terms(
                         settings,
-                        terms.extra,
+                        tuple(terms.extra),
                         state.jacobian,
                         state.M,
                         state.h,
@@ -571,7 +571,10 @@ class QPInnerMap:
         H = none.H if H is None else np.ascontiguousarray(H, dtype=float)
         c = none.c if c is None else np.ascontiguousarray(c, dtype=float)
         if not constraints:
-            return _StepTerms(normals, torque, error, none._replace(H=H, c=c), 0, {})
+            extra = QPTerms(
+                H, c, none.G, none.h, none.slack_index, none.slack_weights, none.lb, none.ub
+            )
+            return _StepTerms(normals, torque, error, extra, 0, {})
         rows_G: list[np.ndarray] = []
         rows_h: list[np.ndarray] = []
         rows_slack: list[np.ndarray] = []

@@ -364,8 +364,8 @@ def solve_step(
         x: (nv + 2 m,), the solution is written into its first n entries.
         tau: (nv,), the torque clip(h + u) [N m] is written into it.
 
-    The arrays cross from Python one by one, and the outputs are passed in: numba types
-    a named tuple argument in Python (1 to 3 us a call) where it types arrays in C, and
+    The arrays cross from Python one by one and the outputs are passed in: numba types a
+    named tuple argument in Python (1 to 3 us a call) where it types arrays in C, and
     returning two arrays costs about 0.5 us more than filling them.
 
     Returns:
@@ -407,9 +407,11 @@ def solve_step_with_terms(
     x,
     tau,
 ) -> tuple:
-    """:func:`solve_step` with :class:`QPTerms` added by :func:`add_terms`; ``x`` has
-    nv + 2 m + s entries (s: the terms' slack variables, after the default QP's);
-    returns as :func:`solve_step`. Solved finger by finger when the terms add no row and
-    H is block diagonal by finger, else whole."""
+    """:func:`solve_step` with :class:`QPTerms` added by :func:`add_terms`: ``terms`` is
+    a :class:`QPTerms` as a plain tuple, ``tuple(terms)`` (numba types a named tuple
+    argument in Python, 2 to 3 us a call, a plain one in C). ``x`` has nv + 2 m + s
+    entries (s: the terms' slack variables, after the default QP's); returns as
+    :func:`solve_step`. Solved finger by finger when the terms add no row and H is block
+    diagonal by finger, else whole."""
     inputs = StepInputs(jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error)
-    return _step(settings, inputs, terms, True, x, tau)
+    return _step(settings, inputs, QPTerms(*terms), True, x, tau)
