@@ -634,10 +634,10 @@ class QPInnerMap:
             terms.posture_error,
         )
         settings = self.default.compiled()  # type: ignore[union-attr]
-        if assemble(settings, inputs, fingers, P, q, G, h, lb, ub) != _OK:
+        if assemble(settings, tuple(inputs), fingers, P, q, G, h, lb, ub) != _OK:
             raise InvalidInput("M or a tip's J J^T is not numerically positive definite")
         if terms.extra is not None:
-            add_terms(terms.extra, nv, n0, r0, P, q, G, h, lb, ub)
+            add_terms(tuple(terms.extra), nv, n0, r0, P, q, G, h, lb, ub)
         layout = {"1:JointLimit": slice(nv, nv + m)}
         if k:
             layout["2:FrictionCone"] = slice(nv + m, n0)

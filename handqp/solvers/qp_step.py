@@ -140,8 +140,9 @@ def assemble(settings, inputs, fingers, P, qv, G, h, lb, ub) -> int:
     Args:
         settings: the :class:`~handqp.solvers.default_qp.CompiledSettings` of the
             tasks and constraints.
-        inputs: the step's :class:`StepInputs` (the rows of ``inputs.normals`` listed in
-            ``fingers`` are read).
+        inputs: the step's :class:`StepInputs`, or its fields as a plain tuple (from
+            Python numba types a plain tuple faster than a named one); the rows of
+            ``normals`` listed in ``fingers`` are read.
         fingers: the fingers in contact, (k,) int64.
         P, qv, G, h, lb, ub: the QP of :func:`qp_shape` (n, r) (or larger), overwritten.
 
@@ -149,6 +150,7 @@ def assemble(settings, inputs, fingers, P, qv, G, h, lb, ub) -> int:
         a :class:`~handqp.solvers.status.SolveStatus`: OK, or NOT_POSITIVE_DEFINITE (M or
         a tip's J J^T; the arrays partly written).
     """
+    inputs = StepInputs(*inputs)
     J, M, q = inputs.jacobian, inputs.M, inputs.q
     forces, normals = inputs.forces, inputs.normals
     nv = q.shape[0]
@@ -249,10 +251,11 @@ def clip_command(bias: np.ndarray, u: np.ndarray, tau_max: np.ndarray, tau: np.n
 
 @kernel
 def add_terms(terms, nv, n0, r0, P, qv, G, h, lb, ub) -> None:
-    """Add :class:`QPTerms` to a QP whose first n0 variables and r0 rows are written:
-    the objective on u, the rows at rows r0.. (a soft row j uses the slack
-    x[n0 + terms.slack_index[j]], by :func:`~handqp.constraints.slack.add_slack`), and
-    the bounds on u."""
+    """Add :class:`QPTerms` (or its fields as a plain tuple) to a QP whose first n0
+    variables and r0 rows are written: the objective on u, the rows at rows r0.. (a soft
+    row j uses the slack x[n0 + terms.slack_index[j]], by
+    :func:`~handqp.constraints.slack.add_slack`), and the bounds on u."""
+    terms = QPTerms(*terms)
     H, c, G_x, h_x = terms.H, terms.c, terms.G, terms.h
     slack_x, slack_weights = terms.slack_index, terms.slack_weights
     for a in range(nv):
