@@ -21,6 +21,11 @@ build_qp.build_qp` orders the same tasks and constraints. :func:`solve_step` add
 solve (:func:`~handqp.solvers.separable.solve_separable` when the inertia is block
 diagonal by finger, else :func:`~handqp.solvers.goldfarb_idnani.solve_dense`) and the
 clipped torque, so that a control step crosses from Python into compiled code once.
+
+The kernels read the tasks' and constraints' settings by name from one
+:class:`~handqp.solvers.default_qp.CompiledSettings`, the step's arrays from a
+:class:`StepInputs` and the terms of other tasks and constraints from a
+:class:`QPTerms`; they report a :class:`~handqp.solvers.status.SolveStatus`.
 """
 
 from __future__ import annotations
