@@ -45,7 +45,7 @@ from handqp.control.object_command import ObjectCommand
 from handqp.control.pseudo_inverse import PseudoInverseInnerMap
 from handqp.control.qp_inner_map import QPInnerMap
 from handqp.control.wholehand_inner_map import WholeHandInnerMap
-from handqp.sim.simulator import RRC_JOINT_DAMPING
+from handqp.rrc.world import JOINT_DAMPING
 from handqp.solvers import available_backends
 from handqp.solvers.proxsuite_backend import ProxsuiteBackend
 from handqp.tasks import Task
@@ -175,7 +175,7 @@ def main() -> None:
     maps["qp:user-task"] = QPInnerMap(hand, DEFAULT, tasks=[JointEffortTask(lower)])
     commands = {}  # per map, when it takes other commands than the cases'
     if not args.pair:
-        maps["wholehand"] = WholeHandInnerMap(hand, joint_damping=RRC_JOINT_DAMPING)
+        maps["wholehand"] = WholeHandInnerMap(hand, joint_damping=JOINT_DAMPING)
         commands["wholehand"] = [object_command(c, rng) if c.grasp_held else c for _, _, c in cases]
         if "proxsuite" in args.solvers.split(","):
             maps["qp:proxsuite-warm"] = QPInnerMap(hand, ProxsuiteBackend(warm_start=True))

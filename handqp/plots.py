@@ -27,6 +27,7 @@ __all__ = [
     "plot_cost",
     "plot_cube_path",
     "plot_episode",
+    "plot_estimates",
     "plot_force_closure",
     "plot_tip_forces",
     "plot_torques",
@@ -129,6 +130,31 @@ def plot_force_closure(ax: Axes, log: EpisodeLog, window: float = 1.0) -> None:
         right.legend(fontsize=7, loc="lower right")
 
 
+def plot_estimates(ax: Axes, log: EpisodeLog) -> None:
+    """The cube mass [g] (left axis) and tip-cube friction coefficient (right axis)
+    the controller planned with (``log.mass_estimate``, ``log.friction_estimate``),
+    against the simulated ones (``log.cube_mass``, ``log.tip_cube_friction``, dashed)."""
+    t = log.t
+    shown = False
+    if np.isfinite(log.mass_estimate).any():
+        ax.plot(t, 1e3 * log.mass_estimate, lw=0.8, color="C0", label="mass estimate")
+        shown = True
+    if np.isfinite(log.cube_mass).any():
+        ax.plot(t, 1e3 * log.cube_mass, lw=0.8, ls="--", color="C0", label="true mass")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("cube mass [g]")
+    right = ax.twinx()
+    if np.isfinite(log.friction_estimate).any():
+        right.plot(t, log.friction_estimate, lw=0.8, color="C1", label="mu estimate")
+        shown = True
+    if np.isfinite(log.tip_cube_friction).any():
+        right.plot(t, log.tip_cube_friction, lw=0.8, ls="--", color="C1", label="true mu")
+    right.set_ylabel("tip-cube friction")
+    ax.legend(fontsize=7, loc="upper left")
+    right.legend(fontsize=7, loc="upper right")
+    ax.set_title("planned cube mass and friction" if shown else "no online estimates")
+
+
 def _plot_heights(ax: Axes, log: EpisodeLog) -> None:
     ax.plot(log.t, log.cube_position[:, 2], lw=0.8, label="cube z")
     ax.plot(log.t, log.goal[:, 2], lw=0.8, ls="--", color="k", label="goal z")
@@ -145,7 +171,7 @@ def plot_episode(
     force_bounds: tuple[float, float] | None = None,
 ) -> Figure:
     """A 2 x 4 figure of the episode: cost, tip forces, torques, measured force
-    closure, cube path and height, joint speed.
+    closure, cube path and height, joint speed, the planned cube mass and friction.
 
     Args:
         log: the episode log.
@@ -165,7 +191,7 @@ def plot_episode(
     plot_tip_forces(axes[0, 1], log, force_bounds)
     plot_torques(axes[0, 2], log, tau_max)
     plot_force_closure(axes[0, 3], log)
-    axes[1, 3].axis("off")
+    plot_estimates(axes[1, 3], log)
     plot_cube_path(axes[1, 0], log, label="cube")
     _plot_heights(axes[1, 1], log)
     speed = np.linalg.norm(log.dq, axis=1)

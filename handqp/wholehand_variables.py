@@ -140,6 +140,8 @@ class WholeHandStep:
         grasp_damping: d_g of the grasp-holding term [1/s].
         joint_damping: viscous friction of each joint the torque must overcome,
             shape (nv,) [N m s/rad] (None: none).
+        friction: the tip-cube friction coefficient the cone rows take (None: the
+            constraint's own).
     """
 
     variables: WholeHandVariables
@@ -159,3 +161,4 @@ class WholeHandStep:
     grasp_stiffness: float = 0.0
     grasp_damping: float = 0.0
     joint_damping: np.ndarray | None = None
+    friction: float | None = None

@@ -20,6 +20,7 @@ import handqp
 
 ROOT = Path(handqp.__file__).parent
 
+
 def _modules() -> list[str]:
     names = []
     for path in sorted(ROOT.rglob("*.py")):

@@ -52,9 +52,7 @@ def test_each_constant_is_a_literal_in_world_only():
     }
     assert elsewhere == {}
     # the module itself holds each of them (so the scan above can see them)
-    assert {"cube size", "cube mass", "cube inertia", "torque clip", "joint damping"} <= set(
-        homes
-    )
+    assert {"cube size", "cube mass", "cube inertia", "torque clip", "joint damping"} <= set(homes)
 
 
 def test_every_part_reads_the_world():

@@ -145,6 +145,9 @@ class Variant:
         perimeter: sample goals in the outer ring 0.75 R .. R of the goal disc.
         camera: observe the cube through the official camera protocol (True) or the
             exact pose at every step (False).
+        mass_range: (low, high) factors on ``cube_mass`` an episode's mass is drawn
+            from, uniformly, reproducibly from its seed (None: ``cube_mass``).
+        friction_range: the same for ``cube_friction`` (None: ``cube_friction``).
     """
 
     name: str
@@ -153,6 +156,22 @@ class Variant:
     cube_friction: float = world.CUBE_FRICTION
     perimeter: bool = False
     camera: bool = True
+    mass_range: tuple[float, float] | None = None
+    friction_range: tuple[float, float] | None = None
+
+    def cube(self, seed: int) -> tuple[float, float]:
+        """The cube mass [kg] and surface friction coefficient of episode ``seed``: the
+        variant's, or drawn from its ranges with ``numpy.random.default_rng([seed,
+        WORLD_STREAM])`` (a stream apart from the trajectory's and the perturbation's)."""
+        mass, friction = self.cube_mass, self.cube_friction
+        if self.mass_range is None and self.friction_range is None:
+            return mass, friction
+        rng = np.random.default_rng([seed, WORLD_STREAM])
+        if self.mass_range is not None:
+            mass *= float(rng.uniform(*self.mass_range))
+        if self.friction_range is not None:
+            friction *= float(rng.uniform(*self.friction_range))
+        return mass, friction
 
     def hand(self) -> HandModel:
         """The TriFingerPro with this variant's torque limit."""
@@ -166,7 +185,13 @@ class Variant:
             self.cube_mass == world.CUBE_MASS
             and self.cube_friction == world.CUBE_FRICTION
             and self.camera
+            and self.mass_range is None
+            and self.friction_range is None
         )
+
+
+WORLD_STREAM = 2
+"""Second word of the seed ``[seed, 2]`` a randomised variant draws its cube from."""
 
 
 VARIANTS: dict[str, Variant] = {
@@ -178,6 +203,9 @@ VARIANTS: dict[str, Variant] = {
         Variant("mu-0.5", cube_friction=0.5),
         Variant("perimeter", perimeter=True),
         Variant("exact-pose", camera=False),
+        # domain randomisation: each episode's cube 0.6-1.6 x as heavy, its friction
+        # 0.6-1.4 x, seen through the official camera protocol
+        Variant("dr", mass_range=(0.6, 1.6), friction_range=(0.6, 1.4)),
     )
 }
 """Stress variants selectable with ``--variant``."""

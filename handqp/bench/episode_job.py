@@ -84,7 +84,9 @@ def run_job(job: EpisodeJob) -> dict[str, object]:
     variant = VARIANTS[job.variant]
     config = CONFIGS[job.config]
     hand = variant.hand()
-    sim = benchmark_simulator(job.engine, variant, hand, job.perturb, perturbation_rng(job.seed))
+    sim = benchmark_simulator(
+        job.engine, variant, hand, job.perturb, perturbation_rng(job.seed), seed=job.seed
+    )
     controller = make_controller(hand, **config.controller_kwargs())  # type: ignore[arg-type]
     trajectory = variant_trajectory(variant, job.seed)
     result = run_episode(sim, controller, trajectory, steps=job.steps)  # type: ignore[arg-type]
@@ -101,6 +103,9 @@ def run_job(job: EpisodeJob) -> dict[str, object]:
         "joint_limit_excess_rad": joint_limit_excess(log.q, hand.q_min, hand.q_max),
         "torque_limit_excess_Nm": torque_limit_excess(log.tau, hand.tau_max),
         "real_time_factor": summary.real_time_factor,
+        # the world's cube as the episode had it (drawn in randomised worlds)
+        "cube_mass_kg": getattr(sim, "cube_mass", None),
+        "cube_friction": getattr(sim, "cube_friction", None),
         **info,
     }
     if job.save_log:

@@ -65,8 +65,6 @@ def command(args: argparse.Namespace) -> int:
     log = for_option("log", lambda: EpisodeLog.load(log_file))
     if len(log) == 0:
         raise InvalidInput(f"log: {args.log!r} holds no step; nothing to plot")
-    written = write_episode_plot(
-        log_file, out, tau_max=TORQUE_CLIP, force_bounds=bounds, log=log
-    )
+    written = write_episode_plot(log_file, out, tau_max=TORQUE_CLIP, force_bounds=bounds, log=log)
     print(f"plot written to {written}")
     return 0

@@ -106,7 +106,8 @@ class ContactForceCone(Constraint):
         cos, sin = cone.face_angles
         force_cone_rows(
             G, h, 0, var.offsets, np.ascontiguousarray(step.contact_normals, dtype=float),
-            cos, sin, cone.slope, cone.f_min, cone.f_max,
+            cos, sin, cone.slope if step.friction is None else cone.slope_at(step.friction),
+            cone.f_min, cone.f_max,
         )  # fmt: skip
         lb, ub = np.full(var.n, -np.inf), np.full(var.n, np.inf)
         add_slack(

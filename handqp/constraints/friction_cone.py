@@ -199,7 +199,12 @@ class FrictionCone(Constraint):
     @property
     def slope(self) -> float:
         """mu' = margin * mu * cos(pi / k), the inscribed pyramid's slope."""
-        return self.margin * self.friction * float(np.cos(np.pi / self.n_faces))
+        return self.slope_at(self.friction)
+
+    def slope_at(self, friction: float) -> float:
+        """The pyramid's slope mu' = margin * friction * cos(pi / k) for another
+        coefficient ``friction`` (an online estimate)."""
+        return self.margin * friction * float(np.cos(np.pi / self.n_faces))
 
     @property
     def face_angles(self) -> tuple[np.ndarray, np.ndarray]:

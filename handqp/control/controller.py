@@ -11,6 +11,7 @@ map (pseudo-inverse or QP) for the torque, and keeps per-episode statistics.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
@@ -33,9 +34,11 @@ from handqp.control.pid import SEED_SIM_GAINS, PIDGains
 from handqp.control.pseudo_inverse import PseudoInverseInnerMap
 from handqp.control.state_machine import StateMachineConfig
 from handqp.errors import HandQPError, InvalidInput
+from handqp.estimation.contact_forces import ContactForceEstimator
 from handqp.hand_model import HandModel
 from handqp.observation import Observation, check_step
 from handqp.rrc.trajectory import Trajectory
+from handqp.tip_sensor import normal_force
 
 __all__ = ["Controller", "ControllerStats", "HandController", "make_controller"]
 
@@ -52,6 +55,16 @@ class Controller(Protocol):
 
 
 GRASPS = ("triangle", "chuck", "chuck-perimeter")
+WHOLEHAND_OUTER_OPTIONS = (
+    "object_gains",
+    "estimator",
+    "slip",
+    "mass_estimation",
+    "friction_estimation",
+    "force_observer_gain",
+)
+"""make_controller's options of the whole-hand controller's outer loop and force
+estimator (the rest go to the inner map)."""
 INTERPOLATIONS = ("none", "linear", "moving")
 INNER_MAPS = ("pinv", "qp", "wholehand")
 
@@ -86,6 +99,10 @@ class HandController:
         inner: the inner map, e.g. :class:`PseudoInverseInnerMap` or a QP inner map.
         force_closure: the measured force closure of held grasps (default: the
             official tip-cube friction 0.5 and the QP's f_min 0.3 N).
+        force_estimator: estimates the tip forces from proprioception every step
+            (:class:`~handqp.estimation.ContactForceEstimator`); where an observation
+            carries no force vectors (the official simulator, the robot), the outer
+            loop and the meter read its estimate instead. None: no estimate.
 
     Attributes:
         last_command: the outer loop's command of the last step.
@@ -102,6 +119,7 @@ class HandController:
         outer: OuterLoop,
         inner: InnerMap,
         force_closure: ForceClosure | None = None,
+        force_estimator: ContactForceEstimator | None = None,
     ) -> None:
         if outer.n_fingers != hand.n_fingers:
             raise InvalidInput(
@@ -113,6 +131,11 @@ class HandController:
         self.force_closure = ForceClosure() if force_closure is None else force_closure
         if not isinstance(self.force_closure, ForceClosure):
             raise InvalidInput(f"force_closure must be a ForceClosure, got {force_closure!r}")
+        if force_estimator is not None and not isinstance(force_estimator, ContactForceEstimator):
+            raise InvalidInput(
+                f"force_estimator must be a ContactForceEstimator or None, got {force_estimator!r}"
+            )
+        self.force_estimator = force_estimator
         self.last_command: CartesianCommand | None = None
         self.last_result: TorqueResult | None = None
         self.stats = ControllerStats()
@@ -122,6 +145,8 @@ class HandController:
         """Start a new episode following ``trajectory``."""
         self.outer.reset(trajectory)
         self.force_closure.reset()
+        if self.force_estimator is not None:
+            self.force_estimator.reset()
         self.last_command = None
         self.last_result = None
         self.stats = ControllerStats()
@@ -139,9 +164,9 @@ class HandController:
 
         - joint state unusable (wrong shape or dtype, NaN/inf, a joint speed over
           10 x its limit): zero torque;
-        - time, step index, cube pose, quaternion (zero norm included) or tip forces
-          unusable: the clipped gravity compensation ``h(q, dq)`` (zero if that is not
-          finite).
+        - time, step index, cube pose, quaternion (zero norm included), tip forces or
+          tip sensor readings (not finite, outside [0, 1], wrong shape) unusable:
+          the clipped gravity compensation ``h(q, dq)`` (zero if that is not finite).
 
         An inner map whose torque is not finite (e.g. joint speeds so large that
         ``h`` overflows) also gives zero torque, counted in ``stats.fallbacks``.
@@ -158,8 +183,18 @@ class HandController:
             state = self.hand.state(observation.q, observation.dq)
         except HandQPError as err:
             return self._safe(start, np.zeros(self.hand.nv), f"zero torque ({err})")
+        sensor_error: InvalidInput | None = None
+        if observation.tip_force_sensor is not None:
+            try:
+                normal_force(observation.tip_force_sensor, self.hand.n_fingers)
+            except InvalidInput as err:
+                sensor_error = err
+        if self.force_estimator is not None:
+            observation = self._with_estimated_forces(observation, state, sensor_error is None)
         try:
             check_step(observation.step)
+            if sensor_error is not None:
+                raise sensor_error
             command = self.outer.command(observation, state)
         except HandQPError as err:
             h = state.h
@@ -187,6 +222,25 @@ class HandController:
         self.last_result = result
         stats.step_times.append(time.perf_counter() - start)
         return result.tau
+
+    def _with_estimated_forces(
+        self, observation: Observation, state: object, sensor_valid: bool
+    ) -> Observation:
+        """Update the force estimate; the observation with it where it has no force
+        vectors (a valid sensor reading fused along the last held command's contact
+        normals)."""
+        assert self.force_estimator is not None
+        last = self.last_command
+        normals = last.contact_normals if last is not None and last.grasp_held else None
+        sensor = observation.tip_force_sensor if sensor_valid else None
+        try:
+            forces = self.force_estimator.update(state, observation.tau, sensor, normals)  # type: ignore[arg-type]
+        except (ValueError, TypeError, np.linalg.LinAlgError):
+            self.force_estimator.reset()  # an unusable torque or sensor: start again
+            return observation
+        if observation.tip_forces is not None or forces is None:
+            return observation
+        return dataclasses.replace(observation, tip_forces=forces)
 
     def _safe(self, start: float, tau: np.ndarray, what: str) -> np.ndarray:
         """Record an unusable observation and return its safe torque."""
@@ -255,7 +309,7 @@ def _check_controller_arguments(hand: object, inner: object, options: dict) -> N
         from handqp.control.wholehand_inner_map import WholeHandInnerMap
 
         cls = WholeHandInnerMap
-        outer_only = ("object_gains", "estimator", "slip")
+        outer_only = WHOLEHAND_OUTER_OPTIONS
         options = {k: v for k, v in options.items() if k not in outer_only}
     else:
         raise InvalidInput(f"unknown inner map {inner!r}; valid: {', '.join(INNER_MAPS)}")
@@ -270,7 +324,7 @@ def _check_controller_arguments(hand: object, inner: object, options: dict) -> N
             f"make_controller: unknown option(s) {', '.join(unknown)} for inner={inner!r}; "
             f"valid: grasp, interpolation, yaw_aware, gains, state_machine"
             + (", solver" if inner != "pinv" else "")
-            + (", object_gains, estimator, slip" if inner == "wholehand" else "")
+            + (f", {', '.join(WHOLEHAND_OUTER_OPTIONS)}" if inner == "wholehand" else "")
             + (f", {', '.join(valid)}" if valid else "")
         )
 
@@ -293,8 +347,13 @@ def make_controller(
         hand: the hand.
         inner: "pinv" (the seed's damped pseudo-inverse), "qp", or "wholehand" (the
             whole-hand QP with the object-level carry; its extra options
-            ``object_gains``, ``estimator`` and ``slip`` go to the
-            :class:`~handqp.control.object_outer_loop.ObjectOuterLoop`).
+            ``object_gains``, ``estimator``, ``slip``, ``mass_estimation`` and
+            ``friction_estimation`` go to the
+            :class:`~handqp.control.object_outer_loop.ObjectOuterLoop`, its model's
+            ``cube_mass`` and ``friction`` to both, and ``force_observer_gain`` [1/s]
+            to the tip-force estimate from proprioception,
+            :class:`~handqp.estimation.ContactForceEstimator`, which the controller
+            reads where the observation carries no force vectors).
         grasp: "triangle", "chuck" or "chuck-perimeter" (chuck, triangle beyond 0.12 m).
         interpolation: "none", "linear" (N equidistant sub-goals) or "moving" (7 cm).
         yaw_aware: choose the grasped faces from the cube's yaw.
@@ -319,15 +378,34 @@ def make_controller(
     if inner == "wholehand":
         from handqp.control.object_outer_loop import ObjectOuterLoop
         from handqp.control.slip import DEFAULT_SLIP
+        from handqp.estimation.friction_estimator import DEFAULT_FRICTION_ESTIMATION
+        from handqp.estimation.mass_estimator import DEFAULT_MASS_ESTIMATION
+        from handqp.rrc.world import CUBE_MASS, TIP_CUBE_FRICTION
 
+        adaptive = {
+            name: inner_options.pop(name, default)
+            for name, default in (
+                ("mass_estimation", DEFAULT_MASS_ESTIMATION),
+                ("friction_estimation", DEFAULT_FRICTION_ESTIMATION),
+            )
+        }
         outer: OuterLoop = ObjectOuterLoop(
             object_gains=inner_options.pop("object_gains", None),  # type: ignore[arg-type]
             estimator=inner_options.pop("estimator", None),  # type: ignore[arg-type]
             slip=inner_options.pop("slip", DEFAULT_SLIP),  # type: ignore[arg-type]
+            model_mass=float(inner_options.get("cube_mass", CUBE_MASS)),  # type: ignore[arg-type]
+            model_friction=float(inner_options.get("friction", TIP_CUBE_FRICTION)),  # type: ignore[arg-type]
+            **adaptive,  # type: ignore[arg-type]
             **outer_kwargs,  # type: ignore[arg-type]
+        )
+        force_estimator = ContactForceEstimator(
+            hand,
+            gain=float(inner_options.pop("force_observer_gain", 200.0)),  # type: ignore[arg-type]
+            joint_damping=inner_options.get("joint_damping", 0.0),  # type: ignore[arg-type]
         )
     else:
         outer = OuterLoop(**outer_kwargs)  # type: ignore[arg-type]
+        force_estimator = None
     if inner == "pinv":
         inner_map: InnerMap = PseudoInverseInnerMap(hand, **inner_options)  # type: ignore[arg-type]
     elif inner == "qp":
@@ -340,4 +418,4 @@ def make_controller(
         inner_map = WholeHandInnerMap(hand, solver, **inner_options)  # type: ignore[arg-type]
     else:
         raise InvalidInput(f"unknown inner map {inner!r}; valid: {', '.join(INNER_MAPS)}")
-    return HandController(hand, outer, inner_map)
+    return HandController(hand, outer, inner_map, force_estimator=force_estimator)

@@ -31,6 +31,10 @@ class ObjectCommand(CartesianCommand):
         squeeze: target normal force of every finger [N], a number or shape (m,).
         tip_targets: the grasp-time tip centres carried with the estimated cube pose,
             shape (m, 3) [m] (the grasp-holding term's p_i*).
+        cube_mass: the cube mass to plan with [kg] (an online estimate); None: the
+            inner map's model.
+        friction: the tip-cube friction coefficient to plan with (an online
+            estimate); None: the inner map's model.
 
     ``cube_position`` is the estimated cube centre [m] and ``contact_normals`` the
     inward unit normals of the grasped faces (tip into cube), shape (m, 3).
@@ -43,3 +47,5 @@ class ObjectCommand(CartesianCommand):
     angular_acceleration: np.ndarray | None = None
     squeeze: float | np.ndarray = 0.0
     tip_targets: np.ndarray | None = None
+    cube_mass: float | None = None
+    friction: float | None = None

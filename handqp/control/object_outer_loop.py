@@ -28,6 +28,17 @@ grasp closes, are carried with the estimated pose (the inner map's grasp-holding
 targets and contact normals). A :class:`~handqp.control.slip.SlipGuard` watches the
 held grasp: during a slip it raises the squeeze and lowers v_max and a_max, and a large
 drift ends the grasp at the next step for a fresh one.
+
+The plan adapts to the cube it holds: a
+:class:`~handqp.estimation.MassEstimator` gives the mass the command asks the inner
+map to plan with (from the tip forces once the cube is off the table), a
+:class:`~handqp.estimation.FrictionEstimator` the friction coefficient of the plan's
+pyramids (lowered at each slip episode the guard starts while the cube is off the
+table, recovering while the grasp sticks; the guard reads the forces' usage against
+it too). With a lower coefficient the pyramids ask more normal force for the same
+load. Optionally (``stall_time`` > 0), a grasp that holds but cannot carry (the cube
+more than ``stall_distance`` from the reference, no 5 mm of progress for
+``stall_time``) is ended for a fresh one.
 """
 
 from __future__ import annotations
@@ -41,13 +52,25 @@ import numpy as np
 from handqp.checks import check_nonnegative
 from handqp.control.command import CartesianCommand
 from handqp.control.cube_estimator import CubeEstimator
+from handqp.control.force_closure import friction_usage
 from handqp.control.grasps import rotation_from_quaternion
 from handqp.control.object_command import ObjectCommand
 from handqp.control.outer_loop import OuterLoop
 from handqp.control.slip import DEFAULT_SLIP, SlipGuard, SlipSettings
+from handqp.control.stall import Stall
 from handqp.errors import InvalidInput
+from handqp.estimation.friction_estimator import (
+    DEFAULT_FRICTION_ESTIMATION,
+    FrictionEstimator,
+    FrictionSettings,
+)
+from handqp.estimation.mass_estimator import (
+    DEFAULT_MASS_ESTIMATION,
+    MassEstimator,
+    MassSettings,
+)
 from handqp.linalg import norm as _norm
-from handqp.rrc.world import CUBE_HALF_SIZE
+from handqp.rrc.world import CUBE_HALF_SIZE, CUBE_MASS, TIP_CUBE_FRICTION
 
 if TYPE_CHECKING:
     from handqp.hand_state import HandState
@@ -75,6 +98,13 @@ class ObjectGains:
             horizontally, its height is at least ``rest_height + clearance`` [m], so
             the cube is carried above the table instead of dragged along it.
         rest_height: the cube centre's height resting on the table [m].
+        lift_margin: the cube is off the table when its centre is this far above
+            ``rest_height``, and the carry asks it up when the reference is this far
+            above the centre [m].
+        stall_distance: a grasp whose cube stays farther than this from the
+            reference [m] ...
+        stall_time: ... without 5 mm of progress for this long is ended for a fresh
+            one [s] (0: never, the default).
     """
 
     position_gain: float = 3.0
@@ -89,6 +119,9 @@ class ObjectGains:
     squeeze: float = 1.0
     clearance: float = 0.01
     rest_height: float = CUBE_HALF_SIZE
+    lift_margin: float = 0.005
+    stall_distance: float = 0.03
+    stall_time: float = 0.0
 
     def __post_init__(self) -> None:
         for item in fields(self):
@@ -125,6 +158,12 @@ class ObjectOuterLoop(OuterLoop):
             delay).
         slip: the settings of the slip detection and answer
             (:class:`~handqp.control.slip.SlipGuard`), or None for none.
+        mass_estimation: the settings of the online mass estimate, or None to plan
+            with ``model_mass``.
+        friction_estimation: the settings of the online friction estimate, or None to
+            plan with ``model_friction``.
+        model_mass: the model's cube mass [kg].
+        model_friction: the model's tip-cube friction coefficient.
         **outer_options: arguments of :class:`~handqp.control.outer_loop.OuterLoop`.
     """
 
@@ -134,6 +173,10 @@ class ObjectOuterLoop(OuterLoop):
         object_gains: ObjectGains | None = None,
         estimator: CubeEstimator | None = None,
         slip: SlipSettings | None = DEFAULT_SLIP,
+        mass_estimation: MassSettings | None = DEFAULT_MASS_ESTIMATION,
+        friction_estimation: FrictionSettings | None = DEFAULT_FRICTION_ESTIMATION,
+        model_mass: float = CUBE_MASS,
+        model_friction: float = TIP_CUBE_FRICTION,
         **outer_options: object,
     ) -> None:
         super().__init__(*args, **outer_options)  # type: ignore[arg-type]
@@ -143,6 +186,21 @@ class ObjectOuterLoop(OuterLoop):
         self.estimator = CubeEstimator() if estimator is None else estimator
         self.slip_guard = None if slip is None else SlipGuard(slip)
         """The :class:`~handqp.control.slip.SlipGuard` of the held grasp, or None."""
+        self.mass_estimator = (
+            None if mass_estimation is None else MassEstimator(model_mass, mass_estimation)
+        )
+        """The cube's :class:`~handqp.estimation.MassEstimator`, or None."""
+        self.friction_estimator = (
+            None
+            if friction_estimation is None
+            else FrictionEstimator(model_friction, friction_estimation)
+        )
+        """The grasp's :class:`~handqp.estimation.FrictionEstimator`, or None."""
+        self._model_mass = float(model_mass)
+        self._model_friction = float(model_friction)
+        self._stall = Stall(self.object_gains.stall_time, 0.005)
+        self.stall_releases = 0
+        self._stall_release = False
         self._reset_carry()
 
     def _reset_carry(self) -> None:
@@ -151,6 +209,7 @@ class ObjectOuterLoop(OuterLoop):
         self._local: tuple[np.ndarray, np.ndarray] | None = None  # tips, normals in cube frame
         self._hold_rotation = np.eye(3)
         self._t: float | None = None
+        self._stall.reset()
 
     def reset(self, trajectory: object) -> None:
         """Start an episode (see :meth:`OuterLoop.reset`)."""
@@ -158,21 +217,47 @@ class ObjectOuterLoop(OuterLoop):
         self.estimator.reset()
         if self.slip_guard is not None:
             self.slip_guard.reset()
+        if self.mass_estimator is not None:
+            self.mass_estimator.reset()
+        if self.friction_estimator is not None:
+            self.friction_estimator.reset()
+        self.stall_releases = 0
+        self._stall_release = False
         self._reset_carry()
 
     def episode_info(self) -> dict[str, object]:
-        """The slip guard's counters (``slips``, ``slip_releases``; None without one)."""
+        """The slip guard's counters (``slips``, ``slip_releases``; None without one),
+        the grasps ended for a stall (``stall_releases``) and the last mass [kg] and
+        friction estimates (``mass_estimate``, ``friction_estimate``; None without
+        them)."""
         guard = self.slip_guard
         return {
             "slips": None if guard is None else guard.slips,
             "slip_releases": None if guard is None else guard.releases,
+            "stall_releases": self.stall_releases,
+            "mass_estimate": self.planning_mass,
+            "friction_estimate": self.planning_friction,
         }
+
+    @property
+    def planning_mass(self) -> float | None:
+        """The cube mass the carry asks the plan to take [kg] (None: the model's)."""
+        return None if self.mass_estimator is None else self.mass_estimator.mass
+
+    @property
+    def planning_friction(self) -> float | None:
+        """The friction coefficient the carry asks the plan to take (None: the model's)."""
+        return None if self.friction_estimator is None else self.friction_estimator.friction
 
     def command(self, observation: Observation, state: HandState) -> CartesianCommand:
         """The fingertip command, or in MoveToGoal the object command (see the module)."""
         guard = self.slip_guard
         if guard is not None and guard.release:  # the last step's drift ends the grasp
             guard.release = False
+            self.state_machine.release(float(observation.t))
+        elif self._stall_release:  # the last step found the grasp stalled
+            self._stall_release = False
+            self.stall_releases += 1
             self.state_machine.release(float(observation.t))
         cartesian = super().command(observation, state)
         held = self.grasp_held
@@ -188,6 +273,8 @@ class ObjectOuterLoop(OuterLoop):
             self._reset_carry()
             if guard is not None:
                 guard.grasp_ended()
+            if self.mass_estimator is not None:
+                self.mass_estimator.grasp_ended()
             return cartesian
         est = self.estimator
         c, R = est.position, est.rotation
@@ -204,6 +291,7 @@ class ObjectOuterLoop(OuterLoop):
         if self._integral_goal is None or _norm(goal - self._integral_goal) > 0.01:
             self._integral = np.zeros(3)
             self._integral_goal = goal.copy()
+            self._stall.reset()
         if _norm(goal[:2] - c[:2]) > gains.integral_zone:
             target = target.copy()
             target[2] = max(target[2], gains.rest_height + gains.clearance)
@@ -212,10 +300,32 @@ class ObjectOuterLoop(OuterLoop):
             self._integral = self._integral + error * dt
         local_tips, local_normals = self._local
         normals = local_normals @ R.T
+        forces = observation.tip_forces
+        off_table = c[2] > gains.rest_height + gains.lift_margin
+        if self.mass_estimator is not None:
+            lifting = target[2] > c[2] + gains.lift_margin
+            self.mass_estimator.update(t, forces, est.velocity, off_table, lifting)
+        friction = self._model_friction
+        if self.friction_estimator is not None:
+            friction = self.friction_estimator.friction
         squeeze, scale = gains.squeeze, 1.0
         if guard is not None:
-            guard.update(t, est.slip, observation.tip_forces, normals)
+            episodes = guard.slips
+            guard.update(t, est.slip, forces, normals, friction)
+            # a slip of a cube the grasp carries (not one the table holds up) shows
+            # the friction is lower than planned
+            if guard.slips > episodes and off_table and self.friction_estimator is not None:
+                usage = np.inf if forces is None else friction_usage(forces, normals, 0.15)
+                self.friction_estimator.slipped(usage)
             squeeze, scale = guard.squeeze(squeeze), guard.cap_scale()
+        if self.friction_estimator is not None:
+            sticking = guard is None or not guard.active
+            self.friction_estimator.update(t, sticking)
+        distance = _norm(error)
+        if gains.stall_time > 0 and distance > gains.stall_distance:
+            self._stall_release = self._stall.update(distance, t)
+        else:
+            self._stall.reset()
         v_des = _cap(gains.position_gain * error, scale * gains.max_speed)
         acceleration = _cap(
             gains.velocity_gain * (v_des - est.velocity) + gains.integral_gain * self._integral,
@@ -242,4 +352,6 @@ class ObjectOuterLoop(OuterLoop):
             angular_acceleration=angular,
             squeeze=squeeze,
             tip_targets=c + local_tips @ R.T,
+            cube_mass=self.planning_mass,
+            friction=self.planning_friction,
         )

@@ -121,15 +121,22 @@ class SlipGuard:
         self._anchor = 0.0  # the drift at the last sign
 
     def update(
-        self, t: float, drift: float, tip_forces: np.ndarray | None, normals: np.ndarray
+        self,
+        t: float,
+        drift: float,
+        tip_forces: np.ndarray | None,
+        normals: np.ndarray,
+        friction: float | None = None,
     ) -> None:
         """One held step at time t [s], with the drift [m], the measured tip forces
-        (m, 3) [N] or None, and the grasp's inward unit normals (m, 3)."""
+        (m, 3) [N] or None, the grasp's inward unit normals (m, 3), and the friction
+        coefficient the usage is read against (None: ``settings.friction``)."""
         cfg = self.settings
+        mu = cfg.friction if friction is None else friction
         sliding = False
         if tip_forces is not None:
             usage = friction_usage(tip_forces, normals, cfg.f_min)
-            at_edge = cfg.usage * cfg.friction <= usage < np.inf
+            at_edge = cfg.usage * mu <= usage < np.inf
             self._usage_run = self._usage_run + 1 if at_edge else 0
             sliding = self._usage_run >= cfg.usage_steps
         if sliding or drift - self._anchor > cfg.drift_tolerance:

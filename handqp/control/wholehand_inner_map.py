@@ -274,7 +274,8 @@ class WholeHandInnerMap:
             self, state, step.variables, step.cube_position, np.eye(3), step.cube_velocity,
             step.cube_angular_velocity, step.contact_normals, step.squeeze,
             step.acceleration_ref, step.angular_acceleration_ref, step.tip_targets,
-            step.tip_bias, body_inertia=step.cube_inertia,
+            step.tip_bias, body_inertia=step.cube_inertia, mass=step.cube_mass,
+            friction=step.friction,
         )  # fmt: skip
         status, P, q, G, h, lb, ub, A, b = assemble_wholehand(*arguments)
         if status == NOT_POSITIVE_DEFINITE:
@@ -338,6 +339,7 @@ class WholeHandInnerMap:
         arguments = kernel_arguments(
             self, state, variables, *fields,
             tip_bias_accelerations(self.hand, self._data, state.q, state.dq),
+            mass=command.cube_mass, friction=command.friction,
         )  # fmt: skip
         backend = cast(GoldfarbIdnaniBackend, self.backend)
         x = np.empty(variables.n)

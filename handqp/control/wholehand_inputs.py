@@ -101,7 +101,9 @@ def held_step(
     joint_damping: np.ndarray,
 ) -> WholeHandStep:
     """The :class:`~handqp.wholehand_variables.WholeHandStep` of a command (cube
-    inertia given in the cube frame, turned to the world by the command's rotation).
+    inertia given in the cube frame, turned to the world by the command's rotation;
+    where the command gives a ``cube_mass``, that mass and the inertia scaled by its
+    ratio to ``cube_mass``; its ``friction`` where it gives one).
 
     Raises:
         InvalidInput: a field of the command is not finite or has the wrong shape.
@@ -118,6 +120,9 @@ def held_step(
     if not np.isfinite(squeeze).all():
         raise InvalidInput(f"squeeze must be finite [N], got {command.squeeze!r}")
     points = state.tip_positions + hand.tip_radius * normals
+    if command.cube_mass is not None:
+        cube_inertia = cube_inertia * (command.cube_mass / cube_mass)
+        cube_mass = command.cube_mass
     return WholeHandStep(
         variables=variables,
         cube_position=c,
@@ -138,35 +143,44 @@ def held_step(
         grasp_stiffness=grasp_stiffness,
         grasp_damping=grasp_damping,
         joint_damping=joint_damping,
+        friction=command.friction,
     )
 
 
 def kernel_arguments(
     inner: WholeHandInnerMap, state: HandState, variables: WholeHandVariables, center,
     rotation, velocity, omega, normals, squeeze, acceleration, angular_acceleration,
-    targets, tip_bias, body_inertia: np.ndarray | None = None,
+    targets, tip_bias, body_inertia: np.ndarray | None = None, mass: float | None = None,
+    friction: float | None = None,
 ) -> tuple:  # fmt: skip
     """The arguments of :func:`~handqp.solvers.wholehand_step.assemble_wholehand` for a
     step of ``inner``, the weights and settings read from its tasks and constraints now
-    (the cube's inertia in its frame: ``body_inertia``, default ``inner.cube_inertia``);
-    the other arguments: :func:`command_arrays`' fields and the tips' dJ dq."""
+    (the cube's inertia in its frame: ``body_inertia``, default ``inner.cube_inertia``
+    scaled by ``mass / inner.cube_mass``; ``mass`` default ``inner.cube_mass``; the
+    cone's slope at ``friction``, default the cone's own); the other arguments:
+    :func:`command_arrays`' fields and the tips' dJ dq."""
     task = inner.object_task
     active = task.weight > 0.0
     regularization = inner.regularization_task
     cone = inner.force_cone.cone
     cos, sin = cone.face_angles
     limits = inner.joint_limit.limits
+    slope = cone.slope if friction is None else cone.slope_at(friction)
+    if body_inertia is None:
+        body_inertia = inner.cube_inertia
+        if mass is not None:
+            body_inertia = body_inertia * (mass / inner.cube_mass)
     return (
         variables.offsets, state.M, state.h + inner.joint_damping * state.dq,
         state.jacobian, state.q, state.dq, state.tip_positions, tip_bias,
         inner.hand.tip_radius, center, rotation, velocity, omega, normals, squeeze,
-        acceleration, angular_acceleration, targets, inner.cube_mass,
-        inner.cube_inertia if body_inertia is None else body_inertia,
+        acceleration, angular_acceleration, targets,
+        inner.cube_mass if mass is None else mass, body_inertia,
         inner.cube_dynamics.gravity, inner.grasp_stiffness, inner.grasp_damping,
         task.weight if active else 0.0, task.angular_weight if active else 0.0,
         inner.squeeze_task.weight, regularization.weight,
         regularization.table_weight if regularization.weight > 0.0 else 0.0,
-        cos, sin, cone.slope, cone.f_min, cone.f_max,
+        cos, sin, slope, cone.f_min, cone.f_max,
         inner.force_cone.slack_index(inner.hand.n_fingers), inner.force_cone.slack_weight,
         *limits.constants, limits.group, inner.joint_limit.slack_index,
         inner.joint_limit.slack_weight, inner.torque_limit.tau_max,

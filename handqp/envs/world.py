@@ -72,7 +72,7 @@ class World:
     def simulator(self, hand: HandModel, seed: int) -> Simulator:
         """The MuJoCo simulator of episode ``seed`` in this world (the benchmark's)."""
         return benchmark_simulator(  # type: ignore[no-any-return]
-            "mujoco", self.variant, hand, self.perturb, perturbation_rng(seed)
+            "mujoco", self.variant, hand, self.perturb, perturbation_rng(seed), seed=seed
         )
 
     def trajectory(self, seed: int) -> Trajectory:

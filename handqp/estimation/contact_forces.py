@@ -32,9 +32,7 @@ from handqp.tip_sensor import NO_CONTACT_READING, SATURATION_FORCE_N
 __all__ = ["ContactForceEstimator", "fuse_normal_force", "tip_forces_from_torque"]
 
 
-def tip_forces_from_torque(
-    hand: HandModel, state: HandState, torque: np.ndarray
-) -> np.ndarray:
+def tip_forces_from_torque(hand: HandModel, state: HandState, torque: np.ndarray) -> np.ndarray:
     """The force on each fingertip [N], shape (m, 3), whose joint torques on its finger
     are ``torque`` [N m] (least squares per finger, see the module)."""
     forces = np.zeros((hand.n_fingers, 3))
@@ -51,9 +49,7 @@ def tip_forces_from_torque(
     return forces
 
 
-def fuse_normal_force(
-    forces: np.ndarray, normals: np.ndarray, reading: np.ndarray
-) -> np.ndarray:
+def fuse_normal_force(forces: np.ndarray, normals: np.ndarray, reading: np.ndarray) -> np.ndarray:
     """``forces`` (m, 3) [N] with the normal component along the inward ``normals``
     (m, 3, unit) set from each unsaturated sensor ``reading`` (m,) (see the module)."""
     fused = np.array(forces, dtype=float)

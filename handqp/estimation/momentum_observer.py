@@ -110,12 +110,20 @@ class MomentumObserver:
         """One control step: ``state`` now and ``applied``, the torque that acted since
         the last state [N m] (``observation.tau``). Returns :attr:`torque`.
 
-        A state or torque that is not finite restarts the observer (the estimate keeps
+        A state or torque that is not finite, or a torque of another shape than (nv,),
+        restarts the observer (the estimate keeps
         its last value and ``valid`` turns False until two good states were seen).
         """
         last = self._last
         finite = np.isfinite(state.dq).all() and np.isfinite(state.h).all()
-        if applied is None or not finite or not np.isfinite(applied).all():
+        if applied is not None:
+            applied = np.asarray(applied, dtype=float)
+        if (
+            applied is None
+            or applied.shape != (self.hand.nv,)
+            or not finite
+            or not np.isfinite(applied).all()
+        ):
             self._last = None
             self.valid = False
             return self.torque
@@ -125,7 +133,7 @@ class MomentumObserver:
                 last.h,
                 last.dq,
                 state.dq,
-                np.asarray(applied, dtype=float),
+                applied,
                 self.joint_damping,
                 self.hand.tau_max,
                 self.dt,

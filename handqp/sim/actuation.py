@@ -16,7 +16,6 @@ from numba import njit
 __all__ = ["apply_torque", "damped_command"]
 
 
-
 @njit(cache=True)
 def damped_command(
     applied: np.ndarray,

@@ -71,9 +71,11 @@ def benchmark_simulator(
     hand: HandModel,
     perturb: bool = False,
     rng: np.random.Generator | None = None,
+    seed: int = 0,
 ):  # noqa: ANN201 (a Simulator or a PyBulletSimulator)
-    """The simulator of a benchmark episode: ``engine`` in the world of ``variant`` (a
-    :class:`handqp.bench.configs.Variant`), under the default perturbation (drawn from
+    """The simulator of benchmark episode ``seed``: ``engine`` in the world of
+    ``variant`` (a :class:`handqp.bench.configs.Variant`; its cube drawn for ``seed``
+    where the variant randomises it), under the default perturbation (drawn from
     ``rng``) when ``perturb``.
 
     Raises:
@@ -88,7 +90,7 @@ def benchmark_simulator(
                 f"{' with --perturb' if perturb else ''} needs engine 'mujoco'"
             )
         return make_simulator("pybullet", hand)
-    mass, friction = variant.cube_mass, variant.cube_friction  # type: ignore[attr-defined]
+    mass, friction = variant.cube(seed)  # type: ignore[attr-defined]
     scene = SceneConfig(cube_mass=mass, cube_friction=friction)
     if perturb:
         # the default perturbation, its mass and friction ranges around the variant's

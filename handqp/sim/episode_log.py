@@ -44,6 +44,14 @@ class EpisodeLog:
         force_error: the largest distance between a measured and a planned tip force
             [N] (:attr:`ForceClosure.last_error
             <handqp.control.force_closure.ForceClosure.last_error>`), NaN without a plan.
+        mass_estimate: the cube mass the controller planned the step with [kg]
+            (``controller.outer.planning_mass``), NaN where it has no estimate.
+        friction_estimate: the tip-cube friction coefficient it planned with
+            (``controller.outer.planning_friction``), NaN where it has no estimate.
+        cube_mass: the simulated cube's mass [kg], NaN where the simulator does not
+            say.
+        tip_cube_friction: the simulated tip-cube friction coefficient, NaN where the
+            simulator does not say.
     """
 
     t: np.ndarray
@@ -58,6 +66,10 @@ class EpisodeLog:
     tip_forces: np.ndarray
     force_closure: np.ndarray
     force_error: np.ndarray
+    mass_estimate: np.ndarray
+    friction_estimate: np.ndarray
+    cube_mass: np.ndarray
+    tip_cube_friction: np.ndarray
 
     @classmethod
     def allocate(cls, steps: int, nv: int, n_fingers: int) -> EpisodeLog:
@@ -76,6 +88,10 @@ class EpisodeLog:
             tip_forces=np.full((steps, n_fingers, 3), nan),
             force_closure=np.full(steps, nan),
             force_error=np.full(steps, nan),
+            mass_estimate=np.full(steps, nan),
+            friction_estimate=np.full(steps, nan),
+            cube_mass=np.full(steps, nan),
+            tip_cube_friction=np.full(steps, nan),
         )
 
     def truncated(self, steps: int) -> EpisodeLog:
@@ -128,9 +144,20 @@ _LOG_SHAPES: dict[str, tuple[int | str, ...]] = {
     "tip_forces": ("m", 3),
     "force_closure": (),
     "force_error": (),
+    "mass_estimate": (),
+    "friction_estimate": (),
+    "cube_mass": (),
+    "tip_cube_friction": (),
 }
 
-OPTIONAL_LOG_KEYS: tuple[str, ...] = ("force_closure", "force_error")
+OPTIONAL_LOG_KEYS: tuple[str, ...] = (
+    "force_closure",
+    "force_error",
+    "mass_estimate",
+    "friction_estimate",
+    "cube_mass",
+    "tip_cube_friction",
+)
 """Arrays a log file may lack (files written before they existed): NaN when absent."""
 
 

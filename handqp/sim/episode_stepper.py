@@ -106,6 +106,9 @@ class EpisodeStepper:
             q=q_initial, cube_position=cube_position, cube_yaw=cube_yaw
         )
         controller.reset(trajectory)
+        # the world's cube as the simulator has it after reset (a perturbation draws it)
+        log.cube_mass[:] = getattr(sim, "cube_mass", np.nan)
+        log.tip_cube_friction[:] = getattr(sim, "tip_cube_friction", np.nan)
         # a perturbed simulator or a camera observes a noisy, delayed cube: log the true one
         self._perturbed = (
             getattr(sim, "perturbation", None) is not None
@@ -165,6 +168,10 @@ class EpisodeStepper:
         )
         closure = getattr(self.controller, "force_closure", None)
         log_closure, log_force_error = log.force_closure, log.force_error
+        # an adaptive outer loop's estimates (the whole-hand carry's)
+        outer = getattr(self.controller, "outer", None)
+        estimates = outer if hasattr(outer, "planning_mass") else None
+        log_mass, log_friction = log.mass_estimate, log.friction_estimate
         obs = self.observation
         k = first
         start = time.perf_counter()
@@ -183,6 +190,12 @@ class EpisodeStepper:
                 if closure is not None:
                     log_closure[k] = closure.last_closed
                     log_force_error[k] = closure.last_error
+                if estimates is not None:
+                    mass, friction = estimates.planning_mass, estimates.planning_friction
+                    if mass is not None:
+                        log_mass[k] = mass
+                    if friction is not None:
+                        log_friction[k] = friction
                 tau = np.asarray(tau, dtype=float) if tau is not None else np.full(nv, np.nan)
                 if not checked_by_step and not _valid_torque(tau, nv):
                     raise _invalid_torque(k, tau, log)

@@ -48,6 +48,7 @@ _CUBE_WORLD_BIT, _HAND_CUBE_BIT, _TIP_WORLD_BIT = 1, 2, 4
 # geom priorities: the higher one's friction acts in a contact
 _CUBE_PRIORITY, _HAND_PRIORITY, _WORLD_PRIORITY = 0, 1, 2
 
+
 @dataclass(frozen=True)
 class SceneConfig:
     """Physical parameters of the scene (RRC simulator values by default).

@@ -158,6 +158,12 @@ class Simulator:
         return float(self.model.geom_friction[self.model.geom("cube").id, 0])
 
     @property
+    def tip_cube_friction(self) -> float:
+        """The friction coefficient of a fingertip's contact with the cube now: the
+        product of the two surfaces' (``SceneConfig.pair_friction``)."""
+        return self.cube_friction * self.config.tip_friction
+
+    @property
     def time(self) -> float:
         """Simulated time since reset [s]."""
         return float(self.data.time)
