@@ -7,9 +7,9 @@ estimate falls to what the measured forces used when the grasp slid (a sliding
 contact's force lies on its cone, so its
 :func:`~handqp.control.force_closure.friction_usage` is the real mu), but by no more
 than the factor ``decrease`` at one sign; without measured forces it falls by that
-factor. It never falls below ``floor``. While the grasp sticks, it recovers towards the model's value
-with time constant ``recovery_time``, so one slip in a world that matches the model
-costs a little margin for a while, not for the rest of the episode.
+factor. It never falls below ``floor``. While the grasp sticks, it recovers towards
+the model's value with time constant ``recovery_time``, so one slip in a world that
+matches the model costs a little margin for a while, not for the rest of the episode.
 """
 
 from __future__ import annotations
