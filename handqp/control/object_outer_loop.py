@@ -302,9 +302,6 @@ class ObjectOuterLoop(OuterLoop):
         normals = local_normals @ R.T
         forces = observation.tip_forces
         off_table = c[2] > gains.rest_height + gains.lift_margin
-        if self.mass_estimator is not None:
-            lifting = target[2] > c[2] + gains.lift_margin
-            self.mass_estimator.update(t, forces, est.velocity, off_table, lifting)
         friction = self._model_friction
         if self.friction_estimator is not None:
             friction = self.friction_estimator.friction
@@ -318,9 +315,14 @@ class ObjectOuterLoop(OuterLoop):
                 usage = np.inf if forces is None else friction_usage(forces, normals, 0.15)
                 self.friction_estimator.slipped(usage)
             squeeze, scale = guard.squeeze(squeeze), guard.cap_scale()
+        sticking = guard is None or not guard.active
         if self.friction_estimator is not None:
-            sticking = guard is None or not guard.active
             self.friction_estimator.update(t, sticking)
+        if self.mass_estimator is not None:
+            # the tip forces carry the whole cube only off the table and sticking (a
+            # sliding cube may lean on a finger's link)
+            lifting = target[2] > c[2] + gains.lift_margin
+            self.mass_estimator.update(t, forces, est.velocity, off_table and sticking, lifting)
         distance = _norm(error)
         if gains.stall_time > 0 and distance > gains.stall_distance:
             self._stall_release = self._stall.update(distance, t)

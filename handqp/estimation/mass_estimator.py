@@ -112,8 +112,9 @@ class MassEstimator:
         lifting: bool,
     ) -> float:
         """One held step at time t [s]: the tip forces (m, 3) [N] (None: not measured),
-        the cube velocity (3,) [m/s], whether the cube is off the table now and whether
-        the carry asks it up. Returns :attr:`mass` [kg]."""
+        the cube velocity (3,) [m/s], whether the cube is off the table now (and the
+        tips carry all of it: the caller leaves this False while the grasp slides) and
+        whether the carry asks it up. Returns :attr:`mass` [kg]."""
         cfg = self.settings
         dt = 0.0 if self._t is None else max(t - self._t, 0.0)
         self._t = t
