@@ -31,6 +31,7 @@ nav:
   - API reference:
       - handqp: reference/handqp.md
       - handqp.control: reference/control.md
+      - handqp.estimation: reference/estimation.md
       - handqp.tasks: reference/tasks.md
       - handqp.constraints: reference/constraints.md
       - handqp.solvers: reference/solvers.md

@@ -1,6 +1,6 @@
 """How well the whole-hand controller's online estimates match MuJoCo's truth.
 
-Runs ``wholehand-triangle`` episodes in MuJoCo's official world (camera protocol) and
+Runs ``wholehand-adaptive`` episodes in MuJoCo's official world (camera protocol) and
 reports
 
 - the tip-force estimate from proprioception (``controller.force_estimator``: the
@@ -42,7 +42,7 @@ def _episode(seed: int, steps: int, mass_factor: float = 1.0):  # noqa: ANN202
     variant = replace(VARIANTS["nominal"], cube_mass=mass_factor * CUBE_MASS)
     hand = variant.hand()
     sim = benchmark_simulator("mujoco", variant, hand, False, perturbation_rng(seed), seed=seed)
-    controller = handqp.make_controller(hand, **CONFIGS["wholehand-triangle"].controller_kwargs())
+    controller = handqp.make_controller(hand, **CONFIGS["wholehand-adaptive"].controller_kwargs())
     observation = sim.reset()
     controller.reset(variant_trajectory(variant, seed))
     estimator, outer = controller.force_estimator, controller.outer

@@ -129,13 +129,13 @@ def test_the_mass_estimate_converges_to_the_held_cubes_mass(factor):
 def test_the_mass_estimate_grows_while_a_lift_is_asked_and_the_cube_stays_down():
     settings = MassSettings(growth_rate=1.0, lift_delay=0.3)
     estimator = MassEstimator(CUBE_MASS, settings)
-    for k in range(1301):  # 1.3 s asked up, the cube on the table
+    for k in range(801):  # 0.8 s asked up, the cube on the table
         estimator.update(0.001 * k, None, np.zeros(3), off_table=False, lifting=True)
-    # after the 0.3 s delay it grows as exp(1.0 * 1.0 s), up to the bound 3x
-    assert estimator.mass == pytest.approx(CUBE_MASS * math.e, rel=0.01)
-    for k in range(1301, 5000):
+    # after the 0.3 s delay it grows as exp(1.0 * 0.5 s), up to the bound 2x
+    assert estimator.mass == pytest.approx(CUBE_MASS * math.exp(0.5), rel=0.01)
+    for k in range(801, 5000):
         estimator.update(0.001 * k, None, np.zeros(3), off_table=False, lifting=True)
-    assert estimator.mass == pytest.approx(3 * CUBE_MASS)
+    assert estimator.mass == pytest.approx(2 * CUBE_MASS)
     estimator.reset()
     assert estimator.mass == CUBE_MASS
 
@@ -171,7 +171,9 @@ def test_the_planning_friction_falls_at_a_slip_and_recovers_while_sticking():
 def test_a_bad_sensor_reading_gives_a_status_and_a_finite_torque_in_the_limits(reading):
     from handqp.rrc.trajectory import sample_trajectory
 
-    controller = handqp.make_controller(HAND, inner="wholehand", grasp="triangle")
+    controller = handqp.make_controller(
+        HAND, inner="wholehand", grasp="triangle", force_observer_gain=200.0
+    )
     assert controller.force_estimator is not None
     controller.reset(sample_trajectory(np.random.default_rng(0)))
     good = _observation(np.full(3, NO_CONTACT_READING), step=0)

@@ -17,6 +17,7 @@ import numpy as np
 from handqp.control.pid import PIDGains
 from handqp.control.state_machine import StateMachineConfig
 from handqp.errors import InvalidInput
+from handqp.estimation import FrictionSettings, MassSettings
 from handqp.hand_model import HandModel
 from handqp.hands import trifingerpro
 from handqp.rrc import world
@@ -70,6 +71,21 @@ CONFIGS: dict[str, ControllerConfig] = {
             "triangle",
             "none",
             {"joint_damping": world.JOINT_DAMPING},
+        ),
+        # the same, adapting to the cube it holds: tip forces from the momentum
+        # observer where the observation has none, the plan's mass and friction
+        # estimated online (docs/guides/wholehand.md)
+        ControllerConfig(
+            "wholehand-adaptive",
+            "wholehand",
+            "triangle",
+            "none",
+            {
+                "joint_damping": world.JOINT_DAMPING,
+                "force_observer_gain": 200.0,
+                "mass_estimation": MassSettings(),
+                "friction_estimation": FrictionSettings(),
+            },
         ),
         # ablations of the QP: the Cartesian metric ||J_i u - F_i||^2 with a 4-face
         # pyramid and equal slack weights, the Cartesian metric with the default pyramid

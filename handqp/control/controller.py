@@ -348,12 +348,15 @@ def make_controller(
         inner: "pinv" (the seed's damped pseudo-inverse), "qp", or "wholehand" (the
             whole-hand QP with the object-level carry; its extra options
             ``object_gains``, ``estimator``, ``slip``, ``mass_estimation`` and
-            ``friction_estimation`` go to the
+            ``friction_estimation`` (:class:`~handqp.estimation.MassSettings`,
+            :class:`~handqp.estimation.FrictionSettings`; None, the default: plan
+            with the model's) go to the
             :class:`~handqp.control.object_outer_loop.ObjectOuterLoop`, its model's
             ``cube_mass`` and ``friction`` to both, and ``force_observer_gain`` [1/s]
-            to the tip-force estimate from proprioception,
+            builds the tip-force estimate from proprioception,
             :class:`~handqp.estimation.ContactForceEstimator`, which the controller
-            reads where the observation carries no force vectors).
+            reads where the observation carries no force vectors; None, the default:
+            no estimate).
         grasp: "triangle", "chuck" or "chuck-perimeter" (chuck, triangle beyond 0.12 m).
         interpolation: "none", "linear" (N equidistant sub-goals) or "moving" (7 cm).
         yaw_aware: choose the grasped faces from the cube's yaw.
@@ -378,16 +381,11 @@ def make_controller(
     if inner == "wholehand":
         from handqp.control.object_outer_loop import ObjectOuterLoop
         from handqp.control.slip import DEFAULT_SLIP
-        from handqp.estimation.friction_estimator import DEFAULT_FRICTION_ESTIMATION
-        from handqp.estimation.mass_estimator import DEFAULT_MASS_ESTIMATION
         from handqp.rrc.world import CUBE_MASS, TIP_CUBE_FRICTION
 
         adaptive = {
-            name: inner_options.pop(name, default)
-            for name, default in (
-                ("mass_estimation", DEFAULT_MASS_ESTIMATION),
-                ("friction_estimation", DEFAULT_FRICTION_ESTIMATION),
-            )
+            name: inner_options.pop(name, None)
+            for name in ("mass_estimation", "friction_estimation")
         }
         outer: OuterLoop = ObjectOuterLoop(
             object_gains=inner_options.pop("object_gains", None),  # type: ignore[arg-type]
@@ -398,10 +396,15 @@ def make_controller(
             **adaptive,  # type: ignore[arg-type]
             **outer_kwargs,  # type: ignore[arg-type]
         )
-        force_estimator = ContactForceEstimator(
-            hand,
-            gain=float(inner_options.pop("force_observer_gain", 200.0)),  # type: ignore[arg-type]
-            joint_damping=inner_options.get("joint_damping", 0.0),  # type: ignore[arg-type]
+        gain = inner_options.pop("force_observer_gain", None)
+        force_estimator = (
+            None
+            if gain is None
+            else ContactForceEstimator(
+                hand,
+                gain=float(gain),  # type: ignore[arg-type]
+                joint_damping=inner_options.get("joint_damping", 0.0),  # type: ignore[arg-type]
+            )
         )
     else:
         outer = OuterLoop(**outer_kwargs)  # type: ignore[arg-type]

@@ -60,12 +60,10 @@ from handqp.control.slip import DEFAULT_SLIP, SlipGuard, SlipSettings
 from handqp.control.stall import Stall
 from handqp.errors import InvalidInput
 from handqp.estimation.friction_estimator import (
-    DEFAULT_FRICTION_ESTIMATION,
     FrictionEstimator,
     FrictionSettings,
 )
 from handqp.estimation.mass_estimator import (
-    DEFAULT_MASS_ESTIMATION,
     MassEstimator,
     MassSettings,
 )
@@ -158,10 +156,10 @@ class ObjectOuterLoop(OuterLoop):
             delay).
         slip: the settings of the slip detection and answer
             (:class:`~handqp.control.slip.SlipGuard`), or None for none.
-        mass_estimation: the settings of the online mass estimate, or None to plan
-            with ``model_mass``.
-        friction_estimation: the settings of the online friction estimate, or None to
-            plan with ``model_friction``.
+        mass_estimation: the settings of the online mass estimate, or None (the
+            default) to plan with ``model_mass``.
+        friction_estimation: the settings of the online friction estimate, or None
+            (the default) to plan with ``model_friction``.
         model_mass: the model's cube mass [kg].
         model_friction: the model's tip-cube friction coefficient.
         **outer_options: arguments of :class:`~handqp.control.outer_loop.OuterLoop`.
@@ -173,8 +171,8 @@ class ObjectOuterLoop(OuterLoop):
         object_gains: ObjectGains | None = None,
         estimator: CubeEstimator | None = None,
         slip: SlipSettings | None = DEFAULT_SLIP,
-        mass_estimation: MassSettings | None = DEFAULT_MASS_ESTIMATION,
-        friction_estimation: FrictionSettings | None = DEFAULT_FRICTION_ESTIMATION,
+        mass_estimation: MassSettings | None = None,
+        friction_estimation: FrictionSettings | None = None,
         model_mass: float = CUBE_MASS,
         model_friction: float = TIP_CUBE_FRICTION,
         **outer_options: object,

@@ -12,9 +12,10 @@ readings through a first-order filter of ``time_constant`` and stays within
 ``bounds`` times the model's mass.
 
 Before the cube has left the table in a grasp, the forces say nothing of its weight
-(the table carries the rest). Optionally (``growth_rate`` > 0), when the carry asks to
-lift and the cube stays down for ``lift_delay``, the estimate grows at ``growth_rate``
-per second until the cube lifts and the readings take over.
+(the table carries the rest). When the carry asks to lift and the cube stays down for
+``lift_delay``, the estimate grows at ``growth_rate`` per second (a cube heavier than
+the model is lifted by a plan that takes it heavier), up to its bound, until the cube
+lifts and the readings take over.
 """
 
 from __future__ import annotations
@@ -39,16 +40,15 @@ class MassSettings:
         time_constant: of the estimate's filter [s].
         acceleration_time_constant: of the cube acceleration's filter [s].
         bounds: (low, high) factors on the model's mass the estimate stays within.
-        growth_rate: relative growth per second before lift-off [1/s] (0: none, the
-            default).
+        growth_rate: relative growth per second before lift-off [1/s] (0: none).
         lift_delay: how long the cube must stay down under a lifting carry before the
             estimate grows [s].
     """
 
     time_constant: float = 0.2
     acceleration_time_constant: float = 0.05
-    bounds: tuple[float, float] = (0.5, 3.0)
-    growth_rate: float = 0.0
+    bounds: tuple[float, float] = (0.5, 2.0)
+    growth_rate: float = 1.0
     lift_delay: float = 0.3
 
     def __post_init__(self) -> None:
