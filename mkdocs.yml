@@ -62,6 +62,8 @@ plugins:
         python:
           paths: ["."]
           options:
+            # the docstrings' reST math (:math:, .. math::) as the site's math
+            extensions: [docs/rest_math.py]
             docstring_style: google
             # "q_min, q_max: ..." documents two parameters in one entry; griffe's
             # Google parser reads it as one unknown name, so do not warn on it.

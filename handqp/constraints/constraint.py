@@ -27,7 +27,7 @@ class LinearConstraint(NamedTuple):
         ub: upper bound on u, shape (nv,), or None.
         slack_index: for soft rows, the slack variable each row uses, shape (r,) with
             values in [0, n_slack); None for hard rows. A soft row reads
-            G_j u - s_{slack_index[j]} <= h_j with s >= 0.
+            ``G_j u - s_{slack_index[j]} <= h_j`` with s >= 0.
         n_slack: number of slack variables of this constraint.
     """
 
