@@ -54,6 +54,14 @@ class ControllerConfig:
         }
 
 
+QP_PLANNING_FRICTION = 1.0
+"""The fingertip QP configurations' friction pyramid coefficient. The fingertip QP's
+pyramid shapes the commanded tip forces (the PID's, not contact forces it plans), and
+its default is the official tip-cube 0.5; in the official world (MuJoCo, seeds 0-9)
+the benchmark's QP configurations score better at 1.0 (``docs/guides/qp_defaults.md``)."""
+
+_QP = {"friction": QP_PLANNING_FRICTION}
+
 CONFIGS: dict[str, ControllerConfig] = {
     c.name: c
     for c in (
@@ -61,8 +69,8 @@ CONFIGS: dict[str, ControllerConfig] = {
         ControllerConfig("pinv-triangle", "pinv", "triangle", "linear"),
         ControllerConfig("pinv-triangle-nointerp", "pinv", "triangle", "none"),
         ControllerConfig("pinv-chuck-nointerp", "pinv", "chuck", "none"),
-        ControllerConfig("qp-triangle", "qp", "triangle", "linear"),
-        ControllerConfig("qp-chuck", "qp", "chuck", "linear"),
+        ControllerConfig("qp-triangle", "qp", "triangle", "linear", _QP),
+        ControllerConfig("qp-chuck", "qp", "chuck", "linear", _QP),
         # the whole-hand QP (contact forces as variables) with the object-level carry;
         # its speed cap shapes the reference (docs/guides/wholehand.md)
         ControllerConfig(
@@ -95,16 +103,22 @@ CONFIGS: dict[str, ControllerConfig] = {
             "qp",
             "triangle",
             "linear",
-            {"metric": "cartesian", "n_faces": 4, "friction_slack_weight": 1e5},
+            {**_QP, "metric": "cartesian", "n_faces": 4, "friction_slack_weight": 1e5},
         ),
         ControllerConfig(
-            "qp-triangle-cartesian8", "qp", "triangle", "linear", {"metric": "cartesian"}
+            "qp-triangle-cartesian8", "qp", "triangle", "linear", {**_QP, "metric": "cartesian"}
         ),
-        ControllerConfig("qp-triangle-nograsp", "qp", "triangle", "linear", {"grasp_term": False}),
+        ControllerConfig(
+            "qp-triangle-nograsp", "qp", "triangle", "linear", {**_QP, "grasp_term": False}
+        ),
         # the friction and normal-force rows nearly hard (1 N of violation costs what
         # 10 N m of torque change does; the default 1e-2 is soft)
         ControllerConfig(
-            "qp-triangle-hardgrasp", "qp", "triangle", "linear", {"friction_slack_weight": 1e2}
+            "qp-triangle-hardgrasp",
+            "qp",
+            "triangle",
+            "linear",
+            {**_QP, "friction_slack_weight": 1e2},
         ),
         # ablations of the chuck in the official world: the MoveToGoal gains of the
         # seed's public parameter files (k_p 0.75, k_into 0.22, k_i 0.005 against the
