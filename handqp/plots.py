@@ -150,8 +150,9 @@ def plot_estimates(ax: Axes, log: EpisodeLog) -> None:
     if np.isfinite(log.tip_cube_friction).any():
         right.plot(t, log.tip_cube_friction, lw=0.8, ls="--", color="C1", label="true mu")
     right.set_ylabel("tip-cube friction")
-    ax.legend(fontsize=7, loc="upper left")
-    right.legend(fontsize=7, loc="upper right")
+    for axis, corner in ((ax, "upper left"), (right, "upper right")):
+        if axis.get_legend_handles_labels()[0]:
+            axis.legend(fontsize=7, loc=corner)
     ax.set_title("planned cube mass and friction" if shown else "no online estimates")
 
 

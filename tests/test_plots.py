@@ -44,6 +44,27 @@ def test_plot_episode_panels():
     plt.close(fig)
 
 
+def test_the_estimates_panel_draws_the_planned_and_the_true_cube():
+    import matplotlib.pyplot as plt
+
+    log = synthetic_log()
+    log.mass_estimate[20:] = np.linspace(0.094, 0.120, 30)
+    log.cube_mass[:] = 0.120
+    log.friction_estimate[20:] = 0.5
+    log.friction_estimate[40:] = 0.4
+    log.tip_cube_friction[:] = 0.4
+    fig = plot_episode(log)
+    (panel,) = [ax for ax in fig.axes if ax.get_title() == "planned cube mass and friction"]
+    grams = [line.get_ydata() for line in panel.get_lines()]
+    assert np.nanmax(grams[0]) == pytest.approx(120.0) and np.all(grams[1] == 120.0)
+    (right,) = [ax for ax in fig.axes if ax.get_ylabel() == "tip-cube friction"]
+    assert [line.get_label() for line in right.get_lines()] == ["mu estimate", "true mu"]
+    plt.close(fig)
+    fig = plot_episode(synthetic_log())  # no estimates: said so
+    assert "no online estimates" in [ax.get_title() for ax in fig.axes]
+    plt.close(fig)
+
+
 def test_write_plot_and_cli(tmp_path, capsys):
     path = tmp_path / "log.npz"
     synthetic_log().save(path)
