@@ -6,6 +6,7 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples"
 
@@ -19,7 +20,15 @@ def load(name: str):
 
 def test_every_example_is_tested():
     names = {p.stem for p in EXAMPLES.glob("*.py")}
-    assert names == {"qp_step", "pinv_vs_qp", "episode", "custom_task", "custom_hand"}
+    assert names == {"qp_step", "pinv_vs_qp", "episode", "custom_task", "custom_hand", "adaptive"}
+
+
+def test_adaptive_learns_a_heavier_cubes_mass():
+    out = load("adaptive").main(steps=4000, mass_factor=1.3)
+    assert out["cube_mass"] == pytest.approx(1.3 * 0.094)
+    # planned with the model's 94 g at the grasp; 3 s later within 5 % of the cube's
+    assert abs(out["mass_estimate"] / out["cube_mass"] - 1) < 0.05
+    assert np.isfinite(out["reward"]) and out["friction_estimate"] <= 0.5
 
 
 def test_qp_step():
