@@ -8,6 +8,7 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from handqp.bench.configs import CONFIGS, VARIANTS
 from handqp.control.controller import make_controller
@@ -31,7 +32,16 @@ def test_every_example_is_tested():
         "custom_task",
         "custom_hand",
         "wholehand",
+        "adaptive",
     }
+
+
+def test_adaptive_learns_a_heavier_cubes_mass():
+    out = load("adaptive").main(steps=4000, mass_factor=1.3)
+    assert out["cube_mass"] == pytest.approx(1.3 * 0.094)
+    # planned with the model's 94 g at the grasp; 3 s later within 5 % of the cube's
+    assert abs(out["mass_estimate"] / out["cube_mass"] - 1) < 0.05
+    assert np.isfinite(out["reward"]) and out["friction_estimate"] <= 0.5
 
 
 def test_qp_step():

@@ -17,6 +17,7 @@ import numpy as np
 from handqp.control.pid import PIDGains
 from handqp.control.state_machine import StateMachineConfig
 from handqp.errors import InvalidInput
+from handqp.estimation import FrictionSettings, MassSettings
 from handqp.hand_model import HandModel
 from handqp.hands import trifingerpro
 from handqp.rrc import world
@@ -53,6 +54,14 @@ class ControllerConfig:
         }
 
 
+QP_PLANNING_FRICTION = 1.0
+"""The fingertip QP configurations' friction pyramid coefficient. The fingertip QP's
+pyramid shapes the commanded tip forces (the PID's, not contact forces it plans), and
+its default is the official tip-cube 0.5; in the official world (MuJoCo, seeds 0-9)
+the benchmark's QP configurations score better at 1.0 (``docs/guides/qp_defaults.md``)."""
+
+_QP: dict[str, object] = {"friction": QP_PLANNING_FRICTION}
+
 CONFIGS: dict[str, ControllerConfig] = {
     c.name: c
     for c in (
@@ -60,8 +69,8 @@ CONFIGS: dict[str, ControllerConfig] = {
         ControllerConfig("pinv-triangle", "pinv", "triangle", "linear"),
         ControllerConfig("pinv-triangle-nointerp", "pinv", "triangle", "none"),
         ControllerConfig("pinv-chuck-nointerp", "pinv", "chuck", "none"),
-        ControllerConfig("qp-triangle", "qp", "triangle", "linear"),
-        ControllerConfig("qp-chuck", "qp", "chuck", "linear"),
+        ControllerConfig("qp-triangle", "qp", "triangle", "linear", _QP),
+        ControllerConfig("qp-chuck", "qp", "chuck", "linear", _QP),
         # the whole-hand QP (contact forces as variables) with the object-level carry;
         # its speed cap shapes the reference (docs/guides/wholehand.md)
         ControllerConfig(
@@ -71,6 +80,21 @@ CONFIGS: dict[str, ControllerConfig] = {
             "none",
             {"joint_damping": world.JOINT_DAMPING},
         ),
+        # the same, adapting to the cube it holds: tip forces from the momentum
+        # observer where the observation has none, the plan's mass and friction
+        # estimated online (docs/guides/wholehand.md)
+        ControllerConfig(
+            "wholehand-adaptive",
+            "wholehand",
+            "triangle",
+            "none",
+            {
+                "joint_damping": world.JOINT_DAMPING,
+                "force_observer_gain": 200.0,
+                "mass_estimation": MassSettings(),
+                "friction_estimation": FrictionSettings(),
+            },
+        ),
         # ablations of the QP: the Cartesian metric ||J_i u - F_i||^2 with a 4-face
         # pyramid and equal slack weights, the Cartesian metric with the default pyramid
         # and weights, the QP without its grasp term, and with hard grasp rows
@@ -79,16 +103,22 @@ CONFIGS: dict[str, ControllerConfig] = {
             "qp",
             "triangle",
             "linear",
-            {"metric": "cartesian", "n_faces": 4, "friction_slack_weight": 1e5},
+            {**_QP, "metric": "cartesian", "n_faces": 4, "friction_slack_weight": 1e5},
         ),
         ControllerConfig(
-            "qp-triangle-cartesian8", "qp", "triangle", "linear", {"metric": "cartesian"}
+            "qp-triangle-cartesian8", "qp", "triangle", "linear", {**_QP, "metric": "cartesian"}
         ),
-        ControllerConfig("qp-triangle-nograsp", "qp", "triangle", "linear", {"grasp_term": False}),
+        ControllerConfig(
+            "qp-triangle-nograsp", "qp", "triangle", "linear", {**_QP, "grasp_term": False}
+        ),
         # the friction and normal-force rows nearly hard (1 N of violation costs what
         # 10 N m of torque change does; the default 1e-2 is soft)
         ControllerConfig(
-            "qp-triangle-hardgrasp", "qp", "triangle", "linear", {"friction_slack_weight": 1e2}
+            "qp-triangle-hardgrasp",
+            "qp",
+            "triangle",
+            "linear",
+            {**_QP, "friction_slack_weight": 1e2},
         ),
         # ablations of the chuck in the official world: the MoveToGoal gains of the
         # seed's public parameter files (k_p 0.75, k_into 0.22, k_i 0.005 against the
@@ -145,6 +175,9 @@ class Variant:
         perimeter: sample goals in the outer ring 0.75 R .. R of the goal disc.
         camera: observe the cube through the official camera protocol (True) or the
             exact pose at every step (False).
+        mass_range: (low, high) factors on ``cube_mass`` an episode's mass is drawn
+            from, uniformly, reproducibly from its seed (None: ``cube_mass``).
+        friction_range: the same for ``cube_friction`` (None: ``cube_friction``).
     """
 
     name: str
@@ -153,6 +186,22 @@ class Variant:
     cube_friction: float = world.CUBE_FRICTION
     perimeter: bool = False
     camera: bool = True
+    mass_range: tuple[float, float] | None = None
+    friction_range: tuple[float, float] | None = None
+
+    def cube(self, seed: int) -> tuple[float, float]:
+        """The cube mass [kg] and surface friction coefficient of episode ``seed``: the
+        variant's, or drawn from its ranges with ``numpy.random.default_rng([seed,
+        WORLD_STREAM])`` (a stream apart from the trajectory's and the perturbation's)."""
+        mass, friction = self.cube_mass, self.cube_friction
+        if self.mass_range is None and self.friction_range is None:
+            return mass, friction
+        rng = np.random.default_rng([seed, WORLD_STREAM])
+        if self.mass_range is not None:
+            mass *= float(rng.uniform(*self.mass_range))
+        if self.friction_range is not None:
+            friction *= float(rng.uniform(*self.friction_range))
+        return mass, friction
 
     def hand(self) -> HandModel:
         """The TriFingerPro with this variant's torque limit."""
@@ -166,7 +215,13 @@ class Variant:
             self.cube_mass == world.CUBE_MASS
             and self.cube_friction == world.CUBE_FRICTION
             and self.camera
+            and self.mass_range is None
+            and self.friction_range is None
         )
+
+
+WORLD_STREAM = 2
+"""Second word of the seed ``[seed, 2]`` a randomised variant draws its cube from."""
 
 
 VARIANTS: dict[str, Variant] = {
@@ -178,6 +233,9 @@ VARIANTS: dict[str, Variant] = {
         Variant("mu-0.5", cube_friction=0.5),
         Variant("perimeter", perimeter=True),
         Variant("exact-pose", camera=False),
+        # domain randomisation: each episode's cube 0.6-1.6 x as heavy, its friction
+        # 0.6-1.4 x, seen through the official camera protocol
+        Variant("dr", mass_range=(0.6, 1.6), friction_range=(0.6, 1.4)),
     )
 }
 """Stress variants selectable with ``--variant``."""

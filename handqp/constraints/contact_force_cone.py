@@ -112,7 +112,7 @@ class ContactForceCone(Constraint):
             np.ascontiguousarray(step.contact_normals, dtype=float),
             cos,
             sin,
-            cone.slope,
+            cone.slope if step.friction is None else cone.slope_at(step.friction),
             cone.f_min,
             cone.f_max,
         )
