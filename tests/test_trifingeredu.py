@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from handqp.control.controller import make_controller
-from handqp.errors import HandQPError, HandQPWarning
+from handqp.errors import HandQPError, HandQPWarning, InvalidInput
 from handqp.rrc import world
 from handqp.rrc.trajectory import Trajectory
 from handqp.sim.episode import run_episode
@@ -70,3 +70,17 @@ def test_trifingeredu_whole_hand_controller_carries_the_cube_to_the_first_goal(e
     info = controller.episode_info()
     assert info["drops"] == 0 and info["fallbacks"] == 0
     assert info["phase"] == "move_to_goal"
+
+
+def test_sphere_fingertips_need_the_hands_tip_radius():
+    """The scene's fingertip spheres have the hand's radius (the grasps plan with the
+    same one); a hand without one is refused, saying what to set."""
+    import handqp
+
+    pointed = handqp.trifingerpro(tip_radius=0.0)
+    with pytest.raises(InvalidInput, match="tip_radius"):
+        Simulator(pointed)
+    for hand in (handqp.trifingerpro(), handqp.trifingerpro(tip_radius=0.012)):
+        model = Simulator(hand).model
+        sphere = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "tip_geom_0")
+        assert model.geom_size[sphere, 0] == hand.tip_radius

@@ -374,8 +374,20 @@ def build_scene(hand: HandModel, config: SceneConfig | None = None) -> mujoco.Mj
 
     Joint order and names are the URDF's, as in Pinocchio. Tip sites are named
     ``tip_0 .. tip_{m-1}``, tip collision geoms ``tip_geom_0 ..``.
+
+    Raises:
+        InvalidInput: sphere fingertips (``config.tip_collision``) on a hand whose
+            ``tip_radius`` is 0, or a hand without a URDF.
+        HandQPError: a link's inertia MuJoCo rejects and :func:`repair_inertias`
+            cannot repair.
     """
     config = config or SceneConfig()
+    if config.tip_collision == "sphere" and not hand.tip_radius > 0:
+        raise InvalidInput(
+            f"hand {hand.name!r} has tip_radius 0: sphere fingertips need its radius; build "
+            "the hand with tip_radius=... [m] (the grasps read it too) or simulate the "
+            "URDF's tip geometry with SceneConfig(tip_collision='mesh')"
+        )
     spec = _hand_spec(hand)
     repair_inertias(spec)
     spec.option.timestep = config.timestep
@@ -400,7 +412,7 @@ def build_scene(hand: HandModel, config: SceneConfig | None = None) -> mujoco.Mj
     for k, (body, pos) in enumerate(tip_bodies):
         body.add_site(name=f"tip_{k}", pos=pos, size=[0.002] * 3, rgba=[1, 0, 0, 1])
         if config.tip_collision == "sphere":
-            radius = hand.tip_radius if hand.tip_radius > 0 else 0.01
+            radius = hand.tip_radius
             tip = body.add_geom(
                 name=f"tip_geom_{k}",
                 type=mujoco.mjtGeom.mjGEOM_SPHERE,
