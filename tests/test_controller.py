@@ -126,9 +126,9 @@ def test_a_grasp_for_another_fingertip_is_refused(edu: handqp.HandModel) -> None
 
 
 def test_make_controller_forwards_the_outer_settings(pro: handqp.HandModel) -> None:
-    """init_tip_positions reaches the state machine (its first targets) and
-    force_closure the controller; the whole-hand controller's slip settings reach its
-    outer loop's slip guard."""
+    """init_tip_positions reaches the state machine (its first targets), approach_gains
+    the approach phases' tip PD laws and force_closure the controller; the whole-hand
+    controller's slip settings reach its outer loop's slip guard."""
     from handqp.control.force_closure import ForceClosure
     from handqp.control.slip import SlipSettings
 
@@ -137,6 +137,17 @@ def test_make_controller_forwards_the_outer_settings(pro: handqp.HandModel) -> N
     controller = make_controller(pro, init_tip_positions=start, force_closure=meter)
     np.testing.assert_array_equal(controller.outer.state_machine.init_tip_positions, start)
     assert controller.force_closure is meter
+    from handqp.control.phases import Phase
+    from handqp.control.tip_pd import TipGains
+
+    align = TipGains(k_p=0.3)
+    tuned = make_controller(pro, approach_gains={"align": align})
+    assert tuned.outer.tip_controllers[Phase.ALIGN].gains is align
+    assert tuned.outer.tip_controllers[Phase.LOWER].gains == (
+        controller.outer.tip_controllers[Phase.LOWER].gains
+    )
+    with pytest.raises(InvalidInput, match="approach_gains.*'carry'"):
+        make_controller(pro, approach_gains={"carry": align})
     slip = SlipSettings()
     whole = make_controller(pro, inner="wholehand", slip=slip, init_tip_positions=start)
     assert whole.outer.slip_guard is not None and whole.outer.slip_guard.settings is slip

@@ -33,6 +33,7 @@ from handqp.control.outer_loop import OuterLoop
 from handqp.control.pid import SEED_SIM_GAINS, PIDGains
 from handqp.control.pseudo_inverse import PseudoInverseInnerMap
 from handqp.control.state_machine import StateMachineConfig
+from handqp.control.tip_pd import TipGains
 from handqp.errors import HandQPError, InvalidInput
 from handqp.estimation.contact_forces import ContactForceEstimator
 from handqp.hand_model import HandModel
@@ -66,6 +67,8 @@ WHOLEHAND_OUTER_OPTIONS = (
 """make_controller's options of the whole-hand controller's outer loop and force
 estimator (the rest go to the inner map)."""
 INTERPOLATIONS = ("none", "linear", "moving")
+APPROACH_PHASES = ("go_to_init", "align", "lower", "into")
+"""The phases whose tip PD gains ``make_controller(approach_gains=...)`` sets."""
 INNER_MAPS = ("pinv", "qp", "wholehand")
 
 
@@ -332,7 +335,7 @@ def _check_controller_arguments(hand: object, inner: object, options: dict) -> N
         raise InvalidInput(
             f"make_controller: unknown option(s) {', '.join(unknown)} for inner={inner!r}; "
             "valid: grasp, interpolation, yaw_aware, gains, state_machine, "
-            "init_tip_positions, force_closure"
+            "init_tip_positions, approach_gains, force_closure"
             + (", solver" if inner != "pinv" else "")
             + (f", {', '.join(WHOLEHAND_OUTER_OPTIONS)}" if inner == "wholehand" else "")
             + (f", {', '.join(valid)}" if valid else "")
@@ -350,6 +353,7 @@ def make_controller(
     solver: str = "goldfarb-idnani",
     state_machine: StateMachineConfig | None = None,
     init_tip_positions: np.ndarray | None = None,
+    approach_gains: dict[str, TipGains] | None = None,
     force_closure: ForceClosure | None = None,
     **inner_options: object,
 ) -> HandController:
@@ -377,6 +381,8 @@ def make_controller(
         state_machine: exits, timeouts and plans of the grasp state machine.
         init_tip_positions: GoToInit tip targets, shape (m, 3) [m] (None: the
             TriFingerPro's, :data:`~handqp.control.phases.TRIFINGERPRO_INIT_TIP_POSITIONS`).
+        approach_gains: the tip PD gains of approach phases, by phase ("go_to_init",
+            "align", "lower", "into"; a phase left out keeps the seed's).
         force_closure: the :class:`~handqp.control.force_closure.ForceClosure` meter
             (friction and normal-force bound it counts against; None: the default).
         inner_options: keyword arguments of the inner map.
@@ -398,6 +404,12 @@ def make_controller(
     }
     if init_tip_positions is not None:
         outer_kwargs["init_tip_positions"] = np.asarray(init_tip_positions, dtype=float)
+    for phase, tip_gains in (approach_gains or {}).items():
+        if phase not in APPROACH_PHASES:
+            raise InvalidInput(
+                f"approach_gains: unknown phase {phase!r}; valid: {', '.join(APPROACH_PHASES)}"
+            )
+        outer_kwargs[f"{phase}_gains"] = tip_gains
     if inner == "wholehand":
         from handqp.control.object_outer_loop import ObjectOuterLoop
         from handqp.control.slip import DEFAULT_SLIP
