@@ -60,6 +60,9 @@ class Observation:
         tip_force_sensor: the scalar push-sensor reading of each finger, shape (m,),
             in [0, 1] (:mod:`handqp.tip_sensor`: s = clip(F_n / 5 N + 0.05, 0, 1)), or
             None without such a sensor. Controllers use it when ``tip_forces`` is None.
+        cube_pose_step: the control step at which ``cube_position`` and
+            ``cube_orientation`` were captured (the step itself for an exact pose, an
+            earlier one under a camera's delay), or None where it is not known.
     """
 
     t: float
@@ -72,6 +75,7 @@ class Observation:
     tip_forces: np.ndarray | None
     contact_torque: np.ndarray | None = None
     tip_force_sensor: np.ndarray | None = None
+    cube_pose_step: int | None = None
 
     @classmethod
     def _from_fields(cls, **fields: object) -> Observation:

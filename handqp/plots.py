@@ -150,9 +150,10 @@ def plot_estimates(ax: Axes, log: EpisodeLog) -> None:
     if np.isfinite(log.tip_cube_friction).any():
         right.plot(t, log.tip_cube_friction, lw=0.8, ls="--", color="C1", label="true mu")
     right.set_ylabel("tip-cube friction")
-    for axis, corner in ((ax, "upper left"), (right, "upper right")):
-        if axis.get_legend_handles_labels()[0]:
-            axis.legend(fontsize=7, loc=corner)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc="upper left")
+    if right.get_legend_handles_labels()[0]:
+        right.legend(fontsize=7, loc="upper right")
     ax.set_title("planned cube mass and friction" if shown else "no online estimates")
 
 

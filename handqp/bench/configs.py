@@ -60,7 +60,7 @@ pyramid shapes the commanded tip forces (the PID's, not contact forces it plans)
 its default is the official tip-cube 0.5; in the official world (MuJoCo, seeds 0-9)
 the benchmark's QP configurations score better at 1.0 (``docs/guides/qp_defaults.md``)."""
 
-_QP = {"friction": QP_PLANNING_FRICTION}
+_QP: dict[str, object] = {"friction": QP_PLANNING_FRICTION}
 
 CONFIGS: dict[str, ControllerConfig] = {
     c.name: c

@@ -9,8 +9,9 @@ estimator combines the two:
   :math:`v_i = J_i \dot q`, :math:`\min \sum_i \|v_c + \omega \times (p_i - \bar p) -
   v_i\|^2` (then moved to the cube centre), low-pass filtered with time constant
   ``velocity_time_constant``;
-- **pose**: the last delivered pose, captured ``pose_delay_steps`` before its arrival,
-  moved by the tips' rigid motion since that capture step: with the tip frame
+- **pose**: the last delivered pose, moved by the tips' rigid motion since its capture
+  step (the observation's ``cube_pose_step`` where it says, else ``pose_delay_steps``
+  before its arrival; a pose captured at the present step is taken as it is): with the tip frame
   :math:`(\bar p_k, R_k)` (centroid, and the rotation that best maps the grasp-time tip
   offsets onto the present ones, Kabsch), :math:`c = \bar p_k + R_k R_{k_c}^T (c_{obs} -
   \bar p_{k_c})`, :math:`R = R_k R_{k_c}^T R_{obs}`.
@@ -155,6 +156,7 @@ class CubeEstimator:
         tips: np.ndarray,
         tip_velocities: np.ndarray,
         held: bool,
+        captured_step: int | None = None,
     ) -> None:
         """One control step: the observed (maybe late) pose, the tips, their velocities.
 
@@ -165,6 +167,8 @@ class CubeEstimator:
             tips: fingertip positions (m, 3) [m].
             tip_velocities: fingertip velocities (m, 3) [m/s].
             held: whether the grasp holds this step.
+            captured_step: the control step the observed pose was captured at (None:
+                ``pose_delay_steps`` before its arrival).
         """
         observed = np.concatenate([observed_position, observed_rotation.ravel()])
         last = self._last_observed
@@ -188,13 +192,14 @@ class CubeEstimator:
             self._capture = (observed_position.copy(), observed_rotation.copy(), centroid, frame)
             self._offset = frame.T @ (observed_position - centroid)
         elif arrived:
-            captured = self._frame_at(step - self.pose_delay_steps)
+            capture_step = step - self.pose_delay_steps if captured_step is None else captured_step
+            captured = self._frame_at(capture_step)
             if captured is not None:
                 self._capture = (observed_position.copy(), observed_rotation.copy(), *captured)
                 offset = captured[1].T @ (observed_position - captured[0])
                 assert self._offset is not None
                 self.slip = float(np.linalg.norm(offset - self._offset))
-        if self._capture is None:
+        if self._capture is None or captured_step == step:
             self.position = observed_position.copy()
             self.rotation = observed_rotation.copy()
         else:

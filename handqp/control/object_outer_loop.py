@@ -264,9 +264,14 @@ class ObjectOuterLoop(OuterLoop):
         observed_rotation = rotation_from_quaternion(observation.cube_orientation)
         assert cartesian.cube_position is not None
         self.estimator.update(
-            int(observation.step), cartesian.cube_position, observed_rotation, tips,
-            velocities, held,
-        )  # fmt: skip
+            int(observation.step),
+            cartesian.cube_position,
+            observed_rotation,
+            tips,
+            velocities,
+            held,
+            captured_step=observation.cube_pose_step,
+        )
         if not held:
             self._reset_carry()
             if guard is not None:

@@ -105,6 +105,9 @@ class CubeTracker:
         self._in_flight: tuple[_Pose, _Pose] = (pose, pose)
         self._delivered: _Pose = pose
         self._delivered_true: _Pose = pose
+        self._in_flight_step = 0
+        self.delivered_step = 0
+        """The control step at which the pose delivered last was captured."""
 
     def reset(self, position: np.ndarray, orientation: np.ndarray) -> None:
         """Start an episode: the initial pose [m], (x, y, z, w) is what is seen first
@@ -115,6 +118,8 @@ class CubeTracker:
         self._in_flight = (pose, pose)
         self._delivered = pose
         self._delivered_true = pose
+        self._in_flight_step = 0
+        self.delivered_step = 0
 
     def observe(
         self, k: int, position: np.ndarray, orientation: np.ndarray
@@ -124,10 +129,12 @@ class CubeTracker:
         if self._ready_at is None and k >= self._next_trigger:
             true = _pose_copy((position, orientation))
             self._in_flight = (self._noisy(true), true)
+            self._in_flight_step = k
             self._next_trigger += protocol.update_interval_steps
             self._ready_at = k + protocol.delay_steps
         if self._ready_at is not None and k >= self._ready_at:
             self._delivered, self._delivered_true = self._in_flight
+            self.delivered_step = self._in_flight_step
             self._ready_at = None
         return _pose_copy(self._delivered)
 

@@ -59,6 +59,8 @@ class PerturbationEffects:
             np.array([0.0, 0.0, 0.0, 1.0]),
         )
         """The observed cube pose: centre [m] and quaternion (x, y, z, w)."""
+        self.held_cube_step = 0
+        """The control step at which :attr:`held_cube` was captured."""
         if has_cube:
             self._cube_body = model.body("cube").id
             self._cube_geom = model.geom("cube").id
@@ -107,6 +109,7 @@ class PerturbationEffects:
         if not self.has_cube or step % self.cube_update_interval:
             return
         position, quaternion = self.cube_history[0]  # the oldest: delay steps ago
+        self.held_cube_step = step - (len(self.cube_history) - 1)
         position = position + rng.normal(0.0, p.cube_position_std_m, 3)
         rotation = rng.normal(0.0, p.cube_orientation_std_rad, 3)
         quaternion = quaternion_multiply(quaternion, quaternion_from_rotation_vector(rotation))

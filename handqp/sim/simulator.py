@@ -274,16 +274,20 @@ class Simulator:
         draw happens here, so extra calls do not change an episode).
         """
         data = self.data
+        captured: int | None = self.step_count
         if self._seen_cube is not None:
             pos, quat = (x.copy() for x in self._seen_cube)
+            captured = self._tracker.delivered_step  # type: ignore[union-attr]
         elif self._effects is not None and self._has_cube:
             pos, quat = (x.copy() for x in self._effects.held_cube)
+            captured = self._effects.held_cube_step
         elif self._has_cube:
             pos = self._cube_position_view.copy()
             quat = self._cube_quaternion_view[_XYZW]
         else:
             pos = np.full(3, np.nan)
             quat = np.array([0.0, 0.0, 0.0, 1.0])
+            captured = None
         sensor: np.ndarray | None = None
         tip_forces: np.ndarray | None
         contact_torque: np.ndarray | None
@@ -304,6 +308,7 @@ class Simulator:
             tip_forces=tip_forces,
             contact_torque=contact_torque,
             tip_force_sensor=sensor,
+            cube_pose_step=captured,
         )
 
     def tip_normal_forces(self) -> np.ndarray:
