@@ -203,6 +203,19 @@ def test_bad_command_falls_back(pro):
     assert in_limits(pro, result.tau)
 
 
+@pytest.mark.parametrize(
+    "field", [{"cube_mass": "heavy"}, {"friction": -0.5}, {"squeeze": np.ones(7)}]
+)
+def test_any_failure_of_the_held_step_falls_back(pro, field):
+    """Whatever goes wrong in the held step (here a command field of the wrong type,
+    sign or shape), the torque is the fallback's, finite and in the limits."""
+    inner = WholeHandInnerMap(pro)
+    state, command = centred_grasp(pro, pro.q_default)
+    result = inner.torque(state, ObjectCommand(**{**command.__dict__, **field}))
+    assert result.status == Status.FALLBACK and result.fallback
+    assert in_limits(pro, result.tau) and np.isfinite(result.tau).all()
+
+
 def test_table_carries_a_cube_pushed_onto_it(pro):
     """At the floor a downward reference meets a_z >= 0 and the table's support."""
     state, command = centred_grasp(pro, pro.q_default, acceleration=np.array([0.0, 0.0, -2.0]))

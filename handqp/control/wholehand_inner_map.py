@@ -68,7 +68,7 @@ from handqp.control.wholehand_inputs import (
     kernel_arguments,
     tip_bias_accelerations,
 )
-from handqp.errors import HandQPError, InvalidInput
+from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
 from handqp.rrc import world
@@ -311,7 +311,7 @@ class WholeHandInnerMap:
                 else self._solve_backend
             )
             variables, x, tau, clipping, contact_slack, joint_slack, reason = solve(state, command)
-        except (HandQPError, np.linalg.LinAlgError, ValueError) as err:
+        except Exception as err:  # the control loop must never see an exception
             x, reason = None, f"{type(err).__name__}: {err}"
         solve_time = perf_counter() - start
         if x is None:

@@ -106,7 +106,8 @@ def held_step(
     ratio to ``cube_mass``; its ``friction`` where it gives one).
 
     Raises:
-        InvalidInput: a field of the command is not finite or has the wrong shape.
+        InvalidInput: a field of the command is not finite or has the wrong shape, or
+            its cube mass or friction is not a number > 0.
     """
     m = hand.n_fingers
     c = _vector(command.cube_position, (3,), "cube_position")
@@ -120,6 +121,7 @@ def held_step(
     if not np.isfinite(squeeze).all():
         raise InvalidInput(f"squeeze must be finite [N], got {command.squeeze!r}")
     points = state.tip_positions + hand.tip_radius * normals
+    check_plan_model(command.cube_mass, command.friction)
     if command.cube_mass is not None:
         cube_inertia = cube_inertia * (command.cube_mass / cube_mass)
         cube_mass = command.cube_mass
@@ -159,6 +161,7 @@ def kernel_arguments(
     scaled by ``mass / inner.cube_mass``; ``mass`` default ``inner.cube_mass``; the
     cone's slope at ``friction``, default the cone's own); the other arguments:
     :func:`command_arrays`' fields and the tips' dJ dq."""
+    check_plan_model(mass, friction)
     task = inner.object_task
     active = task.weight > 0.0
     regularization = inner.regularization_task
@@ -185,6 +188,18 @@ def kernel_arguments(
         *limits.constants, limits.group, inner.joint_limit.slack_index,
         inner.joint_limit.slack_weight, inner.torque_limit.tau_max,
     )  # fmt: skip
+
+
+def check_plan_model(mass: object, friction: object) -> None:
+    """Raise :class:`~handqp.errors.InvalidInput` unless the command's cube mass [kg]
+    and friction coefficient are each None or a finite number > 0."""
+    for name, value in (("cube_mass", mass), ("friction", friction)):
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
+            raise InvalidInput(f"{name} must be a number > 0 or None, got {value!r}")
+        if not (np.isfinite(value) and value > 0):
+            raise InvalidInput(f"{name} must be finite and > 0, got {value!r}")
 
 
 def _array(value: object, shape: tuple[int, ...], name: str) -> np.ndarray:
