@@ -34,7 +34,7 @@ The plan adapts to the cube it holds: a
 map to plan with (from the tip forces once the cube is off the table), a
 :class:`~handqp.estimation.FrictionEstimator` the friction coefficient of the plan's
 pyramids (lowered at each slip episode the guard starts while the cube is off the
-table, recovering while the grasp sticks; the guard reads the forces' usage against
+table or asked up, recovering while the grasp sticks; the guard reads the forces' usage against
 it too). With a lower coefficient the pyramids ask more normal force for the same
 load. Optionally (``stall_time`` > 0), a grasp that holds but cannot carry (the cube
 more than ``stall_distance`` from the reference, no 5 mm of progress for
@@ -305,6 +305,7 @@ class ObjectOuterLoop(OuterLoop):
         normals = local_normals @ R.T
         forces = observation.tip_forces
         off_table = c[2] > gains.rest_height + gains.lift_margin
+        lifting = target[2] > c[2] + gains.lift_margin
         friction = self._model_friction
         if self.friction_estimator is not None:
             friction = self.friction_estimator.friction
@@ -312,9 +313,10 @@ class ObjectOuterLoop(OuterLoop):
         if guard is not None:
             episodes = guard.slips
             guard.update(t, est.slip, forces, normals, friction)
-            # a slip of a cube the grasp carries (not one the table holds up) shows
-            # the friction is lower than planned
-            if guard.slips > episodes and off_table and self.friction_estimator is not None:
+            # a slip of a cube the grasp carries or lifts (not one the table holds
+            # still) shows the friction is lower than planned
+            learn = off_table or lifting
+            if guard.slips > episodes and learn and self.friction_estimator is not None:
                 usage = np.inf if forces is None else friction_usage(forces, normals, 0.15)
                 self.friction_estimator.slipped(usage)
             squeeze, scale = guard.squeeze(squeeze), guard.cap_scale()
@@ -324,7 +326,6 @@ class ObjectOuterLoop(OuterLoop):
         if self.mass_estimator is not None:
             # the tip forces carry the whole cube only off the table and sticking (a
             # sliding cube may lean on a finger's link)
-            lifting = target[2] > c[2] + gains.lift_margin
             self.mass_estimator.update(t, forces, est.velocity, off_table and sticking, lifting)
         distance = _norm(error)
         if gains.stall_time > 0 and distance > gains.stall_distance:

@@ -7,7 +7,8 @@ measured or estimated tip forces) gives one reading per step,
 .. math:: m_k = \frac{(\sum_i f_i) \cdot (a - g)}{\|a - g\|^2},
 
 with a the cube's acceleration, the derivative of its estimated velocity through a
-first-order filter of ``acceleration_time_constant``. The estimate follows the
+first-order filter of ``acceleration_time_constant`` (no reading while
+:math:`\|a - g\|` is below half of g: a falling cube tells nothing). The estimate follows the
 readings through a first-order filter of ``time_constant`` and stays within
 ``bounds`` times the model's mass.
 
@@ -61,6 +62,10 @@ class MassSettings:
                 f"MassSettings.bounds must satisfy 0 < low <= 1 <= high, got {self.bounds}"
             )
 
+
+MIN_SUPPORT = 0.5 * 9.81
+"""Smallest |a - g| a reading is taken at [m/s^2]: a cube falling freely (a = g) is
+held by no force, whatever its mass."""
 
 DEFAULT_MASS_ESTIMATION = MassSettings()
 """The default :class:`MassSettings` (frozen, shared)."""
@@ -126,9 +131,11 @@ class MassEstimator:
         if off_table:
             self.lifted = True
             self._down_since = None
-            if forces_on_tips is not None and np.isfinite(forces_on_tips).all() and dt > 0:
+            lever = self._acceleration - GRAVITY
+            # near free fall (a close to g) the forces say nothing of the mass
+            supported = float(lever @ lever) > MIN_SUPPORT**2
+            if supported and forces_on_tips is not None and np.isfinite(forces_on_tips).all():
                 total = -np.sum(forces_on_tips, axis=0)
-                lever = self._acceleration - GRAVITY
                 reading = float(total @ lever) / float(lever @ lever)
                 alpha = 1.0 - math.exp(-dt / cfg.time_constant)
                 self.mass += alpha * (reading - self.mass)
