@@ -153,6 +153,51 @@ def test_run_unknown_solver(refused):
     )
 
 
+def test_run_config_refused(refused):
+    refused(["run", "--config", "nope"], "--config", "unknown configuration 'nope'", "pinv-chuck")
+    refused(["run", "--config", "pinv-chuck", "--controller", "qp"], "--config", "give one")
+    refused(["run", "--config", "pinv-chuck", "--solver", "daqp"], "--solver", "no QP")
+
+
+def test_episode_commands_build_the_benchmark_configuration():
+    """Without --controller an episode command builds a benchmark configuration (the
+    whole-hand QP by default): its episode equals the benchmark configuration's, step
+    for step; a configuration's parts are overridden by --grasp / --interpolation."""
+    import argparse
+
+    from handqp.bench.configs import CONFIGS
+    from handqp.cli.arguments import DEFAULT_CONFIG, load_controller
+    from handqp.control.controller import make_controller
+    from handqp.rrc.trajectory import sample_trajectory
+
+    hand = handqp.trifingerpro()
+    trajectory = sample_trajectory(np.random.default_rng(0))
+
+    def args(**given):
+        keys = ("config", "controller", "grasp", "interpolation", "solver")
+        return argparse.Namespace(**{k: given.get(k) for k in keys}, yaw_aware=False)
+
+    def torques(controller):
+        log = handqp.sim.run_episode(
+            handqp.sim.Simulator(hand), controller, trajectory, steps=1500
+        ).log
+        return np.asarray(log.tau)
+
+    assert DEFAULT_CONFIG == "wholehand-triangle"
+    for given, name in (({}, DEFAULT_CONFIG), ({"config": "pinv-chuck"}, "pinv-chuck")):
+        reference = make_controller(hand, **CONFIGS[name].controller_kwargs())
+        np.testing.assert_array_equal(
+            torques(load_controller(args(**given), hand)), torques(reference)
+        )
+    triangle = make_controller(
+        hand, **{**CONFIGS["pinv-chuck"].controller_kwargs(), "grasp": "triangle"}
+    )
+    np.testing.assert_array_equal(
+        torques(load_controller(args(config="pinv-chuck", grasp="triangle"), hand)),
+        torques(triangle),
+    )
+
+
 def test_run_log_is_a_folder(refused, tmp_path):
     refused(["run", "--log", str(tmp_path)], "--log", "is a folder")
     refused(["run", "--log", "."], "--log", "is a folder")

@@ -118,3 +118,23 @@ def test_the_wholehand_guide_builds_the_benchmarked_controller():
     for change in ({"interpolation": "linear"}, {"joint_damping": 0.0}):
         other = make_controller(hand, **{**options, **change})
         assert settings(other) != settings(benchmarked), change
+
+
+def test_readme_library_snippet_is_the_benchmarked_whole_hand_qp(capsys):
+    """The README's library snippet runs (shortened) and builds the benchmark's
+    wholehand-triangle configuration: its episode equals the configuration's."""
+    readme = (EXAMPLES.parent.parent / "README.md").read_text()
+    code = readme.split("## Library use", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    assert "steps=10_000" in code
+    namespace: dict[str, object] = {}
+    exec(compile(code.replace("steps=10_000", "steps=800"), "README.md", "exec"), namespace)
+    reward, drops = capsys.readouterr().out.split()
+    from handqp.rrc import sample_trajectory
+    from handqp.sim import Simulator, run_episode
+
+    hand = namespace["hand"]
+    reference = make_controller(hand, **CONFIGS["wholehand-triangle"].controller_kwargs())
+    expected = run_episode(
+        Simulator(hand), reference, sample_trajectory(np.random.default_rng(0)), steps=800
+    )
+    assert float(reward) == expected.summary.cumulative_reward and int(drops) == 0

@@ -3,10 +3,11 @@ and ``command``; :func:`main` (:mod:`handqp.cli.main`) is the console script's e
 
 Examples::
 
-    handqp run                       # 120 s, seed 0, pseudo-inverse, triangle grasp
+    handqp run                       # 120 s, seed 0, wholehand-triangle
+    handqp run --config pinv-chuck   # the seed paper's controller
     handqp run --controller qp --grasp chuck --steps 20000
-    handqp render --controller qp --steps 5000 --out episode.mp4   # offscreen video
-    handqp view --controller qp      # interactive MuJoCo viewer (needs a display)
+    handqp render --steps 5000 --out episode.mp4   # offscreen video
+    handqp view --config qp-chuck    # interactive MuJoCo viewer (needs a display)
     handqp plot out.npz              # cost, tip forces, torques, cube path (PNG)
     handqp bench --episodes 10 --out bench_out          # the benchmark (resumable)
     handqp bench --executor ray --address auto          # the same, as Ray tasks

@@ -112,27 +112,75 @@ def load_trajectory(args: argparse.Namespace) -> Trajectory:
     return sample_trajectory(np.random.default_rng(args.seed))
 
 
+DEFAULT_CONFIG = "wholehand-triangle"
+"""The benchmark configuration an episode command runs when no ``--controller`` is
+given: the whole-hand QP as the benchmark runs it."""
+
+
 def load_controller(args: argparse.Namespace, hand: object) -> object:
-    """The controller of ``--controller``, ``--grasp``, ``--interpolation`` (and
-    ``--solver``, ``--yaw-aware``) for ``hand``."""
+    """The controller of ``--config`` (a benchmark configuration, with ``--grasp``,
+    ``--interpolation``, ``--solver`` and ``--yaw-aware`` overriding its parts), or,
+    with ``--controller``, the one built by ``--controller``, ``--grasp`` (default
+    triangle), ``--interpolation`` (default linear), ``--solver`` and ``--yaw-aware``,
+    for ``hand``."""
+    from handqp.bench.configs import CONFIGS
+
+    if args.controller is not None and args.config is not None:
+        raise InvalidInput(
+            f"--config {args.config} and --controller {args.controller}: give one, a"
+            " benchmark configuration or an inner map built by its parts"
+        )
+    if args.controller is None:
+        name = args.config or DEFAULT_CONFIG
+        if name not in CONFIGS:
+            raise InvalidInput(
+                f"--config: unknown configuration {name!r}; valid: {', '.join(CONFIGS)}"
+            )
+        kwargs = CONFIGS[name].controller_kwargs()
+    else:
+        kwargs = {"inner": args.controller, "grasp": "triangle", "interpolation": "linear"}
+    for option in ("grasp", "interpolation"):
+        if getattr(args, option) is not None:
+            kwargs[option] = getattr(args, option)
+    if getattr(args, "yaw_aware", False):
+        kwargs["yaw_aware"] = True
+    if args.solver is not None:
+        if kwargs["inner"] == "pinv":
+            raise InvalidInput(
+                f"--solver {args.solver}: the pseudo-inverse solves no QP; a solver goes"
+                " with a QP inner map (qp, wholehand)"
+            )
+        kwargs["solver"] = args.solver
     return for_option(
-        "--solver" if args.controller == "qp" else "--controller",
-        lambda: make_controller(
-            hand,  # type: ignore[arg-type]
-            inner=args.controller,
-            grasp=args.grasp,
-            interpolation=args.interpolation,
-            yaw_aware=getattr(args, "yaw_aware", False),
-            **({"solver": args.solver} if args.controller == "qp" else {}),
-        ),
+        "--solver"
+        if args.solver is not None
+        else ("--controller" if args.controller else "--config"),
+        lambda: make_controller(hand, **kwargs),  # type: ignore[arg-type]
     )
 
 
-def episode_options(
-    parser: argparse.ArgumentParser, steps: int | None, controller: str = "qp"
-) -> None:
+def controller_name(args: argparse.Namespace) -> str:
+    """A one-line name of the controller :func:`load_controller` builds."""
+    if args.controller is None:
+        parts = [args.config or DEFAULT_CONFIG]
+    else:
+        parts = [
+            args.controller,
+            f"{args.grasp or 'triangle'} grasp",
+            f"{args.interpolation or 'linear'} interpolation",
+        ]
+        return " / ".join(parts)
+    overrides = [
+        f"{option} {getattr(args, option)}"
+        for option in ("grasp", "interpolation", "solver")
+        if getattr(args, option) is not None
+    ]
+    return parts[0] + (f" ({', '.join(overrides)})" if overrides else "")
+
+
+def episode_options(parser: argparse.ArgumentParser, steps: int | None) -> None:
     """Add the options of a command that runs one episode (seed, steps, controller) to
-    ``parser``, with ``steps`` and ``controller`` as defaults."""
+    ``parser``, with ``steps`` as default."""
     from handqp.bench.arguments import MAX_SEED, MAX_STEPS
 
     parser.add_argument(
@@ -141,10 +189,23 @@ def episode_options(
     parser.add_argument(
         "--steps", type=int_in(1, MAX_STEPS), default=steps, help=f"control steps, 1..{MAX_STEPS}"
     )
-    parser.add_argument("--controller", choices=INNER_MAPS, default=controller)
-    parser.add_argument("--grasp", choices=GRASPS, default="triangle")
-    parser.add_argument("--interpolation", choices=INTERPOLATIONS, default="linear")
     parser.add_argument(
-        "--solver", default="goldfarb-idnani", help="QP backend (with --controller qp)"
+        "--config",
+        help=f"a benchmark configuration (handqp bench --help lists them); default:"
+        f" {DEFAULT_CONFIG} unless --controller is given",
     )
+    parser.add_argument(
+        "--controller",
+        choices=INNER_MAPS,
+        help="build the controller by its parts instead: the inner map",
+    )
+    parser.add_argument(
+        "--grasp", choices=GRASPS, help="the grasp (default: the configuration's, or triangle)"
+    )
+    parser.add_argument(
+        "--interpolation",
+        choices=INTERPOLATIONS,
+        help="sub-goal interpolation (default: the configuration's, or linear)",
+    )
+    parser.add_argument("--solver", help="QP backend (with a QP inner map)")
     parser.add_argument("--trajectory", help="RRC trajectory JSON instead of a sampled one")

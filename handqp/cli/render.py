@@ -7,6 +7,7 @@ from pathlib import Path
 
 from handqp.cli import arguments
 from handqp.cli.arguments import (
+    controller_name,
     episode_options,
     float_in,
     for_option,
@@ -87,10 +88,7 @@ def command(args: argparse.Namespace) -> int:
         print(f"handqp render: {args.from_log} ({len(log)} steps)")
     else:
         controller = load_controller(args, hand)
-        print(
-            f"handqp render: {args.controller} / {args.grasp} grasp, seed {args.seed}, "
-            f"{args.steps} steps"
-        )
+        print(f"handqp render: {controller_name(args)}, seed {args.seed}, {args.steps} steps")
         result = run_episode(sim, controller, trajectory, steps=args.steps)  # type: ignore[arg-type]
         log = result.log
         print(f"cumulative reward  {result.summary.cumulative_reward:10.1f}")

@@ -6,7 +6,13 @@ import argparse
 from pathlib import Path
 
 from handqp.cli import arguments
-from handqp.cli.arguments import episode_options, load_controller, load_trajectory, output_file
+from handqp.cli.arguments import (
+    controller_name,
+    episode_options,
+    load_controller,
+    load_trajectory,
+    output_file,
+)
 from handqp.errors import OutputError
 from handqp.rrc.trajectory import EPISODE_LENGTH
 
@@ -14,7 +20,7 @@ from handqp.rrc.trajectory import EPISODE_LENGTH
 def add_parser(sub: argparse._SubParsersAction[arguments.Parser], common: arguments.Parser) -> None:
     """Add the ``run`` subcommand and its options to ``sub``."""
     parser = sub.add_parser("run", help="run one simulated RRC 2021 episode", parents=[common])
-    episode_options(parser, EPISODE_LENGTH, controller="pinv")
+    episode_options(parser, EPISODE_LENGTH)
     parser.add_argument("--yaw-aware", action="store_true", help="grasp faces from the cube yaw")
     parser.add_argument("--log", help="save the episode log here (.npz appended if missing)")
 
@@ -35,8 +41,8 @@ def command(args: argparse.Namespace) -> int:
     controller = load_controller(args, hand)
     sim = Simulator(hand)
     print(
-        f"handqp run: {args.controller} / {args.grasp} grasp / {args.interpolation} "
-        f"interpolation, seed {args.seed}, {args.steps} steps ({args.steps / 1000:.0f} s)"
+        f"handqp run: {controller_name(args)}, seed {args.seed}, {args.steps} steps"
+        f" ({args.steps / 1000:.0f} s)"
     )
     result = run_episode(sim, controller, trajectory, steps=args.steps)  # type: ignore[arg-type]
     s, info = result.summary, result.info
