@@ -35,11 +35,12 @@ from typing import TYPE_CHECKING
 from handqp.errors import HandQPError
 
 if TYPE_CHECKING:
+    from handqp.control.carry import ObjectGains
     from handqp.control.controller import HandController, make_controller
     from handqp.control.cube_estimator import CubeEstimator
     from handqp.control.force_closure import ForceClosure
     from handqp.control.grasps import Grasp, PerimeterGrasp, ThreeJawChuckGrasp, TriangleGrasp
-    from handqp.control.object_outer_loop import ObjectGains, ObjectOuterLoop
+    from handqp.control.object_outer_loop import ObjectOuterLoop
     from handqp.control.outer_loop import OuterLoop
     from handqp.control.phases import StateMachineConfig
     from handqp.control.pid import PIDGains
@@ -68,7 +69,7 @@ _HOME: dict[str, str] = {
     "WholeHandInnerMap": "handqp.control.wholehand_inner_map",
     "OuterLoop": "handqp.control.outer_loop",
     "ObjectOuterLoop": "handqp.control.object_outer_loop",
-    "ObjectGains": "handqp.control.object_outer_loop",
+    "ObjectGains": "handqp.control.carry",
     "StateMachineConfig": "handqp.control.phases",
     "PIDGains": "handqp.control.pid",
     "TipGains": "handqp.control.tip_pd",

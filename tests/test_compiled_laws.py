@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from handqp.control.drop_check import carry_grasp, grasp_matches
-from handqp.control.grasps import quaternion_rotation
 from handqp.control.interpolation import LinearInterpolation, MovingSubgoal, NoInterpolation
 from handqp.control.pid import CubePID, PIDGains
 from handqp.errors import InvalidInput
+from handqp.rotations import quaternion_rotation
 
 RNG_SEED = 11
 

@@ -6,7 +6,7 @@ import pytest
 
 import handqp
 from handqp.bench.configs import CONFIGS, VARIANTS, variant_trajectory
-from handqp.control.grasps import rotation_from_quaternion
+from handqp.rotations import rotation_from_quaternion
 
 pytest.importorskip("mujoco")
 from handqp.sim.engine import benchmark_simulator  # noqa: E402

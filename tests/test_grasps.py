@@ -12,9 +12,9 @@ from handqp.control.grasps import (
     ThreeJawChuckGrasp,
     TriangleGrasp,
     cube_yaw,
-    rotation_from_quaternion,
 )
 from handqp.errors import InvalidInput
+from handqp.rotations import rotation_from_quaternion
 
 H = 0.0325
 R_TIP = 0.01  # the TriFingerPro's fingertip radius, handqp.trifingerpro().tip_radius [m]

@@ -11,7 +11,6 @@ from handqp.control.grasps import (
     PerimeterGrasp,
     ThreeJawChuckGrasp,
     TriangleGrasp,
-    rotation_from_quaternion,
 )
 from handqp.control.state_machine import (
     TRIFINGERPRO_INIT_TIP_POSITIONS,
@@ -20,6 +19,7 @@ from handqp.control.state_machine import (
     StateMachineConfig,
 )
 from handqp.errors import HandQPWarning, InvalidInput
+from handqp.rotations import rotation_from_quaternion
 
 TIP = 0.01  # the TriFingerPro's fingertip radius, handqp.trifingerpro().tip_radius [m]
 

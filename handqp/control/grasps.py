@@ -28,9 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handqp.checks import all_finite
-from handqp.compiled import kernel
 from handqp.errors import InvalidInput
+from handqp.rotations import rotation_from_quaternion, rotation_z
 from handqp.rrc.world import CUBE_HALF_SIZE
 
 __all__ = [
@@ -41,48 +40,7 @@ __all__ = [
     "TriangleGrasp",
     "TurnedGrasp",
     "cube_yaw",
-    "rotation_from_quaternion",
 ]
-
-
-def rotation_from_quaternion(quaternion: np.ndarray) -> np.ndarray:
-    """Rotation matrix (cube to world), shape (3, 3), of a quaternion (x, y, z, w).
-
-    The quaternion is normalised; a non-finite or zero quaternion raises
-    :class:`~handqp.errors.InvalidInput`.
-    """
-    q = np.asarray(quaternion, dtype=float)
-    if q.shape != (4,) or not all_finite(q):
-        raise InvalidInput(f"quaternion must be finite (x, y, z, w) of shape (4,), got {q!r}")
-    return _rotation(q)
-
-
-@kernel
-def quaternion_rotation(q: np.ndarray, out: np.ndarray) -> bool:
-    """Write the rotation matrix (cube to world) of the quaternion q = (x, y, z, w),
-    normalised, into ``out`` (3, 3); False (nothing written) if ||q|| < 1e-12."""
-    norm = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    if not norm >= 1e-12:
-        return False
-    x, y, z, w = q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm
-    out[0, 0] = 1 - 2 * (y * y + z * z)
-    out[0, 1] = 2 * (x * y - z * w)
-    out[0, 2] = 2 * (x * z + y * w)
-    out[1, 0] = 2 * (x * y + z * w)
-    out[1, 1] = 1 - 2 * (x * x + z * z)
-    out[1, 2] = 2 * (y * z - x * w)
-    out[2, 0] = 2 * (x * z - y * w)
-    out[2, 1] = 2 * (y * z + x * w)
-    out[2, 2] = 1 - 2 * (x * x + y * y)
-    return True
-
-
-def _rotation(q: np.ndarray) -> np.ndarray:
-    """:func:`rotation_from_quaternion` of a float array of shape (4,) already checked finite."""
-    out = np.empty((3, 3))
-    if not quaternion_rotation(q, out):
-        raise InvalidInput("quaternion has zero norm; expected a unit quaternion (x, y, z, w)")
-    return out
 
 
 def cube_yaw(quaternion: np.ndarray) -> float:
@@ -102,11 +60,6 @@ def _yaw_of_rotation(rotation: np.ndarray) -> float:
     yaw = math.atan2(side[1], side[0])
     quarter = math.pi / 2
     return (yaw + quarter / 2) % quarter - quarter / 2
-
-
-def _rotation_z(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _check_pose(cube_position: np.ndarray, cube_orientation: np.ndarray) -> np.ndarray:
@@ -203,13 +156,13 @@ class Grasp(ABC):
         computed; subclasses that change :meth:`targets` override this method.
         """
         if self.yaw_aware:
-            offsets = self._offsets(_rotation_z(_yaw_of_rotation(cube_rotation)))
+            offsets = self._offsets(rotation_z(_yaw_of_rotation(cube_rotation)))
         else:
             # fixed world directions: the rotated pattern is the same at every step
             # (a grasp's geometry is fixed at construction), so it is computed once
             cached = self.__dict__.get("_fixed_offsets")
             if cached is None:
-                cached = self.__dict__["_fixed_offsets"] = self._offsets(_rotation_z(0.0))
+                cached = self.__dict__["_fixed_offsets"] = self._offsets(rotation_z(0.0))
             offsets = cached
         above, lowered, contact, normals, tip_offsets = offsets
         contact_world = centre + contact
@@ -398,6 +351,6 @@ class TurnedGrasp(Grasp):
         return f"TurnedGrasp({self.base!r}, angle={self.angle})"
 
     def _pattern(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        turn = _rotation_z(self.angle).T
+        turn = rotation_z(self.angle).T
         above, contact, outward = self.base._pattern()
         return above @ turn, contact @ turn, outward @ turn

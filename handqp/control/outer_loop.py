@@ -17,13 +17,13 @@ interpolator, so each (re)grasp starts its sub-goals from the cube where it is.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, TypeGuard
+from typing import TYPE_CHECKING, NamedTuple, TypeGuard
 
 import numpy as np
 
 from handqp.checks import all_finite, finite_array
 from handqp.control.command import CartesianCommand
-from handqp.control.grasps import Grasp, _rotation, rotation_from_quaternion
+from handqp.control.grasps import Grasp
 from handqp.control.interpolation import Interpolator, MovingSubgoal
 from handqp.control.phases import TRIFINGERPRO_INIT_TIP_POSITIONS, Phase, StateMachineConfig
 from handqp.control.pid import SEED_SIM_GAINS, CubePID, PIDGains
@@ -37,6 +37,7 @@ from handqp.control.tip_pd import (
     TipPD,
 )
 from handqp.errors import InvalidInput
+from handqp.rotations import rotation_from_quaternion, rotation_matrix
 from handqp.rrc.trajectory import Trajectory
 from handqp.tip_sensor import normal_force
 
@@ -44,7 +45,7 @@ if TYPE_CHECKING:
     from handqp.hand_state import HandState
     from handqp.observation import Observation
 
-__all__ = ["OuterLoop"]
+__all__ = ["ObservedStep", "OuterLoop"]
 
 
 _FLOAT64 = np.dtype(np.float64)
@@ -61,6 +62,32 @@ def _is_float_array(x: object, shape: tuple[int, ...]) -> TypeGuard[np.ndarray]:
     """True if ``x`` is a native float64 ndarray of this shape (what
     ``np.asarray(x, dtype=float)`` returns unchanged)."""
     return type(x) is np.ndarray and x.dtype == _FLOAT64 and x.shape == shape
+
+
+class ObservedStep(NamedTuple):
+    """What the outer loop reads of one observation, checked.
+
+    Attributes:
+        t: the time [s].
+        tips: the tip centres, (m, 3) [m].
+        observed_position: the cube centre as observed [m] (with the camera protocol:
+            the last delivered pose, captured ``observation.cube_pose_step``), (3,).
+        observed_rotation: its orientation, cube to world, (3, 3).
+        tip_forces: the measured tip force vectors [N], (m, 3) (zeros when the
+            observation has none).
+        contact_torque: the observation's contact torque [N m], (nv,), or None.
+        goal: the trajectory's goal at the step [m], (3,).
+        phase: the state machine's phase after the step.
+    """
+
+    t: float
+    tips: np.ndarray
+    observed_position: np.ndarray
+    observed_rotation: np.ndarray
+    tip_forces: np.ndarray
+    contact_torque: np.ndarray | None
+    goal: np.ndarray
+    phase: Phase
 
 
 class OuterLoop:
@@ -168,6 +195,10 @@ class OuterLoop:
             state: the hand state at the observation's (q, dq); its tip positions and
                 Jacobians (for tip velocities) are used.
         """
+        return self._cartesian(self._read(observation, state), state)
+
+    def _read(self, observation: Observation, state: HandState) -> ObservedStep:
+        """The step's checked inputs, with the goal and the phase advanced."""
         if self._trajectory is None:
             raise InvalidInput("call OuterLoop.reset(trajectory) before command()")
         # Check the inputs once here; the parts below take the fast paths that skip
@@ -188,7 +219,6 @@ class OuterLoop:
             sensed = _sensed_forces(observation, m)
             tip_forces = np.zeros((m, 3))
         contact_torque = getattr(observation, "contact_torque", None)
-        sm = self.state_machine
         # The usual observation (float arrays of the right shapes, all finite) passes
         # with one sum over every entry: a sum of floats is finite exactly when its
         # terms are, unless huge finite terms overflow it. Anything else goes through
@@ -212,15 +242,22 @@ class OuterLoop:
             contact_torque = finite_array(
                 contact_torque, (state.q.shape[0],), "contact_torque", "[N m]"
             )
-        rotation = _rotation(quaternion)
+        rotation = rotation_matrix(quaternion)
         self.goal = goal
-        phase = sm.advance(t, tips, cube, quaternion, rotation, sensed)
+        phase = self.state_machine.advance(t, tips, cube, quaternion, rotation, sensed)
+        return ObservedStep(t, tips, cube, rotation, tip_forces, contact_torque, goal, phase)
+
+    def _cartesian(self, step: ObservedStep, state: HandState) -> CartesianCommand:
+        """The Cartesian command of the step's phase: the approach phases' tip PD, or in
+        MoveToGoal the seed's cube PID toward the interpolator's sub-goal."""
+        sm = self.state_machine
+        tips, cube, phase = step.tips, step.observed_position, step.phase
         if phase is Phase.MOVE_TO_GOAL:
             if sm.phase_changed:
                 self.pid.reset()
                 self.interpolator.reset()
-            self.subgoal = self.interpolator.advance(cube, goal)
-            forces = self.pid.law(tips, cube, self.subgoal, goal, t)
+            self.subgoal = self.interpolator.advance(cube, step.goal)
+            forces = self.pid.law(tips, cube, self.subgoal, step.goal, step.t)
         else:
             self.subgoal = None
             controller = self.tip_controllers[phase]
@@ -240,8 +277,8 @@ class OuterLoop:
             contact_points=sm.contact_points,
             contact_normals=sm.contact_normals,
             cube_position=cube.copy(),
-            tip_forces=tip_forces,
-            contact_torque=contact_torque,
+            tip_forces=step.tip_forces,
+            contact_torque=step.contact_torque,
         )
 
     def _checked_inputs(

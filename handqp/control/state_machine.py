@@ -27,12 +27,13 @@ import numpy as np
 
 from handqp.checks import finite_array
 from handqp.control.drop_check import carry_grasp, grasp_in_cube_frame, grasp_matches
-from handqp.control.grasps import Grasp, GraspTargets, TurnedGrasp, rotation_from_quaternion
+from handqp.control.grasps import Grasp, GraspTargets, TurnedGrasp
 from handqp.control.into_contact import checked_tip_forces, face_gaps, tip_force_magnitudes
 from handqp.control.phases import TRIFINGERPRO_INIT_TIP_POSITIONS, Phase, StateMachineConfig
 from handqp.control.stall import Stall
 from handqp.control.vectors import norm as _norm
 from handqp.errors import HandQPWarning, InvalidInput
+from handqp.rotations import rotation_from_quaternion
 
 __all__ = [
     "TRIFINGERPRO_INIT_TIP_POSITIONS",

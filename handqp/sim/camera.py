@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from handqp.errors import InvalidInput
-from handqp.sim.perturbation import quaternion_from_rotation_vector, quaternion_multiply
+from handqp.rotations import quaternion_from_rotation_vector, quaternion_multiply
 
 __all__ = ["OFFICIAL_CAMERA", "CameraProtocol", "CubeTracker"]
 

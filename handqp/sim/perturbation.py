@@ -38,8 +38,6 @@ __all__ = [
     "FRICTION_SPREAD",
     "MASS_SPREAD",
     "Perturbation",
-    "quaternion_from_rotation_vector",
-    "quaternion_multiply",
 ]
 
 MASS_SPREAD = (0.85, 1.15)
@@ -132,28 +130,3 @@ class Perturbation:
     def cube_delay_steps(self, control_dt: float) -> int:
         """The cube pose delay in whole control steps."""
         return int(round(self.cube_delay_s / control_dt))
-
-
-def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a * b of quaternions (x, y, z, w)."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
-
-
-def quaternion_from_rotation_vector(v: np.ndarray) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) of the rotation by ``|v|`` [rad] about ``v``."""
-    angle = float(np.sqrt(v @ v))
-    if angle < 1e-12:
-        return np.array([0.5 * v[0], 0.5 * v[1], 0.5 * v[2], 1.0]) / math.sqrt(
-            1.0 + 0.25 * angle * angle
-        )
-    s = math.sin(0.5 * angle) / angle
-    return np.array([s * v[0], s * v[1], s * v[2], math.cos(0.5 * angle)])

@@ -15,11 +15,8 @@ from collections import deque
 import mujoco
 import numpy as np
 
-from handqp.sim.perturbation import (
-    Perturbation,
-    quaternion_from_rotation_vector,
-    quaternion_multiply,
-)
+from handqp.rotations import quaternion_from_rotation_vector, quaternion_multiply
+from handqp.sim.perturbation import Perturbation
 
 __all__ = ["PerturbationEffects"]
 
