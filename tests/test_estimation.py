@@ -140,6 +140,32 @@ def test_the_mass_estimate_grows_while_a_lift_is_asked_and_the_cube_stays_down()
     assert estimator.mass == CUBE_MASS
 
 
+def test_the_pre_lift_growth_follows_the_support_the_tips_deliver():
+    """Before lift-off the estimate grows only while the tips push the cube up with at
+    least rho m g; a hand that delivers less (at its torque limits) makes it shrink,
+    down to where the growth started."""
+    settings = MassSettings(growth_rate=1.0, lift_delay=0.3, delivery=0.9)
+    estimator = MassEstimator(CUBE_MASS, settings)
+    weight_of = 9.81
+
+    def push(support, t0, steps):  # the tips push the cube up with ``support`` [N]
+        on_tips = np.tile([0.0, 0.0, -support / 3], (3, 1))
+        for k in range(steps):
+            estimator.update(t0 + 0.001 * k, on_tips, np.zeros(3), off_table=False, lifting=True)
+        return estimator.mass
+
+    # 1.2 N up holds 0.9 m g while m <= 1.2 / (0.9 g) = 0.1359 kg: it grows to there
+    limit = 1.2 / (0.9 * weight_of)
+    mass = push(1.2, 0.0, 3000)
+    assert mass == pytest.approx(limit, rel=0.01) and mass < 2 * CUBE_MASS
+    # the support collapses to 0.3 N: the estimate falls back to where growth began
+    assert push(0.3, 3.0, 3000) == pytest.approx(CUBE_MASS)
+    # without force readings it grows as before, to the bound
+    for k in range(3000):
+        estimator.update(6.0 + 0.001 * k, None, np.zeros(3), off_table=False, lifting=True)
+    assert estimator.mass == pytest.approx(2 * CUBE_MASS)
+
+
 def test_the_planning_friction_falls_at_a_slip_and_recovers_while_sticking():
     estimator = FrictionEstimator(TIP_CUBE_FRICTION, FrictionSettings(0.8, 0.15, 20.0))
     estimator.update(0.0, True)

@@ -16,7 +16,11 @@ Before the cube has left the table in a grasp, the forces say nothing of its wei
 (the table carries the rest). When the carry asks to lift and the cube stays down for
 ``lift_delay``, the estimate grows at ``growth_rate`` per second (a cube heavier than
 the model is lifted by a plan that takes it heavier), up to its bound, until the cube
-lifts and the readings take over.
+lifts and the readings take over. It grows only while the tips deliver the support the
+plan takes: an upward force on the cube of at least ``delivery`` times the estimate's
+weight, :math:`-\sum_i f_{i,z} \ge \rho\, m g`. A hand at its torque limits
+delivers less than a heavier plan asks; there the estimate shrinks at the same rate,
+down to where the growth started, so that the plan stays where the hand can follow it.
 """
 
 from __future__ import annotations
@@ -44,6 +48,8 @@ class MassSettings:
         growth_rate: relative growth per second before lift-off [1/s] (0: none).
         lift_delay: how long the cube must stay down under a lifting carry before the
             estimate grows [s].
+        delivery: rho, the share of the estimate's weight the tips' upward force must
+            reach for the estimate to grow before lift-off (below it, it shrinks).
     """
 
     time_constant: float = 0.2
@@ -51,6 +57,7 @@ class MassSettings:
     bounds: tuple[float, float] = (0.5, 2.0)
     growth_rate: float = 1.0
     lift_delay: float = 0.3
+    delivery: float = 0.9
 
     def __post_init__(self) -> None:
         for item in fields(self):
@@ -105,6 +112,7 @@ class MassEstimator:
         self.lifted = False
         self._t: float | None = None
         self._down_since: float | None = None
+        self._growth_start: float | None = None  # the estimate when the growth began
         self._velocity: np.ndarray | None = None
         self._acceleration = np.zeros(3)
 
@@ -143,7 +151,17 @@ class MassEstimator:
             if self._down_since is None:
                 self._down_since = t
             elif t - self._down_since >= cfg.lift_delay:
-                self.mass *= 1.0 + cfg.growth_rate * dt
+                if self._growth_start is None:
+                    self._growth_start = self.mass
+                support = (
+                    math.inf
+                    if forces_on_tips is None or not np.isfinite(forces_on_tips).all()
+                    else -float(np.sum(forces_on_tips[:, 2]))
+                )
+                if support >= cfg.delivery * self.mass * float(np.linalg.norm(GRAVITY)):
+                    self.mass *= 1.0 + cfg.growth_rate * dt
+                else:
+                    self.mass = max(self.mass * (1.0 - cfg.growth_rate * dt), self._growth_start)
         else:
             self._down_since = None
         self.mass = min(max(self.mass, self._low), self._high)
