@@ -31,9 +31,17 @@ import numpy as np
 from handqp.compiled import kernel
 
 __all__ = [
-    "ACCELERATION", "ANGULAR", "CONTACT_SLACK", "FORCES", "JOINT_SLACK", "SIZE", "TABLE",
-    "WholeHandStep", "WholeHandVariables", "wholehand_offsets",
-]  # fmt: skip
+    "ACCELERATION",
+    "ANGULAR",
+    "CONTACT_SLACK",
+    "FORCES",
+    "JOINT_SLACK",
+    "SIZE",
+    "TABLE",
+    "WholeHandStep",
+    "WholeHandVariables",
+    "wholehand_offsets",
+]
 
 FORCES, ACCELERATION, ANGULAR, TABLE, CONTACT_SLACK, JOINT_SLACK, SIZE = range(7)
 """Indices into :attr:`WholeHandVariables.offsets`: where f, a, alpha, f_t, s_c and s_q
@@ -50,8 +58,8 @@ def wholehand_offsets(nv: int, n_fingers: int, table: bool) -> tuple:
     table_force = angular + 3
     contact_slack = table_force + (1 if table else 0)
     joint_slack = contact_slack + n_fingers
-    return (forces, acceleration, angular, table_force, contact_slack, joint_slack,
-            joint_slack + nv)  # fmt: skip
+    size = joint_slack + nv
+    return (forces, acceleration, angular, table_force, contact_slack, joint_slack, size)
 
 
 class WholeHandVariables:
@@ -80,8 +88,15 @@ class WholeHandVariables:
         self.table = bool(table)
         starts = (0, *wholehand_offsets(self.nv, self.n_fingers, self.table))
         self.offsets = np.array(starts[1:], dtype=np.int64)
-        names = ("ddq", "forces", "acceleration", "angular_acceleration", "table_force",
-                 "contact_slack", "joint_slack")  # fmt: skip
+        names = (
+            "ddq",
+            "forces",
+            "acceleration",
+            "angular_acceleration",
+            "table_force",
+            "contact_slack",
+            "joint_slack",
+        )
         self.blocks: dict[str, slice] = {
             name: slice(starts[k], starts[k + 1]) for k, name in enumerate(names)
         }

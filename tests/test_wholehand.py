@@ -15,7 +15,8 @@ from handqp.control.inner_map import Status
 from handqp.control.object_command import ObjectCommand
 from handqp.control.object_outer_loop import rotation_vector
 from handqp.control.qp_inner_map import QPInnerMap
-from handqp.control.wholehand_inner_map import WholeHandInnerMap, tip_bias_accelerations
+from handqp.control.wholehand_inner_map import WholeHandInnerMap
+from handqp.control.wholehand_inputs import tip_bias_accelerations
 from handqp.hands import trifingerpro
 from handqp.rrc.trajectory import Trajectory
 from handqp.rrc.world import JOINT_DAMPING

@@ -29,8 +29,10 @@ Sign convention: f_i is the force of tip i on the cube; the cube pushes the tip 
 with -f_i, so the finger dynamics read :math:`M \ddot q + h = \tau - J^T f`. The
 equalities are eliminated (:func:`~handqp.solvers.equality_qp.eliminate`) and the
 remaining QP is solved: with the default solver all of it is one compiled call
-(:func:`~handqp.solvers.wholehand_step.solve_wholehand`), with any other backend the
-same QP (:meth:`WholeHandInnerMap.problem`) goes to that backend. The command is
+(:func:`~handqp.solvers.wholehand_step.solve_wholehand`, which reads the tasks' and
+constraints' settings from one
+:class:`~handqp.solvers.wholehand_settings.CompiledWholeHandSettings`), with any other
+backend the same QP (:meth:`WholeHandInnerMap.problem`) goes to that backend. The command is
 :math:`\tau = M \ddot q + h + D \dot q + J^T f` of the solution (D: the joints' viscous
 friction, ``joint_damping``).
 Any failure (a failed solve, inconsistent equations, bad data) gives the clipped
@@ -45,7 +47,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from time import perf_counter
-from typing import cast
 
 import numpy as np
 
@@ -61,10 +62,10 @@ from handqp.control.inner_map import Status, TorqueResult
 from handqp.control.object_command import ObjectCommand
 from handqp.control.qp_inner_map import QPInnerMap
 from handqp.control.wholehand_inputs import (
-    command_arrays,
+    check_plan_model,
     command_layout_fields,
+    cube_inputs,
     held_step,
-    kernel_arguments,
     tip_bias_accelerations,
 )
 from handqp.errors import InvalidInput
@@ -73,16 +74,15 @@ from handqp.hand_state import HandState
 from handqp.rrc import world
 from handqp.solvers.backend import QPBackend
 from handqp.solvers.equality_qp import EqualityQP, ReducedQP, eliminate_equalities
-from handqp.solvers.goldfarb_idnani import STATUS, GoldfarbIdnaniBackend
+from handqp.solvers.goldfarb_idnani import TOL, GoldfarbIdnaniBackend
 from handqp.solvers.qp_problem import QPProblem
 from handqp.solvers.registry import get_backend
+from handqp.solvers.status import SolveStatus
+from handqp.solvers.wholehand_settings import CompiledWholeHandSettings, WholeHandSettings
 from handqp.solvers.wholehand_step import (
     CONSISTENCY,
-    INCONSISTENT,
-    NOT_FINITE_PLAN,
-    NOT_POSITIVE_DEFINITE,
-    OK,
-    SOLVER_FAILED,
+    CubeInputs,
+    HandInputs,
     assemble_wholehand,
     solve_wholehand,
 )
@@ -92,7 +92,7 @@ from handqp.tasks.squeeze_task import SqueezeTask
 from handqp.tasks.task import check_weight
 from handqp.wholehand_variables import WholeHandStep, WholeHandVariables
 
-__all__ = ["WholeHandInnerMap", "tip_bias_accelerations"]
+__all__ = ["WholeHandInnerMap"]
 
 
 class WholeHandInnerMap:
@@ -226,6 +226,7 @@ class WholeHandInnerMap:
         self.stats = {"steps": 0, "plans": 0, "fallbacks": 0}
         self.last_plan: dict[str, np.ndarray] | None = None
         self.last_reduced: ReducedQP | None = None
+        self._compiled: tuple = ((), None)  # (settings key, compiled settings)
 
     @property
     def tasks(self) -> list:
@@ -247,6 +248,125 @@ class WholeHandInnerMap:
         self.last_plan = None
         self.last_reduced = None
 
+    def settings(self) -> WholeHandSettings:
+        """The compiled step's settings, read from the tasks, the constraints and the
+        backend now."""
+        task = self.object_task
+        active = task.weight > 0.0
+        regularization = self.regularization_task
+        cone = self.force_cone.cone
+        cos, sin = cone.face_angles
+        c_pos, c_vel, table = self.joint_limit.limits.constants
+        backend = self.backend
+        tol, max_iter = (
+            (backend.tol, backend.max_iter)
+            if isinstance(backend, GoldfarbIdnaniBackend)
+            else (TOL, 0)
+        )
+        return WholeHandSettings(
+            tip_radius=self.hand.tip_radius,
+            gravity=self.cube_dynamics.gravity,
+            grasp_stiffness=self.grasp_stiffness,
+            grasp_damping=self.grasp_damping,
+            acceleration_weight=task.weight if active else 0.0,
+            angular_weight=task.angular_weight if active else 0.0,
+            squeeze_weight=self.squeeze_task.weight,
+            regularization=regularization.weight,
+            table_weight=regularization.table_weight if regularization.weight > 0.0 else 0.0,
+            face_cos=cos,
+            face_sin=sin,
+            f_min=cone.f_min,
+            f_max=cone.f_max,
+            contact_slack_index=self.force_cone.slack_index(self.hand.n_fingers),
+            contact_slack_weight=self.force_cone.slack_weight,
+            c_pos=c_pos,
+            c_vel=c_vel,
+            limit_table=table,
+            joint_group=self.joint_limit.limits.group,
+            joint_slack_index=self.joint_limit.slack_index,
+            joint_slack_weight=self.joint_limit.slack_weight,
+            tau_max=self.torque_limit.tau_max,
+            tol=tol,
+            max_iter=max_iter,
+        )
+
+    def compiled_settings(self) -> CompiledWholeHandSettings:
+        """The :class:`~handqp.solvers.wholehand_settings.CompiledWholeHandSettings` of
+        :meth:`settings`, rebuilt only when a setting changed (an array setting counts
+        as changed when the attribute holds another array)."""
+        key = self._settings_key()
+        cached_key, compiled = self._compiled
+        if compiled is None or not _same_key(cached_key, key):
+            compiled = self.settings().compiled()
+            self._compiled = (key, compiled)
+        return compiled
+
+    def _settings_key(self) -> tuple:
+        """The values :meth:`settings` derives from."""
+        task = self.object_task
+        regularization = self.regularization_task
+        force_cone = self.force_cone
+        cone = force_cone.cone
+        joint_limit = self.joint_limit
+        backend = self.backend
+        return (
+            self.hand.tip_radius,
+            self.cube_dynamics.gravity,
+            self.grasp_stiffness,
+            self.grasp_damping,
+            task.weight,
+            task.angular_weight,
+            self.squeeze_task.weight,
+            regularization.weight,
+            regularization.table_weight,
+            cone.n_faces,
+            cone.f_min,
+            cone.f_max,
+            force_cone.slack_weight,
+            *joint_limit.limits.constants,
+            joint_limit.limits.group,
+            joint_limit.slack_index,
+            joint_limit.slack_weight,
+            self.torque_limit.tau_max,
+            getattr(backend, "tol", None),
+            getattr(backend, "max_iter", None),
+        )
+
+    def plan_model(
+        self, mass: float | None, friction: float | None, body_inertia: np.ndarray | None = None
+    ) -> tuple[float, np.ndarray, float]:
+        """(mass [kg], body inertia (3, 3) [kg m^2], pyramid slope) the plan takes: a
+        command's ``cube_mass`` (None: :attr:`cube_mass`), the cube-frame inertia
+        ``body_inertia`` (None: :attr:`cube_inertia` scaled by the mass's ratio to
+        :attr:`cube_mass`), the cone's slope at the command's ``friction`` (None: the
+        cone's own).
+
+        Raises:
+            InvalidInput: the mass or the friction is not None nor a finite number > 0.
+        """
+        check_plan_model(mass, friction)
+        cone = self.force_cone.cone
+        slope = cone.slope if friction is None else cone.slope_at(friction)
+        if body_inertia is None:
+            body_inertia = self.cube_inertia
+            if mass is not None:
+                body_inertia = body_inertia * (mass / self.cube_mass)
+        return (self.cube_mass if mass is None else mass), body_inertia, slope
+
+    def hand_inputs(self, state: HandState, tip_bias: np.ndarray) -> HandInputs:
+        """The :class:`~handqp.solvers.wholehand_step.HandInputs` of a hand state, its
+        bias with the joints' viscous friction, h + D dq [N m]; ``tip_bias``: the tips'
+        dJ dq, (m, 3) [m/s^2]."""
+        return HandInputs(
+            M=state.M,
+            bias=state.h + self.joint_damping * state.dq,
+            jacobian=state.jacobian,
+            q=state.q,
+            dq=state.dq,
+            tip_positions=state.tip_positions,
+            tip_bias=tip_bias,
+        )
+
     def step_data(self, state: HandState, command: ObjectCommand) -> WholeHandStep:
         """The :class:`~handqp.wholehand_variables.WholeHandStep` of a command
         (:func:`~handqp.control.wholehand_inputs.held_step`).
@@ -256,9 +376,17 @@ class WholeHandInnerMap:
         """
         variables = self._layout(*command_layout_fields(command))
         return held_step(
-            self.hand, self._data, state, command, variables, self.cube_mass,
-            self.cube_inertia, self.grasp_stiffness, self.grasp_damping, self.joint_damping,
-        )  # fmt: skip
+            self.hand,
+            self._data,
+            state,
+            command,
+            variables,
+            self.cube_mass,
+            self.cube_inertia,
+            self.grasp_stiffness,
+            self.grasp_damping,
+            self.joint_damping,
+        )
 
     def problem(self, state: HandState, step: WholeHandStep) -> EqualityQP:
         """The step's QP with its equalities (before elimination), by
@@ -269,17 +397,32 @@ class WholeHandInnerMap:
         Raises:
             InvalidInput: a field is not finite, or M is not positive definite.
         """
-        arguments = kernel_arguments(
-            self, state, step.variables, step.cube_position, np.eye(3), step.cube_velocity,
-            step.cube_angular_velocity, step.contact_normals, step.squeeze,
-            step.acceleration_ref, step.angular_acceleration_ref, step.tip_targets,
-            step.tip_bias, body_inertia=step.cube_inertia, mass=step.cube_mass,
-            friction=step.friction,
-        )  # fmt: skip
-        status, P, q, G, h, lb, ub, A, b = assemble_wholehand(*arguments)
-        if status == NOT_POSITIVE_DEFINITE:
+        mass, body_inertia, slope = self.plan_model(
+            step.cube_mass, step.friction, body_inertia=step.cube_inertia
+        )
+        cube = CubeInputs(
+            position=step.cube_position,
+            rotation=np.eye(3),  # the step's inertia is in the world frame already
+            velocity=step.cube_velocity,
+            angular_velocity=step.cube_angular_velocity,
+            contact_normals=step.contact_normals,
+            squeeze=step.squeeze,
+            acceleration_ref=step.acceleration_ref,
+            angular_acceleration_ref=step.angular_acceleration_ref,
+            tip_targets=step.tip_targets,
+            mass=mass,
+            body_inertia=body_inertia,
+            slope=slope,
+        )
+        status, P, q, G, h, lb, ub, A, b = assemble_wholehand(
+            self.compiled_settings(),
+            step.variables.offsets,
+            tuple(self.hand_inputs(state, step.tip_bias)),
+            tuple(cube),
+        )
+        if status == SolveStatus.NOT_POSITIVE_DEFINITE:
             raise InvalidInput("M is not numerically positive definite")
-        if status != OK:
+        if status != SolveStatus.OK:
             raise InvalidInput("the whole-hand step's data are not finite")
         return EqualityQP(QPProblem(P, q, G, h, lb, ub, n_u=q.shape[0]), LinearEquality(A, b))
 
@@ -333,28 +476,26 @@ class WholeHandInnerMap:
         """The held step by :func:`~handqp.solvers.wholehand_step.solve_wholehand`:
         (variables, x, tau, clipping, contact slack, joint slack, "") or, when it
         cannot plan, x = None and the reason last."""
-        fields = command_arrays(command, self.hand.n_fingers)
-        variables = self._layout(fields[0], fields[6])
-        arguments = kernel_arguments(
-            self, state, variables, *fields,
-            tip_bias_accelerations(self.hand, self._data, state.q, state.dq),
-            mass=command.cube_mass, friction=command.friction,
-        )  # fmt: skip
-        backend = cast(GoldfarbIdnaniBackend, self.backend)
+        mass, body_inertia, slope = self.plan_model(command.cube_mass, command.friction)
+        cube = cube_inputs(command, self.hand.n_fingers, mass, body_inertia, slope)
+        variables = self._layout(cube.position, cube.acceleration_ref)
+        tip_bias = tip_bias_accelerations(self.hand, self._data, state.q, state.dq)
+        hand = self.hand_inputs(state, tip_bias)
         x = np.empty(variables.n)
         tau = np.empty(self.hand.nv)
+        # plain tuples: numba types them faster than named ones
         status, solver, residual, clipping, contact_slack, joint_slack = solve_wholehand(
-            arguments, backend.tol, backend.max_iter, x, tau
+            self.compiled_settings(), variables.offsets, tuple(hand), tuple(cube), x, tau
         )
-        if status == OK:
+        if status == SolveStatus.OK:
             return variables, x, tau, clipping, contact_slack, joint_slack, ""
-        if status == INCONSISTENT:
+        if status == SolveStatus.INCONSISTENT:
             reason = f"contact equations inconsistent (residual {residual:.3g})"
-        elif status == SOLVER_FAILED:
-            reason = f"{backend.name}: {STATUS[solver]}"
-        elif status == NOT_POSITIVE_DEFINITE:
+        elif status == SolveStatus.SOLVER_FAILED:
+            reason = f"{self.backend.name}: {SolveStatus(solver).message}"
+        elif status == SolveStatus.NOT_POSITIVE_DEFINITE:
             reason = "M is not numerically positive definite"
-        elif status == NOT_FINITE_PLAN:
+        elif status == SolveStatus.NOT_FINITE_PLAN:
             reason = "non-finite plan"
         else:
             self.step_data(state, command)  # raises the specific InvalidInput
@@ -374,10 +515,14 @@ class WholeHandInnerMap:
             return step.variables, None, None, 0.0, 0.0, 0.0, "non-finite torque"
         tau = self.hand.clip_torque(raw)
         return (
-            step.variables, x, tau, float(np.max(np.abs(tau - raw))),
+            step.variables,
+            x,
+            tau,
+            float(np.max(np.abs(tau - raw))),
             float(np.max(parts["contact_slack"], initial=0.0)),
-            float(np.max(parts["joint_slack"], initial=0.0)), "",
-        )  # fmt: skip
+            float(np.max(parts["joint_slack"], initial=0.0)),
+            "",
+        )
 
     def _layout(self, center: np.ndarray, acceleration: np.ndarray) -> WholeHandVariables:
         """The step's variables: with f_t at the floor unless the reference lifts (a_z > 0)."""
@@ -395,3 +540,11 @@ class WholeHandInnerMap:
         self.stats["fallbacks"] += 1
         self.last_plan = None
         return self.fingertip.fallback(state, command, f"whole-hand QP: {reason}")
+
+
+def _same_key(a: tuple, b: tuple) -> bool:
+    """Whether two settings keys are equal: arrays by identity, the rest by value."""
+    return len(a) == len(b) and all(
+        x is y or (not isinstance(x, np.ndarray) and not isinstance(y, np.ndarray) and x == y)
+        for x, y in zip(a, b, strict=True)
+    )

@@ -1,15 +1,13 @@
 """The inputs of a held whole-hand step, read from an :class:`ObjectCommand`.
 
-:func:`command_arrays` gives the command's fields as the float64 arrays
-:func:`~handqp.solvers.wholehand_step.assemble_wholehand` takes (their finiteness is
-checked in compiled code); :func:`held_step` checks every field and builds the
-:class:`~handqp.wholehand_variables.WholeHandStep` the task and constraint classes read,
-with specific errors; :func:`tip_bias_accelerations` is the tips' dJ dq.
+:func:`cube_inputs` gives the command's fields as the
+:class:`~handqp.solvers.wholehand_step.CubeInputs` of the compiled step (their
+finiteness is checked in compiled code); :func:`held_step` checks every field and builds
+the :class:`~handqp.wholehand_variables.WholeHandStep` the task and constraint classes
+read, with specific errors; :func:`tip_bias_accelerations` is the tips' dJ dq.
 """
 
 from __future__ import annotations
-
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -18,16 +16,17 @@ from handqp.control.object_command import ObjectCommand
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
+from handqp.solvers.wholehand_step import CubeInputs
 from handqp.tasks.object_wrench_task import grasp_matrix
 from handqp.wholehand_variables import WholeHandStep, WholeHandVariables
 
-if TYPE_CHECKING:
-    from handqp.control.wholehand_inner_map import WholeHandInnerMap
-
 __all__ = [
-    "command_arrays", "command_layout_fields", "held_step", "kernel_arguments",
+    "check_plan_model",
+    "command_layout_fields",
+    "cube_inputs",
+    "held_step",
     "tip_bias_accelerations",
-]  # fmt: skip
+]
 
 
 def tip_bias_accelerations(hand: HandModel, data: pin.Data, q, dq) -> np.ndarray:
@@ -57,35 +56,40 @@ def command_layout_fields(command: ObjectCommand) -> tuple[np.ndarray, np.ndarra
     )
 
 
-CommandArrays = tuple[
-    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-    np.ndarray, np.ndarray,
-]  # fmt: skip
-"""What :func:`command_arrays` returns."""
-
-
-def command_arrays(command: ObjectCommand, n_fingers: int) -> CommandArrays:
-    """(cube_position, cube_rotation, cube_velocity, cube_angular_velocity,
-    contact_normals, squeeze (m,), acceleration, angular_acceleration, tip_targets) as
-    float64 arrays of their shapes, not checked for finiteness.
+def cube_inputs(
+    command: ObjectCommand,
+    n_fingers: int,
+    mass: float,
+    body_inertia: np.ndarray,
+    slope: float,
+) -> CubeInputs:
+    """The command's cube, contacts and references as float64 arrays of their shapes
+    (not checked for finiteness), with the plan's cube ``mass`` [kg], ``body_inertia``
+    (cube frame, (3, 3) [kg m^2]) and friction pyramid ``slope``.
 
     Raises:
         InvalidInput: a field has the wrong shape.
     """
     m = n_fingers
     squeeze = command.squeeze
-    return (
-        _array(command.cube_position, (3,), "cube_position"),
-        _array(command.cube_rotation, (3, 3), "cube_rotation"),
-        _array(command.cube_velocity, (3,), "cube_velocity"),
-        _array(command.cube_angular_velocity, (3,), "cube_angular_velocity"),
-        _array(command.contact_normals, (m, 3), "contact_normals"),
-        np.full(m, float(squeeze)) if isinstance(squeeze, int | float)
-        else np.broadcast_to(np.asarray(squeeze, dtype=float), (m,)).copy(),
-        _array(command.acceleration, (3,), "acceleration"),
-        _array(command.angular_acceleration, (3,), "angular_acceleration"),
-        _array(command.tip_targets, (m, 3), "tip_targets"),
-    )  # fmt: skip
+    if isinstance(squeeze, int | float):
+        squeeze_per_finger = np.full(m, float(squeeze))
+    else:
+        squeeze_per_finger = np.broadcast_to(np.asarray(squeeze, dtype=float), (m,)).copy()
+    return CubeInputs(
+        position=_array(command.cube_position, (3,), "cube_position"),
+        rotation=_array(command.cube_rotation, (3, 3), "cube_rotation"),
+        velocity=_array(command.cube_velocity, (3,), "cube_velocity"),
+        angular_velocity=_array(command.cube_angular_velocity, (3,), "cube_angular_velocity"),
+        contact_normals=_array(command.contact_normals, (m, 3), "contact_normals"),
+        squeeze=squeeze_per_finger,
+        acceleration_ref=_array(command.acceleration, (3,), "acceleration"),
+        angular_acceleration_ref=_array(command.angular_acceleration, (3,), "angular_acceleration"),
+        tip_targets=_array(command.tip_targets, (m, 3), "tip_targets"),
+        mass=mass,
+        body_inertia=body_inertia,
+        slope=slope,
+    )
 
 
 def held_step(
@@ -149,47 +153,6 @@ def held_step(
     )
 
 
-def kernel_arguments(
-    inner: WholeHandInnerMap, state: HandState, variables: WholeHandVariables, center,
-    rotation, velocity, omega, normals, squeeze, acceleration, angular_acceleration,
-    targets, tip_bias, body_inertia: np.ndarray | None = None, mass: float | None = None,
-    friction: float | None = None,
-) -> tuple:  # fmt: skip
-    """The arguments of :func:`~handqp.solvers.wholehand_step.assemble_wholehand` for a
-    step of ``inner``, the weights and settings read from its tasks and constraints now
-    (the cube's inertia in its frame: ``body_inertia``, default ``inner.cube_inertia``
-    scaled by ``mass / inner.cube_mass``; ``mass`` default ``inner.cube_mass``; the
-    cone's slope at ``friction``, default the cone's own); the other arguments:
-    :func:`command_arrays`' fields and the tips' dJ dq."""
-    check_plan_model(mass, friction)
-    task = inner.object_task
-    active = task.weight > 0.0
-    regularization = inner.regularization_task
-    cone = inner.force_cone.cone
-    cos, sin = cone.face_angles
-    limits = inner.joint_limit.limits
-    slope = cone.slope if friction is None else cone.slope_at(friction)
-    if body_inertia is None:
-        body_inertia = inner.cube_inertia
-        if mass is not None:
-            body_inertia = body_inertia * (mass / inner.cube_mass)
-    return (
-        variables.offsets, state.M, state.h + inner.joint_damping * state.dq,
-        state.jacobian, state.q, state.dq, state.tip_positions, tip_bias,
-        inner.hand.tip_radius, center, rotation, velocity, omega, normals, squeeze,
-        acceleration, angular_acceleration, targets,
-        inner.cube_mass if mass is None else mass, body_inertia,
-        inner.cube_dynamics.gravity, inner.grasp_stiffness, inner.grasp_damping,
-        task.weight if active else 0.0, task.angular_weight if active else 0.0,
-        inner.squeeze_task.weight, regularization.weight,
-        regularization.table_weight if regularization.weight > 0.0 else 0.0,
-        cos, sin, slope, cone.f_min, cone.f_max,
-        inner.force_cone.slack_index(inner.hand.n_fingers), inner.force_cone.slack_weight,
-        *limits.constants, limits.group, inner.joint_limit.slack_index,
-        inner.joint_limit.slack_weight, inner.torque_limit.tau_max,
-    )  # fmt: skip
-
-
 def check_plan_model(mass: object, friction: object) -> None:
     """Raise :class:`~handqp.errors.InvalidInput` unless the command's cube mass [kg]
     and friction coefficient are each None or a finite number > 0."""
@@ -204,9 +167,10 @@ def check_plan_model(mass: object, friction: object) -> None:
 
 def _array(value: object, shape: tuple[int, ...], name: str) -> np.ndarray:
     """value as a float64 array of ``shape`` (its finiteness is checked in compiled code)."""
-    array = value if type(value) is np.ndarray and value.dtype == np.float64 else (
-        np.asarray(value, dtype=float)
-    )  # fmt: skip
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        array = value
+    else:
+        array = np.asarray(value, dtype=float)
     if array.shape != shape:
         raise InvalidInput(f"{name} must be finite with shape {shape}, got {value!r:.80}")
     return array

@@ -43,7 +43,6 @@ from handqp.solvers.qp_problem import QPProblem
 from handqp.solvers.status import SolveStatus
 
 __all__ = [
-    "STATUS",
     "TOL",
     "GoldfarbIdnaniBackend",
     "solve_dense",
@@ -52,10 +51,6 @@ __all__ = [
     "workspace_size",
 ]
 
-
-STATUS = {status: status.message for status in SolveStatus}
-"""Status code -> the :class:`~handqp.solvers.status.SolveStatus` message (for callers
-that hold the code as an int)."""
 
 TOL = 1e-10
 """Default relative tolerance of :func:`solve_dense` (see the module)."""

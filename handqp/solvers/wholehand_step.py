@@ -22,9 +22,17 @@ by composing the kernels its tasks and constraints call, in the order
 the solve (:func:`~handqp.solvers.goldfarb_idnani.solve_dense`) and the joint torque
 (:func:`~handqp.constraints.dynamic_torque_limit.write_joint_torque`), so that a held
 step crosses from Python into compiled code once.
+
+The kernels read the settings by name from one
+:class:`~handqp.solvers.wholehand_settings.CompiledWholeHandSettings`, the step's
+arrays from a :class:`HandInputs` (the hand state) and a :class:`CubeInputs` (the
+command's cube, contacts and references); they report a
+:class:`~handqp.solvers.status.SolveStatus`.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
@@ -45,21 +53,64 @@ from handqp.tasks.regularization_task import add_regularization_objective
 from handqp.tasks.squeeze_task import add_squeeze_objective
 from handqp.wholehand_variables import CONTACT_SLACK, FORCES, JOINT_SLACK, SIZE
 
-__all__ = [
-    "INCONSISTENT", "NOT_FINITE_INPUT", "NOT_FINITE_PLAN", "NOT_POSITIVE_DEFINITE", "OK",
-    "SOLVER_FAILED", "assemble_wholehand", "solve_wholehand",
-]  # fmt: skip
-
-# the statuses of this module's kernels, also read by their caller
-OK = SolveStatus.OK.value
-NOT_POSITIVE_DEFINITE = SolveStatus.NOT_POSITIVE_DEFINITE.value
-NOT_FINITE_INPUT = SolveStatus.NOT_FINITE_INPUT.value
-INCONSISTENT = SolveStatus.INCONSISTENT.value
-SOLVER_FAILED = SolveStatus.SOLVER_FAILED.value
-NOT_FINITE_PLAN = SolveStatus.NOT_FINITE_PLAN.value
+__all__ = ["CONSISTENCY", "CubeInputs", "HandInputs", "assemble_wholehand", "solve_wholehand"]
 
 CONSISTENCY = 1e-8
 """The equalities hold when their residual is at most this times 1 + max |x0|."""
+
+
+class HandInputs(NamedTuple):
+    """The per-step arrays of the hand state, world frame.
+
+    Attributes:
+        M: the joint-space inertia, (nv, nv).
+        bias: h + D dq, the nonlinear effects and the joints' viscous friction, (nv,)
+            [N m].
+        jacobian: the stacked tip Jacobians J, (3 m, nv).
+        q, dq: joint positions [rad] and velocities [rad/s], (nv,).
+        tip_positions: the tip centres, (m, 3) [m].
+        tip_bias: each tip's dJ_i dq, (m, 3) [m/s^2].
+    """
+
+    M: np.ndarray
+    bias: np.ndarray
+    jacobian: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    tip_positions: np.ndarray
+    tip_bias: np.ndarray
+
+
+class CubeInputs(NamedTuple):
+    """The per-step cube, contacts and references of a held step, world frame.
+
+    Attributes:
+        position: the cube centre c, (3,) [m].
+        rotation: the cube's orientation, (3, 3) (cube frame to world).
+        velocity: the centre's velocity, (3,) [m/s].
+        angular_velocity: omega, (3,) [rad/s].
+        contact_normals: the inward face normals, (m, 3), any non-zero length.
+        squeeze: each finger's target normal force, (m,) [N].
+        acceleration_ref: a_ref, (3,) [m/s^2].
+        angular_acceleration_ref: alpha_ref, (3,) [rad/s^2].
+        tip_targets: the grasp-time tip centres p_i*, (m, 3) [m].
+        mass: the cube mass m_o the plan takes [kg].
+        body_inertia: its inertia about the centre in the cube frame, (3, 3) [kg m^2].
+        slope: the friction pyramid's slope mu' the plan takes.
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    velocity: np.ndarray
+    angular_velocity: np.ndarray
+    contact_normals: np.ndarray
+    squeeze: np.ndarray
+    acceleration_ref: np.ndarray
+    angular_acceleration_ref: np.ndarray
+    tip_targets: np.ndarray
+    mass: float
+    body_inertia: np.ndarray
+    slope: float
 
 
 @kernel
@@ -68,128 +119,199 @@ def _finite(a: np.ndarray) -> bool:
 
 
 @kernel
-def assemble_wholehand(
-    offsets, M, bias, J, q, dq, tips, tip_bias, tip_radius,
-    center, rotation, velocity, omega, normals, squeeze, acceleration_ref,
-    angular_acceleration_ref, targets, mass, body_inertia, gravity, stiffness, damping,
-    acceleration_weight, angular_weight, squeeze_weight, regularization, table_weight,
-    face_cos, face_sin, slope, f_min, f_max, contact_slack_index, contact_slack_weight,
-    c_pos, c_vel, limit_table, joint_group, joint_slack_index, joint_slack_weight, tau_max,
-):  # fmt: skip
+def assemble_wholehand(settings, offsets, hand, cube):
     """The whole-hand QP of the module: (status, P, q, G, h, lb, ub, A, b).
 
     Args:
-        offsets: :attr:`~handqp.wholehand_variables.WholeHandVariables.offsets`;
-        M, bias, J, q, dq, tips: the hand state (M, h + D dq, the stacked tip Jacobian,
-            q, dq, the tip centres (m, 3)); tip_bias: dJ_i dq (m, 3); tip_radius [m];
-        center, rotation, velocity, omega: the cube's estimated centre, orientation
-            (3, 3), velocity and angular velocity; normals: the inward face normals (m,
-            3), any non-zero length; squeeze (m,) [N]; acceleration_ref,
-            angular_acceleration_ref; targets: the tip targets p_i* (m, 3);
-        mass, body_inertia (cube frame, 3 x 3), gravity, stiffness, damping: the cube
-            and the grasp-holding term; the five weights of the tasks;
-        face_cos .. contact_slack_weight: the friction pyramid (the contact slack
-            index: :meth:`~handqp.constraints.ContactForceCone.slack_index`);
-        c_pos .. joint_slack_weight: the joint-acceleration rows; tau_max (nv,).
+        settings: the :class:`~handqp.solvers.wholehand_settings.CompiledWholeHandSettings`
+            of the tasks and constraints.
+        offsets: :attr:`~handqp.wholehand_variables.WholeHandVariables.offsets`.
+        hand: the step's :class:`HandInputs`, or its fields as a plain tuple (from
+            Python numba types a plain tuple faster than a named one).
+        cube: the step's :class:`CubeInputs`, or its fields as a plain tuple.
 
     Returns:
-        status (OK, NOT_FINITE_INPUT or NOT_POSITIVE_DEFINITE) and the arrays.
+        a :class:`~handqp.solvers.status.SolveStatus` (OK, NOT_FINITE_INPUT or
+        NOT_POSITIVE_DEFINITE) and the arrays.
     """
+    hand = HandInputs(*hand)
+    cube = CubeInputs(*cube)
+    M, bias, J, q, dq = hand.M, hand.bias, hand.jacobian, hand.q, hand.dq
+    tips, tip_bias = hand.tip_positions, hand.tip_bias
+    center, rotation, normals = cube.position, cube.rotation, cube.contact_normals
+    velocity, omega, squeeze = cube.velocity, cube.angular_velocity, cube.squeeze
+    acceleration_ref = cube.acceleration_ref
+    angular_acceleration_ref = cube.angular_acceleration_ref
+    targets = cube.tip_targets
     nv = q.shape[0]
     m = tips.shape[0]
     n = offsets[SIZE]
-    n_faces = face_cos.shape[0]
+    n_faces = settings.face_cos.shape[0]
     r = m * (n_faces + 2) + 4 * nv
     P, qv = np.zeros((n, n)), np.zeros(n)
     G, h = np.zeros((r, n)), np.zeros(r)
     lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
     A, b = np.zeros((6 + 3 * m, n)), np.zeros(6 + 3 * m)
     finite = (
-        _finite(M) and _finite(bias) and _finite(J) and _finite(q) and _finite(dq)
-        and _finite(tips) and _finite(tip_bias) and _finite(center) and _finite(rotation)
-        and _finite(velocity) and _finite(omega) and _finite(normals) and _finite(squeeze)
-        and _finite(acceleration_ref) and _finite(angular_acceleration_ref)
+        _finite(M)
+        and _finite(bias)
+        and _finite(J)
+        and _finite(q)
+        and _finite(dq)
+        and _finite(tips)
+        and _finite(tip_bias)
+        and _finite(center)
+        and _finite(rotation)
+        and _finite(velocity)
+        and _finite(omega)
+        and _finite(normals)
+        and _finite(squeeze)
+        and _finite(acceleration_ref)
+        and _finite(angular_acceleration_ref)
         and _finite(targets)
-    )  # fmt: skip
-    status = OK if finite else NOT_FINITE_INPUT
+    )
+    status = SolveStatus.OK.value if finite else SolveStatus.NOT_FINITE_INPUT.value
     unit = np.empty((m, 3))
     points = np.empty((m, 3))
+    tip_radius = settings.tip_radius
     for i in range(m):
         length = np.sqrt(normals[i, 0] ** 2 + normals[i, 1] ** 2 + normals[i, 2] ** 2)
         if not length >= 1e-9:
-            status = NOT_FINITE_INPUT
+            status = SolveStatus.NOT_FINITE_INPUT.value
             length = 1.0
         for k in range(3):
             unit[i, k] = normals[i, k] / length
             points[i, k] = tips[i, k] + tip_radius * unit[i, k]
-    if status != OK:
+    if status != SolveStatus.OK:
         return status, P, qv, G, h, lb, ub, A, b
     grasp = np.empty((6, 3 * m))
     write_grasp_matrix(points, center, grasp)
-    inertia = rotation @ body_inertia @ rotation.T
+    inertia = rotation @ cube.body_inertia @ rotation.T
     add_object_acceleration_objective(
-        P, qv, offsets, acceleration_weight, angular_weight, acceleration_ref,
+        P,
+        qv,
+        offsets,
+        settings.acceleration_weight,
+        settings.angular_weight,
+        acceleration_ref,
         angular_acceleration_ref,
-    )  # fmt: skip
-    add_squeeze_objective(P, qv, offsets, squeeze_weight, grasp, unit, squeeze)
-    add_regularization_objective(P, offsets, nv, regularization, table_weight)
-    force_cone_rows(G, h, 0, offsets, unit, face_cos, face_sin, slope, f_min, f_max)
-    add_slack(0, contact_slack_index, offsets[CONTACT_SLACK], m, contact_slack_weight,
-              P, G, lb, ub)  # fmt: skip
+    )
+    add_squeeze_objective(P, qv, offsets, settings.squeeze_weight, grasp, unit, squeeze)
+    add_regularization_objective(P, offsets, nv, settings.regularization, settings.table_weight)
+    force_cone_rows(
+        G,
+        h,
+        0,
+        offsets,
+        unit,
+        settings.face_cos,
+        settings.face_sin,
+        cube.slope,
+        settings.f_min,
+        settings.f_max,
+    )
+    add_slack(
+        0,
+        settings.contact_slack_index,
+        offsets[CONTACT_SLACK],
+        m,
+        settings.contact_slack_weight,
+        P,
+        G,
+        lb,
+        ub,
+    )
     row = m * (n_faces + 2)
-    dynamic_torque_rows(G, h, row, offsets, M, J, bias, tau_max)
+    dynamic_torque_rows(G, h, row, offsets, M, J, bias, settings.tau_max)
     row += 2 * nv
-    if not joint_acceleration_rows(G, h, row, M, q, dq, c_pos, c_vel, limit_table, joint_group):
-        return NOT_POSITIVE_DEFINITE, P, qv, G, h, lb, ub, A, b
-    add_slack(row, joint_slack_index, offsets[JOINT_SLACK], nv, joint_slack_weight,
-              P, G, lb, ub)  # fmt: skip
+    if not joint_acceleration_rows(
+        G,
+        h,
+        row,
+        M,
+        q,
+        dq,
+        settings.c_pos,
+        settings.c_vel,
+        settings.limit_table,
+        settings.joint_group,
+    ):
+        return SolveStatus.NOT_POSITIVE_DEFINITE.value, P, qv, G, h, lb, ub, A, b
+    add_slack(
+        row,
+        settings.joint_slack_index,
+        offsets[JOINT_SLACK],
+        nv,
+        settings.joint_slack_weight,
+        P,
+        G,
+        lb,
+        ub,
+    )
     table_bounds(lb, offsets)
-    cube_dynamics_rows(A, b, 0, offsets, grasp, mass, inertia, omega, gravity)
+    cube_dynamics_rows(A, b, 0, offsets, grasp, cube.mass, inertia, omega, settings.gravity)
     holding = np.empty((m, 3))
-    grasp_holding(J, dq, tips, targets, center, velocity, omega, stiffness, damping, holding)
+    grasp_holding(
+        J,
+        dq,
+        tips,
+        targets,
+        center,
+        velocity,
+        omega,
+        settings.grasp_stiffness,
+        settings.grasp_damping,
+        holding,
+    )
     contact_kinematics_rows(A, b, 6, offsets, J, tips, center, omega, tip_bias, holding)
-    return OK, P, qv, G, h, lb, ub, A, b
+    return SolveStatus.OK.value, P, qv, G, h, lb, ub, A, b
 
 
 @kernel
-def solve_wholehand(arguments, tol, max_iter, x, tau):
+def solve_wholehand(settings, offsets, hand, cube, x, tau):
     """:func:`assemble_wholehand`, reduced and solved: the plan into x (n,) and its joint
     torque M ddq + bias + J^T f, clipped to +-tau_max, into tau (nv,).
 
-    ``arguments``: the tuple of :func:`assemble_wholehand`'s arguments; ``tol``,
-    ``max_iter``: :func:`~handqp.solvers.goldfarb_idnani.solve_dense`'s.
+    Args:
+        settings, offsets, hand, cube: as :func:`assemble_wholehand` takes them (the
+            settings' ``tol`` and ``max_iter`` are
+            :func:`~handqp.solvers.goldfarb_idnani.solve_dense`'s).
+        x: (n,), the plan is written into it.
+        tau: (nv,), the clipped torque [N m] is written into it.
 
     Returns:
         (status, solver status, equality residual, clipping, contact slack, joint
-        slack): status OK, NOT_FINITE_INPUT, NOT_POSITIVE_DEFINITE, INCONSISTENT,
-        SOLVER_FAILED (then the solver's status says why) or NOT_FINITE_PLAN; x and tau
-        are written only with OK; clipping: the largest |clipped - unclipped| torque [N
-        m]; the slacks: the largest s_c [N] and s_q [N m].
+        slack): status a :class:`~handqp.solvers.status.SolveStatus`, OK,
+        NOT_FINITE_INPUT, NOT_POSITIVE_DEFINITE, INCONSISTENT, SOLVER_FAILED (then the
+        solver's status says why) or NOT_FINITE_PLAN; x and tau are written only with
+        OK; clipping: the largest |clipped - unclipped| torque [N m]; the slacks: the
+        largest s_c [N] and s_q [N m].
     """
-    status, P, qv, G, h, lb, ub, A, b = assemble_wholehand(*arguments)
-    offsets, M, bias, J, q = arguments[0], arguments[1], arguments[2], arguments[3], arguments[4]
-    tau_max = arguments[-1]
-    if status != OK:
+    status, P, qv, G, h, lb, ub, A, b = assemble_wholehand(settings, offsets, hand, cube)
+    hand = HandInputs(*hand)
+    M, bias, J = hand.M, hand.bias, hand.jacobian
+    tau_max = settings.tau_max
+    if status != SolveStatus.OK:
         return status, 0, 0.0, 0.0, 0.0, 0.0
     P_y, q_y, G_y, h_y, lb_y, ub_y, x0, Z, residual, rank = eliminate(P, qv, G, h, lb, ub, A, b)
     if residual > CONSISTENCY * (1.0 + np.max(np.abs(x0))):
-        return INCONSISTENT, 0, residual, 0.0, 0.0, 0.0
+        return SolveStatus.INCONSISTENT.value, 0, residual, 0.0, 0.0, 0.0
     k, rows = q_y.shape[0], h_y.shape[0]
     floats, ints = workspace_size(k, rows)
     work = np.empty(floats)
     iwork = np.empty(ints, dtype=np.int64)
     y = np.empty(k)
     solver, iterations, objective = solve_dense(
-        P_y, q_y, G_y, h_y, lb_y, ub_y, y, work, iwork, tol, max_iter
+        P_y, q_y, G_y, h_y, lb_y, ub_y, y, work, iwork, settings.tol, settings.max_iter
     )
-    if solver != OK:
-        return SOLVER_FAILED, solver, residual, 0.0, 0.0, 0.0
+    if solver != SolveStatus.OK:
+        return SolveStatus.SOLVER_FAILED.value, solver, residual, 0.0, 0.0, 0.0
     plan = x0 + Z @ y
-    nv = q.shape[0]
+    nv = hand.q.shape[0]
     raw = np.empty(nv)
     write_joint_torque(M, bias, J, plan, offsets[FORCES], raw)
     if not (_finite(plan) and _finite(raw)):
-        return NOT_FINITE_PLAN, solver, residual, 0.0, 0.0, 0.0
+        return SolveStatus.NOT_FINITE_PLAN.value, solver, residual, 0.0, 0.0, 0.0
     x[:] = plan
     clipping = 0.0
     for a in range(nv):
@@ -201,4 +323,4 @@ def solve_wholehand(arguments, tol, max_iter, x, tau):
     joint_slack = 0.0
     for a in range(offsets[JOINT_SLACK], offsets[SIZE]):
         joint_slack = max(joint_slack, plan[a])
-    return OK, solver, residual, clipping, contact_slack, joint_slack
+    return SolveStatus.OK.value, solver, residual, clipping, contact_slack, joint_slack
