@@ -45,11 +45,12 @@ derivation is in ``docs/guides/wholehand.md``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from time import perf_counter
 
 import numpy as np
 
+from handqp.constraints.constraint import Constraint
 from handqp.constraints.contact_force_cone import ContactForceCone
 from handqp.constraints.contact_kinematics import ContactKinematics
 from handqp.constraints.cube_dynamics import CubeDynamics
@@ -66,6 +67,7 @@ from handqp.control.wholehand_inputs import (
     command_layout_fields,
     cube_inputs,
     held_step,
+    step_of_inputs,
     tip_bias_accelerations,
 )
 from handqp.errors import InvalidInput
@@ -76,6 +78,7 @@ from handqp.solvers.backend import QPBackend
 from handqp.solvers.equality_qp import EqualityQP, ReducedQP, eliminate_equalities
 from handqp.solvers.goldfarb_idnani import TOL, GoldfarbIdnaniBackend
 from handqp.solvers.qp_problem import QPProblem
+from handqp.solvers.qp_step import QPTerms
 from handqp.solvers.registry import get_backend
 from handqp.solvers.status import SolveStatus
 from handqp.solvers.wholehand_settings import CompiledWholeHandSettings, WholeHandSettings
@@ -84,12 +87,14 @@ from handqp.solvers.wholehand_step import (
     CubeInputs,
     HandInputs,
     assemble_wholehand,
+    assemble_wholehand_with_terms,
     solve_wholehand,
+    solve_wholehand_with_terms,
 )
 from handqp.tasks.object_acceleration_task import ObjectAccelerationTask
 from handqp.tasks.regularization_task import RegularizationTask
 from handqp.tasks.squeeze_task import SqueezeTask
-from handqp.tasks.task import check_weight
+from handqp.tasks.task import Task, check_weight
 from handqp.wholehand_variables import WholeHandStep, WholeHandVariables
 
 __all__ = ["WholeHandInnerMap"]
@@ -133,6 +138,16 @@ class WholeHandInnerMap:
             [0.08, 0.08, 0.04] dq per finger from the command).
         fingertip_options: keyword arguments of the :class:`QPInnerMap` that serves
             every other command.
+        tasks: a user's :class:`~handqp.tasks.Task` objects on x, added to the built-in
+            objective while a grasp is held: each is asked ``is_active(step)`` and
+            ``active_objective(state, step)`` with the step's
+            :class:`~handqp.wholehand_variables.WholeHandStep` (its ``variables`` name
+            the blocks of x) and must give H (n, n) and c (n,) over x (``n_variables``:
+            ``step.variables.n``).
+        constraints: a user's :class:`~handqp.constraints.Constraint` objects on x, their
+            ``compute(state, step)`` rows G x <= h (G (r, n)) and bounds added to the
+            built-in ones; soft rows (a ``slack_index``) get slack variables after x,
+            penalised by the constraint's ``slack_weight``.
 
     Attributes:
         stats: counters: steps, plans (whole-hand QPs solved), fallbacks.
@@ -169,6 +184,8 @@ class WholeHandInnerMap:
         slack_tolerance: float = 1e-3,
         joint_damping: float | np.ndarray = 0.0,
         fingertip_options: Mapping[str, object] | None = None,
+        tasks: Sequence[Task] = (),
+        constraints: Sequence[Constraint] = (),
     ) -> None:
         self.hand = hand
         self.backend = solver if isinstance(solver, QPBackend) else get_backend(solver)
@@ -227,16 +244,34 @@ class WholeHandInnerMap:
         self.last_plan: dict[str, np.ndarray] | None = None
         self.last_reduced: ReducedQP | None = None
         self._compiled: tuple = ((), None)  # (settings key, compiled settings)
+        for task in tasks:
+            if not isinstance(task, Task):
+                raise InvalidInput(f"tasks: {task!r} is not a handqp.tasks.Task")
+        for constraint in constraints:
+            if not isinstance(constraint, Constraint):
+                raise InvalidInput(
+                    f"constraints: {constraint!r} is not a handqp.constraints.Constraint"
+                )
+        self.extra_tasks: tuple[Task, ...] = tuple(tasks)
+        """The user's tasks, added to the built-in ones."""
+        self.extra_constraints: tuple[Constraint, ...] = tuple(constraints)
+        """The user's constraints, added to the built-in ones."""
 
     @property
     def tasks(self) -> list:
-        """The whole-hand QP's tasks."""
-        return [self.object_task, self.squeeze_task, self.regularization_task]
+        """The whole-hand QP's tasks: the built-in ones, then the user's."""
+        return [self.object_task, self.squeeze_task, self.regularization_task, *self.extra_tasks]
 
     @property
     def constraints(self) -> list:
-        """The whole-hand QP's inequality constraints."""
-        return [self.force_cone, self.torque_limit, self.joint_limit, self.table]
+        """The whole-hand QP's inequality constraints: the built-in ones, then the user's."""
+        return [
+            self.force_cone,
+            self.torque_limit,
+            self.joint_limit,
+            self.table,
+            *self.extra_constraints,
+        ]
 
     @property
     def equalities(self) -> list:
@@ -390,12 +425,16 @@ class WholeHandInnerMap:
 
     def problem(self, state: HandState, step: WholeHandStep) -> EqualityQP:
         """The step's QP with its equalities (before elimination), by
-        :func:`~handqp.solvers.wholehand_step.assemble_wholehand`: the same QP as
+        :func:`~handqp.solvers.wholehand_step.assemble_wholehand` (with the user's
+        terms, :meth:`user_terms`:
+        :func:`~handqp.solvers.wholehand_step.assemble_wholehand_with_terms`, their
+        slack variables after x): the same QP as
         :func:`~handqp.solvers.equality_qp.build_equality_qp` of :attr:`tasks`,
-        :attr:`constraints` and :attr:`equalities`.
+        :attr:`constraints` and :attr:`equalities` when no user constraint is soft.
 
         Raises:
-            InvalidInput: a field is not finite, or M is not positive definite.
+            InvalidInput: a field is not finite, M is not positive definite, or a user's
+                term has the wrong shape.
         """
         mass, body_inertia, slope = self.plan_model(
             step.cube_mass, step.friction, body_inertia=step.cube_inertia
@@ -414,17 +453,91 @@ class WholeHandInnerMap:
             body_inertia=body_inertia,
             slope=slope,
         )
-        status, P, q, G, h, lb, ub, A, b = assemble_wholehand(
-            self.compiled_settings(),
-            step.variables.offsets,
-            tuple(self.hand_inputs(state, step.tip_bias)),
-            tuple(cube),
-        )
+        settings = self.compiled_settings()
+        offsets = step.variables.offsets
+        hand = tuple(self.hand_inputs(state, step.tip_bias))
+        if self.extra_tasks or self.extra_constraints:
+            terms = tuple(self.user_terms(state, step))
+            assembled = assemble_wholehand_with_terms(settings, offsets, hand, tuple(cube), terms)
+        else:
+            assembled = assemble_wholehand(settings, offsets, hand, tuple(cube))
+        status, P, q, G, h, lb, ub, A, b = assembled
         if status == SolveStatus.NOT_POSITIVE_DEFINITE:
             raise InvalidInput("M is not numerically positive definite")
         if status != SolveStatus.OK:
-            raise InvalidInput("the whole-hand step's data are not finite")
+            raise InvalidInput("the whole-hand step's data (or the user's terms) are not finite")
         return EqualityQP(QPProblem(P, q, G, h, lb, ub, n_u=q.shape[0]), LinearEquality(A, b))
+
+    def user_terms(self, state: HandState, step: WholeHandStep) -> QPTerms:
+        """The user's tasks and constraints (``tasks``, ``constraints``) at this step,
+        by their class methods, as :class:`~handqp.solvers.qp_step.QPTerms` on x (n =
+        ``step.variables.n``): the active tasks' objectives summed, the active
+        constraints' rows stacked in order (a soft constraint's rows on slack variables
+        of their own, numbered after the earlier constraints'), their bounds
+        intersected.
+
+        Raises:
+            InvalidInput: a task's objective is not (n, n) and (n,), a constraint's G is
+                not (r, n), its h not (r,), its bounds not (n,), or a soft row names a
+                slack outside its ``n_slack``.
+        """
+        n = step.variables.n
+        H, c = np.zeros((n, n)), np.zeros(n)
+        for task in self.extra_tasks:
+            if not task.is_active(step):
+                continue
+            objective = task.active_objective(state, step)
+            if objective.H.shape != (n, n) or objective.c.shape != (n,):
+                raise InvalidInput(
+                    f"{task!r}: objective of shapes {objective.H.shape} and "
+                    f"{objective.c.shape}, expected ({n}, {n}) and ({n},) (x of the step)"
+                )
+            H += objective.H
+            c += objective.c
+        rows_G: list[np.ndarray] = []
+        rows_h: list[np.ndarray] = []
+        rows_slack: list[np.ndarray] = []
+        weights: list[float] = []
+        lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
+        for constraint in self.extra_constraints:
+            if not constraint.is_active(step):
+                continue
+            lin = constraint.compute(state, step)
+            r = lin.n_rows
+            if lin.G.shape != (r, n) or lin.h.shape != (r,):
+                raise InvalidInput(
+                    f"{constraint!r}: G of shape {lin.G.shape} and h of shape "
+                    f"{lin.h.shape}, expected (r, {n}) and (r,) (x of the step)"
+                )
+            rows_G.append(lin.G)
+            rows_h.append(lin.h)
+            if lin.slack_index is None:
+                rows_slack.append(np.full(r, -1, dtype=np.int64))
+            else:
+                index = np.asarray(lin.slack_index, dtype=np.int64)
+                if index.shape != (r,) or (r and (index.min() < 0 or index.max() >= lin.n_slack)):
+                    raise InvalidInput(
+                        f"{constraint!r}: slack_index must give each of the {r} rows a "
+                        f"slack in [0, {lin.n_slack})"
+                    )
+                rows_slack.append(len(weights) + index)
+                weights.extend([constraint.slack_weight] * lin.n_slack)
+            for bound, name, out in ((lin.lb, "lb", lb), (lin.ub, "ub", ub)):
+                if bound is None:
+                    continue
+                if np.shape(bound) != (n,):
+                    raise InvalidInput(f"{constraint!r}: {name} must have shape ({n},)")
+                (np.maximum if name == "lb" else np.minimum)(out, bound, out=out)
+        return QPTerms(
+            H=H,
+            c=c,
+            G=np.ascontiguousarray(np.vstack(rows_G), dtype=float) if rows_G else np.zeros((0, n)),
+            h=np.ascontiguousarray(np.concatenate(rows_h), dtype=float) if rows_h else np.zeros(0),
+            slack_index=np.concatenate(rows_slack) if rows_slack else np.zeros(0, dtype=np.int64),
+            slack_weights=np.array(weights, dtype=float),
+            lb=lb,
+            ub=ub,
+        )
 
     def plan(self, state: HandState, step: WholeHandStep) -> tuple[np.ndarray | None, str]:
         """Solve the step's QP with the backend: (x, "") or (None, what went wrong)."""
@@ -452,43 +565,68 @@ class WholeHandInnerMap:
                 if isinstance(self.backend, GoldfarbIdnaniBackend)
                 else self._solve_backend
             )
-            variables, x, tau, clipping, contact_slack, joint_slack, reason = solve(state, command)
+            variables, x, tau, clipping, slacks, reason = solve(state, command)
         except Exception as err:  # the control loop must never see an exception
             x, reason = None, f"{type(err).__name__}: {err}"
         solve_time = perf_counter() - start
         if x is None:
             return self._fallback(state, command, reason)
         self.stats["plans"] += 1
-        self.last_plan = variables.split(x)
-        slack = max(contact_slack, joint_slack)
+        plan = variables.split(x)
+        if x.shape[0] > variables.n:
+            plan["terms_slack"] = x[variables.n :]
+        self.last_plan = plan
+        contact_slack, joint_slack, terms_slack = slacks
+        slack = max(contact_slack, joint_slack, terms_slack)
         if clipping > 1e-9:
             return TorqueResult(tau, Status.CLIPPED, True, False, slack, solve_time)
         if slack > self.slack_tolerance:
-            detail = (
-                f"the contact-force rows needed {contact_slack:.3g} N of slack"
-                if contact_slack >= joint_slack
-                else f"the joint-limit rows needed {joint_slack:.3g} N m of slack"
-            )
+            if terms_slack > max(contact_slack, joint_slack):
+                detail = f"the user constraints' rows needed {terms_slack:.3g} of slack"
+            elif contact_slack >= joint_slack:
+                detail = f"the contact-force rows needed {contact_slack:.3g} N of slack"
+            else:
+                detail = f"the joint-limit rows needed {joint_slack:.3g} N m of slack"
             return TorqueResult(tau, Status.SLACK, False, False, slack, solve_time, detail)
         return TorqueResult(tau, Status.OK, False, False, slack, solve_time)
 
     def _solve_compiled(self, state: HandState, command: ObjectCommand) -> tuple:
-        """The held step by :func:`~handqp.solvers.wholehand_step.solve_wholehand`:
-        (variables, x, tau, clipping, contact slack, joint slack, "") or, when it
-        cannot plan, x = None and the reason last."""
+        """The held step by :func:`~handqp.solvers.wholehand_step.solve_wholehand` (with
+        the user's terms: :func:`~handqp.solvers.wholehand_step.solve_wholehand_with_terms`):
+        (variables, x, tau, clipping, (contact slack, joint slack, terms' slack), "") or,
+        when it cannot plan, x = None and the reason last."""
         mass, body_inertia, slope = self.plan_model(command.cube_mass, command.friction)
         cube = cube_inputs(command, self.hand.n_fingers, mass, body_inertia, slope)
         variables = self._layout(cube.position, cube.acceleration_ref)
         tip_bias = tip_bias_accelerations(self.hand, self._data, state.q, state.dq)
         hand = self.hand_inputs(state, tip_bias)
-        x = np.empty(variables.n)
         tau = np.empty(self.hand.nv)
+        settings = self.compiled_settings()
         # plain tuples: numba types them faster than named ones
-        status, solver, residual, clipping, contact_slack, joint_slack = solve_wholehand(
-            self.compiled_settings(), variables.offsets, tuple(hand), tuple(cube), x, tau
-        )
+        if self.extra_tasks or self.extra_constraints:
+            step = step_of_inputs(
+                variables,
+                state.tip_positions,
+                self.hand.tip_radius,
+                cube,
+                tip_bias,
+                command.friction,
+                self.grasp_stiffness,
+                self.grasp_damping,
+                self.joint_damping,
+            )
+            terms = self.user_terms(state, step)
+            x = np.empty(variables.n + terms.slack_weights.shape[0])
+            status, solver, residual, clipping, *slacks = solve_wholehand_with_terms(
+                settings, variables.offsets, tuple(hand), tuple(cube), tuple(terms), x, tau
+            )
+        else:
+            x = np.empty(variables.n)
+            status, solver, residual, clipping, *slacks = solve_wholehand(
+                settings, variables.offsets, tuple(hand), tuple(cube), x, tau
+            )
         if status == SolveStatus.OK:
-            return variables, x, tau, clipping, contact_slack, joint_slack, ""
+            return variables, x, tau, clipping, slacks, ""
         if status == SolveStatus.INCONSISTENT:
             reason = f"contact equations inconsistent (residual {residual:.3g})"
         elif status == SolveStatus.SOLVER_FAILED:
@@ -499,30 +637,32 @@ class WholeHandInnerMap:
             reason = "non-finite plan"
         else:
             self.step_data(state, command)  # raises the specific InvalidInput
-            reason = "the hand state is not finite"
-        return variables, None, None, 0.0, 0.0, 0.0, reason
+            reason = (
+                "the hand state or the user's terms are not finite"
+                if self.extra_tasks or self.extra_constraints
+                else "the hand state is not finite"
+            )
+        return variables, None, None, 0.0, (0.0, 0.0, 0.0), reason
 
     def _solve_backend(self, state: HandState, command: ObjectCommand) -> tuple:
         """The held step by :meth:`plan` with the backend: what :meth:`_solve_compiled`
         returns."""
         step = self.step_data(state, command)
         x, reason = self.plan(state, step)
+        none = (0.0, 0.0, 0.0)
         if x is None or not np.isfinite(x).all():
-            return step.variables, None, None, 0.0, 0.0, 0.0, reason or "non-finite plan"
+            return step.variables, None, None, 0.0, none, reason or "non-finite plan"
         parts = step.variables.split(x)
         raw = joint_torque(state, parts["ddq"], parts["forces"], self.joint_damping)
         if not np.isfinite(raw).all():
-            return step.variables, None, None, 0.0, 0.0, 0.0, "non-finite torque"
+            return step.variables, None, None, 0.0, none, "non-finite torque"
         tau = self.hand.clip_torque(raw)
-        return (
-            step.variables,
-            x,
-            tau,
-            float(np.max(np.abs(tau - raw))),
+        slacks = (
             float(np.max(parts["contact_slack"], initial=0.0)),
             float(np.max(parts["joint_slack"], initial=0.0)),
-            "",
+            float(np.max(x[step.variables.n :], initial=0.0)),
         )
+        return step.variables, x, tau, float(np.max(np.abs(tau - raw))), slacks, ""
 
     def _layout(self, center: np.ndarray, acceleration: np.ndarray) -> WholeHandVariables:
         """The step's variables: with f_t at the floor unless the reference lifts (a_z > 0)."""

@@ -4,7 +4,9 @@
 :class:`~handqp.solvers.wholehand_step.CubeInputs` of the compiled step (their
 finiteness is checked in compiled code); :func:`held_step` checks every field and builds
 the :class:`~handqp.wholehand_variables.WholeHandStep` the task and constraint classes
-read, with specific errors; :func:`tip_bias_accelerations` is the tips' dJ dq.
+read, with specific errors; :func:`step_of_inputs` builds the same step from inputs the
+compiled step checks (for a user's terms beside it); :func:`tip_bias_accelerations` is
+the tips' dJ dq.
 """
 
 from __future__ import annotations
@@ -12,12 +14,13 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from handqp.compiled import kernel
 from handqp.control.object_command import ObjectCommand
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
 from handqp.solvers.wholehand_step import CubeInputs
-from handqp.tasks.object_wrench_task import grasp_matrix
+from handqp.tasks.object_wrench_task import grasp_matrix, write_grasp_matrix
 from handqp.wholehand_variables import WholeHandStep, WholeHandVariables
 
 __all__ = [
@@ -25,6 +28,7 @@ __all__ = [
     "command_layout_fields",
     "cube_inputs",
     "held_step",
+    "step_of_inputs",
     "tip_bias_accelerations",
 ]
 
@@ -150,6 +154,67 @@ def held_step(
         grasp_damping=grasp_damping,
         joint_damping=joint_damping,
         friction=command.friction,
+    )
+
+
+@kernel
+def contact_geometry(tips: np.ndarray, normals: np.ndarray, radius: float, center: np.ndarray):
+    """(unit normals (m, 3), contact points tip + radius * unit (m, 3) [m], grasp matrix
+    (6, 3 m) about ``center``) of the tip centres ``tips`` (m, 3) and the face normals
+    ``normals`` (m, 3, any non-zero length; a zero row gives a non-finite unit normal)."""
+    m = tips.shape[0]
+    unit = np.empty((m, 3))
+    points = np.empty((m, 3))
+    for i in range(m):
+        length = np.sqrt(normals[i, 0] ** 2 + normals[i, 1] ** 2 + normals[i, 2] ** 2)
+        for k in range(3):
+            unit[i, k] = normals[i, k] / length if length > 0.0 else np.nan
+            points[i, k] = tips[i, k] + radius * unit[i, k]
+    grasp = np.empty((6, 3 * m))
+    write_grasp_matrix(points, center, grasp)
+    return unit, points, grasp
+
+
+def step_of_inputs(
+    variables: WholeHandVariables,
+    tip_positions: np.ndarray,
+    tip_radius: float,
+    cube: CubeInputs,
+    tip_bias: np.ndarray,
+    friction: float | None,
+    grasp_stiffness: float,
+    grasp_damping: float,
+    joint_damping: np.ndarray,
+) -> WholeHandStep:
+    """The :class:`~handqp.wholehand_variables.WholeHandStep` of a held step's
+    :class:`~handqp.solvers.wholehand_step.CubeInputs` (the plan's mass, inertia turned
+    to the world by the cube's rotation), the tip centres (m, 3) [m] and their dJ dq
+    ``tip_bias`` (m, 3) [m/s^2]: what a user's task or constraint reads beside the
+    compiled step. Not checked (the compiled step checks the same inputs): a non-finite
+    input gives a step with non-finite entries, not an error."""
+    unit, points, grasp = contact_geometry(
+        tip_positions, cube.contact_normals, tip_radius, cube.position
+    )
+    rotation = cube.rotation
+    return WholeHandStep(
+        variables=variables,
+        cube_position=cube.position,
+        cube_velocity=cube.velocity,
+        cube_angular_velocity=cube.angular_velocity,
+        cube_mass=cube.mass,
+        cube_inertia=rotation @ cube.body_inertia @ rotation.T,
+        tip_bias=tip_bias,
+        contact_points=points,
+        contact_normals=unit,
+        grasp_matrix=grasp,
+        tip_targets=cube.tip_targets,
+        acceleration_ref=cube.acceleration_ref,
+        angular_acceleration_ref=cube.angular_acceleration_ref,
+        squeeze=cube.squeeze,
+        grasp_stiffness=grasp_stiffness,
+        grasp_damping=grasp_damping,
+        joint_damping=joint_damping,
+        friction=friction,
     )
 
 

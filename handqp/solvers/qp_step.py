@@ -89,8 +89,11 @@ class StepInputs(NamedTuple):
 
 class QPTerms(NamedTuple):
     """Terms computed outside the default set (a user's tasks and constraints, by their
-    class methods), on u (nv,): the objective (H, c), rows G u <= h, soft where
-    ``slack_index`` >= 0, and bounds lb <= u <= ub.
+    class methods), on the QP's leading variables u (nv,): the objective (H, c), rows
+    G u <= h, soft where ``slack_index`` >= 0, and bounds lb <= u <= ub. In the default
+    QP u is the torque offset; in the whole-hand QP
+    (:func:`~handqp.solvers.wholehand_step.solve_wholehand_with_terms`) it is the whole
+    x (nv there reads n).
 
     Attributes:
         H: (nv, nv); c: (nv,).
@@ -98,7 +101,7 @@ class QPTerms(NamedTuple):
         slack_index: (r,) int64: row j uses the slack variable ``slack_index[j]`` of
             these terms (-1: a hard row).
         slack_weights: (s,), the weight of each slack variable.
-        lb, ub: (nv,) bounds on u [N m] (+-inf: none).
+        lb, ub: (nv,) bounds on u (+-inf: none), in u's units.
     """
 
     H: np.ndarray

@@ -23,6 +23,13 @@ the solve (:func:`~handqp.solvers.goldfarb_idnani.solve_dense`) and the joint to
 (:func:`~handqp.constraints.dynamic_torque_limit.write_joint_torque`), so that a held
 step crosses from Python into compiled code once.
 
+A user's tasks and constraints on x (computed by their class methods, as
+:class:`~handqp.solvers.qp_step.QPTerms`) join the same call:
+:func:`assemble_wholehand_with_terms` and :func:`solve_wholehand_with_terms` add their
+objective (H, c), their rows G x <= h (soft rows with slack variables after x) and their
+bounds to the built-in QP before the reduction
+(:func:`~handqp.solvers.qp_step.add_terms`).
+
 The kernels read the settings by name from one
 :class:`~handqp.solvers.wholehand_settings.CompiledWholeHandSettings`, the step's
 arrays from a :class:`HandInputs` (the hand state) and a :class:`CubeInputs` (the
@@ -46,6 +53,7 @@ from handqp.constraints.slack import add_slack
 from handqp.constraints.table_support import table_bounds
 from handqp.solvers.equality_qp import eliminate
 from handqp.solvers.goldfarb_idnani import solve_dense, workspace_size
+from handqp.solvers.qp_step import QPTerms, add_terms
 from handqp.solvers.status import SolveStatus
 from handqp.tasks.object_acceleration_task import add_object_acceleration_objective
 from handqp.tasks.object_wrench_task import write_grasp_matrix
@@ -53,7 +61,15 @@ from handqp.tasks.regularization_task import add_regularization_objective
 from handqp.tasks.squeeze_task import add_squeeze_objective
 from handqp.wholehand_variables import CONTACT_SLACK, FORCES, JOINT_SLACK, SIZE
 
-__all__ = ["CONSISTENCY", "CubeInputs", "HandInputs", "assemble_wholehand", "solve_wholehand"]
+__all__ = [
+    "CONSISTENCY",
+    "CubeInputs",
+    "HandInputs",
+    "assemble_wholehand",
+    "assemble_wholehand_with_terms",
+    "solve_wholehand",
+    "solve_wholehand_with_terms",
+]
 
 CONSISTENCY = 1e-8
 """The equalities hold when their residual is at most this times 1 + max |x0|."""
@@ -119,6 +135,37 @@ def _finite(a: np.ndarray) -> bool:
 
 
 @kernel
+def _terms_finite(terms) -> bool:
+    """Whether the terms' objective, rows and slack weights are finite (their bounds may
+    be infinite, not NaN)."""
+    return (
+        _finite(terms.H)
+        and _finite(terms.c)
+        and _finite(terms.G)
+        and _finite(terms.h)
+        and _finite(terms.slack_weights)
+        and not np.any(np.isnan(terms.lb))
+        and not np.any(np.isnan(terms.ub))
+    )
+
+
+@kernel
+def _no_terms() -> QPTerms:
+    """Empty terms (never read: the built-in QP alone)."""
+    empty = np.empty(0)
+    return QPTerms(
+        H=np.empty((0, 0)),
+        c=empty,
+        G=np.empty((0, 0)),
+        h=empty,
+        slack_index=np.empty(0, dtype=np.int64),
+        slack_weights=empty,
+        lb=empty,
+        ub=empty,
+    )
+
+
+@kernel
 def assemble_wholehand(settings, offsets, hand, cube):
     """The whole-hand QP of the module: (status, P, q, G, h, lb, ub, A, b).
 
@@ -132,10 +179,30 @@ def assemble_wholehand(settings, offsets, hand, cube):
 
     Returns:
         a :class:`~handqp.solvers.status.SolveStatus` (OK, NOT_FINITE_INPUT or
-        NOT_POSITIVE_DEFINITE) and the arrays.
+        NOT_POSITIVE_DEFINITE) and the arrays: P (n, n), q (n,), G (r, n), h (r,), lb,
+        ub (n,), A (6 + 3 m, n), b; n = ``offsets[SIZE]``, r = m (n_faces + 2) + 4 nv.
     """
-    hand = HandInputs(*hand)
-    cube = CubeInputs(*cube)
+    return _assemble(settings, offsets, HandInputs(*hand), CubeInputs(*cube), _no_terms(), False)
+
+
+@kernel
+def assemble_wholehand_with_terms(settings, offsets, hand, cube, terms):
+    """:func:`assemble_wholehand` with a user's tasks and constraints added by
+    :func:`~handqp.solvers.qp_step.add_terms`.
+
+    ``terms``: a :class:`~handqp.solvers.qp_step.QPTerms` on x (its H (n, n), c (n,), G
+    (r_t, n), lb and ub (n,) over the n = ``offsets[SIZE]`` entries of x), or its fields
+    as a plain tuple. Its rows follow the built-in ones; its s slack variables follow x
+    (the QP has n + s variables, A zero on them). Terms that are not finite (bounds: not
+    NaN) give NOT_FINITE_INPUT.
+    """
+    return _assemble(settings, offsets, HandInputs(*hand), CubeInputs(*cube), QPTerms(*terms), True)
+
+
+@kernel
+def _assemble(settings, offsets, hand, cube, terms, with_terms):
+    """:func:`assemble_wholehand_with_terms`, or :func:`assemble_wholehand` when
+    ``with_terms`` is False (``terms`` is then not read)."""
     M, bias, J, q, dq = hand.M, hand.bias, hand.jacobian, hand.q, hand.dq
     tips, tip_bias = hand.tip_positions, hand.tip_bias
     center, rotation, normals = cube.position, cube.rotation, cube.contact_normals
@@ -145,9 +212,13 @@ def assemble_wholehand(settings, offsets, hand, cube):
     targets = cube.tip_targets
     nv = q.shape[0]
     m = tips.shape[0]
-    n = offsets[SIZE]
+    n0 = offsets[SIZE]
     n_faces = settings.face_cos.shape[0]
-    r = m * (n_faces + 2) + 4 * nv
+    r0 = m * (n_faces + 2) + 4 * nv
+    n, r = n0, r0
+    if with_terms:  # the terms' slack variables after x, their rows after the built-in
+        n += terms.slack_weights.shape[0]
+        r += terms.h.shape[0]
     P, qv = np.zeros((n, n)), np.zeros(n)
     G, h = np.zeros((r, n)), np.zeros(r)
     lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
@@ -170,6 +241,8 @@ def assemble_wholehand(settings, offsets, hand, cube):
         and _finite(angular_acceleration_ref)
         and _finite(targets)
     )
+    if with_terms:
+        finite = finite and _terms_finite(terms)
     status = SolveStatus.OK.value if finite else SolveStatus.NOT_FINITE_INPUT.value
     unit = np.empty((m, 3))
     points = np.empty((m, 3))
@@ -264,7 +337,54 @@ def assemble_wholehand(settings, offsets, hand, cube):
         holding,
     )
     contact_kinematics_rows(A, b, 6, offsets, J, tips, center, omega, tip_bias, holding)
+    if with_terms:
+        add_terms(terms, n0, n0, r0, P, qv, G, h, lb, ub)
     return SolveStatus.OK.value, P, qv, G, h, lb, ub, A, b
+
+
+@kernel
+def _solve(settings, offsets, hand, cube, terms, with_terms, x, tau):
+    """:func:`solve_wholehand_with_terms`, or :func:`solve_wholehand` when ``with_terms``
+    is False (``terms`` is then not read)."""
+    status, P, qv, G, h, lb, ub, A, b = _assemble(settings, offsets, hand, cube, terms, with_terms)
+    M, bias, J = hand.M, hand.bias, hand.jacobian
+    tau_max = settings.tau_max
+    if status != SolveStatus.OK:
+        return status, 0, 0.0, 0.0, 0.0, 0.0, 0.0
+    P_y, q_y, G_y, h_y, lb_y, ub_y, x0, Z, residual, rank = eliminate(P, qv, G, h, lb, ub, A, b)
+    if residual > CONSISTENCY * (1.0 + np.max(np.abs(x0))):
+        return SolveStatus.INCONSISTENT.value, 0, residual, 0.0, 0.0, 0.0, 0.0
+    k, rows = q_y.shape[0], h_y.shape[0]
+    floats, ints = workspace_size(k, rows)
+    work = np.empty(floats)
+    iwork = np.empty(ints, dtype=np.int64)
+    y = np.empty(k)
+    solver, iterations, objective = solve_dense(
+        P_y, q_y, G_y, h_y, lb_y, ub_y, y, work, iwork, settings.tol, settings.max_iter
+    )
+    if solver != SolveStatus.OK:
+        return SolveStatus.SOLVER_FAILED.value, solver, residual, 0.0, 0.0, 0.0, 0.0
+    plan = x0 + Z @ y
+    nv = hand.q.shape[0]
+    raw = np.empty(nv)
+    write_joint_torque(M, bias, J, plan, offsets[FORCES], raw)
+    if not (_finite(plan) and _finite(raw)):
+        return SolveStatus.NOT_FINITE_PLAN.value, solver, residual, 0.0, 0.0, 0.0, 0.0
+    x[:] = plan
+    clipping = 0.0
+    for a in range(nv):
+        tau[a] = min(max(raw[a], -tau_max[a]), tau_max[a])
+        clipping = max(clipping, abs(tau[a] - raw[a]))
+    contact_slack = 0.0
+    for a in range(offsets[CONTACT_SLACK], offsets[JOINT_SLACK]):
+        contact_slack = max(contact_slack, plan[a])
+    joint_slack = 0.0
+    for a in range(offsets[JOINT_SLACK], offsets[SIZE]):
+        joint_slack = max(joint_slack, plan[a])
+    terms_slack = 0.0
+    for a in range(offsets[SIZE], plan.shape[0]):
+        terms_slack = max(terms_slack, plan[a])
+    return SolveStatus.OK.value, solver, residual, clipping, contact_slack, joint_slack, terms_slack
 
 
 @kernel
@@ -281,46 +401,25 @@ def solve_wholehand(settings, offsets, hand, cube, x, tau):
 
     Returns:
         (status, solver status, equality residual, clipping, contact slack, joint
-        slack): status a :class:`~handqp.solvers.status.SolveStatus`, OK,
+        slack, terms' slack): status a :class:`~handqp.solvers.status.SolveStatus`, OK,
         NOT_FINITE_INPUT, NOT_POSITIVE_DEFINITE, INCONSISTENT, SOLVER_FAILED (then the
         solver's status says why) or NOT_FINITE_PLAN; x and tau are written only with
         OK; clipping: the largest |clipped - unclipped| torque [N m]; the slacks: the
-        largest s_c [N] and s_q [N m].
+        largest s_c [N] and s_q [N m], and the largest slack of
+        :func:`solve_wholehand_with_terms`' terms (0 here).
     """
-    status, P, qv, G, h, lb, ub, A, b = assemble_wholehand(settings, offsets, hand, cube)
-    hand = HandInputs(*hand)
-    M, bias, J = hand.M, hand.bias, hand.jacobian
-    tau_max = settings.tau_max
-    if status != SolveStatus.OK:
-        return status, 0, 0.0, 0.0, 0.0, 0.0
-    P_y, q_y, G_y, h_y, lb_y, ub_y, x0, Z, residual, rank = eliminate(P, qv, G, h, lb, ub, A, b)
-    if residual > CONSISTENCY * (1.0 + np.max(np.abs(x0))):
-        return SolveStatus.INCONSISTENT.value, 0, residual, 0.0, 0.0, 0.0
-    k, rows = q_y.shape[0], h_y.shape[0]
-    floats, ints = workspace_size(k, rows)
-    work = np.empty(floats)
-    iwork = np.empty(ints, dtype=np.int64)
-    y = np.empty(k)
-    solver, iterations, objective = solve_dense(
-        P_y, q_y, G_y, h_y, lb_y, ub_y, y, work, iwork, settings.tol, settings.max_iter
+    return _solve(
+        settings, offsets, HandInputs(*hand), CubeInputs(*cube), _no_terms(), False, x, tau
     )
-    if solver != SolveStatus.OK:
-        return SolveStatus.SOLVER_FAILED.value, solver, residual, 0.0, 0.0, 0.0
-    plan = x0 + Z @ y
-    nv = hand.q.shape[0]
-    raw = np.empty(nv)
-    write_joint_torque(M, bias, J, plan, offsets[FORCES], raw)
-    if not (_finite(plan) and _finite(raw)):
-        return SolveStatus.NOT_FINITE_PLAN.value, solver, residual, 0.0, 0.0, 0.0
-    x[:] = plan
-    clipping = 0.0
-    for a in range(nv):
-        tau[a] = min(max(raw[a], -tau_max[a]), tau_max[a])
-        clipping = max(clipping, abs(tau[a] - raw[a]))
-    contact_slack = 0.0
-    for a in range(offsets[CONTACT_SLACK], offsets[JOINT_SLACK]):
-        contact_slack = max(contact_slack, plan[a])
-    joint_slack = 0.0
-    for a in range(offsets[JOINT_SLACK], offsets[SIZE]):
-        joint_slack = max(joint_slack, plan[a])
-    return SolveStatus.OK.value, solver, residual, clipping, contact_slack, joint_slack
+
+
+@kernel
+def solve_wholehand_with_terms(settings, offsets, hand, cube, terms, x, tau):
+    """:func:`solve_wholehand` of :func:`assemble_wholehand_with_terms`: a user's tasks
+    and constraints (``terms``, a :class:`~handqp.solvers.qp_step.QPTerms` on x, as a
+    plain tuple) composed with the built-in ones in one compiled call. ``x`` has n + s
+    entries (s: the terms' slack variables, after x's n); returns as
+    :func:`solve_wholehand`, the terms' slack [row units] last."""
+    return _solve(
+        settings, offsets, HandInputs(*hand), CubeInputs(*cube), QPTerms(*terms), True, x, tau
+    )
