@@ -253,6 +253,7 @@ class WholeHandInnerMap:
                     f"constraints: {constraint!r} is not a handqp.constraints.Constraint"
                 )
         self.extra_tasks: tuple[Task, ...] = tuple(tasks)
+        self._constants: dict[tuple, np.ndarray] = {}
         """The user's tasks, added to the built-in ones."""
         self.extra_constraints: tuple[Constraint, ...] = tuple(constraints)
         """The user's constraints, added to the built-in ones."""
@@ -482,7 +483,7 @@ class WholeHandInnerMap:
                 slack outside its ``n_slack``.
         """
         n = step.variables.n
-        H, c = np.zeros((n, n)), np.zeros(n)
+        H = c = None
         for task in self.extra_tasks:
             if not task.is_active(step):
                 continue
@@ -492,13 +493,16 @@ class WholeHandInnerMap:
                     f"{task!r}: objective of shapes {objective.H.shape} and "
                     f"{objective.c.shape}, expected ({n}, {n}) and ({n},) (x of the step)"
                 )
-            H += objective.H
-            c += objective.c
+            if H is None:
+                H, c = objective.H, objective.c
+            else:
+                H, c = H + objective.H, c + objective.c
+        G = h = slack_index = None
         rows_G: list[np.ndarray] = []
         rows_h: list[np.ndarray] = []
         rows_slack: list[np.ndarray] = []
         weights: list[float] = []
-        lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
+        lb = ub = None
         for constraint in self.extra_constraints:
             if not constraint.is_active(step):
                 continue
@@ -512,7 +516,7 @@ class WholeHandInnerMap:
             rows_G.append(lin.G)
             rows_h.append(lin.h)
             if lin.slack_index is None:
-                rows_slack.append(np.full(r, -1, dtype=np.int64))
+                rows_slack.append(self._constant("hard rows", r))
             else:
                 index = np.asarray(lin.slack_index, dtype=np.int64)
                 if index.shape != (r,) or (r and (index.min() < 0 or index.max() >= lin.n_slack)):
@@ -520,24 +524,45 @@ class WholeHandInnerMap:
                         f"{constraint!r}: slack_index must give each of the {r} rows a "
                         f"slack in [0, {lin.n_slack})"
                     )
-                rows_slack.append(len(weights) + index)
+                rows_slack.append(len(weights) + index if weights else index)
                 weights.extend([constraint.slack_weight] * lin.n_slack)
-            for bound, name, out in ((lin.lb, "lb", lb), (lin.ub, "ub", ub)):
-                if bound is None:
-                    continue
-                if np.shape(bound) != (n,):
-                    raise InvalidInput(f"{constraint!r}: {name} must have shape ({n},)")
-                (np.maximum if name == "lb" else np.minimum)(out, bound, out=out)
+            if lin.lb is not None:
+                if np.shape(lin.lb) != (n,):
+                    raise InvalidInput(f"{constraint!r}: lb must have shape ({n},)")
+                lb = np.array(lin.lb, dtype=float) if lb is None else np.maximum(lb, lin.lb)
+            if lin.ub is not None:
+                if np.shape(lin.ub) != (n,):
+                    raise InvalidInput(f"{constraint!r}: ub must have shape ({n},)")
+                ub = np.array(lin.ub, dtype=float) if ub is None else np.minimum(ub, lin.ub)
+        if len(rows_G) == 1:
+            G, h, slack_index = rows_G[0], rows_h[0], rows_slack[0]
+        elif rows_G:
+            G, h = np.vstack(rows_G), np.concatenate(rows_h)
+            slack_index = np.concatenate(rows_slack)
         return QPTerms(
-            H=H,
-            c=c,
-            G=np.ascontiguousarray(np.vstack(rows_G), dtype=float) if rows_G else np.zeros((0, n)),
-            h=np.ascontiguousarray(np.concatenate(rows_h), dtype=float) if rows_h else np.zeros(0),
-            slack_index=np.concatenate(rows_slack) if rows_slack else np.zeros(0, dtype=np.int64),
-            slack_weights=np.array(weights, dtype=float),
-            lb=lb,
-            ub=ub,
+            H=self._constant("zeros", n, n) if H is None else np.ascontiguousarray(H, dtype=float),
+            c=self._constant("zeros", n) if c is None else np.ascontiguousarray(c, dtype=float),
+            G=self._constant("zeros", 0, n) if G is None else np.ascontiguousarray(G, dtype=float),
+            h=self._constant("zeros", 0) if h is None else np.ascontiguousarray(h, dtype=float),
+            slack_index=self._constant("hard rows", 0) if slack_index is None else slack_index,
+            slack_weights=np.array(weights, dtype=float) if weights else self._constant("zeros", 0),
+            lb=self._constant("-inf", n) if lb is None else lb,
+            ub=self._constant("inf", n) if ub is None else ub,
         )
+
+    def _constant(self, kind: str, *shape: int) -> np.ndarray:
+        """An array of ``shape`` filled by ``kind``: "zeros", "-inf", "inf" (float64) or
+        "hard rows" (-1, int64), made once per kind and shape and only ever read (not
+        flagged read-only: numba would compile the step again for that type)."""
+        key = (kind, *shape)
+        array = self._constants.get(key)
+        if array is None:
+            if kind == "hard rows":
+                array = np.full(shape, -1, dtype=np.int64)
+            else:
+                array = np.full(shape, {"zeros": 0.0, "-inf": -np.inf, "inf": np.inf}[kind])
+            self._constants[key] = array
+        return array
 
     def plan(self, state: HandState, step: WholeHandStep) -> tuple[np.ndarray | None, str]:
         """Solve the step's QP with the backend: (x, "") or (None, what went wrong)."""

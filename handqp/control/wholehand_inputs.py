@@ -158,10 +158,19 @@ def held_step(
 
 
 @kernel
-def contact_geometry(tips: np.ndarray, normals: np.ndarray, radius: float, center: np.ndarray):
+def step_geometry(
+    tips: np.ndarray,
+    normals: np.ndarray,
+    radius: float,
+    center: np.ndarray,
+    rotation: np.ndarray,
+    body_inertia: np.ndarray,
+) -> tuple:
     """(unit normals (m, 3), contact points tip + radius * unit (m, 3) [m], grasp matrix
-    (6, 3 m) about ``center``) of the tip centres ``tips`` (m, 3) and the face normals
-    ``normals`` (m, 3, any non-zero length; a zero row gives a non-finite unit normal)."""
+    (6, 3 m) about ``center``, the inertia R I_body R^T in the world (3, 3) [kg m^2])
+    of the tip centres ``tips`` (m, 3), the face normals ``normals`` (m, 3, any non-zero
+    length; a zero row gives a non-finite unit normal), the cube's ``rotation`` (cube
+    frame to world) and its cube-frame ``body_inertia``."""
     m = tips.shape[0]
     unit = np.empty((m, 3))
     points = np.empty((m, 3))
@@ -172,7 +181,7 @@ def contact_geometry(tips: np.ndarray, normals: np.ndarray, radius: float, cente
             points[i, k] = tips[i, k] + radius * unit[i, k]
     grasp = np.empty((6, 3 * m))
     write_grasp_matrix(points, center, grasp)
-    return unit, points, grasp
+    return unit, points, grasp, rotation @ body_inertia @ rotation.T
 
 
 def step_of_inputs(
@@ -192,17 +201,21 @@ def step_of_inputs(
     ``tip_bias`` (m, 3) [m/s^2]: what a user's task or constraint reads beside the
     compiled step. Not checked (the compiled step checks the same inputs): a non-finite
     input gives a step with non-finite entries, not an error."""
-    unit, points, grasp = contact_geometry(
-        tip_positions, cube.contact_normals, tip_radius, cube.position
+    unit, points, grasp, inertia = step_geometry(
+        tip_positions,
+        cube.contact_normals,
+        tip_radius,
+        cube.position,
+        cube.rotation,
+        cube.body_inertia,
     )
-    rotation = cube.rotation
     return WholeHandStep(
         variables=variables,
         cube_position=cube.position,
         cube_velocity=cube.velocity,
         cube_angular_velocity=cube.angular_velocity,
         cube_mass=cube.mass,
-        cube_inertia=rotation @ cube.body_inertia @ rotation.T,
+        cube_inertia=inertia,
         tip_bias=tip_bias,
         contact_points=points,
         contact_normals=unit,
