@@ -15,13 +15,17 @@ the clock), which set a floor under any p99 of a step this short.
 ``wholehand-triangle`` configuration's inner map): on the held steps it gets an
 :class:`ObjectCommand` (the cube centred among the tips, at rest, asked for a small
 acceleration and the default 1 N squeeze), elsewhere the fingertip command. It is left
-out with ``--pair``.
+out with ``--pair``. ``wholehand:user-terms`` is the same map with one task and one
+constraint added through the public API, written in plain numpy as a user would
+(:class:`LevelCubeTask`, w ||alpha||^2, and :class:`NormalForceLimit`, finger 0's normal
+force at most 2 N): its cost against ``wholehand`` on the held steps is what a user's
+terms cost the whole-hand step.
 
 ``qp:user-task`` is the default QP with one task added through the public API (a
 ``Task`` subclass in plain numpy, :class:`JointEffortTask`): its cost against the
 default QP step is what a user's task costs. ``--json PATH`` writes every step's median
 and p99 [us] and their ratios to the pseudo-inverse step (and, for ``qp:user-task``, to
-the default QP step), per grasp state.
+the default QP step; for ``wholehand:user-terms``, to ``wholehand``), per grasp state.
 
 Usage::
 
@@ -40,6 +44,7 @@ import time
 import numpy as np
 
 import handqp
+from handqp.constraints import Constraint, LinearConstraint
 from handqp.control.command import CartesianCommand
 from handqp.control.object_command import ObjectCommand
 from handqp.control.pseudo_inverse import PseudoInverseInnerMap
@@ -65,6 +70,35 @@ class JointEffortTask(Task):
 
     def compute_jacobian(self, state, command, contacts=None) -> np.ndarray:
         return np.eye(state.q.shape[0])[self.joints]
+
+
+class LevelCubeTask(Task):
+    """w ||alpha||^2 on the whole-hand QP's cube angular acceleration, written as a user
+    would: numpy error and Jacobian over x."""
+
+    def n_variables(self, state, step) -> int:
+        return step.variables.n
+
+    def compute_error(self, state, step, contacts=None) -> np.ndarray:
+        return np.zeros(3)
+
+    def compute_jacobian(self, state, step, contacts=None) -> np.ndarray:
+        A = np.zeros((3, step.variables.n))
+        A[:, step.variables.angular_acceleration] = np.eye(3)
+        return A
+
+
+class NormalForceLimit(Constraint):
+    """n_i . f_i <= f_max [N] on one finger's planned normal force, in numpy."""
+
+    def __init__(self, finger: int, f_max: float) -> None:
+        super().__init__()
+        self.finger, self.f_max = finger, f_max
+
+    def compute(self, state, step, contacts=None) -> LinearConstraint:
+        G = np.zeros((1, step.variables.n))
+        G[0, step.variables.force(self.finger)] = step.contact_normals[self.finger]
+        return LinearConstraint(G, np.array([self.f_max]))
 
 
 def trajectory(
@@ -177,6 +211,13 @@ def main() -> None:
     if not args.pair:
         maps["wholehand"] = WholeHandInnerMap(hand, joint_damping=JOINT_DAMPING)
         commands["wholehand"] = [object_command(c, rng) if c.grasp_held else c for _, _, c in cases]
+        maps["wholehand:user-terms"] = WholeHandInnerMap(
+            hand,
+            joint_damping=JOINT_DAMPING,
+            tasks=[LevelCubeTask(1.0)],
+            constraints=[NormalForceLimit(0, 2.0)],
+        )
+        commands["wholehand:user-terms"] = commands["wholehand"]
         if "proxsuite" in args.solvers.split(","):
             maps["qp:proxsuite-warm"] = QPInnerMap(hand, ProxsuiteBackend(warm_start=True))
         # variants of the default QP (DEFAULT's solver)
@@ -235,6 +276,11 @@ def main() -> None:
             }
             for n in names
         }
+        if "wholehand:user-terms" in times:
+            ratio = np.median(times["wholehand:user-terms"][mask]) / np.median(
+                times["wholehand"][mask]
+            )
+            table[label]["wholehand:user-terms"]["ratio_to_wholehand"] = float(ratio)
         print(f"\n{label} ({mask.sum()} steps)")
         print(
             f"{'map':24s} {'median':>8s} {'p99':>8s} {'ratio':>6s} {'fallb':>6s} {'|tau-def|':>10s}"
@@ -246,6 +292,9 @@ def main() -> None:
                 f"{n:24s} {np.median(t):8.1f} {np.percentile(t, 99):8.1f} "
                 f"{np.median(t) / (base * 1e6):6.2f} {fallbacks[n]:6d} {diff:10.1e}"
             )
+        if "wholehand:user-terms" in times:
+            ratio = table[label]["wholehand:user-terms"]["ratio_to_wholehand"]
+            print(f"wholehand:user-terms / wholehand: {ratio:.2f}")
     print()
     for n in names:
         inner = maps[n]

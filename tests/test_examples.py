@@ -32,6 +32,7 @@ def test_every_example_is_tested():
         "custom_task",
         "custom_hand",
         "wholehand",
+        "wholehand_terms",
         "adaptive",
     }
 
@@ -67,6 +68,21 @@ def test_custom_task_scales_the_lower_joint_offsets_as_its_math_says():
     assert np.abs(u_plain[lower]).min() > 1e-4  # the task has something to scale
     np.testing.assert_allclose(u_effort[lower], u_plain[lower] / (1 + 1e-3), rtol=1e-8)
     np.testing.assert_allclose(u_effort[other], u_plain[other], rtol=1e-8, atol=1e-14)
+
+
+def test_wholehand_terms_level_the_cube_and_cap_the_normal_force():
+    """w ||alpha||^2 (w = 10) beside w_r ||alpha - alpha_ref||^2 (w_r = 0.1): alpha =
+    w_r / (w_r + w) alpha_ref; finger 0 presses with the 1.5 N cap instead of the 2 N
+    squeeze."""
+    out = load("wholehand_terms").main(steps=1)
+    alpha_ref = np.array([0.0, 0.0, 2.0])
+    np.testing.assert_allclose(out["plain"]["angular_acceleration"], alpha_ref, atol=1e-3)
+    np.testing.assert_allclose(
+        out["terms"]["angular_acceleration"], 0.1 / 10.1 * alpha_ref, atol=1e-4
+    )
+    np.testing.assert_allclose(out["plain"]["normal"], 2.0, atol=1e-3)
+    assert out["terms"]["normal"][0] == pytest.approx(1.5, abs=1e-9)
+    assert np.all(out["terms"]["normal"][1:] > 1.5)
 
 
 def test_custom_hand():

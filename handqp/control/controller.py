@@ -385,7 +385,9 @@ def make_controller(
             "align", "lower", "into"; a phase left out keeps the seed's).
         force_closure: the :class:`~handqp.control.force_closure.ForceClosure` meter
             (friction and normal-force bound it counts against; None: the default).
-        inner_options: keyword arguments of the inner map.
+        inner_options: keyword arguments of the inner map (among them ``tasks`` and
+            ``constraints``: a user's terms, on the torque offset u with ``inner="qp"``,
+            on the whole-hand variables x with ``inner="wholehand"``).
 
     The grasps are built with the hand's fingertip radius, ``hand.tip_radius``.
 
