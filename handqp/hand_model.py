@@ -135,15 +135,26 @@ class HandModel:
             self.finger_joints.append(np.array(sorted(model.idx_vs[j] for j in support), dtype=int))
         # the columns of each tip's Jacobian that its joints fill (the rest are zero)
         m = len(self.tip_frame_ids)
-        self._tip_support = np.zeros((m, nv), dtype=np.bool_)
+        self.tip_support = np.zeros((m, nv), dtype=np.bool_)
+        """Which columns of each tip's Jacobian its joints fill, (m, nv) bool (the rest
+        are zero)."""
         for i, joints in enumerate(self.finger_joints):
-            self._tip_support[i, joints] = True
+            self.tip_support[i, joints] = True
         self._pinocchio_views: tuple = (None,)
         self._views_track = False
         self._views_track = self._check_views()
         # load (or compile, the first time after installation) HandState's compiled
         # part now, not inside the first control step
         self.state(self.q_default)
+
+    def pinocchio_views(self) -> tuple:
+        """(data, nle, g, M, J, tip translations) of :attr:`data`: the arrays
+        :meth:`HandState.compute <handqp.hand_state.HandState.compute>` reads after its
+        Pinocchio pass, fetched once while they track ``data`` (see :meth:`_views_of`)."""
+        views = self._pinocchio_views
+        if views[0] is not self.data:
+            views = self._views_of(self.data)
+        return views
 
     def _views_of(self, data: pin.Data) -> tuple:
         """(data, nle, g, M, J, tip translations): the arrays HandState.compute reads.

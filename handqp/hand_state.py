@@ -112,11 +112,9 @@ class HandState:
         model, data = hand.model, hand.data
         _compute_all_terms(model, data, q, dq)
         _frame_placements(model, data)
-        views = hand._pinocchio_views
-        if views[0] is not data:
-            views = hand._views_of(data)
+        views = hand.pinocchio_views()
         nv = q.shape[0]
-        support = hand._tip_support
+        support = hand.tip_support
         m = support.shape[0]
         state = cls(
             np.empty(nv),
