@@ -348,3 +348,35 @@ def test_the_settings_are_built_once_and_again_on_a_change(pro, grasps):
     second = inner.compiled_settings()
     assert second is not first and inner.settings().squeeze_weight == 2e-3
     assert inner.compiled_settings() is second
+
+
+def test_several_constraints_stack_in_order_with_their_own_slacks(pro, grasps):
+    """Soft, hard, soft: the rows in order, the soft rows on slacks 0 and 1, each
+    finger's normal force at most its cap plus its slack, as daqp plans it."""
+    caps = (0.8, 0.9, 0.7)
+    constraints = [
+        NormalForceLimit(0, caps[0], soft=True, slack_weight=1e3),
+        NormalForceLimit(1, caps[1]),
+        NormalForceLimit(2, caps[2], soft=True, slack_weight=2e3),
+    ]
+    inner = WholeHandInnerMap(pro, joint_damping=JOINT_DAMPING, constraints=constraints)
+    daqp = WholeHandInnerMap(pro, "daqp", joint_damping=JOINT_DAMPING, constraints=constraints)
+    for state, command in grasps[:3]:
+        step = inner.step_data(state, command)
+        terms = inner.user_terms(state, step)
+        np.testing.assert_array_equal(terms.slack_index, [0, -1, 1])
+        np.testing.assert_array_equal(terms.slack_weights, [1e3, 2e3])
+        np.testing.assert_array_equal(terms.h, caps)
+        for i in range(3):
+            np.testing.assert_array_equal(
+                terms.G[i, step.variables.force(i)], step.contact_normals[i]
+            )
+        assert inner.torque(state, command).status is not Status.FALLBACK
+        daqp.torque(state, command)
+        plan = inner.last_plan
+        slack = plan["terms_slack"]
+        assert slack.shape == (2,) and np.all(slack >= -1e-12)
+        np.testing.assert_allclose(slack, daqp.last_plan["terms_slack"], atol=1e-6)
+        allowed = (caps[0] + slack[0], caps[1], caps[2] + slack[1])
+        for i in range(3):
+            assert normal_force(plan, command, i) <= allowed[i] + 1e-9

@@ -35,8 +35,15 @@ constraints' settings from one
 backend the same QP (:meth:`WholeHandInnerMap.problem`) goes to that backend. The command is
 :math:`\tau = M \ddot q + h + D \dot q + J^T f` of the solution (D: the joints' viscous
 friction, ``joint_damping``).
-Any failure (a failed solve, inconsistent equations, bad data) gives the clipped
-closed form of the step's fingertip command, ``Status.FALLBACK``.
+A user's tasks and constraints on x (``tasks``, ``constraints``: the
+:class:`~handqp.tasks.Task` and :class:`~handqp.constraints.Constraint` classes, reading
+the step's :class:`~handqp.wholehand_variables.WholeHandStep`) add their objective, rows
+and bounds to the same QP before the elimination (:meth:`WholeHandInnerMap.user_terms`;
+with the default solver in the same compiled call,
+:func:`~handqp.solvers.wholehand_step.solve_wholehand_with_terms`).
+Any failure (a failed solve, inconsistent equations, bad data, a user's term that
+raises or does not fit) gives the clipped closed form of the step's fingertip command,
+``Status.FALLBACK``.
 
 Any other command (the approach phases' :class:`~handqp.control.command.CartesianCommand`)
 goes to a :class:`~handqp.control.qp_inner_map.QPInnerMap` (the fingertip tasks); the
