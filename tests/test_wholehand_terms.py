@@ -348,6 +348,9 @@ def test_the_settings_are_built_once_and_again_on_a_change(pro, grasps):
     second = inner.compiled_settings()
     assert second is not first and inner.settings().squeeze_weight == 2e-3
     assert inner.compiled_settings() is second
+    inner.squeeze_task.weight = 1  # an int: the compiled settings hold it as a float
+    assert inner.torque(state, command).status is not Status.FALLBACK
+    assert inner.compiled_settings() is not second
 
 
 def test_several_constraints_stack_in_order_with_their_own_slacks(pro, grasps):

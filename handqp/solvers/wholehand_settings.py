@@ -79,8 +79,26 @@ class WholeHandSettings:
     max_iter: int
 
     def compiled(self) -> CompiledWholeHandSettings:
-        """These settings as the compiled step takes them."""
-        return _new_compiled_settings(*[getattr(self, f.name) for f in fields(self)])
+        """These settings as the compiled step takes them: each number as a float (an
+        int for ``max_iter``), each array C-contiguous float64 (int64 for the index
+        arrays), so that the compiled step sees one type whatever a setting was given
+        as (another type would compile it again)."""
+        values = []
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.type == "float":
+                value = float(value)
+            elif f.type == "int":
+                value = int(value)
+            else:
+                dtype = np.int64 if f.name in _INDEX_FIELDS else np.float64
+                value = np.ascontiguousarray(value, dtype=dtype)
+            values.append(value)
+        return _new_compiled_settings(*values)
+
+
+_INDEX_FIELDS = ("contact_slack_index", "joint_group", "joint_slack_index")
+"""The fields of :class:`WholeHandSettings` that hold int64 indices."""
 
 
 @structref.register
