@@ -260,10 +260,10 @@ class WholeHandInnerMap:
                     f"constraints: {constraint!r} is not a handqp.constraints.Constraint"
                 )
         self.extra_tasks: tuple[Task, ...] = tuple(tasks)
-        self._constants: dict[tuple, np.ndarray] = {}
         """The user's tasks, added to the built-in ones."""
         self.extra_constraints: tuple[Constraint, ...] = tuple(constraints)
         """The user's constraints, added to the built-in ones."""
+        self._constants: dict[tuple, np.ndarray] = {}  # _constant's arrays
 
     @property
     def tasks(self) -> list:
