@@ -14,7 +14,8 @@ from handqp.control.cube_estimator import CubeEstimator
 from handqp.control.inner_map import Status
 from handqp.control.object_command import ObjectCommand
 from handqp.control.qp_inner_map import QPInnerMap
-from handqp.control.wholehand_inner_map import WholeHandInnerMap, tip_bias_accelerations
+from handqp.control.wholehand_inner_map import WholeHandInnerMap
+from handqp.control.wholehand_inputs import tip_bias_accelerations
 from handqp.hands import trifingerpro
 from handqp.rotations import rotation_vector
 from handqp.rrc.trajectory import Trajectory
