@@ -225,7 +225,7 @@ def test_step_inputs_are_read_by_name(pro):
 
     def tau_of(step_inputs):
         x, tau = np.empty(pro.nv + 2 * pro.n_fingers), np.empty(pro.nv)
-        return solve_step(settings, *step_inputs, x, tau)[0], tau
+        return solve_step(settings, tuple(step_inputs), x, tau)[0], tau
 
     status, base = tau_of(inputs)
     assert status == SolveStatus.OK

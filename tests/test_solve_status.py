@@ -72,15 +72,8 @@ def test_every_kernel_reports_the_same_code_for_the_same_failure(pro):
     settings = QPInnerMap(pro).default.compiled()
     answer = solve_step(
         settings,
-        state.jacobian,
-        state.M,
-        state.h,
-        state.q,
-        state.dq,
-        forces,
-        np.zeros((0, 3)),
-        np.zeros(nv),
-        np.zeros(nv),
+        (state.jacobian, state.M, state.h, state.q, state.dq, forces)
+        + (np.zeros((0, 3)), np.zeros(nv), np.zeros(nv)),
         np.empty(nv + 6),
         np.empty(nv),
     )

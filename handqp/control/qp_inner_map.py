@@ -346,40 +346,23 @@ class QPInnerMap:
             nv = state.q.shape[0]
             x, tau = np.empty(nv + 2 * forces.shape[0] + terms.n_slack), np.empty(nv)
             start = perf_counter()
-            # the arrays in the order of qp_step.StepInputs' fields
+            # qp_step.StepInputs' fields, as a plain tuple
+            inputs = (
+                state.jacobian,
+                state.M,
+                state.h,
+                state.q,
+                state.dq,
+                forces,
+                terms.normals,
+                terms.external_torque,
+                terms.posture_error,
+            )
             if terms.extra is None:
-                status, k, code, iterations, objective, slack, joint_slack, excess = solve_step(
-                    settings,
-                    state.jacobian,
-                    state.M,
-                    state.h,
-                    state.q,
-                    state.dq,
-                    forces,
-                    terms.normals,
-                    terms.external_torque,
-                    terms.posture_error,
-                    x,
-                    tau,
-                )
+                answer = solve_step(settings, inputs, x, tau)
             else:
-                status, k, code, iterations, objective, slack, joint_slack, excess = (
-                    solve_step_with_terms(
-                        settings,
-                        tuple(terms.extra),
-                        state.jacobian,
-                        state.M,
-                        state.h,
-                        state.q,
-                        state.dq,
-                        forces,
-                        terms.normals,
-                        terms.external_torque,
-                        terms.posture_error,
-                        x,
-                        tau,
-                    )
-                )
+                answer = solve_step_with_terms(settings, inputs, tuple(terms.extra), x, tau)
+            status, k, code, iterations, objective, slack, joint_slack, excess = answer
             solve_time = perf_counter() - start
             if status != _OK:
                 if status == SolveStatus.NOT_POSITIVE_DEFINITE:

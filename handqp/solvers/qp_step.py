@@ -361,23 +361,22 @@ def _step(settings, inputs, terms, with_terms, x, tau) -> tuple:
 
 
 @kernel
-def solve_step(
-    settings, jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error, x, tau
-) -> tuple:
+def solve_step(settings, inputs, x, tau) -> tuple:
     """One QP step: :func:`assemble` (with the fingers in contact found from
     ``normals``), the solve and the clipped command, in one call.
 
     Args:
         settings: the :class:`~handqp.solvers.default_qp.CompiledSettings` (the tasks'
             and constraints' settings, the solver's ``tol`` and ``max_iter``).
-        jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error: the
-            step's arrays, the fields of :class:`StepInputs`.
+        inputs: the step's arrays, a :class:`StepInputs` or its fields as a plain
+            tuple, ``tuple(inputs)``.
         x: (nv + 2 m,), the solution is written into its first n entries.
         tau: (nv,), the torque clip(h + u) [N m] is written into it.
 
-    The arrays cross from Python one by one and the outputs are passed in: numba types a
-    named tuple argument in Python (1 to 3 us a call) where it types arrays in C, and
-    returning two arrays costs about 0.5 us more than filling them.
+    From Python the inputs cross best as a plain tuple and the outputs are passed in:
+    numba types a named tuple argument in Python (1 to 3 us a call) where it types a
+    plain tuple of arrays in C, and returning two arrays costs about 0.5 us more than
+    filling them.
 
     Returns:
         (status, k, solver status, iterations, objective, largest slack, largest
@@ -386,8 +385,8 @@ def solve_step(
         then as :func:`~handqp.solvers.goldfarb_idnani.solve_dense`; the slacks; the
         excess max(|h + u| - tau_max) [N m] (the figures after k are 0 and NaN unless OK).
     """
-    inputs = StepInputs(jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error)
-    nv = q.shape[0]
+    inputs = StepInputs(*inputs)
+    nv = inputs.q.shape[0]
     no_rows, no_vector = np.empty((0, nv)), np.empty(0)
     none = QPTerms(
         H=np.empty((0, 0)),
@@ -403,26 +402,11 @@ def solve_step(
 
 
 @kernel
-def solve_step_with_terms(
-    settings,
-    terms,
-    jacobian,
-    M,
-    bias,
-    q,
-    dq,
-    forces,
-    normals,
-    external_torque,
-    posture_error,
-    x,
-    tau,
-) -> tuple:
+def solve_step_with_terms(settings, inputs, terms, x, tau) -> tuple:
     """:func:`solve_step` with :class:`QPTerms` added by :func:`add_terms`: ``terms`` is
     a :class:`QPTerms` as a plain tuple, ``tuple(terms)`` (numba types a named tuple
     argument in Python, 2 to 3 us a call, a plain one in C). ``x`` has nv + 2 m + s
     entries (s: the terms' slack variables, after the default QP's); returns as
     :func:`solve_step`. Solved finger by finger when the terms add no row and H is block
     diagonal by finger, else whole."""
-    inputs = StepInputs(jacobian, M, bias, q, dq, forces, normals, external_torque, posture_error)
-    return _step(settings, inputs, QPTerms(*terms), True, x, tau)
+    return _step(settings, StepInputs(*inputs), QPTerms(*terms), True, x, tau)
