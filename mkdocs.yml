@@ -25,6 +25,7 @@ nav:
       - Tune the gains: guides/tuning.md
       - Render, view and plot: guides/render.md
       - Run a 1 000-seed sweep on Ray: guides/ray_sweep.md
+      - The task as a Gymnasium environment: guides/gym.md
   - The official world: official_world.md
   - Robustness: robustness.md
   - Benchmark results: benchmarks.md
@@ -35,6 +36,7 @@ nav:
       - handqp.constraints: reference/constraints.md
       - handqp.solvers: reference/solvers.md
       - handqp.sim: reference/sim.md
+      - handqp.envs: reference/envs.md
       - handqp.rrc: reference/rrc.md
       - handqp.bench and handqp.plots: reference/bench.md
   - Changelog: changelog.md

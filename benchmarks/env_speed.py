@@ -1,6 +1,6 @@
 """Steps per second of handqp's Gymnasium environment and of the official one.
 
-Usage: python benchmarks/env_speed.py [--control-steps N] [--step-sizes 1 10]
+Usage: python benchmarks/env_speed.py [--control-steps N] [--step-sizes 1 10] [--json PATH]
 
 Both environments get the same random torque actions (uniform in +-0.396 N m, one
 seeded stream per worker), with the same ``step_size``, in one run of this script:
@@ -15,17 +15,24 @@ seeded stream per worker), with the same ``step_size``, in one run of this scrip
 stepping its own, started together (the rate is the sum of theirs). A row
 ``handqp AsyncVectorEnv`` steps two handqp environments through
 ``gymnasium.vector.AsyncVectorEnv``. Each worker first resets and runs a few actions
-(not timed), then times ``N / step_size`` actions. The table is printed in Markdown.
+(not timed), then times ``N / step_size`` actions. The table is printed in Markdown;
+``--json PATH`` also writes the rows, the command, the date, the machine and the
+package versions, which ``python benchmarks/publish.py render`` turns into the table of
+docs/guides/gym.md (the published run is docs/results/env_speed.json).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import multiprocessing as mp
+import os
 import platform
 import time
 import warnings
+from datetime import datetime, timezone
 from importlib import metadata
+from pathlib import Path
 
 import numpy as np
 
@@ -115,8 +122,10 @@ def _version(name: str) -> str:
         return "not installed"
 
 
-def main(control_steps: int = 5000, step_sizes: tuple[int, ...] = (1, 10)) -> list[dict]:
+def main(control_steps: int = 5000, step_sizes: tuple[int, ...] = (1, 10)) -> dict:
+    """Measure every row (see the module); the results, as ``--json`` writes them."""
     rows: list[dict] = []
+    load = os.getloadavg()[0]
     for step_size in step_sizes:
         actions = max(1, control_steps // step_size)
         rates: dict[tuple[str, int], float] = {}
@@ -147,19 +156,40 @@ def main(control_steps: int = 5000, step_sizes: tuple[int, ...] = (1, 10)) -> li
                 "vs_official": rate / rates["official", 2],
             }
         )
-    print("| environment | envs | step_size | actions/s | control steps/s | x official |")
-    print("|---|---|---|---|---|---|")
-    for r in rows:
-        print(
-            f"| {r['env']} | {r['envs']} | {r['step_size']} | {r['actions_per_s']:.0f} | "
-            f"{r['control_steps_per_s']:.0f} | {r['vs_official']:.2f} |"
-        )
     packages = ("handqp", "gymnasium", "mujoco", "trifinger-simulation", "pybullet", "gym")
-    print(
-        f"\nPython {platform.python_version()}, {mp.cpu_count()} cores; "
-        + ", ".join(f"{p} {_version(p)}" for p in packages)
-    )
-    return rows
+    results = {
+        "command": " ".join(
+            ["python benchmarks/env_speed.py", f"--control-steps {control_steps}"]
+            + ["--step-sizes", *map(str, step_sizes)]
+        ),
+        "control_steps": control_steps,
+        "rows": rows,
+        "environment": {
+            "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "python": platform.python_version(),
+            "cores": os.cpu_count(),
+            "cpu": _cpu_model(),
+            # other processes' load when the run started (the machine may be shared)
+            "load_average_1min": load,
+            "packages": {p: _version(p) for p in packages},
+        },
+    }
+    # the table as the docs show it (run as a script, this folder is on the path)
+    from publish import env_speed_table
+
+    print(env_speed_table(results))
+    return results
+
+
+def _cpu_model() -> str:
+    """The processor's model name (Linux), else the platform's word for it."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 if __name__ == "__main__":
@@ -168,5 +198,8 @@ if __name__ == "__main__":
         "--control-steps", type=int, default=5000, help="control steps timed per worker"
     )
     parser.add_argument("--step-sizes", type=int, nargs="+", default=[1, 10])
+    parser.add_argument("--json", help="also write the results to this file")
     args = parser.parse_args()
-    main(args.control_steps, tuple(args.step_sizes))
+    results = main(args.control_steps, tuple(args.step_sizes))
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1) + "\n")

@@ -6,6 +6,7 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples"
 
@@ -19,7 +20,15 @@ def load(name: str):
 
 def test_every_example_is_tested():
     names = {p.stem for p in EXAMPLES.glob("*.py")}
-    assert names == {"qp_step", "pinv_vs_qp", "episode", "custom_task", "custom_hand"}
+    assert names == {
+        "qp_step",
+        "pinv_vs_qp",
+        "episode",
+        "custom_task",
+        "custom_hand",
+        "gym_env",
+        "train_residual",
+    }
 
 
 def test_qp_step():
@@ -50,3 +59,43 @@ def test_custom_task_scales_the_lower_joint_offsets_as_its_math_says():
 def test_custom_hand():
     tau = load("custom_hand").main(steps=5)
     assert tau.shape == (12,) and np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= 0.5)
+
+
+def test_gym_env_zero_residual_is_the_benchmark_episode():
+    """The page's example: the zero residual over 30 actions of 100 steps is the
+    ``wholehand-triangle`` benchmark episode of seed 0."""
+    pytest.importorskip("gymnasium")
+    from handqp.bench.episode_job import EpisodeJob, run_job
+
+    total = load("gym_env").main(max_steps=3000)
+    expected = run_job(EpisodeJob("wholehand-triangle", "nominal", seed=0, steps=3000))
+    assert total == pytest.approx(expected["cumulative_reward"], rel=1e-9)
+
+
+def test_train_residual_short(tmp_path):
+    """The training example, shortened: 16 actions of 250 steps (2 episodes of 2 000
+    steps: the residual acts from the grasp at about step 1 500 on), its plot and its
+    record. Needs the extra ``train``; CI installs it after the test command and runs
+    this test again (.ci/run)."""
+    pytest.importorskip("stable_baselines3")
+    import json
+
+    plot, record = tmp_path / "curve.png", tmp_path / "train.json"
+    result = load("train_residual").main(
+        timesteps=16,
+        step_size=250,
+        max_steps=2000,
+        envs=1,
+        eval_seeds=(1000,),
+        plot=str(plot),
+        json_path=str(record),
+    )
+    assert result["control_steps"] == 16 * 250
+    assert len(result["curve"]) == 2  # two finished training episodes
+    assert all(-2000 / 2 < r < 0 for r in result["curve"])  # a step's cost is below 1/2
+    trained, zero = result["trained_returns"][0], result["zero_action_returns"][0]
+    assert np.isfinite(trained) and np.isfinite(zero)
+    # the policy's nonzero offsets reached the controller: another episode than zero's
+    assert trained != zero
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert json.loads(record.read_text())["curve"] == result["curve"]

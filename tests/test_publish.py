@@ -1,7 +1,9 @@
-"""The published pages are generated: docs/benchmarks.md and the README's headline
-table equal what benchmarks/publish.py renders from docs/results/."""
+"""The published pages are generated: docs/benchmarks.md, the README's headline
+table and the generated blocks of docs/guides/gym.md equal what benchmarks/publish.py
+renders from docs/results/."""
 
 import importlib.util
+import json
 from pathlib import Path
 
 SCRIPT = Path(__file__).resolve().parent.parent / "benchmarks" / "publish.py"
@@ -28,3 +30,29 @@ def test_every_published_table_names_its_environment():
         line = publish.provenance(publish._results(entry))
         assert "not recorded" not in line, line
         assert "mujoco" in line or "pybullet" in line, line
+
+
+def test_the_gym_page_is_up_to_date():
+    publish = _publish()
+    page = publish.GYM_PAGE.read_text()
+    assert page == publish.render_gym_page(page)
+    for name in ("env speed table", "training summary"):
+        start, end = publish._block(name)
+        body = page.split(start, 1)[1].split(end, 1)[0]
+        assert "Command: `python " in body and "packages:" in body, name
+
+
+def test_the_published_env_speed_run_shows_handqp_4x_the_official_environment():
+    """The issue's bar: at every step size, 1 and 2 environments, handqp's environment
+    steps at least 4 times as fast as the official one, in the run the docs show."""
+    publish = _publish()
+    results = json.loads(publish.ENV_SPEED.read_text())
+    rows = {(r["env"], r["envs"], r["step_size"]): r for r in results["rows"]}
+    step_sizes = {r["step_size"] for r in results["rows"]}
+    assert 1 in step_sizes
+    for step_size in step_sizes:
+        for envs in (1, 2):
+            handqp, official = rows["handqp", envs, step_size], rows["official", envs, step_size]
+            ratio = handqp["actions_per_s"] / official["actions_per_s"]
+            assert ratio == handqp["vs_official"] and ratio >= 4, (envs, step_size, ratio)
+    assert results["environment"]["packages"]["trifinger-simulation"] == "2.0.0"

@@ -194,6 +194,20 @@ def reference_tip_forces(sim: Simulator) -> np.ndarray:
     return forces
 
 
+def reference_normal_forces(sim: Simulator) -> np.ndarray:
+    """Each tip's summed normal force, mujoco.mj_contactForce's first component per
+    contact with constraint rows (a tip-tip contact counts for the higher index)."""
+    out = np.zeros(len(sim._contacts.tip_geoms))
+    tip_of = sim._contacts.tip_of_geom.tolist()
+    force6 = np.zeros(6)
+    for c in range(sim.data.ncon):
+        finger = max(tip_of[g] for g in sim.data.contact.geom[c])
+        if finger >= 0 and sim.data.contact.efc_address[c] >= 0:
+            mujoco.mj_contactForce(sim.model, sim.data, c, force6)
+            out[finger] += force6[0]
+    return out
+
+
 def reference_contact_torque(sim: Simulator) -> np.ndarray:
     """J^T f of the contact rows by numpy masking and mujoco.mj_mulJacTVec."""
     data = sim.data
@@ -221,11 +235,14 @@ def test_compiled_contact_forces_equal_mujocos_on_a_grasp(pro: handqp.HandModel)
     controller.reset(variant_trajectory(variant, 0))
     obs = sim.reset()
     worst_force, worst_torque, grasped, tip_contacts = 0.0, 0.0, 0, 0
+    worst_normal = 0.0
     for k in range(1500):
         obs = sim.step(controller.step(obs))
         if k % 5:
             continue
         worst_force = max(worst_force, np.abs(obs.tip_forces - reference_tip_forces(sim)).max())
+        normal = sim.tip_normal_forces() - reference_normal_forces(sim)
+        worst_normal = max(worst_normal, np.abs(normal).max())
         torque = reference_contact_torque(sim)
         worst_torque = max(worst_torque, np.abs(obs.contact_torque - torque).max())
         grasped += bool(np.all(np.linalg.norm(obs.tip_forces, axis=1) > 0.1))
@@ -236,6 +253,7 @@ def test_compiled_contact_forces_equal_mujocos_on_a_grasp(pro: handqp.HandModel)
     assert grasped > 50 and tip_contacts > 300  # not vacuous: every tip on the cube
     assert worst_force <= 1e-12
     assert worst_torque == 0.0  # the same MuJoCo call on the same forces
+    assert worst_normal == 0.0  # the same sums in the same order
     # the methods agree with the observation
     np.testing.assert_array_equal(sim.tip_forces(), obs.tip_forces)
     np.testing.assert_array_equal(sim.contact_torque(), obs.contact_torque)
@@ -244,6 +262,8 @@ def test_compiled_contact_forces_equal_mujocos_on_a_grasp(pro: handqp.HandModel)
         with_adhesion = sim.tip_forces()
         assert np.abs(with_adhesion - obs.tip_forces).max() > 0.1
         np.testing.assert_allclose(with_adhesion, reference_tip_forces(sim), rtol=0, atol=1e-12)
+        normal = sim.tip_normal_forces()
+        assert np.abs(normal - reference_normal_forces(sim)).max() == 0.0
     # a contact-row buffer too small for the step's rows grows
     sim._contacts.contact_rows = np.zeros(1)
     np.testing.assert_array_equal(sim.contact_torque(), obs.contact_torque)

@@ -17,6 +17,9 @@ differently, by about 1e-16 N).
 
 The joint torque of the contacts stays MuJoCo's own ``mj_mulJacTVec`` of the contact
 rows' forces; this module only zeroes the other rows (joint limits) for it.
+
+The tip sensor's input, each fingertip's summed normal force, is the same first
+component of ``mj_contactForce`` (:func:`tip_normal_forces`).
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["contact_forces"]
+__all__ = ["contact_forces", "tip_normal_forces"]
 
 
 @njit(cache=True)
@@ -87,3 +90,35 @@ def contact_forces(
                 tip_forces[first, j] -= w
     for i in range(efc_force.shape[0]):
         contact_rows[i] = efc_force[i] if efc_type[i] >= first_contact_row else 0.0
+
+
+@njit(cache=True)
+def tip_normal_forces(
+    tip_of_geom: np.ndarray,
+    geom: np.ndarray,
+    efc_address: np.ndarray,
+    adhesion: np.ndarray,
+    efc_force: np.ndarray,
+    normal_forces: np.ndarray,
+) -> None:
+    """Each fingertip's summed contact normal force, any contact partner [N].
+
+    A contact's normal force is ``mj_contactForce``'s first component: its first
+    constraint force less its adhesion (0 for a contact without constraint rows). A
+    contact between two fingertips counts for the one of higher index.
+
+    Args:
+        tip_of_geom, geom, efc_address, adhesion, efc_force: as for
+            :func:`contact_forces`.
+        normal_forces: (m,), zero on entry: gets the sums [N].
+    """
+    with_adhesion = adhesion.shape[0] > 0
+    for c in range(geom.shape[0]):
+        finger = max(tip_of_geom[geom[c, 0]], tip_of_geom[geom[c, 1]])
+        a = efc_address[c]
+        if finger < 0 or a < 0:
+            continue
+        f0 = efc_force[a]
+        if with_adhesion:
+            f0 -= adhesion[c]
+        normal_forces[finger] += f0

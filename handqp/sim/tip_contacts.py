@@ -87,17 +87,19 @@ class TipContacts:
 
     def normal_forces(self) -> np.ndarray:
         """Sum of the normal forces of each fingertip's contacts, shape (m,) [N]
-        (what the official simulator's tip sensor measures, any contact partner)."""
-        model, data = self.model, self.data
+        (what the official simulator's tip sensor measures, any contact partner; a
+        contact between two fingertips counts for the one of higher index)."""
         out = np.zeros(self._n_fingers)
-        wrench = np.zeros(6)
-        tip_of_geom = self.tip_of_geom
-        for i in range(data.ncon):
-            contact = data.contact[i]
-            if contact.efc_address < 0:
-                continue
-            finger = max(tip_of_geom[contact.geom1], tip_of_geom[contact.geom2])
-            if finger >= 0:
-                mujoco.mj_contactForce(model, data, i, wrench)
-                out[finger] += wrench[0]
+        data = self.data
+        if data.ncon == 0:
+            return out
+        contact = data.contact  # its arrays hold the ncon active contacts
+        contact_forces.tip_normal_forces(
+            self.tip_of_geom,
+            contact.geom,
+            contact.efc_address,
+            contact.adhesion if HAS_ADHESION else _NO_ADHESION,
+            data.efc_force,
+            out,
+        )
         return out
