@@ -10,7 +10,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from handqp.errors import InvalidInput
-from handqp.rrc.reward import XY_RANGE, Z_RANGE, cumulative_reward, step_cost, step_reward
+from handqp.rrc.reward import (
+    XY_RANGE,
+    Z_RANGE,
+    cumulative_reward,
+    step_cost,
+    step_reward,
+    step_rewards,
+)
 from handqp.rrc.trajectory import EPISODE_LENGTH, sample_trajectory
 
 
@@ -69,6 +76,8 @@ def test_step_cost_batched() -> None:
     assert cost.shape == (3,)
     np.testing.assert_allclose(cost, [0.5, 0.0875, 5 / 78], atol=1e-12)
     np.testing.assert_allclose(step_reward(goals, cubes), [-0.5, -0.0875, -5 / 78], atol=1e-12)
+    # the episode loop's unchecked path gives the same values, bit for bit
+    np.testing.assert_array_equal(step_rewards(goals, cubes), step_reward(goals, cubes))
     for i in range(3):
         assert cost[i] == pytest.approx(step_cost(goals[i], cubes[i]))
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from handqp.checks import all_finite
 from handqp.errors import InvalidInput
 
 __all__ = ["checked_action"]
@@ -30,6 +31,6 @@ def checked_action(action: object, size: int, what: str) -> np.ndarray:
         ) from err
     if array.shape != (size,):
         raise InvalidInput(f"{what} action must have shape ({size},), got shape {array.shape}")
-    if not np.isfinite(array).all():
+    if not all_finite(array):
         raise InvalidInput(f"{what} action must be finite, got {array.tolist()}")
     return array

@@ -16,7 +16,14 @@ import numpy as np
 
 from handqp.errors import InvalidInput
 
-__all__ = ["XY_RANGE", "Z_RANGE", "cumulative_reward", "step_cost", "step_reward"]
+__all__ = [
+    "XY_RANGE",
+    "Z_RANGE",
+    "cumulative_reward",
+    "step_cost",
+    "step_reward",
+    "step_rewards",
+]
 
 XY_RANGE: float = 0.39
 """Normaliser of the horizontal distance [m] (the arena diameter)."""
@@ -81,6 +88,14 @@ def step_reward(goal: np.ndarray, cube_position: np.ndarray) -> float | np.ndarr
     """
     cost = step_cost(goal, cube_position)
     return -cost
+
+
+def step_rewards(goals: np.ndarray, cube_positions: np.ndarray) -> np.ndarray:
+    """The rewards of k steps, shape (k,), from float64 arrays of shape (k, 3) [m],
+    unchecked: :func:`step_reward`'s values, for a caller whose arrays are already
+    that (the episode loop, a few steps at a time); any other caller uses
+    :func:`step_reward`."""
+    return -_cost(goals, cube_positions)
 
 
 def cumulative_reward(goals: np.ndarray, cube_positions: np.ndarray) -> float:

@@ -20,7 +20,7 @@ from handqp.checks import all_finite
 from handqp.control.controller import Controller
 from handqp.errors import ControllerError, InvalidInput
 from handqp.observation import Observation
-from handqp.rrc.reward import step_reward
+from handqp.rrc.reward import step_rewards
 from handqp.rrc.trajectory import EPISODE_LENGTH, Trajectory
 from handqp.sim.episode_log import EpisodeLog
 from handqp.sim.simulator import Simulator
@@ -214,6 +214,6 @@ class EpisodeStepper:
         chunk = slice(first, last)
         log.goal[chunk] = goals[chunk]
         positions = log.cube_position if scored is None else scored
-        rewards = step_reward(goals[chunk], positions[chunk])
+        rewards = step_rewards(goals[chunk], positions[chunk])
         log.reward[chunk] = rewards
         return float(np.sum(rewards))
