@@ -66,6 +66,21 @@ def test_zero_residual_is_the_wholehand_benchmark_episode(world: str) -> None:
     np.testing.assert_array_equal(env.stepper.log.tau, bench["log"].tau)
 
 
+def test_a_randomised_world_draws_each_episodes_cube_as_the_benchmark_does() -> None:
+    from handqp.bench.configs import VARIANTS
+
+    env = make(world="dr", max_steps=10)
+    cubes = []
+    for seed in (3, 4):
+        env.reset(seed=seed)
+        sim = env.stepper.sim  # type: ignore[union-attr]
+        cubes.append((sim.cube_mass, sim.tip_cube_friction))
+        job = run_job(EpisodeJob("pinv-triangle", "dr", seed=seed, steps=1))
+        assert sim.cube_mass == job["cube_mass_kg"] == VARIANTS["dr"].cube(seed)[0]
+        assert sim.cube_friction == job["cube_friction"] == VARIANTS["dr"].cube(seed)[1]
+    assert cubes[0] != cubes[1]
+
+
 def test_torque_replay_of_a_benchmark_log_gives_its_reward() -> None:
     job = EpisodeJob("wholehand-triangle", "nominal", seed=2, steps=STEPS, save_log=True)
     bench = run_job(job)

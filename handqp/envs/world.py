@@ -1,7 +1,8 @@
 """World: the scene an environment episode runs in, by name.
 
 A world name is a benchmark variant of :data:`~handqp.bench.configs.VARIANTS`
-(``"nominal"`` is the official RRC 2021 scene with the official camera protocol), and
+(``"nominal"`` is the official RRC 2021 scene with the official camera protocol;
+``"dr"`` draws each episode's cube mass and friction from its seed), and
 ``"<variant>+perturb"`` runs that variant under the default sim-to-real perturbation
 (:meth:`~handqp.sim.perturbation.Perturbation.around_cube`), as ``handqp bench
 --variant <variant> --perturb`` does. Each episode's simulator is the benchmark's
@@ -70,7 +71,8 @@ class World:
         return self.variant.hand()
 
     def simulator(self, hand: HandModel, seed: int) -> Simulator:
-        """The MuJoCo simulator of episode ``seed`` in this world (the benchmark's)."""
+        """The MuJoCo simulator of episode ``seed`` in this world (the benchmark's: in a
+        randomised variant such as ``"dr"``, with the cube drawn for ``seed``)."""
         return benchmark_simulator(  # type: ignore[no-any-return]
             "mujoco", self.variant, hand, self.perturb, perturbation_rng(seed), seed=seed
         )
