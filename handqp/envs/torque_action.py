@@ -38,7 +38,7 @@ class HeldTorque:
 
 
 class TorqueAction:
-    """The ``"torque"`` action space: joint torques in [-tau_max, tau_max] [N m].
+    """The ``"torque"`` action space: joint torques within ±tau_max [N m].
 
     Args:
         hand: the hand (its torque limit bounds the space).
