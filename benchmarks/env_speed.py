@@ -1,6 +1,7 @@
 """Steps per second of handqp's Gymnasium environment and of the official one.
 
-Usage: python benchmarks/env_speed.py [--control-steps N] [--step-sizes 1 10] [--json PATH]
+Usage: python benchmarks/env_speed.py [--control-steps N] [--step-sizes 1 10] [--repeats R]
+[--json PATH]
 
 Both environments get the same random torque actions (uniform in +-0.396 N m, one
 seeded stream per worker), with the same ``step_size``, in one run of this script:
@@ -15,7 +16,10 @@ seeded stream per worker), with the same ``step_size``, in one run of this scrip
 stepping its own, started together (the rate is the sum of theirs). A row
 ``handqp AsyncVectorEnv`` steps two handqp environments through
 ``gymnasium.vector.AsyncVectorEnv``. Each worker first resets and runs a few actions
-(not timed), then times ``N / step_size`` actions. The table is printed in Markdown;
+(not timed), then times ``N / step_size`` actions. Each rate is the best of ``R``
+measurements, taken in turn with the other environment's (handqp, official, handqp,
+...), so that a load from other processes on a shared machine slows both alike and
+the least disturbed run counts. The table is printed in Markdown;
 ``--json PATH`` also writes the rows, the command, the date, the machine and the
 package versions, which ``python benchmarks/publish.py render`` turns into the table of
 docs/guides/gym.md (the published run is docs/results/env_speed.json).
@@ -122,45 +126,46 @@ def _version(name: str) -> str:
         return "not installed"
 
 
-def main(control_steps: int = 5000, step_sizes: tuple[int, ...] = (1, 10)) -> dict:
+def main(
+    control_steps: int = 5000, step_sizes: tuple[int, ...] = (1, 10), repeats: int = 3
+) -> dict:
     """Measure every row (see the module); the results, as ``--json`` writes them."""
     rows: list[dict] = []
     load = os.getloadavg()[0]
     for step_size in step_sizes:
         actions = max(1, control_steps // step_size)
-        rates: dict[tuple[str, int], float] = {}
-        for n_envs in (1, 2):
-            for kind in ("handqp", "official"):
-                rates[kind, n_envs] = processes_rate(kind, n_envs, step_size, actions)
-        for n_envs in (1, 2):
-            for kind in ("handqp", "official"):
-                rate = rates[kind, n_envs]
-                rows.append(
-                    {
-                        "env": kind,
-                        "envs": n_envs,
-                        "step_size": step_size,
-                        "actions_per_s": rate,
-                        "control_steps_per_s": rate * step_size,
-                        "vs_official": rate / rates["official", n_envs],
-                    }
-                )
-        rate = async_vector_rate(step_size, actions)
-        rows.append(
-            {
-                "env": "handqp AsyncVectorEnv",
-                "envs": 2,
-                "step_size": step_size,
-                "actions_per_s": rate,
-                "control_steps_per_s": rate * step_size,
-                "vs_official": rate / rates["official", 2],
-            }
-        )
+        measured: dict[tuple[str, int], list[float]] = {}
+        for _ in range(repeats):
+            for n_envs in (1, 2):
+                for kind in ("handqp", "official"):
+                    rate = processes_rate(kind, n_envs, step_size, actions)
+                    measured.setdefault((kind, n_envs), []).append(rate)
+            rate = async_vector_rate(step_size, actions)
+            measured.setdefault(("handqp AsyncVectorEnv", 2), []).append(rate)
+        for kind, n_envs in (
+            ("handqp", 1),
+            ("official", 1),
+            ("handqp", 2),
+            ("official", 2),
+            ("handqp AsyncVectorEnv", 2),
+        ):
+            rate = max(measured[kind, n_envs])
+            rows.append(
+                {
+                    "env": kind,
+                    "envs": n_envs,
+                    "step_size": step_size,
+                    "actions_per_s": rate,
+                    "control_steps_per_s": rate * step_size,
+                    "vs_official": rate / max(measured["official", n_envs]),
+                    "measured_actions_per_s": measured[kind, n_envs],
+                }
+            )
     packages = ("handqp", "gymnasium", "mujoco", "trifinger-simulation", "pybullet", "gym")
     results = {
         "command": " ".join(
             ["python benchmarks/env_speed.py", f"--control-steps {control_steps}"]
-            + ["--step-sizes", *map(str, step_sizes)]
+            + ["--step-sizes", *map(str, step_sizes), f"--repeats {repeats}"]
         ),
         "control_steps": control_steps,
         "rows": rows,
@@ -198,8 +203,9 @@ if __name__ == "__main__":
         "--control-steps", type=int, default=5000, help="control steps timed per worker"
     )
     parser.add_argument("--step-sizes", type=int, nargs="+", default=[1, 10])
+    parser.add_argument("--repeats", type=int, default=3, help="measurements per rate")
     parser.add_argument("--json", help="also write the results to this file")
     args = parser.parse_args()
-    results = main(args.control_steps, tuple(args.step_sizes))
+    results = main(args.control_steps, tuple(args.step_sizes), args.repeats)
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
