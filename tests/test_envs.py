@@ -179,6 +179,13 @@ def test_out_of_range_actions_are_clipped() -> None:
     offsets = residual.actions.residual  # type: ignore[attr-defined]
     np.testing.assert_array_equal(offsets.acceleration_offset, [2.0, -2.0, 1.0])
     assert offsets.squeeze_offset == 1.0
+    tips = make(action_type="tip-position", max_steps=10)
+    tips.reset(seed=0)
+    tips.step(np.array([1.0, -1.0, 0.1, 0.0, 0.0, -0.5, 0.05, 0.05, 2.0]))
+    np.testing.assert_array_equal(
+        tips.actions.controller.targets,  # type: ignore[attr-defined]
+        [[0.3, -0.3, 0.1], [0.0, 0.0, 0.0], [0.05, 0.05, 0.3]],
+    )
 
 
 def test_bad_arguments_and_misuse_are_clear_errors() -> None:
