@@ -31,7 +31,8 @@ NO_CONTACT_READING = 0.05
 def sensor_reading(normal_force_N: np.ndarray) -> np.ndarray:
     """The scalar reading of each finger for its summed normal contact force [N]."""
     force = np.asarray(normal_force_N, dtype=float)
-    return np.clip(force / SATURATION_FORCE_N + NO_CONTACT_READING, 0.0, 1.0)
+    # np.minimum(np.maximum(...)) is np.clip, bit for bit, with less call overhead
+    return np.minimum(np.maximum(force / SATURATION_FORCE_N + NO_CONTACT_READING, 0.0), 1.0)
 
 
 def normal_force(reading: np.ndarray, n_fingers: int | None = None) -> np.ndarray:

@@ -63,8 +63,9 @@ def _check_pair(goal: Any, cube_position: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _cost(goal: np.ndarray, cube: np.ndarray) -> np.ndarray:
-    xy = np.hypot(goal[..., 0] - cube[..., 0], goal[..., 1] - cube[..., 1])
-    z = np.abs(goal[..., 2] - cube[..., 2])
+    offset = goal - cube
+    xy = np.hypot(offset[..., 0], offset[..., 1])
+    z = np.abs(offset[..., 2])
     return (xy / XY_RANGE + z / Z_RANGE) / 2.0
 
 

@@ -229,4 +229,4 @@ class EpisodeStepper:
         positions = log.cube_position if scored is None else scored
         rewards = step_rewards(goals[chunk], positions[chunk])
         log.reward[chunk] = rewards
-        return float(np.sum(rewards))
+        return float(rewards.sum())  # np.sum's value, without its wrapper
