@@ -194,8 +194,13 @@ def training_summary(results: dict[str, object]) -> str:
             f"{listed(trained)} (mean {mean(trained):.1f}), the zero action (the "
             f"`wholehand-triangle` controller alone) {listed(zero)} (mean {mean(zero):.1f}).",
             "",
-            f"Command: `{results['command']}` · date {env['date']} · {env['cores']} cores · "
-            f"Python {env['python']} · packages: {versions}",
+            f"Command: `{results['command']}` · date {env['date']} · {env['cores']} cores"
+            + (
+                f" (load average {env['load_average_1min']:.1f} at the end)"
+                if "load_average_1min" in env
+                else " (shared with other processes' runs)"
+            )
+            + f" · Python {env['python']} · packages: {versions}",
         ]
     )
 

@@ -157,7 +157,7 @@ def main(
 
 
 def environment() -> dict[str, object]:
-    """Date, Python, cores and package versions of this run."""
+    """Date, Python, cores, the machine's load and package versions of this run."""
 
     def version(name: str) -> str | None:
         try:
@@ -169,6 +169,8 @@ def environment() -> dict[str, object]:
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "python": platform.python_version(),
         "cores": os.cpu_count(),
+        # other processes' load when the run ended (the machine may be shared)
+        "load_average_1min": os.getloadavg()[0],
         "packages": {name: version(name) for name in PACKAGES},
     }
 
@@ -190,15 +192,15 @@ def save_plot(result: dict[str, object], path: str) -> None:
         smooth = np.convolve(curve, np.ones(window) / window, mode="valid")
         ax.plot(episodes[window - 1 :], smooth, "-", label=f"mean of {window}")
     seeds = result["eval_seeds"]
-    for key, style, label in (
-        ("zero_action_returns", "--", "zero action"),
-        ("trained_returns", ":", "trained policy"),
+    for key, color, style, label in (
+        ("zero_action_returns", "k", "--", "zero action"),
+        ("trained_returns", "tab:red", ":", "trained policy (deterministic)"),
     ):
         ax.axhline(
             float(np.mean(result[key])),  # type: ignore[arg-type]
-            color="k",
+            color=color,
             ls=style,
-            lw=1,
+            lw=1.5,
             label=f"{label}, mean on seeds {seeds}",
         )
     ax.set_xlabel("training episode")
