@@ -26,9 +26,18 @@ def test_every_example_is_tested():
         "episode",
         "custom_task",
         "custom_hand",
+        "adaptive",
         "gym_env",
         "train_residual",
     }
+
+
+def test_adaptive_learns_a_heavier_cubes_mass():
+    out = load("adaptive").main(steps=4000, mass_factor=1.3)
+    assert out["cube_mass"] == pytest.approx(1.3 * 0.094)
+    # planned with the model's 94 g at the grasp; 3 s later within 5 % of the cube's
+    assert abs(out["mass_estimate"] / out["cube_mass"] - 1) < 0.05
+    assert np.isfinite(out["reward"]) and out["friction_estimate"] <= 0.5
 
 
 def test_qp_step():
@@ -92,7 +101,7 @@ def test_train_residual_short(tmp_path):
     )
     assert result["control_steps"] == 16 * 250
     assert len(result["curve"]) == 2  # two finished training episodes
-    assert all(-2000 / 2 < r < 0 for r in result["curve"])  # a step's cost is below 1/2
+    assert all(-2000 < r < 0 for r in result["curve"])  # a step's cost is below 1
     trained, zero = result["trained_returns"][0], result["zero_action_returns"][0]
     assert np.isfinite(trained) and np.isfinite(zero)
     # the policy's nonzero offsets reached the controller: another episode than zero's

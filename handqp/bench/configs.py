@@ -17,6 +17,7 @@ import numpy as np
 from handqp.control.pid import PIDGains
 from handqp.control.state_machine import StateMachineConfig
 from handqp.errors import InvalidInput
+from handqp.estimation import FrictionSettings, MassSettings
 from handqp.hand_model import HandModel
 from handqp.hands import trifingerpro
 from handqp.rrc import world
@@ -53,6 +54,14 @@ class ControllerConfig:
         }
 
 
+QP_PLANNING_FRICTION = 1.0
+"""The fingertip QP configurations' friction pyramid coefficient. The fingertip QP's
+pyramid shapes the commanded tip forces (the PID's, not contact forces it plans), and
+its default is the official tip-cube 0.5; in the official world (MuJoCo, seeds 0-9)
+the benchmark's QP configurations score better at 1.0 (``docs/guides/qp_defaults.md``)."""
+
+_QP: dict[str, object] = {"friction": QP_PLANNING_FRICTION}
+
 CONFIGS: dict[str, ControllerConfig] = {
     c.name: c
     for c in (
@@ -60,8 +69,8 @@ CONFIGS: dict[str, ControllerConfig] = {
         ControllerConfig("pinv-triangle", "pinv", "triangle", "linear"),
         ControllerConfig("pinv-triangle-nointerp", "pinv", "triangle", "none"),
         ControllerConfig("pinv-chuck-nointerp", "pinv", "chuck", "none"),
-        ControllerConfig("qp-triangle", "qp", "triangle", "linear"),
-        ControllerConfig("qp-chuck", "qp", "chuck", "linear"),
+        ControllerConfig("qp-triangle", "qp", "triangle", "linear", _QP),
+        ControllerConfig("qp-chuck", "qp", "chuck", "linear", _QP),
         # the whole-hand QP (contact forces as variables) with the object-level carry;
         # its speed cap shapes the reference (docs/guides/wholehand.md)
         ControllerConfig(
@@ -71,6 +80,21 @@ CONFIGS: dict[str, ControllerConfig] = {
             "none",
             {"joint_damping": world.JOINT_DAMPING},
         ),
+        # the same, adapting to the cube it holds: tip forces from the momentum
+        # observer where the observation has none, the plan's mass and friction
+        # estimated online (docs/guides/wholehand.md)
+        ControllerConfig(
+            "wholehand-adaptive",
+            "wholehand",
+            "triangle",
+            "none",
+            {
+                "joint_damping": world.JOINT_DAMPING,
+                "force_observer_gain": 200.0,
+                "mass_estimation": MassSettings(),
+                "friction_estimation": FrictionSettings(),
+            },
+        ),
         # ablations of the QP: the Cartesian metric ||J_i u - F_i||^2 with a 4-face
         # pyramid and equal slack weights, the Cartesian metric with the default pyramid
         # and weights, the QP without its grasp term, and with hard grasp rows
@@ -79,16 +103,22 @@ CONFIGS: dict[str, ControllerConfig] = {
             "qp",
             "triangle",
             "linear",
-            {"metric": "cartesian", "n_faces": 4, "friction_slack_weight": 1e5},
+            {**_QP, "metric": "cartesian", "n_faces": 4, "friction_slack_weight": 1e5},
         ),
         ControllerConfig(
-            "qp-triangle-cartesian8", "qp", "triangle", "linear", {"metric": "cartesian"}
+            "qp-triangle-cartesian8", "qp", "triangle", "linear", {**_QP, "metric": "cartesian"}
         ),
-        ControllerConfig("qp-triangle-nograsp", "qp", "triangle", "linear", {"grasp_term": False}),
+        ControllerConfig(
+            "qp-triangle-nograsp", "qp", "triangle", "linear", {**_QP, "grasp_term": False}
+        ),
         # the friction and normal-force rows nearly hard (1 N of violation costs what
         # 10 N m of torque change does; the default 1e-2 is soft)
         ControllerConfig(
-            "qp-triangle-hardgrasp", "qp", "triangle", "linear", {"friction_slack_weight": 1e2}
+            "qp-triangle-hardgrasp",
+            "qp",
+            "triangle",
+            "linear",
+            {**_QP, "friction_slack_weight": 1e2},
         ),
         # ablations of the chuck in the official world: the MoveToGoal gains of the
         # seed's public parameter files (k_p 0.75, k_into 0.22, k_i 0.005 against the

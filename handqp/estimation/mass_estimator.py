@@ -7,14 +7,16 @@ measured or estimated tip forces) gives one reading per step,
 .. math:: m_k = \frac{(\sum_i f_i) \cdot (a - g)}{\|a - g\|^2},
 
 with a the cube's acceleration, the derivative of its estimated velocity through a
-first-order filter of ``acceleration_time_constant``. The estimate follows the
+first-order filter of ``acceleration_time_constant`` (no reading while
+:math:`\|a - g\|` is below half of g: a falling cube tells nothing). The estimate follows the
 readings through a first-order filter of ``time_constant`` and stays within
 ``bounds`` times the model's mass.
 
 Before the cube has left the table in a grasp, the forces say nothing of its weight
-(the table carries the rest). Optionally (``growth_rate`` > 0), when the carry asks to
-lift and the cube stays down for ``lift_delay``, the estimate grows at ``growth_rate``
-per second until the cube lifts and the readings take over.
+(the table carries the rest). When the carry asks to lift and the cube stays down for
+``lift_delay``, the estimate grows at ``growth_rate`` per second (a cube heavier than
+the model is lifted by a plan that takes it heavier), up to its bound, until the cube
+lifts and the readings take over.
 """
 
 from __future__ import annotations
@@ -39,16 +41,15 @@ class MassSettings:
         time_constant: of the estimate's filter [s].
         acceleration_time_constant: of the cube acceleration's filter [s].
         bounds: (low, high) factors on the model's mass the estimate stays within.
-        growth_rate: relative growth per second before lift-off [1/s] (0: none, the
-            default).
+        growth_rate: relative growth per second before lift-off [1/s] (0: none).
         lift_delay: how long the cube must stay down under a lifting carry before the
             estimate grows [s].
     """
 
     time_constant: float = 0.2
     acceleration_time_constant: float = 0.05
-    bounds: tuple[float, float] = (0.5, 3.0)
-    growth_rate: float = 0.0
+    bounds: tuple[float, float] = (0.5, 2.0)
+    growth_rate: float = 1.0
     lift_delay: float = 0.3
 
     def __post_init__(self) -> None:
@@ -61,6 +62,10 @@ class MassSettings:
                 f"MassSettings.bounds must satisfy 0 < low <= 1 <= high, got {self.bounds}"
             )
 
+
+MIN_SUPPORT = 0.5 * 9.81
+"""Smallest |a - g| a reading is taken at [m/s^2]: a cube falling freely (a = g) is
+held by no force, whatever its mass."""
 
 DEFAULT_MASS_ESTIMATION = MassSettings()
 """The default :class:`MassSettings` (frozen, shared)."""
@@ -126,9 +131,11 @@ class MassEstimator:
         if off_table:
             self.lifted = True
             self._down_since = None
-            if forces_on_tips is not None and np.isfinite(forces_on_tips).all() and dt > 0:
+            lever = self._acceleration - GRAVITY
+            # near free fall (a close to g) the forces say nothing of the mass
+            supported = float(lever @ lever) > MIN_SUPPORT**2
+            if supported and forces_on_tips is not None and np.isfinite(forces_on_tips).all():
                 total = -np.sum(forces_on_tips, axis=0)
-                lever = self._acceleration - GRAVITY
                 reading = float(total @ lever) / float(lever @ lever)
                 alpha = 1.0 - math.exp(-dt / cfg.time_constant)
                 self.mass += alpha * (reading - self.mass)
