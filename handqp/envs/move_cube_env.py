@@ -27,7 +27,6 @@ from handqp.sim.episode_log import EpisodeLog
 from handqp.sim.episode_stepper import EpisodeStepper
 from handqp.sim.render import render_frames
 from handqp.sim.simulator import Simulator
-from handqp.tip_sensor import sensor_reading
 
 __all__ = ["ENV_ID", "MoveCubeOnTrajectoryEnv"]
 
@@ -206,9 +205,11 @@ class MoveCubeOnTrajectoryEnv(gym.Env):
 
     def _observation(self) -> dict[str, object]:
         assert self.stepper is not None and self._sim is not None
+        sim = self._sim
+        normals = sim.last_tip_normal_forces
         return observation_dict(
             self.stepper.observation,
-            sensor_reading(self._sim.tip_normal_forces()),
+            sim.tip_normal_forces() if normals is None else normals,
             self._goal(),
             self._trajectory if self.trajectory_observation else None,
         )

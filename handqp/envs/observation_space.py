@@ -24,10 +24,12 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.hand_model import HandModel
 from handqp.observation import Observation
 from handqp.rrc.goal_space import GOAL_RADIUS, GOAL_TOLERANCE, GOAL_Z_MAX, GOAL_Z_MIN
 from handqp.rrc.trajectory import EPISODE_LENGTH, Trajectory
+from handqp.tip_sensor import NO_CONTACT_READING, SATURATION_FORCE_N
 
 __all__ = [
     "CUBE_BOUND",
@@ -86,31 +88,98 @@ def observation_space(hand: HandModel, trajectory: bool = False) -> gym.spaces.D
     return gym.spaces.Dict(spaces)
 
 
-def _clipped(value: object, bound: float) -> np.ndarray:
-    """A new float64 array of ``value`` clipped to [-bound, bound] (np.clip's values,
-    at a third of its call overhead)."""
-    return np.minimum(np.maximum(np.asarray(value, dtype=np.float64), -bound), bound)
+@kernel(inline="always")
+def _clip(x: float, low: float, high: float) -> float:
+    """``x`` clipped to [low, high]; NaN stays NaN (as ``np.minimum(np.maximum(...))``)."""
+    if x < low:
+        x = low
+    if x > high:
+        x = high
+    return x
+
+
+@kernel
+def _fill_observation(
+    q: np.ndarray,
+    dq: np.ndarray,
+    tau: np.ndarray,
+    normal_forces: np.ndarray,
+    goal: np.ndarray,
+    cube_position: np.ndarray,
+    cube_orientation: np.ndarray,
+    position_bound: float,
+    velocity_bound: float,
+    cube_bound: float,
+    saturation_force: float,
+    no_contact_reading: float,
+    out: np.ndarray,
+) -> None:
+    """The observation's values, one after the other, into ``out`` (3 nv + m + 10,):
+    ``q``, ``dq`` clipped to ± their bound, ``tau``, the sensor readings of
+    ``normal_forces`` [N] (``F / saturation_force + no_contact_reading`` clipped to
+    [0, 1], :func:`handqp.tip_sensor.sensor_reading`), ``goal``, ``cube_position``
+    clipped to ± ``cube_bound`` and ``cube_orientation`` clipped to [-1, 1]. A clip is
+    ``np.minimum(np.maximum(x, low), high)``, bit for bit (a NaN stays NaN)."""
+    nv = q.shape[0]
+    for i in range(nv):
+        out[i] = _clip(q[i], -position_bound, position_bound)
+        out[nv + i] = _clip(dq[i], -velocity_bound, velocity_bound)
+        out[2 * nv + i] = tau[i]
+    j = 3 * nv
+    for i in range(normal_forces.shape[0]):
+        out[j] = _clip(normal_forces[i] / saturation_force + no_contact_reading, 0.0, 1.0)
+        j += 1
+    for i in range(3):
+        out[j + i] = goal[i]
+        out[j + 3 + i] = _clip(cube_position[i], -cube_bound, cube_bound)
+    for i in range(4):
+        out[j + 6 + i] = _clip(cube_orientation[i], -1.0, 1.0)
 
 
 def observation_dict(
     observation: Observation,
-    tip_force: np.ndarray,
+    tip_normal_forces: np.ndarray,
     goal: np.ndarray,
     trajectory: Trajectory | None = None,
 ) -> dict[str, object]:
     """The observation of ``observation`` (the simulator's, after a control step), the
-    tip sensor readings ``tip_force`` and the active ``goal`` [m]; with ``trajectory``
-    its waypoints too (see the module)."""
+    fingertips' summed normal forces ``tip_normal_forces`` [N] (read as the tip sensor
+    does, :func:`handqp.tip_sensor.sensor_reading`) and the active ``goal`` [m]; with
+    ``trajectory`` its waypoints too (see the module).
+
+    The arrays are new at every call: views into one new float64 array, in one
+    compiled pass (a few numpy calls per key cost more than the physics step's
+    remainder at one control step per action).
+    """
+    q = observation.q
+    nv, m = q.shape[0], tip_normal_forces.shape[0]
+    flat = np.empty(3 * nv + m + 10)
+    _fill_observation(
+        q,
+        observation.dq,
+        observation.tau,
+        tip_normal_forces,
+        goal,
+        observation.cube_position,
+        observation.cube_orientation,
+        POSITION_BOUND,
+        VELOCITY_BOUND,
+        CUBE_BOUND,
+        SATURATION_FORCE_N,
+        NO_CONTACT_READING,
+        flat,
+    )
+    j = 3 * nv + m
     values: dict[str, object] = {
         "observation": {
-            "position": _clipped(observation.q, POSITION_BOUND),
-            "velocity": _clipped(observation.dq, VELOCITY_BOUND),
-            "torque": np.array(observation.tau, dtype=np.float64),
-            "tip_force": np.minimum(np.maximum(np.asarray(tip_force, np.float64), 0.0), 1.0),
+            "position": flat[:nv],
+            "velocity": flat[nv : 2 * nv],
+            "torque": flat[2 * nv : 3 * nv],
+            "tip_force": flat[3 * nv : j],
         },
-        "desired_goal": np.array(goal, dtype=np.float64),
-        "achieved_goal": _clipped(observation.cube_position, CUBE_BOUND),
-        "object_orientation": _clipped(observation.cube_orientation, 1.0),
+        "desired_goal": flat[j : j + 3],
+        "achieved_goal": flat[j + 3 : j + 6],
+        "object_orientation": flat[j + 6 : j + 10],
     }
     if trajectory is not None:
         rows = np.zeros((TRAJECTORY_WAYPOINTS, 4))

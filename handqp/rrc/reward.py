@@ -14,12 +14,14 @@ from typing import Any
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.errors import InvalidInput
 
 __all__ = [
     "XY_RANGE",
     "Z_RANGE",
     "cumulative_reward",
+    "record_rewards",
     "step_cost",
     "step_reward",
     "step_rewards",
@@ -97,6 +99,36 @@ def step_rewards(goals: np.ndarray, cube_positions: np.ndarray) -> np.ndarray:
     that (the episode loop, a few steps at a time); any other caller uses
     :func:`step_reward`."""
     return -_cost(goals, cube_positions)
+
+
+@kernel
+def record_rewards(
+    goals: np.ndarray,
+    positions: np.ndarray,
+    first: int,
+    last: int,
+    goal_log: np.ndarray,
+    reward_log: np.ndarray,
+) -> None:
+    """The rewards of steps ``first`` to ``last - 1`` into ``reward_log``, and their
+    goals into ``goal_log``, unchecked (the episode loop, a few steps at a time).
+
+    Args:
+        goals: the goal of each step, float64 (k, 3) [m].
+        positions: the scored cube position of each step, float64 (k, 3) [m].
+        first, last: the steps to record, ``0 <= first < last <= k``.
+        goal_log: (k, 3): rows ``first:last`` get the goals [m].
+        reward_log: (k,): entries ``first:last`` get :func:`step_rewards`' values,
+            bit for bit (the same operations in the same order, compiled).
+    """
+    for k in range(first, last):
+        dx = goals[k, 0] - positions[k, 0]
+        dy = goals[k, 1] - positions[k, 1]
+        dz = goals[k, 2] - positions[k, 2]
+        reward_log[k] = -((np.hypot(dx, dy) / XY_RANGE + np.abs(dz) / Z_RANGE) / 2.0)
+        goal_log[k, 0] = goals[k, 0]
+        goal_log[k, 1] = goals[k, 1]
+        goal_log[k, 2] = goals[k, 2]
 
 
 def cumulative_reward(goals: np.ndarray, cube_positions: np.ndarray) -> float:

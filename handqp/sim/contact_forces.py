@@ -43,8 +43,10 @@ def contact_forces(
     first_contact_row: int,
     tip_forces: np.ndarray,
     contact_rows: np.ndarray,
+    normal_forces: np.ndarray,
 ) -> None:
-    """The fingertips' contact forces and the contact rows' constraint forces.
+    """The fingertips' contact forces, the contact rows' constraint forces and each
+    fingertip's summed normal force (:func:`tip_normal_forces`' values) in one pass.
 
     Args:
         tip_of_geom: finger index of each geom, -1 for geoms that are not fingertips
@@ -62,6 +64,8 @@ def contact_forces(
             geom1 with -f.
         contact_rows: at least nefc entries: the first nefc get ``efc_force`` on the
             contact rows and 0 on every other row (the rest are left alone).
+        normal_forces: (m,), zero on entry: gets each fingertip's summed contact
+            normal force [N], as :func:`tip_normal_forces` computes it.
     """
     with_adhesion = adhesion.shape[0] > 0
     for c in range(geom.shape[0]):
@@ -81,6 +85,8 @@ def contact_forces(
                 f2 = efc_force[a + 2]
             if with_adhesion:
                 f0 -= adhesion[c]
+            # the tip sensor's input: a contact between two tips counts for the higher
+            normal_forces[max(first, second)] += f0
         for j in range(3):
             # (F^T f)_j = F_0j f0 + F_1j f1 + F_2j f2
             w = frame[c, j] * f0 + frame[c, 3 + j] * f1 + frame[c, 6 + j] * f2

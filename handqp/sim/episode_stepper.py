@@ -20,7 +20,7 @@ from handqp.checks import all_finite
 from handqp.control.controller import Controller
 from handqp.errors import ControllerError, InvalidInput
 from handqp.observation import Observation
-from handqp.rrc.reward import step_rewards
+from handqp.rrc.reward import record_rewards
 from handqp.rrc.trajectory import EPISODE_LENGTH, Trajectory
 from handqp.sim.episode_log import EpisodeLog
 from handqp.sim.simulator import Simulator
@@ -123,6 +123,29 @@ class EpisodeStepper:
         # the goal changes a few times an episode: move the marker only then (reset put
         # it back to the model's default, so step 0 always sets it)
         self._goal_moves = [True, *np.any(goals[1:] != goals[:-1], axis=1).tolist()]
+        # The loop runs millions of times per benchmark and once per action in the
+        # Gymnasium environment: the bound methods and the log arrays are looked up once.
+        # An adaptive outer loop's estimates (the whole-hand carry's) are logged too.
+        outer = getattr(controller, "outer", None)
+        self._loop_bindings = (
+            sim.set_goal_marker,
+            sim.step,
+            controller.step,
+            getattr(controller, "force_closure", None),
+            outer if hasattr(outer, "planning_mass") else None,
+            log.t,
+            log.q,
+            log.dq,
+            log.tau,
+            log.tau_applied,
+            log.cube_position,
+            log.cube_orientation,
+            log.tip_forces,
+            log.force_closure,
+            log.force_error,
+            log.mass_estimate,
+            log.friction_estimate,
+        )
 
     @property
     def done(self) -> bool:
@@ -153,25 +176,28 @@ class EpisodeStepper:
         if last == first:
             return 0.0
         sim, log, nv = self.sim, self.log, self.sim.hand.nv
-        # The loop runs millions of times per benchmark: look the log arrays and the
-        # bound methods up once.
-        set_goal_marker, sim_step = sim.set_goal_marker, sim.step
-        controller_step = self.controller.step
+        (
+            set_goal_marker,
+            sim_step,
+            controller_step,
+            closure,
+            estimates,
+            log_t,
+            log_q,
+            log_dq,
+            log_tau,
+            log_applied,
+            log_cube_position,
+            log_cube_orientation,
+            log_tip_forces,
+            log_closure,
+            log_force_error,
+            log_mass,
+            log_friction,
+        ) = self._loop_bindings
         goals, goal_moves = self.goals, self._goal_moves
         perturbed, checked_by_step = self._perturbed, self._checked_by_step
         scored, scored_position = self._scored, self._scored_position
-        log_t, log_q, log_dq, log_tau, log_applied = log.t, log.q, log.dq, log.tau, log.tau_applied
-        log_cube_position, log_cube_orientation, log_tip_forces = (
-            log.cube_position,
-            log.cube_orientation,
-            log.tip_forces,
-        )
-        closure = getattr(self.controller, "force_closure", None)
-        log_closure, log_force_error = log.force_closure, log.force_error
-        # an adaptive outer loop's estimates (the whole-hand carry's)
-        outer = getattr(self.controller, "outer", None)
-        estimates = outer if hasattr(outer, "planning_mass") else None
-        log_mass, log_friction = log.mass_estimate, log.friction_estimate
         obs = self.observation
         k = first
         start = time.perf_counter()
@@ -224,9 +250,9 @@ class EpisodeStepper:
             self.k = k  # the step that raised, if one did
         self.k = last
         self.observation = obs
-        chunk = slice(first, last)
-        log.goal[chunk] = goals[chunk]
         positions = log.cube_position if scored is None else scored
-        rewards = step_rewards(goals[chunk], positions[chunk])
-        log.reward[chunk] = rewards
-        return float(rewards.sum())  # np.sum's value, without its wrapper
+        rewards = log.reward
+        record_rewards(goals, positions, first, last, log.goal, rewards)
+        if last - first == 1:
+            return float(rewards[first])
+        return float(rewards[first:last].sum())  # np.sum's value, without its wrapper

@@ -68,6 +68,13 @@ class Simulator:
             other.
         tip_sensor: what the observation carries of the fingertip forces (see the
             module docstring): ``"vector"``, ``"scalar"`` or ``"none"``.
+
+    Attributes:
+        last_tip_normal_forces: each fingertip's summed contact normal force at the last
+            observation (:meth:`observe`, which :meth:`step` and :meth:`reset` end
+            with), shape (m,) [N]: :meth:`tip_normal_forces` of that state, computed
+            in the same pass over the contacts as the observation's forces; None
+            with ``tip_sensor="none"`` or before the first observation.
     """
 
     def __init__(
@@ -145,6 +152,7 @@ class Simulator:
         self.camera = camera
         self._tracker = CubeTracker(camera, rng) if camera is not None and self._has_cube else None
         self._seen_cube: tuple[np.ndarray, np.ndarray] | None = None
+        self.last_tip_normal_forces: np.ndarray | None = None
 
     @property
     def cube_mass(self) -> float:
@@ -276,10 +284,12 @@ class Simulator:
         data = self.data
         captured: int | None = self.step_count
         if self._seen_cube is not None:
-            pos, quat = (x.copy() for x in self._seen_cube)
+            pos, quat = self._seen_cube
+            pos, quat = pos.copy(), quat.copy()
             captured = self._tracker.delivered_step  # type: ignore[union-attr]
         elif self._effects is not None and self._has_cube:
-            pos, quat = (x.copy() for x in self._effects.held_cube)
+            pos, quat = self._effects.held_cube
+            pos, quat = pos.copy(), quat.copy()
             captured = self._effects.held_cube_step
         elif self._has_cube:
             pos = self._cube_position_view.copy()
@@ -292,11 +302,14 @@ class Simulator:
         tip_forces: np.ndarray | None
         contact_torque: np.ndarray | None
         if self.tip_sensor == "vector":
-            tip_forces, contact_torque = self._contacts.forces_and_torque()
+            tip_forces, contact_torque, normals = self._contacts.read()
+            self.last_tip_normal_forces = normals
         else:
             tip_forces = contact_torque = None
             if self.tip_sensor == "scalar":
-                sensor = sensor_reading(self.tip_normal_forces())
+                normals = self.tip_normal_forces()
+                self.last_tip_normal_forces = normals
+                sensor = sensor_reading(normals)
         return Observation._from_fields(
             t=float(data.time),
             step=self.step_count,

@@ -56,14 +56,22 @@ class TipContacts:
         """The contact force on each fingertip, world frame, shape (m, 3) [N], and the
         joint torques of every contact force on the hand, shape (nv,) [N m], in one pass
         over the contacts."""
+        forces, torque, _ = self.read()
+        return forces, torque
+
+    def read(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`forces_and_torque` and :meth:`normal_forces` in one pass over the
+        contacts: the forces on the fingertips (m, 3) [N], the contacts' joint torques
+        (nv,) [N m] and each fingertip's summed normal force (m,) [N] (new arrays)."""
         forces = np.zeros(self._forces_shape)
+        normals = np.zeros(self._n_fingers)
         data = self.data
         if data.ncon == 0:
-            return forces, np.zeros(self._nv)
+            return forces, np.zeros(self._nv), normals
         efc_force = data.efc_force
         nefc = len(efc_force)
         if nefc == 0:  # every contact outside the margin: no constraint rows
-            return forces, np.zeros(self._nv)
+            return forces, np.zeros(self._nv), normals
         rows = self.contact_rows
         if len(rows) < nefc:
             rows = self.contact_rows = np.zeros(2 * nefc)
@@ -80,10 +88,11 @@ class TipContacts:
             FIRST_CONTACT_ROW,
             forces,
             rows,
+            normals,
         )
         # mj_mulJacTVec overwrites all of _generalised; its first nv entries are the hand's
         mujoco.mj_mulJacTVec(self.model, data, self._generalised, rows[:nefc])
-        return forces, self._hand_generalised.copy()
+        return forces, self._hand_generalised.copy(), normals
 
     def normal_forces(self) -> np.ndarray:
         """Sum of the normal forces of each fingertip's contacts, shape (m,) [N]
