@@ -4,18 +4,37 @@ from __future__ import annotations
 
 import numpy as np
 
-from handqp.checks import all_finite
+from handqp.compiled import kernel
 from handqp.errors import InvalidInput
 
-__all__ = ["checked_action"]
+__all__ = ["clipped_action"]
 
 
-def checked_action(action: object, size: int, what: str) -> np.ndarray:
-    """``action`` as a new float64 array of shape (size,).
+@kernel
+def _clip_finite(x: np.ndarray, low: np.ndarray, high: np.ndarray, out: np.ndarray) -> bool:
+    """out = x clipped to [low, high] (``np.minimum(np.maximum(x, low), high)``) if
+    every entry of x is finite; else False, and ``out`` is not touched."""
+    n = x.shape[0]
+    for i in range(n):
+        if not np.isfinite(x[i]):
+            return False
+    for i in range(n):
+        value = x[i]
+        if value < low[i]:
+            value = low[i]
+        if value > high[i]:
+            value = high[i]
+        out[i] = value
+    return True
+
+
+def clipped_action(action: object, low: np.ndarray, high: np.ndarray, what: str) -> np.ndarray:
+    """``action`` as a new float64 array, clipped to the action space's bounds.
 
     Args:
         action: the agent's action (any array-like of numbers; float32 or float64).
-        size: the number of values the action space has.
+        low, high: the bounds, float64 arrays of the space's shape (size,) (in the
+            action's units).
         what: the action space's name, for the message.
 
     Raises:
@@ -23,14 +42,16 @@ def checked_action(action: object, size: int, what: str) -> np.ndarray:
             check runs before anything is simulated, so the episode can go on with a
             valid action.
     """
+    size = low.shape[0]
     try:
-        array = np.array(action, dtype=float)
+        array = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError) as err:
         raise InvalidInput(
             f"{what} action must be {size} numbers, got {action!r:.80} ({err})"
         ) from err
     if array.shape != (size,):
         raise InvalidInput(f"{what} action must have shape ({size},), got shape {array.shape}")
-    if not all_finite(array):
+    out = np.empty(size)
+    if not _clip_finite(array, low, high, out):
         raise InvalidInput(f"{what} action must be finite, got {array.tolist()}")
-    return array
+    return out

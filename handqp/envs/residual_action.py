@@ -18,7 +18,7 @@ import numpy as np
 
 from handqp.bench.configs import CONFIGS
 from handqp.control.controller import HandController, make_controller
-from handqp.envs.action_check import checked_action
+from handqp.envs.action_check import clipped_action
 from handqp.envs.residual_inner_map import ResidualInnerMap
 from handqp.hand_model import HandModel
 
@@ -33,6 +33,10 @@ own cap ``ObjectGains.max_acceleration``)."""
 
 SQUEEZE_OFFSET_MAX = 1.0
 """Largest offset on the squeeze target [N] (the carry's own squeeze)."""
+
+
+_LOW, _HIGH = np.full(4, -1.0), np.full(4, 1.0)
+"""The bounds of the residual action."""
 
 
 class ResidualAction:
@@ -69,7 +73,7 @@ class ResidualAction:
         Raises:
             InvalidInput: not 4 finite numbers.
         """
-        values = np.clip(checked_action(action, 4, self.name), -1.0, 1.0)
+        values = clipped_action(action, _LOW, _HIGH, self.name)
         residual = self.residual
         residual.acceleration_offset = ACCELERATION_OFFSET_MAX * values[:3]
         residual.squeeze_offset = SQUEEZE_OFFSET_MAX * float(values[3])

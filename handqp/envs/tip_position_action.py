@@ -15,7 +15,7 @@ import numpy as np
 from handqp.control.command import CartesianCommand
 from handqp.control.qp_inner_map import QPInnerMap
 from handqp.control.tip_pd import TipGains, TipPD
-from handqp.envs.action_check import checked_action
+from handqp.envs.action_check import clipped_action
 from handqp.errors import HandQPError
 from handqp.hand_model import HandModel
 from handqp.observation import Observation
@@ -103,6 +103,5 @@ class TipPositionAction:
         Raises:
             InvalidInput: not 3 m finite numbers.
         """
-        targets = checked_action(action, self.low.size, self.name)
-        targets = np.minimum(np.maximum(targets, self.low), self.high)
+        targets = clipped_action(action, self.low, self.high, self.name)
         self.controller.targets = targets.reshape(-1, 3)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from handqp.envs.action_check import checked_action
+from handqp.envs.action_check import clipped_action
 from handqp.hand_model import HandModel
 from handqp.observation import Observation
 from handqp.rrc.trajectory import Trajectory
@@ -49,6 +49,7 @@ class TorqueAction:
     def __init__(self, hand: HandModel) -> None:
         self.hand = hand
         limit = np.asarray(hand.tau_max, dtype=float)
+        self.low, self.high = -limit, limit.copy()
         bound = limit.astype(np.float32)
         self.space = gym.spaces.Box(-bound, bound, dtype=np.float32)
         self.controller = HeldTorque(hand.nv)
@@ -64,5 +65,4 @@ class TorqueAction:
         Raises:
             InvalidInput: not 9 finite numbers.
         """
-        tau = checked_action(action, self.hand.nv, self.name)
-        self.controller.torque = self.hand.clip_torque(tau)
+        self.controller.torque = clipped_action(action, self.low, self.high, self.name)

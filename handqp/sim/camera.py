@@ -17,6 +17,7 @@ simulator has none).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,9 +126,16 @@ class CubeTracker:
         self, k: int, position: np.ndarray, orientation: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """The pose seen at step ``k`` given the true pose of step ``k`` (copies)."""
+        return _pose_copy(self.advance(k, lambda: (position, orientation)))
+
+    def advance(self, k: int, true_pose: Callable[[], _Pose]) -> _Pose:
+        """:meth:`observe` at step ``k``, without copies: ``true_pose()`` gives the true
+        pose of step ``k`` (centre [m], quaternion (x, y, z, w)) and is called only at a
+        capture, every ``update_interval_steps``; the pose returned is the tracker's
+        own arrays, to be copied before anyone may write them."""
         protocol = self.protocol
         if self._ready_at is None and k >= self._next_trigger:
-            true = _pose_copy((position, orientation))
+            true = _pose_copy(true_pose())
             self._in_flight = (self._noisy(true), true)
             self._in_flight_step = k
             self._next_trigger += protocol.update_interval_steps
@@ -136,13 +144,18 @@ class CubeTracker:
             self._delivered, self._delivered_true = self._in_flight
             self.delivered_step = self._in_flight_step
             self._ready_at = None
-        return _pose_copy(self._delivered)
+        return self._delivered
 
     @property
     def delivered_true_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The noise-free version of the pose delivered last (what the official task
         scores): centre [m] and quaternion (x, y, z, w)."""
         return _pose_copy(self._delivered_true)
+
+    @property
+    def delivered_true_position(self) -> np.ndarray:
+        """The centre of :attr:`delivered_true_pose` [m] (a copy)."""
+        return self._delivered_true[0].copy()
 
     def _noisy(self, pose: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         protocol = self.protocol

@@ -247,7 +247,7 @@ class Simulator:
         if effects is not None:
             effects.update_cube_observation(self.step_count, self.cube_pose())
         if self._tracker is not None:
-            self._seen_cube = self._tracker.observe(self.step_count, *self.cube_pose())
+            self._seen_cube = self._tracker.advance(self.step_count, self.cube_pose)
         return self.observe()
 
     def scored_cube_position(self) -> np.ndarray:
@@ -255,7 +255,7 @@ class Simulator:
         protocol the delivered pose without its noise (as the official replay scores
         the platform's delayed pose), else the true position."""
         if self._tracker is not None:
-            return self._tracker.delivered_true_pose[0]
+            return self._tracker.delivered_true_position
         return self.cube_pose()[0]
 
     def tip_forces(self) -> np.ndarray:
