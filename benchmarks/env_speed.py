@@ -8,7 +8,9 @@ seeded stream per worker), with the same ``step_size``, in one run of this scrip
 
 - ``handqp``: ``handqp/MoveCubeOnTrajectory-v0`` with ``action_type="torque"`` in the
   official world (``world="nominal"``: MuJoCo, the official camera protocol), made
-  with ``gymnasium.make``;
+  with ``gymnasium.make`` (which wraps it in Gymnasium's ``PassiveEnvChecker`` and
+  ``OrderEnforcing``); ``handqp unwrapped`` is the same environment without them
+  (``env.unwrapped``, 1 env only), the wrappers' cost;
 - ``official``: ``trifinger_simulation``'s ``CubeTrajectoryEnv`` (PyBullet, ``gym``),
   ``ActionType.TORQUE`` with a random trajectory (extra ``handqp[pybullet]``).
 
@@ -45,15 +47,18 @@ TORQUE = 0.396
 
 WARM_UP_ACTIONS = 5
 
+UNWRAPPED = "handqp unwrapped"
+"""The row of handqp's environment without ``gymnasium.make``'s wrappers."""
 
-def _handqp_env(step_size: int):  # noqa: ANN202 (a gymnasium.Env)
+
+def _handqp_env(step_size: int, unwrapped: bool = False):  # noqa: ANN202 (a gymnasium.Env)
     import gymnasium
 
     import handqp.envs
 
     env = gymnasium.make(handqp.envs.ENV_ID, action_type="torque", step_size=step_size)
     env.reset(seed=0)
-    return env
+    return env.unwrapped if unwrapped else env
 
 
 def _official_env(step_size: int):  # noqa: ANN202 (a gym.Env)
@@ -69,7 +74,10 @@ def _official_env(step_size: int):  # noqa: ANN202 (a gym.Env)
 def _worker(args: tuple[str, int, int, int, object]) -> tuple[int, float]:
     """Build the environment, wait for the others, time the actions: (actions, seconds)."""
     kind, step_size, actions, seed, barrier = args
-    env = _handqp_env(step_size) if kind == "handqp" else _official_env(step_size)
+    if kind == "official":
+        env = _official_env(step_size)
+    else:
+        env = _handqp_env(step_size, unwrapped=kind == UNWRAPPED)
     rng = np.random.default_rng(seed)
     torques = rng.uniform(-TORQUE, TORQUE, (actions + WARM_UP_ACTIONS, 9))
     for tau in torques[:WARM_UP_ACTIONS]:
@@ -137,13 +145,15 @@ def main(
         measured: dict[tuple[str, int], list[float]] = {}
         for _ in range(repeats):
             for n_envs in (1, 2):
-                for kind in ("handqp", "official"):
+                kinds = ("handqp", "official", UNWRAPPED) if n_envs == 1 else ("handqp", "official")
+                for kind in kinds:
                     rate = processes_rate(kind, n_envs, step_size, actions)
                     measured.setdefault((kind, n_envs), []).append(rate)
             rate = async_vector_rate(step_size, actions)
             measured.setdefault(("handqp AsyncVectorEnv", 2), []).append(rate)
         for kind, n_envs in (
             ("handqp", 1),
+            (UNWRAPPED, 1),
             ("official", 1),
             ("handqp", 2),
             ("official", 2),

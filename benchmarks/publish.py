@@ -201,12 +201,16 @@ def training_summary(results: dict[str, object]) -> str:
     def mean(values: object) -> float:
         return sum(values) / len(values)  # type: ignore[arg-type]
 
+    actions = results["control_steps"] // results["step_size"]  # type: ignore[operator]
+
     return "\n".join(
         [
-            f"PPO trained for {results['timesteps']} actions of {results['step_size']} "
-            f"control steps ({results['control_steps']} control steps, "
-            f"{len(results['curve'])} episodes of {results['max_steps']} steps, "  # type: ignore[arg-type]
-            f"{results['envs']} environment processes) in {results['train_time_s']:.0f} s. "
+            f"PPO trained for {actions} actions of {results['step_size']} control steps "
+            f"({results['control_steps']} control steps, {len(results['curve'])} "  # type: ignore[arg-type]
+            f"episodes of {results['max_steps']} steps, {results['envs']} environment "
+            f"processes) in {results['train_time_s']:.0f} s; the whole run, with the "
+            f"evaluation, took {results['total_time_s']:.0f} s "
+            f"({results['cpu_time_s']:.0f} s of processor time). "
             f"Evaluated on seeds {seeds}: the trained policy (deterministic) returns "
             f"{listed(trained)} (mean {mean(trained):.1f}), the zero action (the "
             f"`wholehand-triangle` controller alone) {listed(zero)} (mean {mean(zero):.1f}).",

@@ -25,6 +25,7 @@ def test_env_speed_measures_both_environments_and_writes_the_docs_table(
     rows = {(r["env"], r["envs"]): r for r in results["rows"]}
     assert set(rows) == {
         ("handqp", 1),
+        ("handqp unwrapped", 1),
         ("official", 1),
         ("handqp", 2),
         ("official", 2),

@@ -246,3 +246,62 @@ def test_rgb_array_rendering_gives_frames() -> None:
     assert first.shape == (48, 64, 3) and first.dtype == np.uint8
     assert first.std() > 0 and not np.array_equal(first, second)
     assert make().render() is None
+
+
+def test_the_observation_has_the_official_environments_keys_and_shapes() -> None:
+    """Every key of the official CubeTrajectoryEnv's observation (trifinger_simulation
+    2.0.0) is in handqp's, with the same shape; handqp adds the tip sensor and the
+    cube orientation."""
+    pytest.importorskip("trifinger_simulation")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from trifinger_simulation.gym_wrapper.envs import cube_trajectory_env as cte
+
+        official = cte.CubeTrajectoryEnv(cte.RandomInitializer(), cte.ActionType.TORQUE)
+    try:
+        theirs = official.observation_space
+    finally:
+        official.close()
+    ours = make().observation_space
+
+    def shapes(space: object, prefix: str = "") -> dict[str, tuple[int, ...]]:
+        if hasattr(space, "spaces") and isinstance(space.spaces, dict):
+            out: dict[str, tuple[int, ...]] = {}
+            for key, sub in space.spaces.items():
+                out.update(shapes(sub, f"{prefix}{key}/"))
+            return out
+        return {prefix.rstrip("/"): tuple(space.shape)}  # type: ignore[attr-defined]
+
+    official_shapes, handqp_shapes = shapes(theirs), shapes(ours)
+    assert official_shapes, "the official environment has no observation keys"
+    assert {k: handqp_shapes.get(k) for k in official_shapes} == official_shapes
+    assert set(handqp_shapes) - set(official_shapes) == {
+        "observation/tip_force",
+        "object_orientation",
+    }
+
+
+def test_an_episode_is_truncated_at_120_000_control_steps() -> None:
+    """The default episode is an RRC episode: truncated (never terminated) by the action
+    that runs control step 120 000, and not before."""
+    env = make(step_size=1000)
+    assert env.max_steps == 120_000
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(9))[2:4] for _ in range(120)]
+    assert flags[-1] == (False, True)
+    assert all(flag == (False, False) for flag in flags[:-1])
+    assert env.stepper is not None and env.stepper.k == 120_000
+
+
+def test_an_actions_reward_is_the_sum_of_its_control_steps_rewards() -> None:
+    """The reward of an action lasting 25 control steps is the sum of those steps' RRC
+    rewards (the episode log's), for each action."""
+    env = make(action_type="residual", step_size=25, max_steps=2000)
+    env.reset(seed=5)
+    rewards = [env.step(np.zeros(4))[1] for _ in range(80)]
+    assert env.stepper is not None
+    per_step = env.stepper.log.reward.reshape(80, 25)
+    np.testing.assert_allclose(rewards, per_step.sum(axis=1), rtol=1e-12)
+    assert len(set(rewards)) > 1

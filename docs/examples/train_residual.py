@@ -59,9 +59,9 @@ def episode_return(
 
 
 def main(
-    timesteps: int = 3200,
-    step_size: int = 250,
-    max_steps: int = 10_000,
+    timesteps: int = 2400,
+    step_size: int = 50,
+    max_steps: int = 4000,
     envs: int = 2,
     eval_seeds: tuple[int, ...] = (1000, 1001, 1002),
     plot: str | None = "docs/assets/train_residual.png",
@@ -69,7 +69,11 @@ def main(
     seed: int = 0,
 ) -> dict[str, object]:
     """Train, evaluate, plot and record (see the module); ``timesteps`` counts actions,
-    ``step_size`` and ``max_steps`` are in control steps (1 ms each)."""
+    ``step_size`` and ``max_steps`` are in control steps (1 ms each). The record's
+    ``train_time_s`` is PPO's training, ``total_time_s`` the whole call, wall-clock
+    [s], and ``cpu_time_s`` the processor time of this process and its environment
+    processes [s]."""
+    run_start = time.perf_counter()
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import (
@@ -99,10 +103,11 @@ def main(
     vec = VecNormalize(VecMonitor(vec_cls([factory] * envs)), norm_obs=True, norm_reward=True)
     vec.seed(seed)
     actions_per_episode = -(-max_steps // step_size)
+    n_steps = 2 * actions_per_episode  # two episodes per environment per update
     model = PPO(
         "MlpPolicy",
         vec,
-        n_steps=2 * actions_per_episode,  # two episodes per environment per update
+        n_steps=n_steps,
         batch_size=actions_per_episode,
         learning_rate=3e-4,
         policy_kwargs={"log_std_init": -1.0},  # explore with offsets of about 0.4
@@ -138,6 +143,8 @@ def main(
         "seed": seed,
         "control_steps": model.num_timesteps * step_size,
         "train_time_s": train_time,
+        "total_time_s": time.perf_counter() - run_start,
+        "cpu_time_s": cpu_time(),
         "curve": callback.returns,
         "eval_seeds": list(eval_seeds),
         "trained_returns": trained,
@@ -147,13 +154,23 @@ def main(
     print(
         f"{model.num_timesteps} actions ({model.num_timesteps * step_size} control steps, "
         f"{len(callback.returns)} episodes) in {train_time:.0f} s; evaluation on seeds "
-        f"{list(eval_seeds)}: policy {np.mean(trained):.1f}, zero action {np.mean(baseline):.1f}"
+        f"{list(eval_seeds)}: policy {np.mean(trained):.1f}, zero action "
+        f"{np.mean(baseline):.1f}; {result['total_time_s']:.0f} s in all"
     )
     if plot:
         save_plot(result, plot)
     if json_path:
         Path(json_path).write_text(json.dumps(result, indent=1) + "\n")
     return result
+
+
+def cpu_time() -> float:
+    """Processor time (user and system) of this process and of its finished children
+    (the environment processes, once closed) [s]."""
+    import resource
+
+    usage = [resource.getrusage(who) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)]
+    return sum(u.ru_utime + u.ru_stime for u in usage)
 
 
 def environment() -> dict[str, object]:
@@ -184,6 +201,7 @@ def save_plot(result: dict[str, object], path: str) -> None:
     import matplotlib.pyplot as plt
 
     curve = np.asarray(result["curve"], dtype=float)
+    actions = int(result["control_steps"]) // int(result["step_size"])  # type: ignore[call-overload]
     fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=100)
     episodes = np.arange(1, len(curve) + 1)
     ax.plot(episodes, curve, ".", alpha=0.5, label="training episode")
@@ -206,7 +224,7 @@ def save_plot(result: dict[str, object], path: str) -> None:
     ax.set_xlabel("training episode")
     ax.set_ylabel(f"return over {result['max_steps']} control steps")
     ax.set_title(
-        f"PPO on the residual action space: {result['timesteps']} actions of "
+        f"PPO on the residual action space: {actions} actions of "
         f"{result['step_size']} ms, {result['envs']} envs"
     )
     ax.legend(loc="lower right", fontsize=8)
@@ -219,9 +237,9 @@ if __name__ == "__main__":
     import argparse
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--timesteps", type=int, default=3200, help="actions to train on")
-    parser.add_argument("--step-size", type=int, default=250, help="control steps per action")
-    parser.add_argument("--max-steps", type=int, default=10_000, help="control steps per episode")
+    parser.add_argument("--timesteps", type=int, default=2400, help="actions to train on")
+    parser.add_argument("--step-size", type=int, default=50, help="control steps per action")
+    parser.add_argument("--max-steps", type=int, default=4000, help="control steps per episode")
     parser.add_argument("--envs", type=int, default=2, help="environment processes")
     parser.add_argument("--plot", default="docs/assets/train_residual.png")
     parser.add_argument("--json", default="docs/results/train_residual.json")
