@@ -9,22 +9,29 @@ seeded stream per worker), with the same ``step_size``, in one run of this scrip
 - ``handqp``: ``handqp/MoveCubeOnTrajectory-v0`` with ``action_type="torque"`` in the
   official world (``world="nominal"``: MuJoCo, the official camera protocol), made
   with ``gymnasium.make`` (which wraps it in Gymnasium's ``PassiveEnvChecker`` and
-  ``OrderEnforcing``); ``handqp unwrapped`` is the same environment without them
-  (``env.unwrapped``, 1 env only), the wrappers' cost;
+  ``OrderEnforcing``; the official environment is built without wrappers);
 - ``official``: ``trifinger_simulation``'s ``CubeTrajectoryEnv`` (PyBullet, ``gym``),
   ``ActionType.TORQUE`` with a random trajectory (extra ``handqp[pybullet]``).
 
 "1 env" is one process stepping one environment; "2 envs" is two processes, each
-stepping its own, started together (the rate is the sum of theirs). A row
-``handqp AsyncVectorEnv`` steps two handqp environments through
-``gymnasium.vector.AsyncVectorEnv``. Each worker first resets and runs a few actions
-(not timed), then times ``N / step_size`` actions. Each rate is the best of ``R``
-measurements, taken in turn with the other environment's (handqp, official, handqp,
-...), so that a load from other processes on a shared machine slows both alike and
-the least disturbed run counts. The table is printed in Markdown;
-``--json PATH`` also writes the rows, the command, the date, the machine and the
-package versions, which ``python benchmarks/publish.py render`` turns into the table of
-docs/guides/gym.md (the published run is docs/results/env_speed.json).
+stepping its own, started together (the rate is the sum of theirs). The rows
+``handqp SyncVectorEnv`` and ``handqp AsyncVectorEnv`` step two handqp environments
+through ``gymnasium.vector.SyncVectorEnv`` (one process) and ``AsyncVectorEnv`` (a
+worker process each, driven from this one). Each worker first resets and runs a few
+actions (not timed), then times ``N / step_size`` actions. Each rate is the best of
+``R`` measurements, taken in turn with the other environment's (handqp, official,
+handqp, ...), so that a load from other processes on a shared machine slows both
+alike and the least disturbed run counts.
+
+The wrappers' cost is measured apart, in one process: blocks of actions of the
+environment made with ``gymnasium.make`` and of its ``env.unwrapped``, in turn, each
+timed in processor time (``time.thread_time``, which other processes' load does not
+count); the best block of each gives its time per action [us].
+
+The table is printed in Markdown; ``--json PATH`` also writes the rows, the
+wrappers' cost, the command, the date, the machine and the package versions, which
+``python benchmarks/publish.py render`` turns into the table of docs/guides/gym.md
+(the published run is docs/results/env_speed.json).
 """
 
 from __future__ import annotations
@@ -47,8 +54,8 @@ TORQUE = 0.396
 
 WARM_UP_ACTIONS = 5
 
-UNWRAPPED = "handqp unwrapped"
-"""The row of handqp's environment without ``gymnasium.make``'s wrappers."""
+WRAPPER_BLOCKS = 7
+"""Blocks of actions timed per variant (wrapped, unwrapped) in :func:`wrapper_cost`."""
 
 
 def _handqp_env(step_size: int, unwrapped: bool = False):  # noqa: ANN202 (a gymnasium.Env)
@@ -74,10 +81,7 @@ def _official_env(step_size: int):  # noqa: ANN202 (a gym.Env)
 def _worker(args: tuple[str, int, int, int, object]) -> tuple[int, float]:
     """Build the environment, wait for the others, time the actions: (actions, seconds)."""
     kind, step_size, actions, seed, barrier = args
-    if kind == "official":
-        env = _official_env(step_size)
-    else:
-        env = _handqp_env(step_size, unwrapped=kind == UNWRAPPED)
+    env = _handqp_env(step_size) if kind == "handqp" else _official_env(step_size)
     rng = np.random.default_rng(seed)
     torques = rng.uniform(-TORQUE, TORQUE, (actions + WARM_UP_ACTIONS, 9))
     for tau in torques[:WARM_UP_ACTIONS]:
@@ -102,9 +106,10 @@ def processes_rate(kind: str, n_envs: int, step_size: int, actions: int) -> floa
     return sum(n / seconds for n, seconds in results)
 
 
-def async_vector_rate(step_size: int, actions: int) -> float:
-    """Actions per second of two handqp environments in an ``AsyncVectorEnv`` (each of
-    its steps is one action of each)."""
+def vector_rate(vector: str, step_size: int, actions: int) -> float:
+    """Actions per second of two handqp environments in ``gymnasium.vector.<vector>``
+    (``"SyncVectorEnv"`` or ``"AsyncVectorEnv"``; each of its steps is one action of
+    each)."""
     import gymnasium
 
     import handqp.envs
@@ -112,7 +117,7 @@ def async_vector_rate(step_size: int, actions: int) -> float:
     def factory():  # noqa: ANN202
         return gymnasium.make(handqp.envs.ENV_ID, action_type="torque", step_size=step_size)
 
-    envs = gymnasium.vector.AsyncVectorEnv([factory, factory])
+    envs = getattr(gymnasium.vector, vector)([factory, factory])
     try:
         envs.reset(seed=[0, 1])
         rng = np.random.default_rng(0)
@@ -127,6 +132,31 @@ def async_vector_rate(step_size: int, actions: int) -> float:
         envs.close()
 
 
+def wrapper_cost(step_size: int, actions: int) -> dict[str, float]:
+    """Processor time per action [us] of handqp's environment made with
+    ``gymnasium.make`` (``wrapped_us``) and of its ``env.unwrapped`` (``unwrapped_us``),
+    the best of :data:`WRAPPER_BLOCKS` blocks of ``actions`` actions each, in turn."""
+    wrapped = _handqp_env(step_size)
+    variants = {"wrapped_us": wrapped, "unwrapped_us": wrapped.unwrapped}
+    rng = np.random.default_rng(0)
+    torques = rng.uniform(-TORQUE, TORQUE, (actions, 9))
+    best = dict.fromkeys(variants, float("inf"))
+    for tau in torques[:WARM_UP_ACTIONS]:
+        wrapped.step(tau)
+    steps_left = wrapped.unwrapped.max_steps - step_size * WARM_UP_ACTIONS
+    for _ in range(WRAPPER_BLOCKS):
+        for name, env in variants.items():
+            if steps_left < step_size * actions:  # a new episode before this one ends
+                wrapped.reset(seed=0)
+                steps_left = wrapped.unwrapped.max_steps
+            start = time.thread_time()
+            for tau in torques:
+                env.step(tau)
+            best[name] = min(best[name], (time.thread_time() - start) / actions * 1e6)
+            steps_left -= step_size * actions
+    return best
+
+
 def _version(name: str) -> str:
     try:
         return metadata.version(name)
@@ -139,24 +169,26 @@ def main(
 ) -> dict:
     """Measure every row (see the module); the results, as ``--json`` writes them."""
     rows: list[dict] = []
+    wrappers: list[dict] = []
     load = os.getloadavg()[0]
     for step_size in step_sizes:
         actions = max(1, control_steps // step_size)
+        wrappers.append({"step_size": step_size, **wrapper_cost(step_size, actions)})
         measured: dict[tuple[str, int], list[float]] = {}
         for _ in range(repeats):
             for n_envs in (1, 2):
-                kinds = ("handqp", "official", UNWRAPPED) if n_envs == 1 else ("handqp", "official")
-                for kind in kinds:
+                for kind in ("handqp", "official"):
                     rate = processes_rate(kind, n_envs, step_size, actions)
                     measured.setdefault((kind, n_envs), []).append(rate)
-            rate = async_vector_rate(step_size, actions)
-            measured.setdefault(("handqp AsyncVectorEnv", 2), []).append(rate)
+            for vector in ("SyncVectorEnv", "AsyncVectorEnv"):
+                rate = vector_rate(vector, step_size, actions)
+                measured.setdefault((f"handqp {vector}", 2), []).append(rate)
         for kind, n_envs in (
             ("handqp", 1),
-            (UNWRAPPED, 1),
             ("official", 1),
             ("handqp", 2),
             ("official", 2),
+            ("handqp SyncVectorEnv", 2),
             ("handqp AsyncVectorEnv", 2),
         ):
             rate = max(measured[kind, n_envs])
@@ -179,6 +211,7 @@ def main(
         ),
         "control_steps": control_steps,
         "rows": rows,
+        "wrappers": wrappers,
         "environment": {
             "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "python": platform.python_version(),

@@ -25,10 +25,10 @@ def test_env_speed_measures_both_environments_and_writes_the_docs_table(
     rows = {(r["env"], r["envs"]): r for r in results["rows"]}
     assert set(rows) == {
         ("handqp", 1),
-        ("handqp unwrapped", 1),
         ("official", 1),
         ("handqp", 2),
         ("official", 2),
+        ("handqp SyncVectorEnv", 2),
         ("handqp AsyncVectorEnv", 2),
     }
     for row in rows.values():
@@ -36,6 +36,10 @@ def test_env_speed_measures_both_environments_and_writes_the_docs_table(
         assert row["control_steps_per_s"] == row["actions_per_s"] * 20
         assert row["actions_per_s"] == max(row["measured_actions_per_s"])
     assert rows["official", 2]["vs_official"] == 1.0
+    (wrappers,) = results["wrappers"]
+    assert wrappers["step_size"] == 20
+    assert 0 < wrappers["unwrapped_us"] < float("inf")
+    assert 0 < wrappers["wrapped_us"] < float("inf")
     assert results["environment"]["packages"]["trifinger-simulation"] == "2.0.0"
     assert results["command"].endswith("--step-sizes 20 --repeats 1")
     printed = capsys.readouterr().out

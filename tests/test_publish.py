@@ -60,21 +60,12 @@ def _env_speed_ratios(step_size: int) -> dict[int, float]:
     return ratios
 
 
-def test_the_published_env_speed_run_shows_handqp_4x_the_official_at_step_size_10():
-    """The issue's bar, at 10 control steps per action: handqp's environment steps at
-    least 4 times as fast as the official one, 1 and 2 environments."""
-    ratios = _env_speed_ratios(10)
-    assert min(ratios.values()) >= 4, ratios
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="the published run shows handqp below 4x the official environment at one "
-    "control step per action (docs/guides/gym.md); a run that meets it makes this "
-    "test XPASS, which fails until the mark goes",
-)
-def test_the_published_env_speed_run_shows_handqp_4x_the_official_at_step_size_1():
-    ratios = _env_speed_ratios(1)
+@pytest.mark.parametrize("step_size", [1, 10])
+def test_the_published_env_speed_run_shows_handqp_4x_the_official(step_size: int) -> None:
+    """The issue's bar, at 1 and 10 control steps per action: handqp's environment
+    (made with gymnasium.make) steps at least 4 times as fast as the official one, 1 and
+    2 environments."""
+    ratios = _env_speed_ratios(step_size)
     assert min(ratios.values()) >= 4, ratios
 
 
