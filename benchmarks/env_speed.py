@@ -23,10 +23,10 @@ actions (not timed), then times ``N / step_size`` actions. Each rate is the best
 handqp, ...), so that a load from other processes on a shared machine slows both
 alike and the least disturbed run counts.
 
-The wrappers' cost is measured apart, in one process: blocks of actions of the
-environment made with ``gymnasium.make`` and of its ``env.unwrapped``, in turn, each
-timed in processor time (``time.thread_time``, which other processes' load does not
-count); the best block of each gives its time per action [us].
+The wrappers' cost is measured apart, in one process and in processor time
+(``time.thread_time``, which other processes' load does not count): the made
+environment's ``step`` against its ``env.unwrapped.step``, with the physics taken out
+(:func:`wrapper_cost`), beside the unwrapped step's own time per action [us].
 
 The table is printed in Markdown; ``--json PATH`` also writes the rows, the
 wrappers' cost, the command, the date, the machine and the package versions, which
@@ -54,8 +54,8 @@ TORQUE = 0.396
 
 WARM_UP_ACTIONS = 5
 
-WRAPPER_BLOCKS = 7
-"""Blocks of actions timed per variant (wrapped, unwrapped) in :func:`wrapper_cost`."""
+WRAPPER_CALLS = 100_000
+"""Calls timed per variant (wrapped, unwrapped) in :func:`wrapper_cost`."""
 
 
 def _handqp_env(step_size: int, unwrapped: bool = False):  # noqa: ANN202 (a gymnasium.Env)
@@ -133,28 +133,34 @@ def vector_rate(vector: str, step_size: int, actions: int) -> float:
 
 
 def wrapper_cost(step_size: int, actions: int) -> dict[str, float]:
-    """Processor time per action [us] of handqp's environment made with
-    ``gymnasium.make`` (``wrapped_us``) and of its ``env.unwrapped`` (``unwrapped_us``),
-    the best of :data:`WRAPPER_BLOCKS` blocks of ``actions`` actions each, in turn."""
+    """Processor time per action [us]: ``step_us``, handqp's environment's own step
+    (``env.unwrapped.step``, ``actions`` random torques after a reset and a few
+    untimed ones), and
+    ``wrappers_us``, what ``gymnasium.make``'s wrappers add to it: the made environment's
+    ``step`` less the unwrapped one's, with the unwrapped step replaced by one that
+    returns its last result (so the difference is the wrappers' alone, without the
+    physics' variation), over :data:`WRAPPER_CALLS` calls each."""
     wrapped = _handqp_env(step_size)
-    variants = {"wrapped_us": wrapped, "unwrapped_us": wrapped.unwrapped}
+    env = wrapped.unwrapped
     rng = np.random.default_rng(0)
-    torques = rng.uniform(-TORQUE, TORQUE, (actions, 9))
-    best = dict.fromkeys(variants, float("inf"))
+    torques = rng.uniform(-TORQUE, TORQUE, (actions + WARM_UP_ACTIONS, 9))
     for tau in torques[:WARM_UP_ACTIONS]:
-        wrapped.step(tau)
-    steps_left = wrapped.unwrapped.max_steps - step_size * WARM_UP_ACTIONS
-    for _ in range(WRAPPER_BLOCKS):
-        for name, env in variants.items():
-            if steps_left < step_size * actions:  # a new episode before this one ends
-                wrapped.reset(seed=0)
-                steps_left = wrapped.unwrapped.max_steps
+        env.step(tau)
+    start = time.thread_time()
+    for tau in torques[WARM_UP_ACTIONS:]:
+        last = env.step(tau)
+    step_us = (time.thread_time() - start) / actions * 1e6
+    env.step = lambda action: last  # an instance attribute: the wrappers call it
+    try:
+        calls: dict[str, float] = {}
+        for name, step in (("wrapped", wrapped.step), ("unwrapped", env.step)):
             start = time.thread_time()
-            for tau in torques:
-                env.step(tau)
-            best[name] = min(best[name], (time.thread_time() - start) / actions * 1e6)
-            steps_left -= step_size * actions
-    return best
+            for _ in range(WRAPPER_CALLS):
+                step(tau)
+            calls[name] = (time.thread_time() - start) / WRAPPER_CALLS * 1e6
+    finally:
+        del env.step
+    return {"step_us": step_us, "wrappers_us": calls["wrapped"] - calls["unwrapped"]}
 
 
 def _version(name: str) -> str:

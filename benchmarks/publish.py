@@ -178,8 +178,8 @@ def env_speed_table(results: dict[str, object]) -> str:
     env: dict = results["environment"]  # type: ignore[assignment]
     versions = ", ".join(f"{name} {v}" for name, v in env["packages"].items())
     costs = [
-        f"{w['wrapped_us'] - w['unwrapped_us']:.1f} us of {w['wrapped_us']:.1f} us per "
-        f"action at step_size {w['step_size']}"
+        f"{w['wrappers_us']:.2f} us per action beside the step's {w['step_us']:.0f} us "
+        f"at step_size {w['step_size']}"
         for w in results.get("wrappers", [])  # type: ignore[attr-defined]
     ]
     if costs:
@@ -187,7 +187,7 @@ def env_speed_table(results: dict[str, object]) -> str:
             "",
             "`gymnasium.make`'s wrappers (`PassiveEnvChecker`, `OrderEnforcing`; the "
             "official environment has none) cost " + ", ".join(costs) + " (processor "
-            "time, the made environment against its `env.unwrapped` in one process).",
+            "time in one process: the made environment against its `env.unwrapped`).",
         ]
     lines += [
         "",

@@ -38,8 +38,8 @@ def test_env_speed_measures_both_environments_and_writes_the_docs_table(
     assert rows["official", 2]["vs_official"] == 1.0
     (wrappers,) = results["wrappers"]
     assert wrappers["step_size"] == 20
-    assert 0 < wrappers["unwrapped_us"] < float("inf")
-    assert 0 < wrappers["wrapped_us"] < float("inf")
+    assert 0 < wrappers["step_us"] < float("inf")
+    assert 0 < wrappers["wrappers_us"] < wrappers["step_us"]
     assert results["environment"]["packages"]["trifinger-simulation"] == "2.0.0"
     assert results["command"].endswith("--step-sizes 20 --repeats 1")
     printed = capsys.readouterr().out
