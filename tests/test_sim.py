@@ -15,6 +15,7 @@ from handqp.sim.actuation import apply_torque, damped_command
 from handqp.sim.scene import SceneConfig
 from handqp.sim.simulator import Simulator
 from handqp.sim.tip_contacts import FIRST_CONTACT_ROW, HAS_ADHESION
+from handqp.tip_sensor import sensor_reading
 
 
 @pytest.fixture(scope="module")
@@ -243,6 +244,8 @@ def test_compiled_contact_forces_equal_mujocos_on_a_grasp(pro: handqp.HandModel)
         worst_force = max(worst_force, np.abs(obs.tip_forces - reference_tip_forces(sim)).max())
         normal = sim.tip_normal_forces() - reference_normal_forces(sim)
         worst_normal = max(worst_normal, np.abs(normal).max())
+        # the observation's pass over the contacts gives the same sums, bit for bit
+        np.testing.assert_array_equal(sim.last_tip_normal_forces, sim.tip_normal_forces())
         torque = reference_contact_torque(sim)
         worst_torque = max(worst_torque, np.abs(obs.contact_torque - torque).max())
         grasped += bool(np.all(np.linalg.norm(obs.tip_forces, axis=1) > 0.1))
@@ -268,6 +271,26 @@ def test_compiled_contact_forces_equal_mujocos_on_a_grasp(pro: handqp.HandModel)
     sim._contacts.contact_rows = np.zeros(1)
     np.testing.assert_array_equal(sim.contact_torque(), obs.contact_torque)
     assert len(sim._contacts.contact_rows) >= sim.data.nefc
+
+
+def test_last_tip_normal_forces_follow_the_observation(pro: handqp.HandModel) -> None:
+    """Each observation records the tips' normal forces of its state (vector and scalar
+    sensors); without a sensor there is none."""
+    for sensor in ("vector", "scalar"):
+        sim = Simulator(pro, tip_sensor=sensor)
+        sim.reset()
+        for _ in range(300):  # the fingertips pressed down onto the table
+            obs = sim.step(np.array([0.0, 0.3, 0.3] * 3))
+        normals = sim.last_tip_normal_forces
+        assert normals is not None and normals.max() > 0.1, sensor
+        np.testing.assert_array_equal(normals, sim.tip_normal_forces())
+        if sensor == "scalar":
+            np.testing.assert_array_equal(obs.tip_force_sensor, sensor_reading(normals))
+        sim.reset()
+        np.testing.assert_array_equal(sim.last_tip_normal_forces, sim.tip_normal_forces())
+    sim = Simulator(pro, tip_sensor="none")
+    sim.reset()
+    assert sim.last_tip_normal_forces is None
 
 
 def test_torque_kernels_clip_like_numpy() -> None:

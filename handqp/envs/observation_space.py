@@ -147,9 +147,9 @@ def observation_dict(
     does, :func:`handqp.tip_sensor.sensor_reading`) and the active ``goal`` [m]; with
     ``trajectory`` its waypoints too (see the module).
 
-    The arrays are new at every call: views into one new float64 array, in one
-    compiled pass (a few numpy calls per key cost more than the physics step's
-    remainder at one control step per action).
+    The arrays are new at every call: views into one new float64 array, filled in
+    one compiled call (:func:`_fill_observation`); only ``trajectory`` is an array of
+    its own.
     """
     q = observation.q
     nv, m = q.shape[0], tip_normal_forces.shape[0]

@@ -42,6 +42,10 @@ class TorqueAction:
 
     Args:
         hand: the hand (its torque limit bounds the space).
+
+    Attributes:
+        low, high: the clip of an action, -tau_max and tau_max, float64 (nv,) [N m]
+            (the space's float32 bounds are these, rounded).
     """
 
     name = "torque"
