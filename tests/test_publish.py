@@ -1,9 +1,13 @@
-"""The published pages are generated: docs/benchmarks.md and the README's headline
-table equal what benchmarks/publish.py renders from docs/results/."""
+"""The published pages are generated: docs/benchmarks.md, the README's headline
+table and the generated blocks of docs/guides/gym.md equal what benchmarks/publish.py
+renders from docs/results/."""
 
 import importlib.util
+import json
 import re
 from pathlib import Path
+
+import pytest
 
 SCRIPT = Path(__file__).resolve().parent.parent / "benchmarks" / "publish.py"
 
@@ -29,6 +33,40 @@ def test_every_published_table_names_its_environment():
         line = publish.provenance(publish._results(entry))
         assert "not recorded" not in line, line
         assert "mujoco" in line or "pybullet" in line, line
+
+
+def test_the_gym_page_is_up_to_date():
+    publish = _publish()
+    page = publish.GYM_PAGE.read_text()
+    assert page == publish.render_gym_page(page)
+    for name in ("env speed table", "training summary"):
+        start, end = publish._block(name)
+        body = page.split(start, 1)[1].split(end, 1)[0]
+        assert "Command: `python " in body and "packages:" in body, name
+
+
+def _env_speed_ratios(step_size: int) -> dict[int, float]:
+    """handqp's actions per second over the official environment's in the published
+    run, for 1 and 2 environments at ``step_size``."""
+    publish = _publish()
+    results = json.loads(publish.ENV_SPEED.read_text())
+    assert results["environment"]["packages"]["trifinger-simulation"] == "2.0.0"
+    rows = {(r["env"], r["envs"], r["step_size"]): r for r in results["rows"]}
+    ratios = {}
+    for envs in (1, 2):
+        handqp, official = rows["handqp", envs, step_size], rows["official", envs, step_size]
+        ratios[envs] = handqp["actions_per_s"] / official["actions_per_s"]
+        assert ratios[envs] == handqp["vs_official"]
+    return ratios
+
+
+@pytest.mark.parametrize("step_size", [1, 10])
+def test_the_published_env_speed_run_shows_handqp_4x_the_official(step_size: int) -> None:
+    """The issue's bar, at 1 and 10 control steps per action: handqp's environment
+    (made with gymnasium.make) steps at least 4 times as fast as the official one, 1 and
+    2 environments."""
+    ratios = _env_speed_ratios(step_size)
+    assert min(ratios.values()) >= 4, ratios
 
 
 def test_the_docs_name_no_machine_specific_path():

@@ -15,6 +15,7 @@ from handqp.sim.actuation import apply_torque, damped_command
 from handqp.sim.scene import SceneConfig
 from handqp.sim.simulator import Simulator
 from handqp.sim.tip_contacts import FIRST_CONTACT_ROW, HAS_ADHESION
+from handqp.tip_sensor import sensor_reading
 
 
 @pytest.fixture(scope="module")
@@ -194,6 +195,20 @@ def reference_tip_forces(sim: Simulator) -> np.ndarray:
     return forces
 
 
+def reference_normal_forces(sim: Simulator) -> np.ndarray:
+    """Each tip's summed normal force, mujoco.mj_contactForce's first component per
+    contact with constraint rows (a tip-tip contact counts for the higher index)."""
+    out = np.zeros(len(sim._contacts.tip_geoms))
+    tip_of = sim._contacts.tip_of_geom.tolist()
+    force6 = np.zeros(6)
+    for c in range(sim.data.ncon):
+        finger = max(tip_of[g] for g in sim.data.contact.geom[c])
+        if finger >= 0 and sim.data.contact.efc_address[c] >= 0:
+            mujoco.mj_contactForce(sim.model, sim.data, c, force6)
+            out[finger] += force6[0]
+    return out
+
+
 def reference_contact_torque(sim: Simulator) -> np.ndarray:
     """J^T f of the contact rows by numpy masking and mujoco.mj_mulJacTVec."""
     data = sim.data
@@ -221,11 +236,16 @@ def test_compiled_contact_forces_equal_mujocos_on_a_grasp(pro: handqp.HandModel)
     controller.reset(variant_trajectory(variant, 0))
     obs = sim.reset()
     worst_force, worst_torque, grasped, tip_contacts = 0.0, 0.0, 0, 0
+    worst_normal = 0.0
     for k in range(1500):
         obs = sim.step(controller.step(obs))
         if k % 5:
             continue
         worst_force = max(worst_force, np.abs(obs.tip_forces - reference_tip_forces(sim)).max())
+        normal = sim.tip_normal_forces() - reference_normal_forces(sim)
+        worst_normal = max(worst_normal, np.abs(normal).max())
+        # the observation's pass over the contacts gives the same sums, bit for bit
+        np.testing.assert_array_equal(sim.last_tip_normal_forces, sim.tip_normal_forces())
         torque = reference_contact_torque(sim)
         worst_torque = max(worst_torque, np.abs(obs.contact_torque - torque).max())
         grasped += bool(np.all(np.linalg.norm(obs.tip_forces, axis=1) > 0.1))
@@ -236,6 +256,7 @@ def test_compiled_contact_forces_equal_mujocos_on_a_grasp(pro: handqp.HandModel)
     assert grasped > 50 and tip_contacts > 300  # not vacuous: every tip on the cube
     assert worst_force <= 1e-12
     assert worst_torque == 0.0  # the same MuJoCo call on the same forces
+    assert worst_normal == 0.0  # the same sums in the same order
     # the methods agree with the observation
     np.testing.assert_array_equal(sim.tip_forces(), obs.tip_forces)
     np.testing.assert_array_equal(sim.contact_torque(), obs.contact_torque)
@@ -244,10 +265,32 @@ def test_compiled_contact_forces_equal_mujocos_on_a_grasp(pro: handqp.HandModel)
         with_adhesion = sim.tip_forces()
         assert np.abs(with_adhesion - obs.tip_forces).max() > 0.1
         np.testing.assert_allclose(with_adhesion, reference_tip_forces(sim), rtol=0, atol=1e-12)
+        normal = sim.tip_normal_forces()
+        assert np.abs(normal - reference_normal_forces(sim)).max() == 0.0
     # a contact-row buffer too small for the step's rows grows
     sim._contacts.contact_rows = np.zeros(1)
     np.testing.assert_array_equal(sim.contact_torque(), obs.contact_torque)
     assert len(sim._contacts.contact_rows) >= sim.data.nefc
+
+
+def test_last_tip_normal_forces_follow_the_observation(pro: handqp.HandModel) -> None:
+    """Each observation records the tips' normal forces of its state (vector and scalar
+    sensors); without a sensor there is none."""
+    for sensor in ("vector", "scalar"):
+        sim = Simulator(pro, tip_sensor=sensor)
+        sim.reset()
+        for _ in range(300):  # the fingertips pressed down onto the table
+            obs = sim.step(np.array([0.0, 0.3, 0.3] * 3))
+        normals = sim.last_tip_normal_forces
+        assert normals is not None and normals.max() > 0.1, sensor
+        np.testing.assert_array_equal(normals, sim.tip_normal_forces())
+        if sensor == "scalar":
+            np.testing.assert_array_equal(obs.tip_force_sensor, sensor_reading(normals))
+        sim.reset()
+        np.testing.assert_array_equal(sim.last_tip_normal_forces, sim.tip_normal_forces())
+    sim = Simulator(pro, tip_sensor="none")
+    sim.reset()
+    assert sim.last_tip_normal_forces is None
 
 
 def test_torque_kernels_clip_like_numpy() -> None:

@@ -14,9 +14,18 @@ from typing import Any
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.errors import InvalidInput
 
-__all__ = ["XY_RANGE", "Z_RANGE", "cumulative_reward", "step_cost", "step_reward"]
+__all__ = [
+    "XY_RANGE",
+    "Z_RANGE",
+    "cumulative_reward",
+    "record_rewards",
+    "step_cost",
+    "step_reward",
+    "step_rewards",
+]
 
 XY_RANGE: float = 0.39
 """Normaliser of the horizontal distance [m] (the arena diameter)."""
@@ -56,8 +65,9 @@ def _check_pair(goal: Any, cube_position: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _cost(goal: np.ndarray, cube: np.ndarray) -> np.ndarray:
-    xy = np.hypot(goal[..., 0] - cube[..., 0], goal[..., 1] - cube[..., 1])
-    z = np.abs(goal[..., 2] - cube[..., 2])
+    offset = goal - cube
+    xy = np.hypot(offset[..., 0], offset[..., 1])
+    z = np.abs(offset[..., 2])
     return (xy / XY_RANGE + z / Z_RANGE) / 2.0
 
 
@@ -81,6 +91,44 @@ def step_reward(goal: np.ndarray, cube_position: np.ndarray) -> float | np.ndarr
     """
     cost = step_cost(goal, cube_position)
     return -cost
+
+
+def step_rewards(goals: np.ndarray, cube_positions: np.ndarray) -> np.ndarray:
+    """The rewards of k steps, shape (k,), from float64 arrays of shape (k, 3) [m],
+    unchecked: :func:`step_reward`'s values, for a caller whose arrays are already
+    that (the episode loop, a few steps at a time); any other caller uses
+    :func:`step_reward`."""
+    return -_cost(goals, cube_positions)
+
+
+@kernel
+def record_rewards(
+    goals: np.ndarray,
+    positions: np.ndarray,
+    first: int,
+    last: int,
+    goal_log: np.ndarray,
+    reward_log: np.ndarray,
+) -> None:
+    """The rewards of steps ``first`` to ``last - 1`` into ``reward_log``, and their
+    goals into ``goal_log``, unchecked (the episode loop, a few steps at a time).
+
+    Args:
+        goals: the goal of each step, float64 (k, 3) [m].
+        positions: the scored cube position of each step, float64 (k, 3) [m].
+        first, last: the steps to record, ``0 <= first < last <= k``.
+        goal_log: (k, 3): rows ``first:last`` get the goals [m].
+        reward_log: (k,): entries ``first:last`` get :func:`step_rewards`' values,
+            bit for bit (the same operations in the same order, compiled).
+    """
+    for k in range(first, last):
+        dx = goals[k, 0] - positions[k, 0]
+        dy = goals[k, 1] - positions[k, 1]
+        dz = goals[k, 2] - positions[k, 2]
+        reward_log[k] = -((np.hypot(dx, dy) / XY_RANGE + np.abs(dz) / Z_RANGE) / 2.0)
+        goal_log[k, 0] = goals[k, 0]
+        goal_log[k, 1] = goals[k, 1]
+        goal_log[k, 2] = goals[k, 2]
 
 
 def cumulative_reward(goals: np.ndarray, cube_positions: np.ndarray) -> float:
