@@ -4,9 +4,10 @@ At the sizes of a hand (3 x 3 to 12 x 12) the wrappers of ``np.linalg.solve`` an
 ``np.linalg.inv`` cost several times the factorisation itself, so these helpers call
 LAPACK through ``scipy.linalg.lapack`` directly (:func:`spd_solve`,
 :func:`damped_least_squares`), or are compiled kernels (:mod:`handqp.compiled`) for use
-inside other compiled functions (:func:`cholesky`, :func:`cholesky_solve`,
-:func:`spd_inverse`, and the 3 x 3 helpers :func:`tip_gram`, :func:`spd_solve3`,
-:func:`spd_inverse3` that keep their matrices in scalars).
+inside other compiled functions (:func:`clip` and :func:`clip_finite`, the one clip of
+the torques, the simulator's actuation and the environments' values; :func:`cholesky`,
+:func:`cholesky_solve`, :func:`spd_inverse`, and the 3 x 3 helpers :func:`tip_gram`,
+:func:`spd_solve3`, :func:`spd_inverse3` that keep their matrices in scalars).
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from handqp.compiled import kernel
 __all__ = [
     "block_diagonal",
     "cholesky",
+    "clip",
+    "clip_finite",
     "cross",
     "cholesky_solve",
     "damped_least_squares",
@@ -32,6 +35,30 @@ __all__ = [
     "spd_solve3",
     "tip_gram",
 ]
+
+
+@kernel(inline="always")
+def clip(x: float, low: float, high: float) -> float:
+    """``x`` clipped to [low, high]: ``np.minimum(np.maximum(x, low), high)`` bit for
+    bit (a bound replaces x only when x lies beyond it; NaN stays NaN)."""
+    if x < low:
+        x = low
+    if x > high:
+        x = high
+    return x
+
+
+@kernel
+def clip_finite(x: np.ndarray, low: np.ndarray, high: np.ndarray, out: np.ndarray) -> bool:
+    """out = x clipped to [low, high] entry by entry (:func:`clip`) if every entry of
+    x is finite; else False, and ``out`` is not touched."""
+    n = x.shape[0]
+    for i in range(n):
+        if not np.isfinite(x[i]):
+            return False
+    for i in range(n):
+        out[i] = clip(x[i], low[i], high[i])
+    return True
 
 
 @kernel

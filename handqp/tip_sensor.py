@@ -17,9 +17,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from handqp.compiled import kernel
 from handqp.errors import InvalidInput
+from handqp.linalg import clip
 
-__all__ = ["NO_CONTACT_READING", "SATURATION_FORCE_N", "normal_force", "sensor_reading"]
+__all__ = [
+    "NO_CONTACT_READING",
+    "SATURATION_FORCE_N",
+    "normal_force",
+    "reading",
+    "sensor_reading",
+]
 
 SATURATION_FORCE_N = 5.0
 """Force of a full-scale reading above the no-contact value [N]."""
@@ -28,11 +36,27 @@ NO_CONTACT_READING = 0.05
 """Reading without contact."""
 
 
+@kernel(inline="always")
+def reading(normal_force_N: float) -> float:
+    """The reading of one finger for its summed normal contact force [N] (see the
+    module; NaN stays NaN)."""
+    return clip(normal_force_N / SATURATION_FORCE_N + NO_CONTACT_READING, 0.0, 1.0)
+
+
+@kernel
+def _readings(force: np.ndarray, out: np.ndarray) -> None:
+    for i in range(force.shape[0]):
+        out[i] = reading(force[i])
+
+
 def sensor_reading(normal_force_N: np.ndarray) -> np.ndarray:
-    """The scalar reading of each finger for its summed normal contact force [N]."""
-    force = np.asarray(normal_force_N, dtype=float)
-    # np.minimum(np.maximum(...)) is np.clip, bit for bit, with less call overhead
-    return np.minimum(np.maximum(force / SATURATION_FORCE_N + NO_CONTACT_READING, 0.0), 1.0)
+    """The scalar reading of each finger for its summed normal contact force [N], an
+    array of the forces' shape (:func:`reading` of each)."""
+    force = np.asarray(normal_force_N, dtype=np.float64)
+    flat = np.ascontiguousarray(force).reshape(-1)
+    out = np.empty(flat.shape[0])
+    _readings(flat, out)
+    return out.reshape(force.shape)
 
 
 def normal_force(reading: np.ndarray, n_fingers: int | None = None) -> np.ndarray:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from handqp.constraints.friction_cone import FrictionCone
-from handqp.linalg import block_diagonal, cross, norm, spd_inverse
+from handqp.linalg import block_diagonal, clip_finite, cross, norm, spd_inverse
 from handqp.tasks.task import least_squares_objective
 
 RNG_SEED = 5
@@ -94,3 +94,17 @@ def test_cross_and_norm_of_vectors_match_numpy():
         np.testing.assert_allclose(cross(a, b), np.cross(a, b), rtol=1e-15, atol=1e-15)
         np.testing.assert_allclose(cross(a[None], b), np.cross(a, b)[None], rtol=1e-15, atol=1e-15)
         assert norm(a) == pytest.approx(float(np.linalg.norm(a)), rel=1e-15)
+
+
+def test_the_clip_is_numpys_bit_for_bit_and_refuses_a_non_finite_vector():
+    rng = np.random.default_rng(3)
+    x = rng.normal(scale=2.0, size=200)
+    low, high = np.full(200, -1.0), rng.uniform(0.5, 1.5, size=200)
+    out = np.empty(200)
+    assert clip_finite(x, low, high, out)
+    np.testing.assert_array_equal(out, np.minimum(np.maximum(x, low), high))
+    assert np.any(out == low) and np.any(out == high)  # both bounds were hit
+    before = out.copy()
+    x[7] = np.nan
+    assert not clip_finite(x, low, high, out)
+    np.testing.assert_array_equal(out, before)  # untouched

@@ -4,28 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from handqp.compiled import kernel
 from handqp.errors import InvalidInput
+from handqp.linalg import clip_finite
 
 __all__ = ["clipped_action"]
-
-
-@kernel
-def _clip_finite(x: np.ndarray, low: np.ndarray, high: np.ndarray, out: np.ndarray) -> bool:
-    """out = x clipped to [low, high] (``np.minimum(np.maximum(x, low), high)``) if
-    every entry of x is finite; else False, and ``out`` is not touched."""
-    n = x.shape[0]
-    for i in range(n):
-        if not np.isfinite(x[i]):
-            return False
-    for i in range(n):
-        value = x[i]
-        if value < low[i]:
-            value = low[i]
-        if value > high[i]:
-            value = high[i]
-        out[i] = value
-    return True
 
 
 def clipped_action(action: object, low: np.ndarray, high: np.ndarray, what: str) -> np.ndarray:
@@ -52,6 +34,6 @@ def clipped_action(action: object, low: np.ndarray, high: np.ndarray, what: str)
     if array.shape != (size,):
         raise InvalidInput(f"{what} action must have shape ({size},), got shape {array.shape}")
     out = np.empty(size)
-    if not _clip_finite(array, low, high, out):
+    if not clip_finite(array, low, high, out):
         raise InvalidInput(f"{what} action must be finite, got {array.tolist()}")
     return out

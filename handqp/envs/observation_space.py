@@ -26,10 +26,11 @@ import numpy as np
 
 from handqp.compiled import kernel
 from handqp.hand_model import HandModel
+from handqp.linalg import clip
 from handqp.observation import Observation
 from handqp.rrc.goal_space import GOAL_RADIUS, GOAL_TOLERANCE, GOAL_Z_MAX, GOAL_Z_MIN
 from handqp.rrc.trajectory import EPISODE_LENGTH, Trajectory
-from handqp.tip_sensor import NO_CONTACT_READING, SATURATION_FORCE_N
+from handqp.tip_sensor import reading
 
 __all__ = [
     "CUBE_BOUND",
@@ -88,16 +89,6 @@ def observation_space(hand: HandModel, trajectory: bool = False) -> gym.spaces.D
     return gym.spaces.Dict(spaces)
 
 
-@kernel(inline="always")
-def _clip(x: float, low: float, high: float) -> float:
-    """``x`` clipped to [low, high]; NaN stays NaN (as ``np.minimum(np.maximum(...))``)."""
-    if x < low:
-        x = low
-    if x > high:
-        x = high
-    return x
-
-
 @kernel
 def _fill_observation(
     q: np.ndarray,
@@ -110,30 +101,27 @@ def _fill_observation(
     position_bound: float,
     velocity_bound: float,
     cube_bound: float,
-    saturation_force: float,
-    no_contact_reading: float,
     out: np.ndarray,
 ) -> None:
     """The observation's values, one after the other, into ``out`` (3 nv + m + 10,):
     ``q``, ``dq`` clipped to ± their bound, ``tau``, the sensor readings of
-    ``normal_forces`` [N] (``F / saturation_force + no_contact_reading`` clipped to
-    [0, 1], :func:`handqp.tip_sensor.sensor_reading`), ``goal``, ``cube_position``
-    clipped to ± ``cube_bound`` and ``cube_orientation`` clipped to [-1, 1]. A clip is
-    ``np.minimum(np.maximum(x, low), high)``, bit for bit (a NaN stays NaN)."""
+    ``normal_forces`` [N] (:func:`handqp.tip_sensor.reading`), ``goal``,
+    ``cube_position`` clipped to ± ``cube_bound`` and ``cube_orientation`` clipped to
+    [-1, 1] (:func:`handqp.linalg.clip`: a NaN stays NaN)."""
     nv = q.shape[0]
     for i in range(nv):
-        out[i] = _clip(q[i], -position_bound, position_bound)
-        out[nv + i] = _clip(dq[i], -velocity_bound, velocity_bound)
+        out[i] = clip(q[i], -position_bound, position_bound)
+        out[nv + i] = clip(dq[i], -velocity_bound, velocity_bound)
         out[2 * nv + i] = tau[i]
     j = 3 * nv
     for i in range(normal_forces.shape[0]):
-        out[j] = _clip(normal_forces[i] / saturation_force + no_contact_reading, 0.0, 1.0)
+        out[j] = reading(normal_forces[i])
         j += 1
     for i in range(3):
         out[j + i] = goal[i]
-        out[j + 3 + i] = _clip(cube_position[i], -cube_bound, cube_bound)
+        out[j + 3 + i] = clip(cube_position[i], -cube_bound, cube_bound)
     for i in range(4):
-        out[j + 6 + i] = _clip(cube_orientation[i], -1.0, 1.0)
+        out[j + 6 + i] = clip(cube_orientation[i], -1.0, 1.0)
 
 
 def observation_dict(
@@ -144,7 +132,7 @@ def observation_dict(
 ) -> dict[str, object]:
     """The observation of ``observation`` (the simulator's, after a control step), the
     fingertips' summed normal forces ``tip_normal_forces`` [N] (read as the tip sensor
-    does, :func:`handqp.tip_sensor.sensor_reading`) and the active ``goal`` [m]; with
+    does, :func:`handqp.tip_sensor.reading`) and the active ``goal`` [m]; with
     ``trajectory`` its waypoints too (see the module).
 
     The arrays are new at every call: views into one new float64 array, filled in
@@ -165,8 +153,6 @@ def observation_dict(
         POSITION_BOUND,
         VELOCITY_BOUND,
         CUBE_BOUND,
-        SATURATION_FORCE_N,
-        NO_CONTACT_READING,
         flat,
     )
     j = 3 * nv + m

@@ -32,6 +32,7 @@ from handqp.compiled import kernel
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
 from handqp.hand_state import HandState
+from handqp.linalg import clip
 
 __all__ = ["MomentumObserver", "momentum_residual"]
 
@@ -55,12 +56,7 @@ def momentum_residual(
         acc = h[a]
         for b in range(n):
             acc += M[a, b] * (dq_after[b] - dq_before[b]) / dt
-        tau = applied[a] - damping[a] * dq_before[a]
-        if tau > tau_max[a]:
-            tau = tau_max[a]
-        elif tau < -tau_max[a]:
-            tau = -tau_max[a]
-        out[a] = acc - tau
+        out[a] = acc - clip(applied[a] - damping[a] * dq_before[a], -tau_max[a], tau_max[a])
 
 
 class MomentumObserver:

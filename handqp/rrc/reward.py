@@ -21,6 +21,7 @@ __all__ = [
     "XY_RANGE",
     "Z_RANGE",
     "cumulative_reward",
+    "offset_cost",
     "record_rewards",
     "step_cost",
     "step_reward",
@@ -64,11 +65,26 @@ def _check_pair(goal: Any, cube_position: Any) -> tuple[np.ndarray, np.ndarray]:
     return goal, cube
 
 
+@kernel(inline="always")
+def offset_cost(dx: float, dy: float, dz: float) -> float:
+    """The cost of the offset (dx, dy, dz) = goal - cube centre [m] (:func:`step_cost`)."""
+    return (np.hypot(dx, dy) / XY_RANGE + np.abs(dz) / Z_RANGE) / 2.0
+
+
+@kernel
+def _costs(goals: np.ndarray, cubes: np.ndarray, out: np.ndarray) -> None:
+    for k in range(goals.shape[0]):
+        out[k] = offset_cost(
+            goals[k, 0] - cubes[k, 0], goals[k, 1] - cubes[k, 1], goals[k, 2] - cubes[k, 2]
+        )
+
+
 def _cost(goal: np.ndarray, cube: np.ndarray) -> np.ndarray:
-    offset = goal - cube
-    xy = np.hypot(offset[..., 0], offset[..., 1])
-    z = np.abs(offset[..., 2])
-    return (xy / XY_RANGE + z / Z_RANGE) / 2.0
+    """:func:`offset_cost` of float64 arrays of shape (3,) (a 0-d result) or (k, 3)."""
+    goals = np.ascontiguousarray(goal).reshape(-1, 3)
+    out = np.empty(goals.shape[0])
+    _costs(goals, np.ascontiguousarray(cube).reshape(-1, 3), out)
+    return out.reshape(goal.shape[:-1])
 
 
 def step_cost(goal: np.ndarray, cube_position: np.ndarray) -> float | np.ndarray:
@@ -118,14 +134,14 @@ def record_rewards(
         positions: the scored cube position of each step, float64 (k, 3) [m].
         first, last: the steps to record, ``0 <= first < last <= k``.
         goal_log: (k, 3): rows ``first:last`` get the goals [m].
-        reward_log: (k,): entries ``first:last`` get :func:`step_rewards`' values,
-            bit for bit (the same operations in the same order, compiled).
+        reward_log: (k,): entries ``first:last`` get the rewards, -:func:`offset_cost`.
     """
     for k in range(first, last):
-        dx = goals[k, 0] - positions[k, 0]
-        dy = goals[k, 1] - positions[k, 1]
-        dz = goals[k, 2] - positions[k, 2]
-        reward_log[k] = -((np.hypot(dx, dy) / XY_RANGE + np.abs(dz) / Z_RANGE) / 2.0)
+        reward_log[k] = -offset_cost(
+            goals[k, 0] - positions[k, 0],
+            goals[k, 1] - positions[k, 1],
+            goals[k, 2] - positions[k, 2],
+        )
         goal_log[k, 0] = goals[k, 0]
         goal_log[k, 1] = goals[k, 1]
         goal_log[k, 2] = goals[k, 2]

@@ -4,14 +4,16 @@ Per physics step the commanded torque is clipped to the torque limits, the RRC's
 damping ``-kd * dq`` is added, and the sum is clipped again (as in the RRC simulator).
 The per-step kernels replace some ten numpy calls on 9-element arrays (each costs
 about what its arithmetic does); numba compiles them once per installation
-(``cache=True``). Each clip is ``np.minimum(np.maximum(x, low), high)``, bit for bit:
-the bound replaces x only when x lies beyond it.
+(``cache=True``). Each clip is :func:`handqp.linalg.clip`
+(``np.minimum(np.maximum(x, low), high)``, bit for bit).
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+from handqp.linalg import clip, clip_finite
 
 __all__ = ["apply_torque", "damped_command"]
 
@@ -27,12 +29,7 @@ def damped_command(
 ) -> None:
     """out = (applied - damping * dq) clipped to [low, high]: the RRC's damped command."""
     for i in range(applied.shape[0]):
-        x = applied[i] - damping[i] * dq[i]
-        if x < low[i]:
-            x = low[i]
-        if x > high[i]:
-            x = high[i]
-        out[i] = x
+        out[i] = clip(applied[i] - damping[i] * dq[i], low[i], high[i])
 
 
 @njit(cache=True)
@@ -48,16 +45,7 @@ def apply_torque(
     """applied = tau clipped to [low, high] and command = its damped command (see
     :func:`damped_command`) if every entry of tau is finite; else False, and neither
     is touched."""
-    n = tau.shape[0]
-    for i in range(n):
-        if not np.isfinite(tau[i]):
-            return False
-    for i in range(n):
-        x = tau[i]
-        if x < low[i]:
-            x = low[i]
-        if x > high[i]:
-            x = high[i]
-        applied[i] = x
+    if not clip_finite(tau, low, high, applied):
+        return False
     damped_command(applied, damping, dq, low, high, command)
     return True

@@ -30,6 +30,17 @@ from numba import njit
 __all__ = ["contact_forces", "tip_normal_forces"]
 
 
+@njit(cache=True, inline="always")
+def _normal_force(efc_force: np.ndarray, adhesion: np.ndarray, a: int, c: int) -> float:
+    """The normal force of contact ``c`` whose first constraint row is ``a`` >= 0 [N]:
+    ``mj_contactForce``'s first component, the row's force less the contact's adhesion
+    (``adhesion`` empty: none)."""
+    f0 = efc_force[a]
+    if adhesion.shape[0] > 0:
+        f0 -= adhesion[c]
+    return f0
+
+
 @njit(cache=True)
 def contact_forces(
     tip_of_geom: np.ndarray,
@@ -67,7 +78,6 @@ def contact_forces(
         normal_forces: (m,), zero on entry: gets each fingertip's summed contact
             normal force [N], as :func:`tip_normal_forces` computes it.
     """
-    with_adhesion = adhesion.shape[0] > 0
     for c in range(geom.shape[0]):
         first = tip_of_geom[geom[c, 0]]
         second = tip_of_geom[geom[c, 1]]
@@ -79,12 +89,10 @@ def contact_forces(
         f2 = 0.0
         a = efc_address[c]
         if a >= 0:
-            f0 = efc_force[a]
+            f0 = _normal_force(efc_force, adhesion, a, c)
             if dim[c] >= 3:
                 f1 = efc_force[a + 1]
                 f2 = efc_force[a + 2]
-            if with_adhesion:
-                f0 -= adhesion[c]
             # the tip sensor's input: a contact between two tips counts for the higher
             normal_forces[max(first, second)] += f0
         for j in range(3):
@@ -118,13 +126,8 @@ def tip_normal_forces(
             :func:`contact_forces`.
         normal_forces: (m,), zero on entry: gets the sums [N].
     """
-    with_adhesion = adhesion.shape[0] > 0
     for c in range(geom.shape[0]):
         finger = max(tip_of_geom[geom[c, 0]], tip_of_geom[geom[c, 1]])
         a = efc_address[c]
-        if finger < 0 or a < 0:
-            continue
-        f0 = efc_force[a]
-        if with_adhesion:
-            f0 -= adhesion[c]
-        normal_forces[finger] += f0
+        if finger >= 0 and a >= 0:
+            normal_forces[finger] += _normal_force(efc_force, adhesion, a, c)
