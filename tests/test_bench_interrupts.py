@@ -49,6 +49,14 @@ def reference(tmp_path_factory) -> dict[tuple[str, int], float]:
     return rewards(out)
 
 
+def default_sigint() -> None:
+    """In the bench's process before it starts: Ctrl-C's default action. A process
+    whose parent ignores SIGINT inherits that (a shell's background job does: ``pytest
+    &`` in a script), and Python then installs no KeyboardInterrupt handler, so the
+    signal these tests send would do nothing."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_bench(out: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "handqp", "bench", *LONG, "--workers", "2", "--out", str(out)]
@@ -56,6 +64,7 @@ def start_bench(out: Path, *extra: str) -> subprocess.Popen:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=default_sigint,
     )
 
 
@@ -121,6 +130,7 @@ def start_logged_bench(out: Path, *options: str) -> tuple[subprocess.Popen, Path
             + ["--out", str(out)],
             stdout=stdout,
             stderr=stderr,
+            preexec_fn=default_sigint,
         )
     return bench, err
 
