@@ -27,10 +27,23 @@ default QP step is what a user's task costs. ``--json PATH`` writes every step's
 and p99 [us] and their ratios to the pseudo-inverse step (and, for ``qp:user-task``, to
 the default QP step; for ``wholehand:user-terms``, to ``wholehand``), per grasp state.
 
+Then, in the same run, the per-step cost of whole benchmark episodes (simulation, the
+outer loop, the estimators and the inner map: :class:`~handqp.sim.EpisodeStepper`'s
+loop, as :func:`~handqp.bench.episode_job.run_job` runs it) of the configurations
+``pinv-chuck``, ``pinv-triangle-nointerp``, ``qp-chuck`` and ``wholehand-triangle``
+(:data:`~handqp.bench.configs.CONFIGS`), in the nominal world, trajectory ``--seed``,
+``--episode-steps`` control steps (enough for the grasp and the carry). Each
+configuration first runs its episode once untimed (compiling what it uses); then the
+timed episodes run interleaved, ``--episode-chunk`` steps of each in a new random order
+per round, so that the machine's load falls on all alike. Reported per configuration:
+wall time per control step [us] (the garbage collector on, as in an episode), its
+ratio to ``pinv-chuck``'s, and the episode's cumulative reward (the same as
+``run_job``'s for that job). ``--episode-steps 0`` leaves the episodes out.
+
 Usage::
 
     python benchmarks/step_timing.py [--steps 4000] [--seed 0] [--solvers daqp,osqp] [--pair]
-        [--json PATH]
+        [--episode-steps 6000] [--episode-chunk 250] [--json PATH]
 """
 
 from __future__ import annotations
@@ -44,18 +57,24 @@ import time
 import numpy as np
 
 import handqp
+from handqp.bench.configs import CONFIGS, VARIANTS, variant_trajectory
 from handqp.constraints import Constraint, LinearConstraint
 from handqp.control.command import CartesianCommand
+from handqp.control.controller import make_controller
 from handqp.control.object_command import ObjectCommand
 from handqp.control.pseudo_inverse import PseudoInverseInnerMap
 from handqp.control.qp_inner_map import QPInnerMap
 from handqp.control.wholehand_inner_map import WholeHandInnerMap
 from handqp.rrc.world import JOINT_DAMPING
+from handqp.sim.episode_stepper import EpisodeStepper
+from handqp.sim.engine import benchmark_simulator
 from handqp.solvers import available_backends
 from handqp.solvers.proxsuite_backend import ProxsuiteBackend
 from handqp.tasks import Task
 
 DEFAULT = "goldfarb-idnani"  # QPInnerMap's default solver
+EPISODE_CONFIGS = ("pinv-chuck", "pinv-triangle-nointerp", "qp-chuck", "wholehand-triangle")
+"""The configurations whose episodes are timed; the first is the ratios' base."""
 
 
 class JointEffortTask(Task):
@@ -183,6 +202,50 @@ def clock_gaps(seconds: float = 1.0, threshold: float = 100e-6) -> float:
     return gaps / seconds
 
 
+def episode_stepper(config: str, seed: int, steps: int) -> EpisodeStepper:
+    """A new episode of benchmark configuration ``config`` in the nominal world along
+    trajectory ``seed``, ``steps`` control steps long, set up as
+    :func:`~handqp.bench.episode_job.run_job` sets it up (MuJoCo, no perturbation)."""
+    variant = VARIANTS["nominal"]
+    hand = variant.hand()
+    sim = benchmark_simulator("mujoco", variant, hand, seed=seed)
+    controller = make_controller(hand, **CONFIGS[config].controller_kwargs())  # type: ignore[arg-type]
+    return EpisodeStepper(sim, controller, variant_trajectory(variant, seed), steps)
+
+
+def episode_costs(
+    seed: int, steps: int, chunk: int, rng: np.random.Generator
+) -> dict[str, dict[str, float]]:
+    """Per configuration of :data:`EPISODE_CONFIGS`: ``us_per_step`` (wall time of its
+    episode's control steps, simulation included, per step [us]), ``ratio_to_pinv``
+    (to the first configuration's) and ``cumulative_reward``; the episodes run
+    interleaved, ``chunk`` steps of each in a new random order per round, after one
+    untimed episode of each."""
+    for config in EPISODE_CONFIGS:  # warm-up: compile what each configuration uses
+        episode_stepper(config, seed, steps).run(steps)
+    steppers = {config: episode_stepper(config, seed, steps) for config in EPISODE_CONFIGS}
+    wall = dict.fromkeys(EPISODE_CONFIGS, 0.0)
+    rewards = dict.fromkeys(EPISODE_CONFIGS, 0.0)
+    gc.collect()
+    for _ in range(0, steps, chunk):
+        for config in rng.permutation(EPISODE_CONFIGS):
+            stepper = steppers[config]
+            start = time.perf_counter()
+            stepper.run(chunk)
+            wall[config] += time.perf_counter() - start
+    for config, stepper in steppers.items():
+        rewards[config] = float(np.sum(stepper.log.reward))  # as run_episode sums them
+    base = wall[EPISODE_CONFIGS[0]]
+    return {
+        config: {
+            "us_per_step": wall[config] / steps * 1e6,
+            "ratio_to_pinv": wall[config] / base,
+            "cumulative_reward": rewards[config],
+        }
+        for config in EPISODE_CONFIGS
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=4000)
@@ -196,8 +259,22 @@ def main() -> None:
         action="store_true",
         help="only the pseudo-inverse and the default QP, alternating (no other map between)",
     )
+    parser.add_argument(
+        "--episode-steps",
+        type=int,
+        default=6000,
+        help="control steps of each timed episode (0: no episodes)",
+    )
+    parser.add_argument(
+        "--episode-chunk", type=int, default=250, help="steps of one episode between switches"
+    )
     parser.add_argument("--json", default=None, help="write the table to this JSON file")
     args = parser.parse_args()
+    if args.episode_steps < 0 or args.episode_chunk < 1:
+        parser.error(
+            f"--episode-steps must be >= 0 and --episode-chunk >= 1, got "
+            f"{args.episode_steps} and {args.episode_chunk}"
+        )
     hand = handqp.trifingerpro()
     rng = np.random.default_rng(args.seed)
     cases = trajectory(hand, args.steps, rng, args.error)
@@ -253,6 +330,11 @@ def main() -> None:
             taus[n][k] = result.tau
             fallbacks[n] += result.fallback
     gc.enable()
+    episodes = (
+        episode_costs(args.seed, args.episode_steps, args.episode_chunk, rng)
+        if args.episode_steps
+        else {}
+    )
     noise = clock_gaps()
     grasp = np.array([c[2].grasp_held for c in cases])
     print(
@@ -307,19 +389,34 @@ def main() -> None:
             )
     clipped = np.mean(np.any(np.abs(taus["pinv"]) >= hand.tau_max - 1e-12, axis=1))
     print(f"pinv steps with a clipped joint: {100 * clipped:.0f}%")
+    if episodes:
+        print(
+            f"\nepisodes (nominal, seed {args.seed}, {args.episode_steps} steps, simulation "
+            f"included, interleaved in chunks of {args.episode_chunk} steps)"
+        )
+        print(f"{'config':24s} {'us/step':>8s} {'ratio':>6s} {'reward':>20s}")
+        for config, row in episodes.items():
+            print(
+                f"{config:24s} {row['us_per_step']:8.1f} {row['ratio_to_pinv']:6.2f} "
+                f"{row['cumulative_reward']:20.14g}"
+            )
     if args.json:
         with open(args.json, "w") as file:
             json.dump(
                 {
                     "command": "python benchmarks/step_timing.py "
                     + " ".join(
-                        f"--{k} {v}" for k, v in vars(args).items() if v not in (None, False)
+                        f"--{k.replace('_', '-')}" + ("" if v is True else f" {v}")
+                        for k, v in vars(args).items()
+                        if v not in (None, False)
                     ),
                     "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                     "python": platform.python_version(),
                     "steps": len(cases),
                     "clock_gaps_per_s": noise,
                     "maps": table,
+                    "episode_steps": args.episode_steps,
+                    "episodes": episodes,
                 },
                 file,
                 indent=1,
