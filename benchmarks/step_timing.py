@@ -66,8 +66,8 @@ from handqp.control.pseudo_inverse import PseudoInverseInnerMap
 from handqp.control.qp_inner_map import QPInnerMap
 from handqp.control.wholehand_inner_map import WholeHandInnerMap
 from handqp.rrc.world import JOINT_DAMPING
-from handqp.sim.episode_stepper import EpisodeStepper
 from handqp.sim.engine import benchmark_simulator
+from handqp.sim.episode_stepper import EpisodeStepper
 from handqp.solvers import available_backends
 from handqp.solvers.proxsuite_backend import ProxsuiteBackend
 from handqp.tasks import Task
