@@ -1,9 +1,10 @@
 """Time one control step (kinematics + inner map): seed pseudo-inverse vs QP backends.
 
-One step is ``hand.state(q, dq)`` (Pinocchio kinematics and dynamics) followed by the
-inner map's ``torque(state, command)``; the garbage collector is off while timing (as
-in ``timeit``). All controllers run interleaved on the same
-states in one run (the machine is shared and noisy), in a new random order at each
+One step is ``hand.state(q, dq)`` (Pinocchio kinematics and dynamics; with the tips'
+dJ dq for a map whose ``state_tip_bias`` is True, as the controller computes it)
+followed by the inner map's ``torque(state, command)``; the garbage collector is off
+while timing (as in ``timeit``). All controllers run interleaved on the same states in
+one run (the machine is shared and noisy), in a new random order at each
 step, so the ratios are side by side. The states follow a smooth closed-loop-like trajectory of the
 TriFingerPro around its default pose, with seed-like Cartesian commands (a squeeze
 ``k_into n`` plus a PID-like term); the grasp is held on alternate segments, with
@@ -302,6 +303,7 @@ def main() -> None:
         maps["qp:cartesian"] = QPInnerMap(hand, DEFAULT, metric="cartesian", n_faces=4)
         maps["qp:generic"] = QPInnerMap(hand, DEFAULT, block_structure=False)
     names = list(maps)
+    tip_biases = {n: getattr(maps[n], "state_tip_bias", False) is True for n in names}
     times = {n: np.zeros(len(cases)) for n in names}
     taus = {n: np.zeros((len(cases), hand.nv)) for n in names}
     fallbacks = dict.fromkeys(names, 0)
@@ -310,7 +312,8 @@ def main() -> None:
         for n in names:
             own = commands.get(n)
             maps[n].torque(
-                hand.state(q, dq), command if own is None else own[min(k, len(cases) - 1)]
+                hand.state(q, dq, tip_bias=tip_biases[n]),
+                command if own is None else own[min(k, len(cases) - 1)],
             )
     # like timeit: no garbage-collector pauses inside the timed calls
     gc.collect()
@@ -324,8 +327,9 @@ def main() -> None:
             inner = maps[n]
             own = commands.get(n)
             step_command = command if own is None else own[k]
+            tip_bias = tip_biases[n]
             start = time.perf_counter()
-            result = inner.torque(hand.state(q, dq), step_command)
+            result = inner.torque(hand.state(q, dq, tip_bias=tip_bias), step_command)
             times[n][k] = time.perf_counter() - start
             taus[n][k] = result.tau
             fallbacks[n] += result.fallback

@@ -255,9 +255,14 @@ class HandModel:
         return arr
 
     def state(
-        self, q: Sequence[float] | np.ndarray, dq: Sequence[float] | np.ndarray | None = None
+        self,
+        q: Sequence[float] | np.ndarray,
+        dq: Sequence[float] | np.ndarray | None = None,
+        *,
+        tip_bias: bool = False,
     ) -> HandState:
-        """Compute everything a controller needs at (q, dq), once: see :class:`HandState`.
+        """Compute everything a controller needs at (q, dq), once: see :class:`HandState`
+        (with ``tip_bias``, also the tips' dJ dq, :attr:`HandState.tip_bias`).
 
         Raises:
             InvalidInput: ``q`` or ``dq`` is not a finite vector of shape (nv,), or a
@@ -270,7 +275,7 @@ class HandModel:
             if dq is None
             else self.check_vector(dq, "dq", bound=self._speed_bound_min)
         )
-        return HandState.compute(self, q, dq)
+        return HandState.compute(self, q, dq, tip_bias)
 
     def _beyond_bound(self, dq: np.ndarray) -> None:
         """Raise if a joint speed exceeds :data:`ABSURD_SPEED_FACTOR` times its limit."""

@@ -17,6 +17,20 @@ __all__ = ["HandState"]
 
 _compute_all_terms = pin.computeAllTerms
 _frame_placements = pin.updateFramePlacements
+_classical_acceleration = pin.getFrameClassicalAcceleration
+_LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def frame_tip_bias(hand: HandModel, data: pin.Data) -> np.ndarray:
+    r"""Each tip's classical acceleration (of the tip frame's origin, world frame,
+    LOCAL_WORLD_ALIGNED) from ``data``'s last forward pass, shape (m, 3) [m/s^2]: after
+    a pass at (q, dq) and zero joint acceleration (``computeAllTerms`` or
+    ``forwardKinematics(model, data, q, dq, 0)``) it is :math:`\dot J_i \dot q`."""
+    model = hand.model
+    out = np.empty((len(hand.tip_frame_ids), 3))
+    for i, fid in enumerate(hand.tip_frame_ids):
+        out[i] = _classical_acceleration(model, data, fid, _LOCAL_WORLD_ALIGNED).linear
+    return out
 
 
 @kernel
@@ -74,7 +88,7 @@ def _fill(
 
 @dataclass(frozen=True)
 class HandState:
-    """Everything the controllers read at one state.
+    r"""Everything the controllers read at one state.
 
     Attributes:
         q: joint positions, shape (nv,) [rad].
@@ -85,6 +99,9 @@ class HandState:
         h: nonlinear effects g(q) + C(q, dq) dq, shape (nv,) [N m].
         g: gravity torques, shape (nv,) [N m].
         M: joint-space mass matrix, shape (nv, nv) [kg m^2].
+        tip_bias: each tip's acceleration at zero joint acceleration,
+            :math:`\dot J_i \dot q`, shape (m, 3) [m/s^2] (:func:`frame_tip_bias`), when
+            the state was computed with ``tip_bias=True``, else None.
     """
 
     q: np.ndarray
@@ -94,6 +111,7 @@ class HandState:
     h: np.ndarray
     g: np.ndarray
     M: np.ndarray
+    tip_bias: np.ndarray | None = None
 
     @property
     def tip_jacobians(self) -> np.ndarray:
@@ -101,13 +119,17 @@ class HandState:
         return self.jacobian.reshape(-1, 3, self.jacobian.shape[-1])
 
     @classmethod
-    def compute(cls, hand: HandModel, q: np.ndarray, dq: np.ndarray) -> HandState:
+    def compute(
+        cls, hand: HandModel, q: np.ndarray, dq: np.ndarray, tip_bias: bool = False
+    ) -> HandState:
         """Run Pinocchio once at (q, dq); inputs must already be validated.
 
         One ``computeAllTerms`` pass gives M (upper triangle), h = nle, g and the joint
         Jacobians, ``updateFramePlacements`` the frame placements (one call for all
         frames costs less than one ``updateFramePlacement`` per tip); one compiled call
-        (:func:`_fill`) copies what the controllers read into new arrays.
+        (:func:`_fill`) copies what the controllers read into new arrays. With
+        ``tip_bias`` the tips' dJ dq (:attr:`tip_bias`) are read from the same pass
+        (its joint accelerations are zero), :func:`frame_tip_bias`.
         """
         model, data = hand.model, hand.data
         _compute_all_terms(model, data, q, dq)
@@ -124,6 +146,7 @@ class HandState:
             np.empty(nv),
             np.empty(nv),
             np.empty((nv, nv)),
+            frame_tip_bias(hand, data) if tip_bias else None,
         )
         _fill(
             q,

@@ -93,3 +93,19 @@ def test_tip_jacobians_match_finite_differences(hand_name: str, request) -> None
             dq[j] = eps
             numeric[:, :, j] = (hand.tip_positions(q + dq) - hand.tip_positions(q - dq)) / (2 * eps)
         np.testing.assert_allclose(jac, numeric, atol=1e-8)
+
+
+def test_the_state_tip_bias_is_the_second_pass_bit_for_bit(pro: handqp.HandModel) -> None:
+    """HandState.tip_bias (from the state's own Pinocchio pass) equals the tips' dJ dq
+    of a forward pass of their own, bit for bit; without tip_bias=True it is None."""
+    from handqp.control.wholehand_inputs import tip_bias_accelerations
+
+    data = pro.model.createData()
+    rng = np.random.default_rng(3)
+    assert pro.state(pro.q_default).tip_bias is None
+    for _ in range(200):
+        q = np.clip(pro.q_default + rng.uniform(-0.6, 0.6, pro.nv), pro.q_min, pro.q_max)
+        dq = rng.normal(0.0, 3.0, pro.nv)
+        state = pro.state(q, dq, tip_bias=True)
+        assert state.tip_bias is not None and state.tip_bias.shape == (pro.n_fingers, 3)
+        np.testing.assert_array_equal(state.tip_bias, tip_bias_accelerations(pro, data, q, dq))

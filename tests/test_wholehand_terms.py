@@ -351,6 +351,11 @@ def test_the_settings_are_built_once_and_again_on_a_change(pro, grasps):
     inner.squeeze_task.weight = 1  # an int: the compiled settings hold it as a float
     assert inner.torque(state, command).status is not Status.FALLBACK
     assert inner.compiled_settings() is not second
+    third = inner.compiled_settings()
+    # an array setting counts as changed when the attribute holds another array
+    inner.torque_limit.tau_max = inner.torque_limit.tau_max.copy()
+    fourth = inner.compiled_settings()
+    assert fourth is not third and inner.compiled_settings() is fourth
 
 
 def test_several_constraints_stack_in_order_with_their_own_slacks(pro, grasps):

@@ -99,7 +99,9 @@ class HandController:
     Args:
         hand: the hand model (kinematics, limits).
         outer: the outer loop (state machine, grasp, interpolation, PID).
-        inner: the inner map, e.g. :class:`PseudoInverseInnerMap` or a QP inner map.
+        inner: the inner map, e.g. :class:`PseudoInverseInnerMap` or a QP inner map;
+            where its ``state_tip_bias`` is True, each step's state carries the tips'
+            dJ dq (``hand.state(q, dq, tip_bias=True)``).
         force_closure: the measured force closure of held grasps (default: the
             official tip-cube friction 0.5 and the QP's f_min 0.3 N).
         force_estimator: estimates the tip forces from proprioception every step
@@ -189,7 +191,9 @@ class HandController:
         stats = self.stats
         stats.steps += 1
         try:
-            state = self.hand.state(observation.q, observation.dq)
+            # the tips' dJ dq from the same Pinocchio pass, for an inner map that reads them
+            tip_bias = getattr(self.inner, "state_tip_bias", False) is True
+            state = self.hand.state(observation.q, observation.dq, tip_bias=tip_bias)
         except HandQPError as err:
             return self._safe(start, np.zeros(self.hand.nv), f"zero torque ({err})")
         sensor_error: InvalidInput | None = None

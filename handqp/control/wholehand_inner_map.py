@@ -74,8 +74,8 @@ from handqp.control.wholehand_inputs import (
     command_layout_fields,
     cube_inputs,
     held_step,
+    state_tip_bias,
     step_of_inputs,
-    tip_bias_accelerations,
 )
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
@@ -157,10 +157,16 @@ class WholeHandInnerMap:
             penalised by the constraint's ``slack_weight``.
 
     Attributes:
+        state_tip_bias: True: the map reads the tips' dJ dq from a state computed with
+            them (``hand.state(q, dq, tip_bias=True)``, as
+            :class:`~handqp.control.controller.HandController` computes it for an inner
+            map that says so) rather than by a second Pinocchio pass.
         stats: counters: steps, plans (whole-hand QPs solved), fallbacks.
         last_plan: the named blocks of the last plan's x (None before the first or
             after a fallback), see :meth:`WholeHandVariables.split`.
     """
+
+    state_tip_bias = True
 
     def __init__(
         self,
@@ -250,7 +256,8 @@ class WholeHandInnerMap:
         self.stats = {"steps": 0, "plans": 0, "fallbacks": 0}
         self.last_plan: dict[str, np.ndarray] | None = None
         self.last_reduced: ReducedQP | None = None
-        self._compiled: tuple = ((), None)  # (settings key, compiled settings)
+        # (settings key, the key's arrays, compiled settings), see compiled_settings
+        self._compiled: tuple = ((), (), None)
         for task in tasks:
             if not isinstance(task, Task):
                 raise InvalidInput(f"tasks: {task!r} is not a handqp.tasks.Task")
@@ -337,24 +344,34 @@ class WholeHandInnerMap:
         """The :class:`~handqp.solvers.wholehand_settings.CompiledWholeHandSettings` of
         :meth:`settings`, rebuilt only when a setting changed (an array setting counts
         as changed when the attribute holds another array)."""
-        key = self._settings_key()
-        cached_key, compiled = self._compiled
-        if compiled is None or not _same_key(cached_key, key):
+        key, arrays = self._settings_key()
+        cached_key, _, compiled = self._compiled
+        if compiled is None or key != cached_key:
             compiled = self.settings().compiled()
-            self._compiled = (key, compiled)
+            # the key's arrays are kept with it: an id is not reused while it is cached
+            self._compiled = (key, arrays, compiled)
         return compiled
 
-    def _settings_key(self) -> tuple:
-        """The values :meth:`settings` derives from."""
+    def _settings_key(self) -> tuple[tuple, tuple]:
+        """(key, arrays): the values :meth:`settings` derives from, each array by its
+        ``id`` (a tuple that compares by value), and those arrays."""
         task = self.object_task
         regularization = self.regularization_task
         force_cone = self.force_cone
         cone = force_cone.cone
         joint_limit = self.joint_limit
+        limits = joint_limit.limits
+        c_pos, c_vel, table = limits.constants
         backend = self.backend
-        return (
-            self.hand.tip_radius,
+        arrays = (
             self.cube_dynamics.gravity,
+            table,
+            limits.group,
+            joint_limit.slack_index,
+            self.torque_limit.tau_max,
+        )
+        key = (
+            self.hand.tip_radius,
             self.grasp_stiffness,
             self.grasp_damping,
             task.weight,
@@ -366,14 +383,14 @@ class WholeHandInnerMap:
             cone.f_min,
             cone.f_max,
             force_cone.slack_weight,
-            *joint_limit.limits.constants,
-            joint_limit.limits.group,
-            joint_limit.slack_index,
+            c_pos,
+            c_vel,
             joint_limit.slack_weight,
-            self.torque_limit.tau_max,
             getattr(backend, "tol", None),
             getattr(backend, "max_iter", None),
+            *map(id, arrays),
         )
+        return key, arrays
 
     def plan_model(
         self, mass: float | None, friction: float | None, body_inertia: np.ndarray | None = None
@@ -630,7 +647,7 @@ class WholeHandInnerMap:
         mass, body_inertia, slope = self.plan_model(command.cube_mass, command.friction)
         cube = cube_inputs(command, self.hand.n_fingers, mass, body_inertia, slope)
         variables = self._layout(cube.position, cube.acceleration_ref)
-        tip_bias = tip_bias_accelerations(self.hand, self._data, state.q, state.dq)
+        tip_bias = state_tip_bias(self.hand, self._data, state)
         hand = self.hand_inputs(state, tip_bias)
         tau = np.empty(self.hand.nv)
         settings = self.compiled_settings()
@@ -712,11 +729,3 @@ class WholeHandInnerMap:
         self.stats["fallbacks"] += 1
         self.last_plan = None
         return self.fingertip.fallback(state, command, f"whole-hand QP: {reason}")
-
-
-def _same_key(a: tuple, b: tuple) -> bool:
-    """Whether two settings keys are equal: arrays by identity, the rest by value."""
-    return len(a) == len(b) and all(
-        x is y or (not isinstance(x, np.ndarray) and not isinstance(y, np.ndarray) and x == y)
-        for x, y in zip(a, b, strict=True)
-    )

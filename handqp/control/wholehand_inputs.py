@@ -6,7 +6,7 @@ finiteness is checked in compiled code); :func:`held_step` checks every field an
 the :class:`~handqp.wholehand_variables.WholeHandStep` the task and constraint classes
 read, with specific errors; :func:`step_of_inputs` builds the same step from inputs the
 compiled step checks (for a user's terms beside it); :func:`tip_bias_accelerations` is
-the tips' dJ dq.
+the tips' dJ dq (:func:`state_tip_bias`: the state's own where it has them).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from handqp.compiled import kernel
 from handqp.control.object_command import ObjectCommand
 from handqp.errors import InvalidInput
 from handqp.hand_model import HandModel
-from handqp.hand_state import HandState
+from handqp.hand_state import HandState, frame_tip_bias
 from handqp.solvers.wholehand_step import CubeInputs
 from handqp.tasks.object_wrench_task import grasp_matrix, write_grasp_matrix
 from handqp.wholehand_variables import WholeHandStep, WholeHandVariables
@@ -28,6 +28,7 @@ __all__ = [
     "command_layout_fields",
     "cube_inputs",
     "held_step",
+    "state_tip_bias",
     "step_of_inputs",
     "tip_bias_accelerations",
 ]
@@ -36,15 +37,20 @@ __all__ = [
 def tip_bias_accelerations(hand: HandModel, data: pin.Data, q, dq) -> np.ndarray:
     r"""Each tip's acceleration at zero joint acceleration, :math:`\dot J_i \dot q`,
     world frame, shape (m, 3) [m/s^2] (the classical acceleration of the tip frame's
-    origin, Pinocchio, LOCAL_WORLD_ALIGNED)."""
-    model = hand.model
-    pin.forwardKinematics(model, data, q, dq, np.zeros(hand.nv))
-    out = np.empty((hand.n_fingers, 3))
-    for i, fid in enumerate(hand.tip_frame_ids):
-        out[i] = pin.getFrameClassicalAcceleration(
-            model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        ).linear
-    return out
+    origin, Pinocchio, LOCAL_WORLD_ALIGNED), by a forward pass of its own in ``data``
+    (:func:`~handqp.hand_state.frame_tip_bias`)."""
+    pin.forwardKinematics(hand.model, data, q, dq, np.zeros(hand.nv))
+    return frame_tip_bias(hand, data)
+
+
+def state_tip_bias(hand: HandModel, data: pin.Data, state: HandState) -> np.ndarray:
+    """The state's :attr:`~handqp.hand_state.HandState.tip_bias` where it was computed
+    with it (from the state's own Pinocchio pass), else :func:`tip_bias_accelerations`
+    in ``data``: the same values, (m, 3) [m/s^2]."""
+    tip_bias = state.tip_bias
+    if tip_bias is None:
+        return tip_bias_accelerations(hand, data, state.q, state.dq)
+    return tip_bias
 
 
 def command_layout_fields(command: ObjectCommand) -> tuple[np.ndarray, np.ndarray]:
@@ -140,7 +146,7 @@ def held_step(
         cube_angular_velocity=_vector(command.cube_angular_velocity, (3,), "cube_angular_velocity"),
         cube_mass=cube_mass,
         cube_inertia=rotation @ cube_inertia @ rotation.T,
-        tip_bias=tip_bias_accelerations(hand, data, state.q, state.dq),
+        tip_bias=state_tip_bias(hand, data, state),
         contact_points=points,
         contact_normals=normals,
         grasp_matrix=grasp_matrix(points, c),
