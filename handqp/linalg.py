@@ -224,72 +224,103 @@ def spd_inverse3(a00: float, a01: float, a02: float, a11: float, a12: float, a22
 
 
 @kernel
+def _reflect_rows(V: np.ndarray, j: int, beta: float, X: np.ndarray, first: int, last: int):
+    """Apply the Householder reflection I - beta v v^T (v: row j of ``V``, zero before
+    entry j) to rows ``first``..``last - 1`` of ``X``: X[c] -= (beta (v . X[c])) v.
+
+    Four rows share a pass over v (their dot products are independent chains, each
+    summed in entry order, as one row at a time would)."""
+    k = V.shape[1]
+    c = first
+    while c + 4 <= last:
+        s0 = s1 = s2 = s3 = 0.0
+        for i in range(j, k):
+            v = V[j, i]
+            s0 += v * X[c, i]
+            s1 += v * X[c + 1, i]
+            s2 += v * X[c + 2, i]
+            s3 += v * X[c + 3, i]
+        s0 *= beta
+        s1 *= beta
+        s2 *= beta
+        s3 *= beta
+        for i in range(j, k):
+            v = V[j, i]
+            X[c, i] -= s0 * v
+            X[c + 1, i] -= s1 * v
+            X[c + 2, i] -= s2 * v
+            X[c + 3, i] -= s3 * v
+        c += 4
+    while c < last:
+        s = 0.0
+        for i in range(j, k):
+            s += V[j, i] * X[c, i]
+        s *= beta
+        for i in range(j, k):
+            X[c, i] -= s * V[j, i]
+        c += 1
+
+
+@kernel
 def null_space(A: np.ndarray, b: np.ndarray, tol: float) -> tuple:
     """The least-norm solution x0 of A x = b and an orthonormal basis Z of A's null
     space, for A (r, k) of full row rank r <= k, by Householder QR of A^T.
+
+    A^T, the Householder vectors and Z are kept transposed (each column of theirs a
+    contiguous row), so that every loop over the k entries of a column runs along
+    memory; each reflection is applied by :func:`_reflect_rows`.
 
     Returns:
         (ok, x0 (k,), Z (k, k - r)); ok is False (x0, Z unusable) when some |R_jj| is at
         most ``tol`` times the largest: A is numerically rank deficient.
     """
     r, k = A.shape
-    M = np.ascontiguousarray(A.T)
-    V = np.zeros((k, r))
+    Mt = np.ascontiguousarray(A).copy()  # (A^T)^T: row c is column c of A^T
+    Vt = np.zeros((r, k))  # row j: the j-th Householder vector
     beta = np.zeros(r)
     x0 = np.zeros(k)
-    Z = np.zeros((k, k - r))
     if r > k:
-        return False, x0, Z
+        return False, x0, np.zeros((k, k - r))
     largest = 0.0
     for j in range(r):
         norm = 0.0
         for i in range(j, k):
-            norm += M[i, j] * M[i, j]
+            norm += Mt[j, i] * Mt[j, i]
         norm = math.sqrt(norm)
-        alpha = -norm if M[j, j] >= 0.0 else norm
+        alpha = -norm if Mt[j, j] >= 0.0 else norm
         v_norm = 0.0
         for i in range(j, k):
-            V[i, j] = M[i, j]
-        V[j, j] -= alpha
+            Vt[j, i] = Mt[j, i]
+        Vt[j, j] -= alpha
         for i in range(j, k):
-            v_norm += V[i, j] * V[i, j]
+            v_norm += Vt[j, i] * Vt[j, i]
         if v_norm > 0.0:
             beta[j] = 2.0 / v_norm
-            for c in range(j + 1, r):
-                s = 0.0
-                for i in range(j, k):
-                    s += V[i, j] * M[i, c]
-                s *= beta[j]
-                for i in range(j, k):
-                    M[i, c] -= s * V[i, j]
-        M[j, j] = alpha
+            _reflect_rows(Vt, j, beta[j], Mt, j + 1, r)
+        Mt[j, j] = alpha
         largest = max(largest, abs(alpha))
     for j in range(r):
-        if not abs(M[j, j]) > tol * largest:
-            return False, x0, Z
-    # x0 = Q [w; 0] with R^T w = b (R: the upper triangle of M)
+        if not abs(Mt[j, j]) > tol * largest:
+            return False, x0, np.zeros((k, k - r))
+    # x0 = Q [w; 0] with R^T w = b (R: the upper triangle of A^T's factor, R[j, i] =
+    # Mt[i, j])
     for i in range(r):
         s = b[i]
         for j in range(i):
-            s -= M[j, i] * x0[j]
-        x0[i] = s / M[i, i]
+            s -= Mt[i, j] * x0[j]
+        x0[i] = s / Mt[i, i]
+    Zt = np.zeros((k - r, k))
     for a in range(k - r):
-        Z[r + a, a] = 1.0
+        Zt[a, r + a] = 1.0
     for j in range(r - 1, -1, -1):
         s = 0.0
         for i in range(j, k):
-            s += V[i, j] * x0[i]
+            s += Vt[j, i] * x0[i]
         s *= beta[j]
         for i in range(j, k):
-            x0[i] -= s * V[i, j]
-        for a in range(k - r):
-            s = 0.0
-            for i in range(j, k):
-                s += V[i, j] * Z[i, a]
-            s *= beta[j]
-            for i in range(j, k):
-                Z[i, a] -= s * V[i, j]
-    return True, x0, Z
+            x0[i] -= s * Vt[j, i]
+        _reflect_rows(Vt, j, beta[j], Zt, 0, k - r)
+    return True, x0, np.ascontiguousarray(Zt.T)
 
 
 def spd_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
