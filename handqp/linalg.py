@@ -342,13 +342,20 @@ def damped_least_squares(jacobian: np.ndarray, target: np.ndarray, damping: floa
     return jacobian.T @ spd_solve(jjt, target)
 
 
+@kernel
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The cross product a x b of two (3,) arrays, a new (3,) array."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product a x b of (3,) or (k, 3) arrays (broadcast), the values of
-    ``np.cross`` without its axis handling (which costs more than the arithmetic)."""
+    ``np.cross`` without its axis handling (which costs more than the arithmetic); two
+    (3,) arrays by :func:`cross3` (as float64)."""
     if a.ndim == 1 and b.ndim == 1:
-        a0, a1, a2 = a.tolist()
-        b0, b1, b2 = b.tolist()
-        return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+        return cross3(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)

@@ -94,3 +94,17 @@ def test_cross_and_norm_of_vectors_match_numpy():
         np.testing.assert_allclose(cross(a, b), np.cross(a, b), rtol=1e-15, atol=1e-15)
         np.testing.assert_allclose(cross(a[None], b), np.cross(a, b)[None], rtol=1e-15, atol=1e-15)
         assert norm(a) == pytest.approx(float(np.linalg.norm(a)), rel=1e-15)
+
+
+def test_cross3_is_the_float_formula_bit_for_bit() -> None:
+    from handqp.linalg import cross, cross3
+
+    rng = np.random.default_rng(4)
+    for _ in range(500):
+        a, b = rng.normal(size=3), rng.normal(size=3)
+        a0, a1, a2 = a.tolist()
+        b0, b1, b2 = b.tolist()
+        expected = np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+        np.testing.assert_array_equal(cross3(a, b), expected)
+        np.testing.assert_array_equal(cross(a, b), np.cross(a, b))
+    np.testing.assert_array_equal(cross(np.array([1, 0, 0]), np.array([0, 1, 0])), [0, 0, 1])

@@ -148,3 +148,15 @@ def test_a_scripted_slip_is_held_by_the_guard_and_lost_without_it():
     trace, unguarded = scripted_slip(None)
     assert np.nanmax(trace[:, 0]) > 0.02
     assert unguarded.outer.drops == 1 and unguarded.episode_info()["slips"] is None
+
+
+def test_the_estimator_centroid_is_numpys_mean_bit_for_bit() -> None:
+    from handqp.control.cube_estimator import centroid_of
+
+    rng = np.random.default_rng(6)
+    for m in (1, 2, 3, 4, 5):
+        for _ in range(200):
+            points = rng.normal(size=(m, 3)) * 10.0 ** rng.integers(-6, 3)
+            np.testing.assert_array_equal(centroid_of(points), points.sum(axis=0) / m)
+    zeros = np.full((3, 3), -0.0)
+    assert np.signbit(zeros.sum(axis=0) / 3).tolist() == np.signbit(centroid_of(zeros)).tolist()

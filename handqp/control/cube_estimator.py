@@ -35,7 +35,7 @@ import numpy as np
 
 from handqp.compiled import kernel
 from handqp.errors import InvalidInput
-from handqp.linalg import cross
+from handqp.linalg import cross3
 
 __all__ = ["CubeEstimator", "rigid_rotation", "rigid_velocity"]
 
@@ -91,6 +91,55 @@ def rigid_velocity(points: np.ndarray, velocities: np.ndarray) -> tuple:
     return x[:3].copy(), x[3:].copy()
 
 
+@kernel
+def centroid_of(points: np.ndarray) -> np.ndarray:
+    """The mean of the (m, 3) ``points``, (3,): numpy's ``points.sum(axis=0) /
+    m``, summed from 0 in row order as numpy's reduction along the rows is."""
+    m = points.shape[0]
+    out = np.zeros(3)
+    for i in range(m):
+        for k in range(3):
+            out[k] += points[i, k]
+    for k in range(3):
+        out[k] /= m
+    return out
+
+
+@kernel
+def _record_pose(position: np.ndarray, rotation: np.ndarray, last: np.ndarray) -> bool:
+    """Whether the pose (position (3,), rotation (3, 3)) differs from ``last`` (12,)
+    anywhere (a NaN counts as different); ``last`` then holds the pose."""
+    changed = False
+    for k in range(3):
+        changed = changed or position[k] != last[k]
+        last[k] = position[k]
+    for r in range(3):
+        for c in range(3):
+            changed = changed or rotation[r, c] != last[3 + 3 * r + c]
+            last[3 + 3 * r + c] = rotation[r, c]
+    return changed
+
+
+@kernel
+def _filtered_velocities(
+    velocity: np.ndarray,
+    angular_velocity: np.ndarray,
+    v: np.ndarray,
+    omega: np.ndarray,
+    position: np.ndarray,
+    centre: np.ndarray,
+    blend: float,
+) -> tuple:
+    """(velocity, angular velocity) low-pass filtered by ``blend`` towards the rigid
+    motion (v, omega) of the tips' centroid ``centre``, v moved to the cube centre
+    ``position`` (v + omega x (position - centre)), [m/s] and [rad/s]."""
+    moved = v + cross3(omega, position - centre)
+    return (
+        velocity + blend * (moved - velocity),
+        angular_velocity + blend * (omega - angular_velocity),
+    )
+
+
 class CubeEstimator:
     """Present cube pose and velocity of a held grasp (see the module).
 
@@ -125,7 +174,8 @@ class CubeEstimator:
         self._history: deque[tuple[int, np.ndarray, np.ndarray]] = deque(
             maxlen=self.pose_delay_steps + 300
         )
-        self._last_observed: np.ndarray | None = None
+        self._observed = False  # whether a pose was observed since the reset
+        self._last_observed = np.zeros(12)  # its position and rotation
         self._capture: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.position = np.zeros(3)
         """Estimated cube centre, shape (3,) [m]."""
@@ -170,10 +220,9 @@ class CubeEstimator:
             captured_step: the control step the observed pose was captured at (None:
                 ``pose_delay_steps`` before its arrival).
         """
-        observed = np.concatenate([observed_position, observed_rotation.ravel()])
-        last = self._last_observed
-        arrived = last is None or bool((observed != last).any())
-        self._last_observed = observed
+        changed = _record_pose(observed_position, observed_rotation, self._last_observed)
+        arrived = changed or not self._observed
+        self._observed = True
         if not held:
             self.release()
             self.position = observed_position.copy()
@@ -184,7 +233,7 @@ class CubeEstimator:
         first = self._reference is None
         if first:
             self._reference = tips.copy()
-        centroid = tips.sum(axis=0) / tips.shape[0]  # tips.mean(axis=0), cheaper
+        centroid = centroid_of(tips)  # tips.mean(axis=0), cheaper
         frame = rigid_rotation(self._reference, tips)  # type: ignore[arg-type]
         self._history.append((step, centroid, frame))
         if first:
@@ -208,11 +257,11 @@ class CubeEstimator:
             self.position = centroid + motion @ (c_obs - centroid_c)
             self.rotation = motion @ R_obs
         v, omega = rigid_velocity(tips, tip_velocities)
-        v = v + cross(omega, self.position - centroid)
         tau = self.velocity_time_constant
         blend = 1.0 if tau == 0.0 else min(1.0, self.dt / tau)
-        self.velocity = self.velocity + blend * (v - self.velocity)
-        self.angular_velocity = self.angular_velocity + blend * (omega - self.angular_velocity)
+        self.velocity, self.angular_velocity = _filtered_velocities(
+            self.velocity, self.angular_velocity, v, omega, self.position, centroid, blend
+        )
 
     def _frame_at(self, step: int) -> tuple[np.ndarray, np.ndarray] | None:
         """The tip frame (centroid, rotation) recorded at ``step``, or None."""
