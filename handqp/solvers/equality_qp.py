@@ -191,7 +191,14 @@ def eliminate(P, q, G, h, lb, ub, A, b):
     residual = 0.0
     if A.shape[0] > 0:
         residual = np.max(np.abs(A @ x0 - b))
-    PZ = P @ Z
+    # Z = [Z_used 0; 0 I] (up to the order of x's entries): a product's columns of Z's
+    # identity columns are the other factor's columns, copied; only Z's first k_used
+    # columns go through the products P Z and G Z
+    Z_u = np.ascontiguousarray(Z[:, :k_used])
+    PZ = np.empty((n, k))
+    PZ[:, :k_used] = P @ Z_u
+    for a in range(free_idx.shape[0]):
+        PZ[:, k_used + a] = P[:, free_idx[a]]
     P_y = Z.T @ PZ
     P_y = 0.5 * (P_y + P_y.T)
     q_y = Z.T @ (P @ x0 + q)
@@ -200,7 +207,9 @@ def eliminate(P, q, G, h, lb, ub, A, b):
     r = G.shape[0]
     G_y = np.empty((r + lower.shape[0] + upper.shape[0], k))
     h_y = np.empty(G_y.shape[0])
-    G_y[:r] = G @ Z
+    G_y[:r, :k_used] = G @ Z_u
+    for a in range(free_idx.shape[0]):
+        G_y[:r, k_used + a] = G[:, free_idx[a]]
     h_y[:r] = h - G @ x0
     for a in range(lower.shape[0]):
         G_y[r + a] = -Z[lower[a]]
