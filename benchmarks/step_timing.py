@@ -203,15 +203,20 @@ def clock_gaps(seconds: float = 1.0, threshold: float = 100e-6) -> float:
     return gaps / seconds
 
 
-def episode_stepper(config: str, seed: int, steps: int) -> EpisodeStepper:
-    """A new episode of benchmark configuration ``config`` in the nominal world along
-    trajectory ``seed``, ``steps`` control steps long, set up as
+def episode_parts(config: str, seed: int) -> tuple:
+    """(simulator, controller, trajectory) of a benchmark episode of configuration
+    ``config`` in the nominal world along trajectory ``seed``, set up as
     :func:`~handqp.bench.episode_job.run_job` sets it up (MuJoCo, no perturbation)."""
     variant = VARIANTS["nominal"]
     hand = variant.hand()
     sim = benchmark_simulator("mujoco", variant, hand, seed=seed)
     controller = make_controller(hand, **CONFIGS[config].controller_kwargs())  # type: ignore[arg-type]
-    return EpisodeStepper(sim, controller, variant_trajectory(variant, seed), steps)
+    return sim, controller, variant_trajectory(variant, seed)
+
+
+def episode_stepper(config: str, seed: int, steps: int) -> EpisodeStepper:
+    """A new episode (:func:`episode_parts`), ``steps`` control steps long."""
+    return EpisodeStepper(*episode_parts(config, seed), steps)
 
 
 def episode_costs(

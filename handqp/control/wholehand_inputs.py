@@ -83,7 +83,7 @@ def cube_inputs(
     m = n_fingers
     squeeze = command.squeeze
     if isinstance(squeeze, int | float):
-        squeeze_per_finger = np.full(m, float(squeeze))
+        squeeze_per_finger = np.array([float(squeeze)] * m)  # np.full's, cheaper
     else:
         squeeze_per_finger = np.broadcast_to(np.asarray(squeeze, dtype=float), (m,)).copy()
     return CubeInputs(
@@ -249,9 +249,13 @@ def check_plan_model(mass: object, friction: object) -> None:
             raise InvalidInput(f"{name} must be finite and > 0, got {value!r}")
 
 
+_FLOAT64 = np.dtype(np.float64)
+"""numpy's float64 dtype (the arrays numpy makes share it: an identity test first)."""
+
+
 def _array(value: object, shape: tuple[int, ...], name: str) -> np.ndarray:
     """value as a float64 array of ``shape`` (its finiteness is checked in compiled code)."""
-    if type(value) is np.ndarray and value.dtype == np.float64:
+    if type(value) is np.ndarray and (value.dtype is _FLOAT64 or value.dtype == np.float64):
         array = value
     else:
         array = np.asarray(value, dtype=float)
