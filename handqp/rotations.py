@@ -73,7 +73,8 @@ def rotation_z(angle: float) -> np.ndarray:
 
 def rotation_vector(R: np.ndarray) -> np.ndarray:
     """The rotation vector (axis times angle [rad]) of a rotation matrix (3, 3)."""
-    cos = max(-1.0, min(1.0, 0.5 * (np.trace(R) - 1.0)))
+    trace = 0.0 + R[0, 0] + R[1, 1] + R[2, 2]  # np.trace's sum, in its order
+    cos = max(-1.0, min(1.0, 0.5 * (trace - 1.0)))
     angle = math.acos(cos)
     axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     if angle < 1e-6:

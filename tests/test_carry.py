@@ -98,3 +98,36 @@ def test_stall_is_reported_after_stall_time_without_progress():
     assert not any(stalled[:50]) and all(stalled[52:])
     law.advance(0.81, goal, goal, None)  # at the reference: no stall
     assert not law.stalled
+
+
+def test_the_held_command_fast_path_is_the_dataclass_command() -> None:
+    """ObjectCommand._from_held_fields builds the same command as ObjectCommand(...)."""
+    import dataclasses
+
+    from handqp.control.object_command import ObjectCommand
+
+    z, Z = np.arange(3.0), np.arange(9.0).reshape(3, 3)
+    fields = dict(
+        forces=Z,
+        phase="move_to_goal",
+        contact_points=Z,
+        contact_normals=Z,
+        cube_position=z,
+        tip_forces=None,
+        contact_torque=None,
+        cube_rotation=Z,
+        cube_velocity=z,
+        cube_angular_velocity=z,
+        acceleration=z,
+        angular_acceleration=z,
+        squeeze=1.0,
+        tip_targets=Z,
+        cube_mass=0.1,
+        friction=None,
+    )
+    fast = ObjectCommand._from_held_fields(**fields)
+    slow = ObjectCommand(grasp_held=True, **fields)
+    assert [f.name for f in dataclasses.fields(ObjectCommand)] == list(vars(fast))
+    for f in dataclasses.fields(ObjectCommand):
+        np.testing.assert_array_equal(getattr(fast, f.name), getattr(slow, f.name))
+        assert type(getattr(fast, f.name)) is type(getattr(slow, f.name))

@@ -49,3 +49,50 @@ class ObjectCommand(CartesianCommand):
     tip_targets: np.ndarray | None = None
     cube_mass: float | None = None
     friction: float | None = None
+
+    @classmethod
+    def _from_held_fields(
+        cls,
+        *,
+        forces: np.ndarray,
+        phase: str,
+        contact_points: np.ndarray | None,
+        contact_normals: np.ndarray | None,
+        cube_position: np.ndarray | None,
+        tip_forces: np.ndarray | None,
+        contact_torque: np.ndarray | None,
+        cube_rotation: np.ndarray,
+        cube_velocity: np.ndarray,
+        cube_angular_velocity: np.ndarray,
+        acceleration: np.ndarray,
+        angular_acceleration: np.ndarray,
+        squeeze: float | np.ndarray,
+        tip_targets: np.ndarray,
+        cube_mass: float | None,
+        friction: float | None,
+    ) -> ObjectCommand:
+        """Build a held command (``grasp_held`` True, a zero ``object_acceleration``),
+        skipping ``__init__``, as :meth:`CartesianCommand._from_fields` does: the carry
+        builds one per held control step."""
+        command = object.__new__(cls)
+        command.__dict__.update(
+            forces=forces,
+            phase=phase,
+            grasp_held=True,
+            contact_points=contact_points,
+            contact_normals=contact_normals,
+            cube_position=cube_position,
+            object_acceleration=np.zeros(3),
+            tip_forces=tip_forces,
+            contact_torque=contact_torque,
+            cube_rotation=cube_rotation,
+            cube_velocity=cube_velocity,
+            cube_angular_velocity=cube_angular_velocity,
+            acceleration=acceleration,
+            angular_acceleration=angular_acceleration,
+            squeeze=squeeze,
+            tip_targets=tip_targets,
+            cube_mass=cube_mass,
+            friction=friction,
+        )
+        return command

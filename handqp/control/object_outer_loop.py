@@ -222,10 +222,9 @@ class ObjectOuterLoop(OuterLoop):
         acceleration, angular = carry.accelerations(
             error, est.velocity, R, est.angular_velocity, scale
         )
-        return ObjectCommand(
+        return ObjectCommand._from_held_fields(
             forces=cartesian.forces,
             phase=cartesian.phase,
-            grasp_held=True,
             contact_points=cartesian.contact_points,
             contact_normals=normals,
             cube_position=c.copy(),
