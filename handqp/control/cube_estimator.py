@@ -41,6 +41,16 @@ __all__ = ["CubeEstimator", "rigid_rotation", "rigid_velocity"]
 
 
 @kernel
+def _det3(A: np.ndarray) -> float:
+    """The determinant of a (3, 3) matrix, by cofactors along its first row."""
+    return (
+        A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
+        - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
+        + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0])
+    )
+
+
+@kernel
 def rigid_rotation(reference: np.ndarray, points: np.ndarray) -> np.ndarray:
     """The rotation R (3, 3) that best maps the centred ``reference`` points onto the
     centred ``points`` (both (m, 3)), least squares (Kabsch)."""
@@ -57,7 +67,10 @@ def rigid_rotation(reference: np.ndarray, points: np.ndarray) -> np.ndarray:
             for c in range(3):
                 H[r, c] += (reference[i, r] - ref_mean[r]) * (points[i, c] - mean[c])
     U, _, Vt = np.linalg.svd(H)
-    d = 1.0 if np.linalg.det(Vt.T @ U.T) >= 0.0 else -1.0
+    # the sign of det(V U^T) = det(V) det(U): both factors are orthogonal (each
+    # determinant +-1 to rounding), so the sign of the product of their cofactor
+    # determinants is the sign of the product matrix's determinant
+    d = 1.0 if _det3(U) * _det3(Vt) >= 0.0 else -1.0
     for r in range(3):
         Vt[2, r] *= d
     return np.ascontiguousarray(Vt.T) @ np.ascontiguousarray(U.T)
