@@ -131,7 +131,11 @@ class CubeInputs(NamedTuple):
 
 @kernel
 def _finite(a: np.ndarray) -> bool:
-    return bool(np.all(np.isfinite(a)))
+    """Whether every entry of ``a`` is finite (read in place, no temporary array)."""
+    for value in a.flat:
+        if not np.isfinite(value):
+            return False
+    return True
 
 
 @kernel
