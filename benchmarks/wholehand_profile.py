@@ -14,7 +14,8 @@ inputs (so each carries its own call overhead): the assembly
 (:func:`~handqp.linalg.null_space`) and the solve
 (:func:`~handqp.solvers.goldfarb_idnani.solve_dense`); last, the whole
 ``torque(state, command)``. Each part runs over all held states in turn (its caches
-warm), garbage collector off; reported: the median per call [us].
+warm), garbage collector off, three rounds; reported: the smallest round's median per
+call [us].
 
 **Episode.** One benchmark episode (nominal world, trajectory ``--seed``,
 ``--episode-steps`` control steps) of each of ``wholehand-triangle`` and
@@ -48,22 +49,26 @@ from handqp.solvers.goldfarb_idnani import solve_dense, workspace_size
 from handqp.solvers.wholehand_step import assemble_wholehand, solve_wholehand
 
 
-def median_us(calls: list[Callable[[], object]]) -> float:
-    """The median wall time of the calls [us], each called once in turn (twice: the
-    first round warms up), garbage collector off."""
+def median_us(calls: list[Callable[[], object]], rounds: int = 3) -> float:
+    """The median wall time of the calls [us], each called once in turn, garbage
+    collector off: the smallest median of ``rounds`` rounds, after one warm-up round
+    (the machine is shared: a round that other processes slow down shows it)."""
     times = np.empty(len(calls))
+    medians = []
     gc.collect()
     gc.disable()
     try:
         for call in calls:
             call()
-        for k, call in enumerate(calls):
-            start = time.perf_counter()
-            call()
-            times[k] = time.perf_counter() - start
+        for _ in range(rounds):
+            for k, call in enumerate(calls):
+                start = time.perf_counter()
+                call()
+                times[k] = time.perf_counter() - start
+            medians.append(np.median(times))
     finally:
         gc.enable()
-    return float(np.median(times) * 1e6)
+    return float(min(medians) * 1e6)
 
 
 def held_step_parts(steps: int, seed: int) -> list[tuple[str, float]]:
