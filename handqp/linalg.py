@@ -354,7 +354,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product a x b of (3,) or (k, 3) arrays (broadcast), the values of
     ``np.cross`` without its axis handling (which costs more than the arithmetic); two
     (3,) arrays by :func:`cross3` (as float64)."""
-    if a.ndim == 1 and b.ndim == 1:
+    if a.shape == (3,) and b.shape == (3,):
         return cross3(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
