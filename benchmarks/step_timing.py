@@ -29,9 +29,10 @@ and p99 [us] and their ratios to the pseudo-inverse step (and, for ``qp:user-tas
 the default QP step; for ``wholehand:user-terms``, to ``wholehand``), per grasp state.
 
 Then, in the same run, the per-step cost of whole benchmark episodes (simulation, the
-outer loop, the estimators and the inner map: :class:`~handqp.sim.EpisodeStepper`'s
-loop, as :func:`~handqp.bench.episode_job.run_job` runs it) of the configurations
-``pinv-chuck``, ``pinv-triangle-nointerp``, ``qp-chuck`` and ``wholehand-triangle``
+outer loop, the estimators and the inner map: the loop of
+:class:`~handqp.sim.episode_stepper.EpisodeStepper`, as
+:func:`~handqp.bench.episode_job.run_job` runs it) of the configurations ``pinv-chuck``,
+``pinv-triangle-nointerp``, ``qp-chuck`` and ``wholehand-triangle``
 (:data:`~handqp.bench.configs.CONFIGS`), in the nominal world, trajectory ``--seed``,
 ``--episode-steps`` control steps (enough for the grasp and the carry). Each
 configuration first runs its episode once untimed (compiling what it uses); then the
@@ -39,7 +40,8 @@ timed episodes run interleaved, ``--episode-chunk`` steps of each in a new rando
 per round, so that the machine's load falls on all alike. Reported per configuration:
 wall time per control step [us] (the garbage collector on, as in an episode), its
 ratio to ``pinv-chuck``'s, and the episode's cumulative reward (the same as
-``run_job``'s for that job). ``--episode-steps 0`` leaves the episodes out.
+``run_job``'s for that job), in the JSON under ``episodes``. ``--episode-steps 0``
+leaves the episodes out.
 
 Usage::
 
