@@ -39,7 +39,7 @@ from handqp.constraints.friction_cone import add_friction_rows
 from handqp.constraints.joint_limit import add_joint_limit_rows
 from handqp.constraints.slack import add_slack
 from handqp.constraints.torque_limit import torque_bounds
-from handqp.linalg import block_diagonal
+from handqp.linalg import block_diagonal, clip
 from handqp.solvers.goldfarb_idnani import solve_dense, workspace_size
 from handqp.solvers.separable import separable_size, solve_separable
 from handqp.solvers.status import SolveStatus
@@ -253,7 +253,7 @@ def clip_command(bias: np.ndarray, u: np.ndarray, tau_max: np.ndarray, tau: np.n
             return np.nan
         limit = tau_max[j]
         excess = max(excess, abs(raw) - limit)
-        tau[j] = min(max(raw, -limit), limit)
+        tau[j] = clip(raw, -limit, limit)
     return excess
 
 

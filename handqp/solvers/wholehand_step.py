@@ -51,6 +51,7 @@ from handqp.constraints.dynamic_torque_limit import dynamic_torque_rows, write_j
 from handqp.constraints.joint_acceleration_limit import joint_acceleration_rows
 from handqp.constraints.slack import add_slack
 from handqp.constraints.table_support import table_bounds
+from handqp.linalg import clip
 from handqp.solvers.equality_qp import eliminate
 from handqp.solvers.goldfarb_idnani import solve_dense, workspace_size
 from handqp.solvers.qp_step import QPTerms, add_terms
@@ -131,7 +132,11 @@ class CubeInputs(NamedTuple):
 
 @kernel
 def _finite(a: np.ndarray) -> bool:
-    return bool(np.all(np.isfinite(a)))
+    """Whether every entry of ``a`` is finite (read in place, no temporary array)."""
+    for value in a.flat:
+        if not np.isfinite(value):
+            return False
+    return True
 
 
 @kernel
@@ -373,7 +378,7 @@ def _solve(settings, offsets, hand, cube, terms, with_terms, x, tau):
     x[:] = plan
     clipping = 0.0
     for a in range(nv):
-        tau[a] = min(max(raw[a], -tau_max[a]), tau_max[a])
+        tau[a] = clip(raw[a], -tau_max[a], tau_max[a])
         clipping = max(clipping, abs(tau[a] - raw[a]))
     contact_slack = 0.0
     for a in range(offsets[CONTACT_SLACK], offsets[JOINT_SLACK]):
