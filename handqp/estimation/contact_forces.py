@@ -5,7 +5,7 @@ joint torque :math:`\tau_{ext} = \sum_i J_i^T f_i`, with :math:`f_i` the force a
 on fingertip i (world frame). On the joints of finger i alone,
 :math:`\tau_{ext,i} = J_i^T f_i`, so
 
-.. math:: f_i = \arg\min_f \|J_{i}^T f - \tau_{ext,i}\|^2 \quad (= J_i^{-T}\tau_{ext,i}
+.. math:: f_i = \operatorname{argmin}_f \|J_{i}^T f - \tau_{ext,i}\|^2 \quad (= J_i^{-T}\tau_{ext,i}
     \text{ for a square, regular } J_i,\text{ as on the TriFinger}),
 
 solved by least squares in general. A force on a link other than the tip is read as a
