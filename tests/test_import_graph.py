@@ -137,3 +137,20 @@ def test_only_handqp_sim_imports_mujoco():
         if "mujoco" in _imports(path) and path.relative_to(ROOT).parts[0] != "sim"
     ]
     assert importers == []
+
+
+def test_the_controllers_are_exported_at_the_top():
+    """What a user builds a controller from is one import away (in a fresh interpreter,
+    so the lazy exports are what resolves them)."""
+    code = (
+        "from handqp import HandController, QPInnerMap, WholeHandInnerMap, make_controller\n"
+        "from handqp.control.controller import HandController as H, make_controller as m\n"
+        "from handqp.control.qp_inner_map import QPInnerMap as Q\n"
+        "from handqp.control.wholehand_inner_map import WholeHandInnerMap as W\n"
+        "assert (HandController, make_controller, QPInnerMap, WholeHandInnerMap) == (H, m, Q, W)\n"
+        "import handqp\n"
+        "assert {'HandController', 'QPInnerMap', 'WholeHandInnerMap', 'make_controller'}"
+        " <= set(handqp.__all__)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
