@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 
 __all__ = ["CartesianCommand"]
+
+_Command = TypeVar("_Command", bound="CartesianCommand")
 
 
 @dataclass(frozen=True)
@@ -46,7 +49,7 @@ class CartesianCommand:
 
     @classmethod
     def _from_fields(
-        cls,
+        cls: type[_Command],
         *,
         forces: np.ndarray,
         phase: str,
@@ -56,8 +59,10 @@ class CartesianCommand:
         cube_position: np.ndarray | None,
         tip_forces: np.ndarray | None = None,
         contact_torque: np.ndarray | None = None,
-    ) -> CartesianCommand:
-        """Build a command with a zero ``object_acceleration``, skipping ``__init__``.
+        **subclass_fields: object,
+    ) -> _Command:
+        """Build a command with a zero ``object_acceleration``, skipping ``__init__``
+        (``subclass_fields``: the fields a subclass adds, every one of them).
 
         A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__``;
         the outer loop builds one command per control step, so it fills the instance
@@ -74,5 +79,6 @@ class CartesianCommand:
             object_acceleration=np.zeros(3),
             tip_forces=tip_forces,
             contact_torque=contact_torque,
+            **subclass_fields,
         )
         return command
