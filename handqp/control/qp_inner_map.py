@@ -57,7 +57,6 @@ from handqp.solvers.qp_problem import QPProblem
 from handqp.solvers.qp_result import QPResult
 from handqp.solvers.qp_step import (
     QPTerms,
-    StepInputs,
     add_terms,
     assemble,
     clip_command,
@@ -346,18 +345,7 @@ class QPInnerMap:
             nv = state.q.shape[0]
             x, tau = np.empty(nv + 2 * forces.shape[0] + terms.n_slack), np.empty(nv)
             start = perf_counter()
-            # qp_step.StepInputs' fields, as a plain tuple
-            inputs = (
-                state.jacobian,
-                state.M,
-                state.h,
-                state.q,
-                state.dq,
-                forces,
-                terms.normals,
-                terms.external_torque,
-                terms.posture_error,
-            )
+            inputs = _step_inputs(state, forces, terms.normals, terms)
             if terms.extra is None:
                 answer = solve_step(settings, inputs, x, tau)
             else:
@@ -605,19 +593,9 @@ class QPInnerMap:
         r = r0 + (0 if terms.extra is None else terms.extra.h.shape[0])
         P, q, G, h = np.empty((n, n)), np.empty(n), np.empty((r, n)), np.empty(r)
         lb, ub = np.empty(n), np.empty(n)
-        inputs = StepInputs(
-            state.jacobian,
-            state.M,
-            state.h,
-            state.q,
-            state.dq,
-            forces,
-            terms.normals if k else np.zeros((m, 3)),
-            terms.external_torque,
-            terms.posture_error,
-        )
+        inputs = _step_inputs(state, forces, terms.normals if k else np.zeros((m, 3)), terms)
         settings = self.default.compiled()  # type: ignore[union-attr]
-        if assemble(settings, tuple(inputs), fingers, P, q, G, h, lb, ub) != _OK:
+        if assemble(settings, inputs, fingers, P, q, G, h, lb, ub) != _OK:
             raise InvalidInput("M or a tip's J J^T is not numerically positive definite")
         if terms.extra is not None:
             add_terms(tuple(terms.extra), nv, n0, r0, P, q, G, h, lb, ub)
@@ -707,3 +685,23 @@ def _feasible_closed_form(problem: QPProblem) -> np.ndarray | None:
         and not (problem.G[:, :nv] @ u0 > problem.h).any()
     )
     return u0 if feasible else None
+
+
+def _step_inputs(
+    state: HandState, forces: np.ndarray, normals: np.ndarray, terms: _StepTerms
+) -> tuple:
+    """:class:`~handqp.solvers.qp_step.StepInputs`' fields for a step, as a plain tuple
+    (numba types it faster than the named one): the state's arrays, the command's
+    ``forces`` (m, 3), the contact ``normals`` (m, 3) and the terms' external torque and
+    posture error."""
+    return (
+        state.jacobian,
+        state.M,
+        state.h,
+        state.q,
+        state.dq,
+        forces,
+        normals,
+        terms.external_torque,
+        terms.posture_error,
+    )
