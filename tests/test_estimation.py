@@ -166,6 +166,56 @@ def test_the_pre_lift_growth_follows_the_support_the_tips_deliver():
     assert estimator.mass == pytest.approx(2 * CUBE_MASS)
 
 
+def test_a_hand_that_cannot_lift_the_estimates_weight_is_starved():
+    """Starved: asked up for lift_delay with the cube down and the tips' upward force
+    below the estimate's weight, before a first lift-off and after one."""
+    estimator = MassEstimator(CUBE_MASS, MassSettings(growth_rate=0.0, lift_delay=0.3))
+    weight = CUBE_MASS * 9.81
+
+    def push(support, t0, steps, off_table=False, lifting=True):
+        on_tips = np.tile([0.0, 0.0, -support / 3], (3, 1))
+        for k in range(steps):
+            estimator.update(t0 + 0.001 * k, on_tips, np.zeros(3), off_table, lifting)
+        return estimator.starved
+
+    assert not push(0.8 * weight, 0.0, 299)  # within lift_delay
+    assert push(0.8 * weight, 0.299, 10)
+    assert not push(1.01 * weight, 0.4, 10)  # delivers the weight
+    assert not push(0.8 * weight, 0.5, 10, lifting=False)  # not asked up
+    assert not push(weight, 0.6, 10, off_table=True)  # lifted off
+    assert estimator.lifted
+    assert push(0.8 * weight, 0.7, 400)  # down again, asked up: starved after a lift too
+    assert estimator.mass == pytest.approx(CUBE_MASS)  # growth_rate 0: the mass is kept
+    assert not push(0.8 * weight, 1.2, 1, off_table=True)
+
+
+def test_the_planning_friction_rises_while_starved_up_to_its_probe_ceiling():
+    settings = FrictionSettings(decrease=0.8, ceiling=2.0, probe_time=2.0)
+    estimator = FrictionEstimator(TIP_CUBE_FRICTION, settings)
+    estimator.update(0.0, True, starved=True)
+    estimator.update(2.0, False, starved=True)  # 2 s starved: the gap to 1.0 shrinks by e
+    assert estimator.friction == pytest.approx(1.0 - 0.5 / math.e)
+    estimator.update(4.0, True, starved=False)  # sticking above the model: kept
+    assert estimator.friction == pytest.approx(1.0 - 0.5 / math.e)
+    at_slip = estimator.friction
+    assert estimator.slipped(usage=0.45) == pytest.approx(0.8 * at_slip)
+    assert estimator.probe_ceiling == pytest.approx(0.8 * at_slip)
+    estimator.update(100.0, True, starved=True)  # later probes stop below the slip
+    assert estimator.friction == pytest.approx(0.8 * at_slip)
+    estimator.reset()
+    assert estimator.probe_ceiling == pytest.approx(2.0 * TIP_CUBE_FRICTION)
+    capped = FrictionEstimator(TIP_CUBE_FRICTION, FrictionSettings(ceiling=1.0))
+    capped.update(0.0, True, starved=True)
+    capped.update(50.0, True, starved=True)
+    assert capped.friction == TIP_CUBE_FRICTION  # ceiling 1: never above the model
+
+
+@pytest.mark.parametrize("settings", [{"ceiling": 0.9}, {"probe_time": 0.0}])
+def test_bad_friction_probe_settings_are_refused(settings):
+    with pytest.raises(InvalidInput, match="ceiling >= 1 and probe_time > 0"):
+        FrictionSettings(**settings)
+
+
 def test_the_planning_friction_falls_at_a_slip_and_recovers_while_sticking():
     estimator = FrictionEstimator(TIP_CUBE_FRICTION, FrictionSettings(0.8, 0.15, 20.0))
     estimator.update(0.0, True)

@@ -160,3 +160,18 @@ def test_the_estimator_centroid_is_numpys_mean_bit_for_bit() -> None:
             np.testing.assert_array_equal(centroid_of(points), points.sum(axis=0) / m)
     zeros = np.full((3, 3), -0.0)
     assert np.signbit(zeros.sum(axis=0) / 3).tolist() == np.signbit(centroid_of(zeros)).tolist()
+
+
+def test_drift_signs_are_counted_within_an_episode_and_usage_alone_is_not_drifting():
+    guard = SlipGuard(SlipSettings(usage=0.9, usage_steps=20, friction=0.5, hold_time=1.0))
+    for k in range(50):  # forces on the cone's edge, no drift: active, not drifting
+        guard.update(k * 1e-3, 0.0, on_the_cone_edge(0.48), NORMALS)
+    assert guard.active and not guard.drifting and guard.drift_signs == 0
+    guard.update(0.05, 0.012, on_the_cone_edge(0.48), NORMALS)  # 1.2 cm: a drift sign
+    assert guard.drifting and guard.drift_signs == 1 and guard.slips == 1
+    guard.update(0.06, 0.025, on_the_cone_edge(0.48), NORMALS)  # 1.3 cm more: another
+    assert guard.drift_signs == 2 and guard.slips == 1  # the same episode
+    guard.update(1.2, 0.025, None, NORMALS)  # 1.14 s after the last drift sign
+    assert not guard.drifting and not guard.active
+    guard.reset()
+    assert (guard.drift_signs, guard.drifting) == (0, False)

@@ -201,24 +201,30 @@ class ObjectOuterLoop(OuterLoop):
             friction = self.friction_estimator.friction
         squeeze, scale = gains.squeeze, 1.0
         if guard is not None:
-            episodes = guard.slips
+            episodes, drifts = guard.slips, guard.drift_signs
             guard.update(step.t, est.slip, forces, normals, friction)
             # a slip of a cube the grasp carries or lifts (not one the table holds
-            # still) shows the friction is lower than planned
+            # still) shows the friction is lower than planned: a new slip episode, or
+            # a drift sign within one
             learn = off_table or lifting
-            if guard.slips > episodes and learn and self.friction_estimator is not None:
+            signed = guard.slips > episodes or guard.drift_signs > drifts
+            if signed and learn and self.friction_estimator is not None:
                 usage = np.inf if forces is None else friction_usage(forces, normals, 0.15)
                 self.friction_estimator.slipped(usage)
             squeeze, scale = guard.squeeze(squeeze), guard.cap_scale()
         sticking = guard is None or not guard.active
-        if self.friction_estimator is not None:
-            self.friction_estimator.update(step.t, sticking)
+        starved = False
         if self.mass_estimator is not None:
             # the tip forces carry the whole cube only off the table and sticking (a
             # sliding cube may lean on a finger's link)
             self.mass_estimator.update(
                 step.t, forces, est.velocity, off_table and sticking, lifting
             )
+            # a hand that cannot lift while its grasp does not drift asks for a
+            # steeper cone (a usage sign alone may be a contact holding above mu)
+            starved = self.mass_estimator.starved and not (guard is not None and guard.drifting)
+        if self.friction_estimator is not None:
+            self.friction_estimator.update(step.t, sticking, starved)
         acceleration, angular = carry.accelerations(
             error, est.velocity, R, est.angular_velocity, scale
         )

@@ -97,6 +97,10 @@ class SlipGuard:
         slips: slip episodes started since :meth:`reset`.
         releases: grasps ended for a regrasp since :meth:`reset`.
         active: a slip episode is running.
+        drift_signs: drift signs since :meth:`reset` (one per ``drift_tolerance`` of
+            drift, within an episode too).
+        drifting: a drift sign came within the last ``hold_time`` (the grasp slides;
+            a friction-usage sign alone may be a contact that holds steeper than mu).
         release: the drift asks to end the grasp (read and cleared by the outer loop).
     """
 
@@ -110,13 +114,16 @@ class SlipGuard:
         """Start an episode."""
         self.slips = 0
         self.releases = 0
+        self.drift_signs = 0
         self.release = False
         self.grasp_ended()
 
     def grasp_ended(self) -> None:
         """The grasp is no longer held: forget its slip episode."""
         self.active = False
+        self.drifting = False
         self._until = -math.inf
+        self._drift_until = -math.inf
         self._usage_run = 0
         self._anchor = 0.0  # the drift at the last sign
 
@@ -139,12 +146,17 @@ class SlipGuard:
             at_edge = cfg.usage * mu <= usage < np.inf
             self._usage_run = self._usage_run + 1 if at_edge else 0
             sliding = self._usage_run >= cfg.usage_steps
-        if sliding or drift - self._anchor > cfg.drift_tolerance:
+        drifted = drift - self._anchor > cfg.drift_tolerance
+        if drifted:
+            self.drift_signs += 1
+            self._drift_until = t + cfg.hold_time
+        if sliding or drifted:
             if not self.active:
                 self.slips += 1
             self._until = t + cfg.hold_time
             self._anchor = max(self._anchor, drift)
         self.active = t <= self._until
+        self.drifting = t <= self._drift_until
         if drift > cfg.regrasp_drift:
             self.release = True
             self.releases += 1

@@ -20,7 +20,11 @@ lifts and the readings take over. It grows only while the tips deliver the suppo
 plan takes: an upward force on the cube of at least ``delivery`` times the estimate's
 weight, :math:`-\sum_i f_{i,z} \ge \rho\, m g`. A hand at its torque limits
 delivers less than a heavier plan asks; there the estimate shrinks at the same rate,
-down to where the growth started, so that the plan stays where the hand can follow it.
+down to where the growth started, so that the plan stays where the hand can follow it,
+and the hand is *starved*. :attr:`MassEstimator.starved` says so whenever the carry
+asks a cube down for ``lift_delay`` to lift, before or after a first lift-off, and the
+tips' upward force is below the estimate's weight: the hand does not deliver the lift
+the plan asks (the friction estimator reads it as a sign to try a steeper cone).
 """
 
 from __future__ import annotations
@@ -88,6 +92,9 @@ class MassEstimator:
     Attributes:
         mass: the estimate [kg].
         lifted: the cube has left the table in the current grasp.
+        starved: at the last update, the carry asked to lift a cube down for
+            ``lift_delay`` (before or after a first lift-off) and the tips' upward
+            force on it was less than the estimate's weight.
     """
 
     def __init__(self, model_mass: float, settings: MassSettings | None = None) -> None:
@@ -110,6 +117,7 @@ class MassEstimator:
         """The grasp is no longer held: the next one starts down, its filters fresh
         (the estimate itself is kept: it is the same cube)."""
         self.lifted = False
+        self.starved = False
         self._t: float | None = None
         self._down_since: float | None = None
         self._growth_start: float | None = None  # the estimate when the growth began
@@ -136,6 +144,7 @@ class MassEstimator:
             beta = 1.0 - math.exp(-dt / cfg.acceleration_time_constant)
             self._acceleration += beta * (raw - self._acceleration)
         self._velocity = np.array(velocity, dtype=float)
+        self.starved = False
         if off_table:
             self.lifted = True
             self._down_since = None
@@ -147,21 +156,27 @@ class MassEstimator:
                 reading = float(total @ lever) / float(lever @ lever)
                 alpha = 1.0 - math.exp(-dt / cfg.time_constant)
                 self.mass += alpha * (reading - self.mass)
-        elif lifting and not self.lifted:
+        elif lifting:
             if self._down_since is None:
                 self._down_since = t
             elif t - self._down_since >= cfg.lift_delay:
-                if self._growth_start is None:
-                    self._growth_start = self.mass
                 support = (
                     math.inf
                     if forces_on_tips is None or not np.isfinite(forces_on_tips).all()
                     else -float(np.sum(forces_on_tips[:, 2]))
                 )
-                if support >= cfg.delivery * self.mass * float(np.linalg.norm(GRAVITY)):
-                    self.mass *= 1.0 + cfg.growth_rate * dt
-                else:
-                    self.mass = max(self.mass * (1.0 - cfg.growth_rate * dt), self._growth_start)
+                weight = self.mass * float(np.linalg.norm(GRAVITY))
+                delivered = support >= cfg.delivery * weight
+                self.starved = support < weight
+                if not self.lifted:
+                    if self._growth_start is None:
+                        self._growth_start = self.mass
+                    if delivered:
+                        self.mass *= 1.0 + cfg.growth_rate * dt
+                    else:
+                        self.mass = max(
+                            self.mass * (1.0 - cfg.growth_rate * dt), self._growth_start
+                        )
         else:
             self._down_since = None
         self.mass = min(max(self.mass, self._low), self._high)
