@@ -202,6 +202,13 @@ def test_the_planning_friction_rises_while_starved_up_to_its_probe_ceiling():
     assert estimator.probe_ceiling == pytest.approx(0.8 * at_slip)
     estimator.update(100.0, True, starved=True)  # later probes stop below the slip
     assert estimator.friction == pytest.approx(0.8 * at_slip)
+    estimator.slipped()  # no probe raised it since the last sign: the ceiling stays
+    assert estimator.probe_ceiling == pytest.approx(0.8 * at_slip)
+    assert estimator.friction == pytest.approx(0.64 * at_slip)
+    estimator.update(200.0, True, starved=True)  # a probe from below the model ...
+    assert estimator.friction == pytest.approx(0.8 * at_slip)
+    estimator.slipped()  # ... that slipped: the ceiling falls again
+    assert estimator.probe_ceiling == pytest.approx(0.64 * at_slip)
     estimator.reset()
     assert estimator.probe_ceiling == pytest.approx(2.0 * TIP_CUBE_FRICTION)
     capped = FrictionEstimator(TIP_CUBE_FRICTION, FrictionSettings(ceiling=1.0))

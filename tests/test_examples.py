@@ -44,7 +44,8 @@ def test_adaptive_learns_a_heavier_cubes_mass():
     assert out["cube_mass"] == pytest.approx(1.3 * 0.094)
     # planned with the model's 94 g at the grasp; 3 s later within 5 % of the cube's
     assert abs(out["mass_estimate"] / out["cube_mass"] - 1) < 0.05
-    assert np.isfinite(out["reward"]) and out["friction_estimate"] <= 0.5
+    # the planning friction within its floor and the probe's ceiling (2 x 0.5)
+    assert np.isfinite(out["reward"]) and 0.15 <= out["friction_estimate"] <= 1.0
 
 
 def test_qp_step():
