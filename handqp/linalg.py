@@ -388,7 +388,8 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+@kernel
 def norm(x: np.ndarray) -> float:
-    """The Euclidean norm of a vector, as ``np.linalg.norm`` computes it (sqrt(x . x))
-    without its argument handling."""
-    return math.sqrt(x.dot(x))
+    """The Euclidean norm of a contiguous vector, as ``np.linalg.norm`` computes it
+    (sqrt(x . x), the dot product by BLAS as numpy's) without its argument handling."""
+    return np.sqrt(np.dot(x, x))

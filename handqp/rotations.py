@@ -13,6 +13,7 @@ import numpy as np
 from handqp.checks import all_finite
 from handqp.compiled import kernel
 from handqp.errors import InvalidInput
+from handqp.linalg import norm
 
 __all__ = [
     "quaternion_from_rotation_vector",
@@ -71,10 +72,13 @@ def rotation_z(angle: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+@kernel
 def rotation_vector(R: np.ndarray) -> np.ndarray:
     """The rotation vector (axis times angle [rad]) of a rotation matrix (3, 3)."""
     trace = 0.0 + R[0, 0] + R[1, 1] + R[2, 2]  # np.trace's sum, in its order
-    cos = max(-1.0, min(1.0, 0.5 * (trace - 1.0)))
+    cos = 0.5 * (trace - 1.0)
+    cos = cos if cos < 1.0 else 1.0  # min(1.0, cos), NaN to 1
+    cos = cos if cos > -1.0 else -1.0  # max(-1.0, cos)
     angle = math.acos(cos)
     axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     if angle < 1e-6:
@@ -82,9 +86,13 @@ def rotation_vector(R: np.ndarray) -> np.ndarray:
     sin = math.sin(angle)
     if sin < 1e-6:  # a half turn: the axis from the symmetric part
         B = 0.5 * (R + np.eye(3))
-        k = int(np.argmax(np.diag(B)))
-        v = B[:, k] / math.sqrt(max(B[k, k], 1e-12))
-        return angle * v / np.linalg.norm(v)
+        k = 0  # np.argmax of the diagonal: the first largest, the first NaN
+        for i in range(1, 3):
+            if not math.isnan(B[k, k]) and (B[i, i] > B[k, k] or math.isnan(B[i, i])):
+                k = i
+        largest = B[k, k] if not 1e-12 > B[k, k] else 1e-12  # max(B[k, k], 1e-12)
+        v = B[:, k] / math.sqrt(largest)
+        return angle * v / norm(v)
     return angle * axis / (2.0 * sin)
 
 

@@ -30,6 +30,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from handqp.checks import check_nonnegative
+from handqp.compiled import kernel
 from handqp.control.stall import Stall
 from handqp.linalg import norm
 from handqp.rotations import rotation_vector
@@ -87,9 +88,99 @@ class ObjectGains:
             check_nonnegative(item.name, getattr(self, item.name))
 
 
+@kernel
 def _cap(x: np.ndarray, limit: float) -> np.ndarray:
+    """cap(x, limit): x scaled down to norm ``limit`` where its norm exceeds it."""
     size = norm(x)
     return x * (limit / size) if size > limit else x
+
+
+@kernel
+def _reference(
+    position: np.ndarray,
+    goal: np.ndarray,
+    target: np.ndarray,
+    integral: np.ndarray,
+    integral_goal: np.ndarray,
+    fresh: bool,
+    dt: float,
+    zone: float,
+    floor: float,
+) -> tuple:
+    """(x_ref, e = x_ref - c [m], ||e|| [m], whether the integral restarted) of the
+    cube centre c ``position``, the trajectory's ``goal`` and the interpolated
+    ``target``; ``integral`` (the integral of e [m s]) and ``integral_goal`` (the goal
+    it runs for) are updated in place: restarted when ``fresh`` or the goal moved more
+    than 1 cm, then advanced by e ``dt`` within ``zone`` [m] of the reference; x_ref is
+    raised to the height ``floor`` [m] while the cube is more than ``zone`` from the
+    goal horizontally."""
+    restart = fresh or norm(goal - integral_goal) > 0.01
+    if restart:
+        for k in range(3):
+            integral[k] = 0.0
+            integral_goal[k] = goal[k]
+    if norm(goal[:2] - position[:2]) > zone:
+        target = target.copy()
+        if floor > target[2]:  # max(target[2], floor)
+            target[2] = floor
+    error = target - position
+    distance = norm(error)
+    if distance < zone:
+        step = error * dt
+        for k in range(3):
+            integral[k] = integral[k] + step[k]
+    return target, error, distance, restart
+
+
+@kernel
+def _accelerations(
+    error: np.ndarray,
+    velocity: np.ndarray,
+    R: np.ndarray,
+    angular_velocity: np.ndarray,
+    hold_rotation: np.ndarray,
+    integral: np.ndarray,
+    scale: float,
+    gains: np.ndarray,
+) -> tuple:
+    """(a_ref [m/s^2], alpha_ref [rad/s^2]) of the module's laws; ``gains``: k_x,
+    v_max, k_v, k_i, a_max, k_R, d_R, alpha_max (:func:`_law_gains`)."""
+    v_des = _cap(gains[0] * error, scale * gains[1])
+    acceleration = _cap(gains[2] * (v_des - velocity) + gains[3] * integral, scale * gains[4])
+    angular = _cap(
+        gains[5] * rotation_vector(hold_rotation @ R.T) - gains[6] * angular_velocity, gains[7]
+    )
+    return acceleration, angular
+
+
+@kernel
+def _carried(local: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Cube-frame rows (m, 3) turned to the world by R: ``local @ R.T``."""
+    return local @ R.T
+
+
+@kernel
+def _carried_points(local: np.ndarray, position: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Cube-frame points (m, 3) carried to the world with the pose (position [m], R):
+    ``position + local @ R.T`` [m]."""
+    return position + local @ R.T
+
+
+def _law_gains(gains: ObjectGains) -> np.ndarray:
+    """The gains :func:`_accelerations` reads, in its order."""
+    return np.array(
+        [
+            gains.position_gain,
+            gains.max_speed,
+            gains.velocity_gain,
+            gains.integral_gain,
+            gains.max_acceleration,
+            gains.orientation_gain,
+            gains.orientation_damping,
+            gains.max_angular_acceleration,
+        ],
+        dtype=float,
+    )
 
 
 class CarryLaw:
@@ -106,6 +197,8 @@ class CarryLaw:
 
     def __init__(self, gains: ObjectGains) -> None:
         self.gains = gains
+        self._gains = _law_gains(gains)
+        self._floor = gains.rest_height + gains.clearance
         self._stall = Stall(gains.stall_time, 0.005)
         self.stalled = False
         """Whether the last :meth:`advance` found the carry stalled: the cube more than
@@ -115,7 +208,8 @@ class CarryLaw:
     def reset(self) -> None:
         """Forget the grasp (it ended)."""
         self._integral = np.zeros(3)
-        self._integral_goal: np.ndarray | None = None
+        self._integral_goal = np.zeros(3)
+        self._fresh = True  # no integral goal yet
         self._local: tuple[np.ndarray, np.ndarray] | None = None  # tips, normals in cube frame
         self._hold_rotation = np.eye(3)
         self._t: float | None = None
@@ -134,12 +228,12 @@ class CarryLaw:
     def contact_normals(self, R: np.ndarray) -> np.ndarray:
         """The grasp's face normals carried with the cube orientation R, (m, 3)."""
         assert self._local is not None, "hold() first"
-        return self._local[1] @ R.T
+        return _carried(self._local[1], R)
 
     def tip_targets(self, position: np.ndarray, R: np.ndarray) -> np.ndarray:
         """The grasp-time tip centres carried with the cube pose, (m, 3) [m]."""
         assert self._local is not None, "hold() first"
-        return position + self._local[0] @ R.T
+        return _carried_points(self._local[0], position, R)
 
     def advance(
         self, t: float, position: np.ndarray, goal: np.ndarray, subgoal: np.ndarray | None
@@ -151,18 +245,20 @@ class CarryLaw:
         gains = self.gains
         dt = 0.0 if self._t is None else max(t - self._t, 0.0)
         self._t = t
-        target = subgoal if subgoal is not None else goal
-        if self._integral_goal is None or norm(goal - self._integral_goal) > 0.01:
-            self._integral = np.zeros(3)
-            self._integral_goal = goal.copy()
+        target, error, distance, restart = _reference(
+            position,
+            goal,
+            subgoal if subgoal is not None else goal,
+            self._integral,
+            self._integral_goal,
+            self._fresh,
+            dt,
+            gains.integral_zone,
+            self._floor,
+        )
+        self._fresh = False
+        if restart:
             self._stall.reset()
-        if norm(goal[:2] - position[:2]) > gains.integral_zone:
-            target = target.copy()
-            target[2] = max(target[2], gains.rest_height + gains.clearance)
-        error = target - position
-        distance = norm(error)
-        if distance < gains.integral_zone:
-            self._integral = self._integral + error * dt
         if gains.stall_time > 0 and distance > gains.stall_distance:
             self.stalled = self._stall.update(distance, t)
         else:
@@ -181,15 +277,13 @@ class CarryLaw:
         """(a_ref [m/s^2], alpha_ref [rad/s^2]) of the error of :meth:`advance`, the
         cube's velocity [m/s], orientation and angular velocity [rad/s], with the
         speed and acceleration caps times ``scale``."""
-        gains = self.gains
-        v_des = _cap(gains.position_gain * error, scale * gains.max_speed)
-        acceleration = _cap(
-            gains.velocity_gain * (v_des - velocity) + gains.integral_gain * self._integral,
-            scale * gains.max_acceleration,
+        return _accelerations(
+            error,
+            velocity,
+            R,
+            angular_velocity,
+            self._hold_rotation,
+            self._integral,
+            scale,
+            self._gains,
         )
-        angular = _cap(
-            gains.orientation_gain * rotation_vector(self._hold_rotation @ R.T)
-            - gains.orientation_damping * angular_velocity,
-            gains.max_angular_acceleration,
-        )
-        return acceleration, angular
