@@ -153,6 +153,47 @@ def _filtered_velocities(
     )
 
 
+@kernel
+def _tip_frame(reference: np.ndarray, tips: np.ndarray) -> tuple:
+    """(centroid (3,) [m], rotation (3, 3)): the tip frame of the tips (m, 3) against
+    the grasp-time ``reference`` tips (:func:`centroid_of`, :func:`rigid_rotation`)."""
+    return centroid_of(tips), rigid_rotation(reference, tips)
+
+
+@kernel
+def _moved_pose_and_velocities(
+    centroid: np.ndarray,
+    frame: np.ndarray,
+    captured_position: np.ndarray,
+    captured_rotation: np.ndarray,
+    captured_centroid: np.ndarray,
+    captured_frame: np.ndarray,
+    moved: bool,
+    tips: np.ndarray,
+    tip_velocities: np.ndarray,
+    velocity: np.ndarray,
+    angular_velocity: np.ndarray,
+    blend: float,
+) -> tuple:
+    """(position [m], rotation, velocity [m/s], angular velocity [rad/s]) of the step
+    (see the module): with ``moved`` the captured pose moved by the tip frame's motion
+    since its capture (tip frame ``centroid``, ``frame`` now, ``captured_centroid``,
+    ``captured_frame`` at the capture), else the captured pose as it is; the velocities
+    low-pass filtered by ``blend`` towards the tips' rigid motion."""
+    if moved:
+        motion = frame @ captured_frame.T
+        position = centroid + motion @ (captured_position - captured_centroid)
+        rotation = motion @ captured_rotation
+    else:
+        position = captured_position.copy()
+        rotation = captured_rotation.copy()
+    v, omega = rigid_velocity(tips, tip_velocities)
+    velocity, angular_velocity = _filtered_velocities(
+        velocity, angular_velocity, v, omega, position, centroid, blend
+    )
+    return position, rotation, velocity, angular_velocity
+
+
 class CubeEstimator:
     """Present cube pose and velocity of a held grasp (see the module).
 
@@ -246,8 +287,7 @@ class CubeEstimator:
         first = self._reference is None
         if first:
             self._reference = tips.copy()
-        centroid = centroid_of(tips)  # tips.mean(axis=0), cheaper
-        frame = rigid_rotation(self._reference, tips)  # type: ignore[arg-type]
+        centroid, frame = _tip_frame(self._reference, tips)
         self._history.append((step, centroid, frame))
         if first:
             # the grasp closes on a cube at rest: the pose in hand holds now
@@ -261,19 +301,24 @@ class CubeEstimator:
                 offset = captured[1].T @ (observed_position - captured[0])
                 assert self._offset is not None
                 self.slip = float(np.linalg.norm(offset - self._offset))
-        if self._capture is None or captured_step == step:
-            self.position = observed_position.copy()
-            self.rotation = observed_rotation.copy()
-        else:
-            c_obs, R_obs, centroid_c, frame_c = self._capture
-            motion = frame @ frame_c.T
-            self.position = centroid + motion @ (c_obs - centroid_c)
-            self.rotation = motion @ R_obs
-        v, omega = rigid_velocity(tips, tip_velocities)
+        capture = self._capture
+        moved = capture is not None and captured_step != step
+        if not moved:
+            capture = (observed_position, observed_rotation, centroid, frame)
         tau = self.velocity_time_constant
         blend = 1.0 if tau == 0.0 else min(1.0, self.dt / tau)
-        self.velocity, self.angular_velocity = _filtered_velocities(
-            self.velocity, self.angular_velocity, v, omega, self.position, centroid, blend
+        self.position, self.rotation, self.velocity, self.angular_velocity = (
+            _moved_pose_and_velocities(
+                centroid,
+                frame,
+                *capture,  # type: ignore[misc]
+                moved,
+                tips,
+                tip_velocities,
+                self.velocity,
+                self.angular_velocity,
+                blend,
+            )
         )
 
     def _frame_at(self, step: int) -> tuple[np.ndarray, np.ndarray] | None:
