@@ -5,7 +5,8 @@ At the sizes of a hand (3 x 3 to 12 x 12) the wrappers of ``np.linalg.solve`` an
 LAPACK through ``scipy.linalg.lapack`` directly (:func:`spd_solve`,
 :func:`damped_least_squares`), or are compiled kernels (:mod:`handqp.compiled`) for use
 inside other compiled functions (:func:`clip` and :func:`clip_finite`, the one clip of
-the torques, the simulator's actuation and the environments' values; :func:`cholesky`,
+the torques, the simulator's actuation and the environments' values; :func:`norm`;
+:func:`cholesky`,
 :func:`cholesky_solve`, :func:`spd_inverse`, and the 3 x 3 helpers :func:`tip_gram`,
 :func:`spd_solve3`, :func:`spd_inverse3` that keep their matrices in scalars).
 """

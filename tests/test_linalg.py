@@ -93,7 +93,7 @@ def test_cross_and_norm_of_vectors_match_numpy():
         a, b = rng.normal(size=3), rng.normal(size=3)
         np.testing.assert_allclose(cross(a, b), np.cross(a, b), rtol=1e-15, atol=1e-15)
         np.testing.assert_allclose(cross(a[None], b), np.cross(a, b)[None], rtol=1e-15, atol=1e-15)
-        assert norm(a) == pytest.approx(float(np.linalg.norm(a)), rel=1e-15)
+        assert norm(a) == float(np.linalg.norm(a))  # bit for bit
 
 
 def test_the_clip_is_numpys_bit_for_bit_and_refuses_a_non_finite_vector():
