@@ -5,7 +5,8 @@ At the sizes of a hand (3 x 3 to 12 x 12) the wrappers of ``np.linalg.solve`` an
 LAPACK through ``scipy.linalg.lapack`` directly (:func:`spd_solve`,
 :func:`damped_least_squares`), or are compiled kernels (:mod:`handqp.compiled`) for use
 inside other compiled functions (:func:`clip` and :func:`clip_finite`, the one clip of
-the torques, the simulator's actuation and the environments' values; :func:`cholesky`,
+the torques, the simulator's actuation and the environments' values; :func:`norm`;
+:func:`cholesky`,
 :func:`cholesky_solve`, :func:`spd_inverse`, and the 3 x 3 helpers :func:`tip_gram`,
 :func:`spd_solve3`, :func:`spd_inverse3` that keep their matrices in scalars).
 """
@@ -388,7 +389,8 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+@kernel
 def norm(x: np.ndarray) -> float:
-    """The Euclidean norm of a vector, as ``np.linalg.norm`` computes it (sqrt(x . x))
-    without its argument handling."""
-    return math.sqrt(x.dot(x))
+    """The Euclidean norm of a contiguous vector, as ``np.linalg.norm`` computes it
+    (sqrt(x . x), the dot product by BLAS as numpy's) without its argument handling."""
+    return np.sqrt(np.dot(x, x))
