@@ -202,13 +202,15 @@ def test_the_planning_friction_rises_while_starved_up_to_its_probe_ceiling():
     assert estimator.probe_ceiling == pytest.approx(0.8 * at_slip)
     estimator.update(100.0, True, starved=True)  # later probes stop below the slip
     assert estimator.friction == pytest.approx(0.8 * at_slip)
-    estimator.slipped()  # no probe raised it since the last sign: the ceiling stays
-    assert estimator.probe_ceiling == pytest.approx(0.8 * at_slip)
-    assert estimator.friction == pytest.approx(0.64 * at_slip)
-    estimator.update(200.0, True, starved=True)  # a probe from below the model ...
-    assert estimator.friction == pytest.approx(0.8 * at_slip)
-    estimator.slipped()  # ... that slipped: the ceiling falls again
-    assert estimator.probe_ceiling == pytest.approx(0.64 * at_slip)
+    estimator.slipped()  # above the model's value: the ceiling falls with it ...
+    assert estimator.probe_ceiling == pytest.approx(0.64 * at_slip)  # 0.522
+    estimator.slipped()  # ... but not below the model's value
+    assert estimator.probe_ceiling == pytest.approx(TIP_CUBE_FRICTION)
+    estimator.slipped()  # below the model's value it stays
+    assert estimator.probe_ceiling == pytest.approx(TIP_CUBE_FRICTION)
+    assert estimator.friction == pytest.approx(0.8**4 * at_slip)
+    estimator.update(300.0, True, starved=True)  # a probe from below reaches the model's
+    assert estimator.friction == pytest.approx(TIP_CUBE_FRICTION)
     estimator.reset()
     assert estimator.probe_ceiling == pytest.approx(2.0 * TIP_CUBE_FRICTION)
     capped = FrictionEstimator(TIP_CUBE_FRICTION, FrictionSettings(ceiling=1.0))

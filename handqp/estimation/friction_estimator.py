@@ -19,9 +19,10 @@ the plan's weight, see :attr:`MassEstimator.starved
 <handqp.estimation.MassEstimator.starved>`) and the grasp does not drift (the caller's
 judgement: a force on the edge of the planned cone without drift is a contact that
 holds steeper than the estimate), the estimate rises towards ``ceiling``
-times the model's value with time constant ``probe_time``. A slip sign after a probe
-raised the estimate ends it: the coefficient it slipped at, times ``decrease``,
-becomes the ceiling of later probes in the episode, and the estimate falls as above.
+times the model's value with time constant ``probe_time``. A slip sign above the
+model's value ends the probe: the coefficient it slipped at, times ``decrease`` (but
+not below the model's value), becomes the ceiling of later probes in the episode, and
+the estimate falls as above.
 """
 
 from __future__ import annotations
@@ -102,16 +103,14 @@ class FrictionEstimator:
         self.friction = self.model_friction
         self.slips = 0
         self.probe_ceiling = self.settings.ceiling * self.model_friction
-        self._probed = False  # a probe raised the estimate since the last slip sign
         self._t: float | None = None
 
     def slipped(self, usage: float = math.inf) -> float:
         """A slip sign, with the friction usage the measured forces showed (inf: not
         measured). Returns :attr:`friction`."""
         cfg = self.settings
-        if self._probed:  # the probe went too far
-            self.probe_ceiling = max(cfg.floor, self.friction * cfg.decrease)
-            self._probed = False
+        if self.friction > self.model_friction:  # a probe went too far
+            self.probe_ceiling = max(self.model_friction, self.friction * cfg.decrease)
         lower = self.friction * cfg.decrease
         if math.isfinite(usage) and usage > 0:
             lower = max(lower, usage)
@@ -128,7 +127,6 @@ class FrictionEstimator:
         cfg = self.settings
         if starved and self.friction < self.probe_ceiling:
             target, time_constant = self.probe_ceiling, cfg.probe_time
-            self._probed = True
         elif sticking and self.friction < self.model_friction:
             target, time_constant = self.model_friction, cfg.recovery_time
         else:
