@@ -114,7 +114,7 @@ def test_interpolator_validation():
 
 def test_goal_change_test_is_the_norm_test():
     from handqp.control.vectors import moved as _moved
-    from handqp.control.vectors import norm as _norm
+    from handqp.linalg import norm as _norm
 
     rng = np.random.default_rng(2)
     a = rng.normal(size=3)

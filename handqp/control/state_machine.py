@@ -31,8 +31,8 @@ from handqp.control.grasps import Grasp, GraspTargets, TurnedGrasp
 from handqp.control.into_contact import checked_tip_forces, face_gaps, tip_force_magnitudes
 from handqp.control.phases import TRIFINGERPRO_INIT_TIP_POSITIONS, Phase, StateMachineConfig
 from handqp.control.stall import Stall
-from handqp.control.vectors import norm as _norm
 from handqp.errors import HandQPWarning, InvalidInput
+from handqp.linalg import norm as _norm
 from handqp.rotations import rotation_from_quaternion
 
 __all__ = [
@@ -249,7 +249,7 @@ class GraspStateMachine:
         carried: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
         if phase is Phase.GO_TO_INIT:
-            reached = _norm(self.init_tip_positions - tips) < cfg.init_tolerance
+            reached = _norm((self.init_tip_positions - tips).ravel()) < cfg.init_tolerance
             if reached or self._timed_out(t):
                 if not reached:
                     self.timeouts += 1
@@ -262,7 +262,7 @@ class GraspStateMachine:
                 if phase is Phase.ALIGN
                 else (targets.lowered, cfg.lower_tolerance, Phase.INTO)
             )
-            error = _norm(goal - tips)
+            error = _norm((goal - tips).ravel())
             stalled = self._stall.update(error, t) and error < cfg.stall_tolerance
             if error < tolerance or stalled:
                 self.stalled_exits += stalled

@@ -15,8 +15,8 @@ import numpy as np
 
 from handqp.checks import check_nonnegative
 from handqp.control.pid import _as_points, _check_schedule, schedule_step
-from handqp.control.vectors import norm as _norm
 from handqp.errors import InvalidInput
+from handqp.linalg import norm as _norm
 
 __all__ = [
     "SEED_SIM_ALIGN_GAINS",

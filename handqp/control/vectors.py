@@ -1,30 +1,23 @@
-"""Norms and comparisons of the outer loop's small arrays (3-vectors, 3 x 3 stacks).
+"""Comparisons of the outer loop's small arrays (3-vectors).
 
-``np.linalg.norm`` costs several microseconds of Python overhead on a 3-vector, more
-than the arithmetic; the outer loop calls it a few times per 1 kHz step. These give
-the same floats bit for bit with less overhead; :func:`distance3` and
-:func:`moved_from` are their compiled forms for the compiled laws.
+:func:`moved` tests whether a goal moved (the norm by :func:`handqp.linalg.norm`,
+``np.linalg.norm``'s float bit for bit without its overhead); :func:`distance3` and
+:func:`moved_from` are the compiled forms for the compiled laws.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from handqp.compiled import kernel
+from handqp.linalg import norm
 
-__all__ = ["distance3", "moved", "moved_from", "norm"]
-
-
-def norm(x: np.ndarray) -> float:
-    """``np.linalg.norm(x)`` (2-norm, Frobenius for matrices), bit for bit, without its overhead."""
-    flat = x.ravel(order="K")
-    return math.sqrt(flat.dot(flat))
+__all__ = ["distance3", "moved", "moved_from"]
 
 
 def moved(a: np.ndarray, b: np.ndarray, distance: float) -> bool:
-    """``norm(a - b) > distance`` for ``distance >= 0``, cheaply when ``a`` equals ``b``.
+    """``norm(a - b) > distance`` for 3-vectors and ``distance >= 0``, cheaply when
+    ``a`` equals ``b``.
 
     Equal entries subtract to exact zeros, whose norm is never above ``distance``; the
     goal is the same on almost every step, and comparing lists of floats costs a
