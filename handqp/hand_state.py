@@ -27,10 +27,12 @@ def frame_tip_bias(hand: HandModel, data: pin.Data) -> np.ndarray:
     a pass at (q, dq) and zero joint acceleration (``computeAllTerms`` or
     ``forwardKinematics(model, data, q, dq, 0)``) it is :math:`\dot J_i \dot q`."""
     model = hand.model
-    out = np.empty((len(hand.tip_frame_ids), 3))
-    for i, fid in enumerate(hand.tip_frame_ids):
-        out[i] = _classical_acceleration(model, data, fid, _LOCAL_WORLD_ALIGNED).linear
-    return out
+    return np.array(
+        [
+            _classical_acceleration(model, data, fid, _LOCAL_WORLD_ALIGNED).linear
+            for fid in hand.tip_frame_ids
+        ]
+    )
 
 
 @kernel
