@@ -194,6 +194,7 @@ class FrictionCone(Constraint):
         self.f_max = float(f_max)
         self.margin = float(margin)
         self._faces: tuple[int, np.ndarray, np.ndarray] = (0, np.zeros(0), np.zeros(0))
+        self._inscribed: tuple[int, float] = (0, 1.0)  # (n_faces, cos(pi / n_faces))
         self._cache: tuple[tuple, np.ndarray, np.ndarray] | None = None
 
     @property
@@ -204,7 +205,10 @@ class FrictionCone(Constraint):
     def slope_at(self, friction: float) -> float:
         """The pyramid's slope mu' = margin * friction * cos(pi / k) for another
         coefficient ``friction`` (an online estimate)."""
-        return self.margin * friction * float(np.cos(np.pi / self.n_faces))
+        n_faces, cos = self._inscribed
+        if n_faces != self.n_faces:
+            n_faces, cos = self._inscribed = (self.n_faces, float(np.cos(np.pi / self.n_faces)))
+        return self.margin * friction * cos
 
     @property
     def face_angles(self) -> tuple[np.ndarray, np.ndarray]:

@@ -363,13 +363,9 @@ class WholeHandInnerMap:
         limits = joint_limit.limits
         c_pos, c_vel, table = limits.constants
         backend = self.backend
-        arrays = (
-            self.cube_dynamics.gravity,
-            table,
-            limits.group,
-            joint_limit.slack_index,
-            self.torque_limit.tau_max,
-        )
+        gravity, group = self.cube_dynamics.gravity, limits.group
+        slack_index, tau_max = joint_limit.slack_index, self.torque_limit.tau_max
+        arrays = (gravity, table, group, slack_index, tau_max)
         key = (
             self.hand.tip_radius,
             self.grasp_stiffness,
@@ -388,7 +384,11 @@ class WholeHandInnerMap:
             joint_limit.slack_weight,
             getattr(backend, "tol", None),
             getattr(backend, "max_iter", None),
-            *map(id, arrays),
+            id(gravity),
+            id(table),
+            id(group),
+            id(slack_index),
+            id(tau_max),
         )
         return key, arrays
 
@@ -417,14 +417,15 @@ class WholeHandInnerMap:
         """The :class:`~handqp.solvers.wholehand_step.HandInputs` of a hand state, its
         bias with the joints' viscous friction, h + D dq [N m]; ``tip_bias``: the tips'
         dJ dq, (m, 3) [m/s^2]."""
-        return HandInputs(
-            M=state.M,
-            bias=state.h + self.joint_damping * state.dq,
-            jacobian=state.jacobian,
-            q=state.q,
-            dq=state.dq,
-            tip_positions=state.tip_positions,
-            tip_bias=tip_bias,
+        dq = state.dq
+        return HandInputs(  # positional: the fields in order
+            state.M,
+            state.h + self.joint_damping * dq,
+            state.jacobian,
+            state.q,
+            dq,
+            state.tip_positions,
+            tip_bias,
         )
 
     def step_data(self, state: HandState, command: ObjectCommand) -> WholeHandStep:

@@ -82,23 +82,24 @@ def cube_inputs(
     """
     m = n_fingers
     squeeze = command.squeeze
-    if isinstance(squeeze, int | float):
+    if type(squeeze) is float or isinstance(squeeze, (int, float)):
         squeeze_per_finger = np.array([float(squeeze)] * m)  # np.full's, cheaper
     else:
         squeeze_per_finger = np.broadcast_to(np.asarray(squeeze, dtype=float), (m,)).copy()
-    return CubeInputs(
-        position=_array(command.cube_position, (3,), "cube_position"),
-        rotation=_array(command.cube_rotation, (3, 3), "cube_rotation"),
-        velocity=_array(command.cube_velocity, (3,), "cube_velocity"),
-        angular_velocity=_array(command.cube_angular_velocity, (3,), "cube_angular_velocity"),
-        contact_normals=_array(command.contact_normals, (m, 3), "contact_normals"),
-        squeeze=squeeze_per_finger,
-        acceleration_ref=_array(command.acceleration, (3,), "acceleration"),
-        angular_acceleration_ref=_array(command.angular_acceleration, (3,), "angular_acceleration"),
-        tip_targets=_array(command.tip_targets, (m, 3), "tip_targets"),
-        mass=mass,
-        body_inertia=body_inertia,
-        slope=slope,
+    vector, stack = (3,), (m, 3)
+    return CubeInputs(  # positional: the fields in order
+        _array(command.cube_position, vector, "cube_position"),
+        _array(command.cube_rotation, (3, 3), "cube_rotation"),
+        _array(command.cube_velocity, vector, "cube_velocity"),
+        _array(command.cube_angular_velocity, vector, "cube_angular_velocity"),
+        _array(command.contact_normals, stack, "contact_normals"),
+        squeeze_per_finger,
+        _array(command.acceleration, vector, "acceleration"),
+        _array(command.angular_acceleration, vector, "angular_acceleration"),
+        _array(command.tip_targets, stack, "tip_targets"),
+        mass,
+        body_inertia,
+        slope,
     )
 
 
@@ -240,6 +241,8 @@ def step_of_inputs(
 def check_plan_model(mass: object, friction: object) -> None:
     """Raise :class:`~handqp.errors.InvalidInput` unless the command's cube mass [kg]
     and friction coefficient are each None or a finite number > 0."""
+    if mass is None and friction is None:
+        return
     for name, value in (("cube_mass", mass), ("friction", friction)):
         if value is None:
             continue
@@ -255,9 +258,8 @@ _FLOAT64 = np.dtype(np.float64)
 
 def _array(value: object, shape: tuple[int, ...], name: str) -> np.ndarray:
     """value as a float64 array of ``shape`` (its finiteness is checked in compiled code)."""
-    if type(value) is np.ndarray and (value.dtype is _FLOAT64 or value.dtype == np.float64):
-        array = value
-    else:
+    array = value
+    if type(array) is not np.ndarray or array.dtype is not _FLOAT64:
         array = np.asarray(value, dtype=float)
     if array.shape != shape:
         raise InvalidInput(f"{name} must be finite with shape {shape}, got {value!r:.80}")
