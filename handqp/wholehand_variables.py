@@ -24,6 +24,7 @@ While a grasp is held the hand and the cube are one system. The decision vector 
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,7 @@ __all__ = [
     "FORCES",
     "JOINT_SLACK",
     "SIZE",
+    "PlanBlocks",
     "TABLE",
     "WholeHandStep",
     "WholeHandVariables",
@@ -114,14 +116,62 @@ class WholeHandVariables:
         start = self.forces.start + 3 * i
         return slice(start, start + 3)
 
+    def block(self, x: np.ndarray, name: str) -> np.ndarray:
+        """x's block ``name`` (a view): one of :attr:`blocks`, ``forces`` as shape (m,
+        3), or "terms_slack", the entries of x after its n (the slack variables of a
+        user's constraints; only when x has any).
+
+        Raises:
+            KeyError: no such block.
+        """
+        if name == "forces":
+            return x[self.forces].reshape(self.n_fingers, 3)
+        if name == "terms_slack" and x.shape[0] > self.n:
+            return x[self.n :]
+        return x[self.blocks[name]]
+
     def split(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        """x split into its named blocks (views); ``forces`` as shape (m, 3)."""
-        parts = {name: x[block] for name, block in self.blocks.items()}
-        parts["forces"] = parts["forces"].reshape(self.n_fingers, 3)
-        return parts
+        """x split into its named blocks (views, :meth:`block`); ``forces`` as shape (m, 3)."""
+        return {name: self.block(x, name) for name in self.blocks}
 
     def __repr__(self) -> str:
         return f"WholeHandVariables(nv={self.nv}, n_fingers={self.n_fingers}, table={self.table})"
+
+
+class PlanBlocks(Mapping):
+    """The named blocks of a plan x, read-only, each a view made when first read
+    (:meth:`WholeHandVariables.block`): the names of
+    :attr:`WholeHandVariables.blocks`, then "terms_slack" when x has entries after
+    its n.
+
+    Args:
+        variables: the layout of x.
+        x: the plan, (n,) or (n + s,) with s slack variables of a user's constraints.
+    """
+
+    __slots__ = ("_parts", "variables", "x")
+
+    def __init__(self, variables: WholeHandVariables, x: np.ndarray) -> None:
+        self.variables = variables
+        self.x = x
+        self._parts: dict[str, np.ndarray] = {}
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        part = self._parts.get(name)
+        if part is None:
+            part = self._parts[name] = self.variables.block(self.x, name)
+        return part
+
+    def __iter__(self) -> Iterator[str]:
+        yield from self.variables.blocks
+        if self.x.shape[0] > self.variables.n:
+            yield "terms_slack"
+
+    def __len__(self) -> int:
+        return len(self.variables.blocks) + (self.x.shape[0] > self.variables.n)
+
+    def __repr__(self) -> str:
+        return f"PlanBlocks({dict(self)!r})"
 
 
 @dataclass(frozen=True)

@@ -102,7 +102,7 @@ from handqp.tasks.object_acceleration_task import ObjectAccelerationTask
 from handqp.tasks.regularization_task import RegularizationTask
 from handqp.tasks.squeeze_task import SqueezeTask
 from handqp.tasks.task import Task, check_weight
-from handqp.wholehand_variables import WholeHandStep, WholeHandVariables
+from handqp.wholehand_variables import PlanBlocks, WholeHandStep, WholeHandVariables
 
 __all__ = ["WholeHandInnerMap"]
 
@@ -162,8 +162,10 @@ class WholeHandInnerMap:
             :class:`~handqp.control.controller.HandController` computes it for an inner
             map that says so) rather than by a second Pinocchio pass.
         stats: counters: steps, plans (whole-hand QPs solved), fallbacks.
-        last_plan: the named blocks of the last plan's x (None before the first or
-            after a fallback), see :meth:`WholeHandVariables.split`.
+        last_plan: the named blocks of the last plan's x, a read-only mapping of views
+            (:class:`~handqp.wholehand_variables.PlanBlocks`: the blocks of
+            :meth:`WholeHandVariables.split`, and "terms_slack" with a user's soft
+            constraints), or None before the first plan or after a fallback.
     """
 
     state_tip_bias = True
@@ -254,7 +256,7 @@ class WholeHandInnerMap:
         self._data = hand.model.createData()
         self._variables: dict[bool, WholeHandVariables] = {}
         self.stats = {"steps": 0, "plans": 0, "fallbacks": 0}
-        self.last_plan: dict[str, np.ndarray] | None = None
+        self.last_plan: PlanBlocks | None = None
         self.last_reduced: ReducedQP | None = None
         # (settings key, the key's arrays, compiled settings), see compiled_settings
         self._compiled: tuple = ((), (), None)
@@ -622,10 +624,7 @@ class WholeHandInnerMap:
         if x is None:
             return self._fallback(state, command, reason)
         self.stats["plans"] += 1
-        plan = variables.split(x)
-        if x.shape[0] > variables.n:
-            plan["terms_slack"] = x[variables.n :]
-        self.last_plan = plan
+        self.last_plan = PlanBlocks(variables, x)
         contact_slack, joint_slack, terms_slack = slacks
         slack = max(contact_slack, joint_slack, terms_slack)
         if clipping > 1e-9:
