@@ -7,8 +7,9 @@ methods and kernels called as it calls them: the state (``hand.state(q, dq,
 tip_bias=True)``), the cached compiled settings, the plan's cube model and the cube's
 inputs (``plan_model``, ``cube_inputs``), the variables' layout, the hand's inputs, the
 compiled call (:func:`~handqp.solvers.wholehand_step.solve_wholehand`) and the plan's
-split; then the compiled call's own parts, each as a call of its own on the same
-inputs (so each carries its own call overhead): the assembly
+blocks (:class:`~handqp.wholehand_variables.PlanBlocks`, its forces read as the
+controller reads them); then the compiled call's own parts, each as a call of its own
+on the same inputs (so each carries its own call overhead): the assembly
 (:func:`~handqp.solvers.wholehand_step.assemble_wholehand`), the elimination
 (:func:`~handqp.solvers.equality_qp.eliminate`) with its null space
 (:func:`~handqp.linalg.null_space`) and the solve
@@ -47,6 +48,7 @@ from handqp.sim.episode_stepper import EpisodeStepper
 from handqp.solvers.equality_qp import eliminate
 from handqp.solvers.goldfarb_idnani import solve_dense, workspace_size
 from handqp.solvers.wholehand_step import assemble_wholehand, solve_wholehand
+from handqp.wholehand_variables import PlanBlocks
 
 
 def median_us(calls: list[Callable[[], object]], rounds: int = 3) -> float:
@@ -125,8 +127,11 @@ def held_step_parts(steps: int, seed: int) -> list[tuple[str, float]]:
         ("    null_space", [lambda A=A, b=b: null_space(A, b, 1e-10) for A, b in null_spaces]),
         ("  solve_dense", [lambda s=s: solve_dense(*s, tol, max_iter) for s in solves]),
         (
-            "variables.split (last_plan)",
-            [lambda v=v, a=a: v.split(a[4]) for v, a in zip(layouts, args, strict=True)],
+            "PlanBlocks (last_plan), forces read",
+            [
+                lambda v=v, a=a: PlanBlocks(v, a[4])["forces"]
+                for v, a in zip(layouts, args, strict=True)
+            ],
         ),
         ("torque(state, command), whole", [lambda s=s, c=c: inner.torque(s, c) for s, c in pairs]),
     ]
