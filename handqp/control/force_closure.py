@@ -72,6 +72,17 @@ def largest_force_error(tip_forces: np.ndarray, planned: np.ndarray) -> float:
     return worst
 
 
+@kernel
+def _closed_and_error(
+    tip_forces: np.ndarray, normals: np.ndarray, friction: float, f_min: float, planned: np.ndarray
+) -> tuple:
+    """(:func:`closes_grasp`, :func:`largest_force_error` against ``planned`` [N]) of
+    one held step, in one compiled call."""
+    return closes_grasp(tip_forces, normals, friction, f_min), largest_force_error(
+        tip_forces, planned
+    )
+
+
 class ForceClosure:
     """Counts the held steps whose measured forces close the grasp (see the module).
 
@@ -128,12 +139,16 @@ class ForceClosure:
         if not held or tip_forces is None or normals is None:
             return
         self.held_steps += 1
-        closed = closes_grasp(tip_forces, normals, self.friction, 0.5 * self.f_min)
+        f_min = 0.5 * self.f_min
+        if previous is None:
+            closed = closes_grasp(tip_forces, normals, self.friction, f_min)
+        else:
+            closed, self.last_error = _closed_and_error(
+                tip_forces, normals, self.friction, f_min, previous
+            )
+            self._errors.append(self.last_error)
         self.closed_steps += closed
         self.last_closed = float(closed)
-        if previous is not None:
-            self.last_error = largest_force_error(tip_forces, previous)
-            self._errors.append(self.last_error)
 
     @property
     def fraction(self) -> float | None:
