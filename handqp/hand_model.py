@@ -140,6 +140,11 @@ class HandModel:
         are zero)."""
         for i, joints in enumerate(self.finger_joints):
             self.tip_support[i, joints] = True
+        self._tip_joints = [model.frames[fid].parentJoint for fid in self.tip_frame_ids]
+        self.tip_placements = np.array(
+            [model.frames[fid].placement.translation for fid in self.tip_frame_ids], dtype=float
+        ).reshape(m, 3)
+        """Each tip frame's translation in its parent joint's frame, (m, 3) [m]."""
         self._pinocchio_views: tuple = (None,)
         self._views_track = False
         self._views_track = self._check_views()
@@ -148,16 +153,37 @@ class HandModel:
         self.state(self.q_default)
 
     def pinocchio_views(self) -> tuple:
-        """(data, nle, g, M, J, tip translations) of :attr:`data`: the arrays
-        :meth:`HandState.compute <handqp.hand_state.HandState.compute>` reads after its
-        Pinocchio pass, fetched once while they track ``data`` (see :meth:`_views_of`)."""
+        """(data, nle, g, M, J, tip translations, :meth:`tip_bias_views`) of
+        :attr:`data`: the arrays :meth:`HandState.compute
+        <handqp.hand_state.HandState.compute>` reads after its Pinocchio pass, fetched
+        once while they track ``data`` (see :meth:`_views_of`)."""
         views = self._pinocchio_views
         if views[0] is not self.data:
             views = self._views_of(self.data)
         return views
 
+    def tip_bias_views(self, data: pin.Data) -> tuple:
+        """(rotations, velocities, accelerations) of the tips' parent joints in
+        ``data``, one tuple of m arrays each: their rotations to the world (3, 3) and
+        their spatial velocities and accelerations in the joint frame ([linear;
+        angular], (6,)), what :func:`~handqp.hand_state.frame_tip_bias` reads (cached
+        for :attr:`data`, see :meth:`pinocchio_views`)."""
+        if data is self.data:
+            return self.pinocchio_views()[6]
+        return self._bias_views_of(data)
+
+    def _bias_views_of(self, data: pin.Data) -> tuple:
+        """:meth:`tip_bias_views` of ``data``, fetched now."""
+        joints = self._tip_joints
+        return (
+            tuple([data.oMi[j].rotation for j in joints]),
+            tuple([data.v[j].vector for j in joints]),
+            tuple([data.a[j].vector for j in joints]),
+        )
+
     def _views_of(self, data: pin.Data) -> tuple:
-        """(data, nle, g, M, J, tip translations): the arrays HandState.compute reads.
+        """(data, nle, g, M, J, tip translations, tip-bias views): the arrays
+        HandState.compute reads.
 
         Pinocchio's accessors return arrays that view ``data``'s own memory, and the
         sizes never change, so the arrays of one ``data`` are fetched once and cached
@@ -171,6 +197,7 @@ class HandModel:
             data.M,
             data.J,
             tuple([data.oMf[fid].translation for fid in self.tip_frame_ids]),
+            self._bias_views_of(data),
         )
         if self._views_track:
             self._pinocchio_views = views
@@ -184,10 +211,9 @@ class HandModel:
         pin.computeAllTerms(self.model, self.data, q, np.full(self._nv, 0.1))
         pin.updateFramePlacements(self.model, self.data)
         fresh = self._views_of(self.data)
-        return all(
-            np.array_equal(a, b)
-            for a, b in zip(views[1:5] + views[5], fresh[1:5] + fresh[5], strict=True)
-        )
+        tracked = views[1:5] + views[5] + sum(views[6], ())
+        now = fresh[1:5] + fresh[5] + sum(fresh[6], ())
+        return all(np.array_equal(a, b) for a, b in zip(tracked, now, strict=True))
 
     @classmethod
     def from_urdf(

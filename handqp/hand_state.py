@@ -17,22 +17,72 @@ __all__ = ["HandState"]
 
 _compute_all_terms = pin.computeAllTerms
 _frame_placements = pin.updateFramePlacements
-_classical_acceleration = pin.getFrameClassicalAcceleration
-_LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 def frame_tip_bias(hand: HandModel, data: pin.Data) -> np.ndarray:
     r"""Each tip's classical acceleration (of the tip frame's origin, world frame,
     LOCAL_WORLD_ALIGNED) from ``data``'s last forward pass, shape (m, 3) [m/s^2]: after
     a pass at (q, dq) and zero joint acceleration (``computeAllTerms`` or
-    ``forwardKinematics(model, data, q, dq, 0)``) it is :math:`\dot J_i \dot q`."""
-    model = hand.model
-    return np.array(
-        [
-            _classical_acceleration(model, data, fid, _LOCAL_WORLD_ALIGNED).linear
-            for fid in hand.tip_frame_ids
-        ]
-    )
+    ``forwardKinematics(model, data, q, dq, 0)``) it is :math:`\dot J_i \dot q`.
+    Pinocchio's ``getFrameClassicalAcceleration`` values, bit for bit, by
+    :func:`_tip_bias` on the parent joints' arrays (:meth:`HandModel.tip_bias_views`)."""
+    out = np.empty((len(hand.tip_frame_ids), 3))
+    _tip_bias(*hand.tip_bias_views(data), hand.tip_placements, out)
+    return out
+
+
+@kernel(inline="always")
+def _rotated(R: np.ndarray, row: int, x0: float, x1: float, x2: float) -> float:
+    """Entry ``row`` of R x, summed as Eigen's SSE2 product of a (3, 3) matrix and a
+    3-vector sums it: rows 0 and 1 left to right (a packet), row 2 as
+    r0 x0 + (r1 x1 + r2 x2)."""
+    if row < 2:
+        return R[row, 0] * x0 + R[row, 1] * x1 + R[row, 2] * x2
+    return R[row, 0] * x0 + (R[row, 1] * x1 + R[row, 2] * x2)
+
+
+@kernel
+def _tip_bias(
+    rotations: tuple,
+    velocities: tuple,
+    accelerations: tuple,
+    placements: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    r"""out[i] = tip i's classical acceleration (LOCAL_WORLD_ALIGNED) [m/s^2] as
+    Pinocchio's ``getFrameClassicalAcceleration`` computes it, from its parent joint's
+    rotation R (``rotations[i]``, joint to world), spatial velocity [v; w] and
+    acceleration [a; alpha] in the joint frame (``velocities[i]``,
+    ``accelerations[i]``, (6,)), and the frame's translation t in the joint
+    (``placements[i]``):
+
+    .. math::
+
+        v_f = R (v + w \times t), \quad w_f = R w, \quad
+        out_i = R (a + \alpha \times t) + w_f \times v_f,
+
+    each operation in Pinocchio's (Eigen's) order (:func:`_rotated`), so the values
+    equal its own bit for bit."""
+    for i in range(len(rotations)):
+        R, v, a = rotations[i], velocities[i], accelerations[i]
+        t0, t1, t2 = placements[i, 0], placements[i, 1], placements[i, 2]
+        u0 = v[0] + (v[4] * t2 - v[5] * t1)
+        u1 = v[1] + (v[5] * t0 - v[3] * t2)
+        u2 = v[2] + (v[3] * t1 - v[4] * t0)
+        b0 = a[0] + (a[4] * t2 - a[5] * t1)
+        b1 = a[1] + (a[5] * t0 - a[3] * t2)
+        b2 = a[2] + (a[3] * t1 - a[4] * t0)
+        p0, p1, p2 = (
+            _rotated(R, 0, u0, u1, u2),
+            _rotated(R, 1, u0, u1, u2),
+            _rotated(R, 2, u0, u1, u2),
+        )
+        w0 = _rotated(R, 0, v[3], v[4], v[5])
+        w1 = _rotated(R, 1, v[3], v[4], v[5])
+        w2 = _rotated(R, 2, v[3], v[4], v[5])
+        out[i, 0] = _rotated(R, 0, b0, b1, b2) + (w1 * p2 - w2 * p1)
+        out[i, 1] = _rotated(R, 1, b0, b1, b2) + (w2 * p0 - w0 * p2)
+        out[i, 2] = _rotated(R, 2, b0, b1, b2) + (w0 * p1 - w1 * p0)
 
 
 @kernel
@@ -131,7 +181,7 @@ class HandState:
         frames costs less than one ``updateFramePlacement`` per tip); one compiled call
         (:func:`_fill`) copies what the controllers read into new arrays. With
         ``tip_bias`` the tips' dJ dq (:attr:`tip_bias`) are read from the same pass
-        (its joint accelerations are zero), :func:`frame_tip_bias`.
+        (its joint accelerations are zero), as :func:`frame_tip_bias` reads them.
         """
         model, data = hand.model, hand.data
         _compute_all_terms(model, data, q, dq)
@@ -140,6 +190,10 @@ class HandState:
         nv = q.shape[0]
         support = hand.tip_support
         m = support.shape[0]
+        bias = None
+        if tip_bias:
+            bias = np.empty((m, 3))
+            _tip_bias(*views[6], hand.tip_placements, bias)
         state = cls(
             np.empty(nv),
             np.empty(nv),
@@ -148,12 +202,12 @@ class HandState:
             np.empty(nv),
             np.empty(nv),
             np.empty((nv, nv)),
-            frame_tip_bias(hand, data) if tip_bias else None,
+            bias,
         )
         _fill(
             q,
             dq,
-            *views[1:],
+            *views[1:6],
             support,
             state.q,
             state.dq,

@@ -109,3 +109,31 @@ def test_the_state_tip_bias_is_the_second_pass_bit_for_bit(pro: handqp.HandModel
         state = pro.state(q, dq, tip_bias=True)
         assert state.tip_bias is not None and state.tip_bias.shape == (pro.n_fingers, 3)
         np.testing.assert_array_equal(state.tip_bias, tip_bias_accelerations(pro, data, q, dq))
+
+
+def test_the_tip_bias_is_pinocchios_classical_acceleration_bit_for_bit(
+    pro: handqp.HandModel,
+) -> None:
+    """HandState.tip_bias and frame_tip_bias (compiled, from the parent joints' arrays)
+    equal Pinocchio's getFrameClassicalAcceleration (LOCAL_WORLD_ALIGNED) bit for bit,
+    in the hand's own data and in another one."""
+    import pinocchio as pin
+
+    from handqp.hand_state import frame_tip_bias
+
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    data = pro.model.createData()
+    rng = np.random.default_rng(11)
+    for _ in range(2000):
+        q = rng.uniform(pro.q_min, pro.q_max)
+        dq = np.clip(rng.normal(size=pro.nv) * 10.0 ** rng.uniform(-4.0, 1.5), -50.0, 50.0)
+        state = pro.state(q, dq, tip_bias=True)
+        pin.computeAllTerms(pro.model, data, q, dq)
+        expected = np.array(
+            [
+                pin.getFrameClassicalAcceleration(pro.model, data, fid, lwa).linear
+                for fid in pro.tip_frame_ids
+            ]
+        )
+        np.testing.assert_array_equal(state.tip_bias, expected)
+        np.testing.assert_array_equal(frame_tip_bias(pro, data), expected)
