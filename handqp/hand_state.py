@@ -170,6 +170,12 @@ class HandState:
         """The tip Jacobians J_i, shape (m, 3, nv) [m/rad] (a view of :attr:`jacobian`)."""
         return self.jacobian.reshape(-1, 3, self.jacobian.shape[-1])
 
+    @property
+    def tip_velocities(self) -> np.ndarray:
+        """The tips' velocities J_i dq, shape (m, 3) [m/s] (one product of the stacked
+        :attr:`jacobian`; a new array)."""
+        return (self.jacobian @ self.dq).reshape(-1, 3)
+
     @classmethod
     def compute(
         cls, hand: HandModel, q: np.ndarray, dq: np.ndarray, tip_bias: bool = False

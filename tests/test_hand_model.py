@@ -111,6 +111,19 @@ def test_the_state_tip_bias_is_the_second_pass_bit_for_bit(pro: handqp.HandModel
         np.testing.assert_array_equal(state.tip_bias, tip_bias_accelerations(pro, data, q, dq))
 
 
+def test_the_tip_velocities_are_the_stacked_jacobians_product_bit_for_bit(
+    pro: handqp.HandModel,
+) -> None:
+    """HandState.tip_velocities (one product of the stacked Jacobian) equals the
+    per-tip products tip_jacobians @ dq bit for bit on the hand's states."""
+    rng = np.random.default_rng(13)
+    for _ in range(2000):
+        q = rng.uniform(pro.q_min, pro.q_max)
+        dq = np.clip(rng.normal(size=pro.nv) * 10.0 ** rng.uniform(-4.0, 1.5), -50.0, 50.0)
+        state = pro.state(q, dq)
+        np.testing.assert_array_equal(state.tip_velocities, state.tip_jacobians @ state.dq)
+
+
 def test_the_tip_bias_is_pinocchios_classical_acceleration_bit_for_bit(
     pro: handqp.HandModel,
 ) -> None:

@@ -165,7 +165,7 @@ class ObjectOuterLoop(OuterLoop):
             step.observed_position,
             step.observed_rotation,
             step.tips,
-            state.tip_jacobians @ state.dq,
+            state.tip_velocities,
             held,
             captured_step=observation.cube_pose_step,
         )

@@ -266,7 +266,7 @@ class OuterLoop:
             targets = sm.tip_targets
             assert targets is not None
             if controller.gains.k_d > 0:
-                velocities = np.asarray(state.tip_jacobians) @ np.asarray(state.dq)
+                velocities = state.tip_velocities
                 forces = controller.command(tips, targets, velocities)  # checks velocities
             else:
                 forces = controller.law(tips, targets, None)
