@@ -102,7 +102,7 @@ from handqp.tasks.object_acceleration_task import ObjectAccelerationTask
 from handqp.tasks.regularization_task import RegularizationTask
 from handqp.tasks.squeeze_task import SqueezeTask
 from handqp.tasks.task import Task, check_weight
-from handqp.wholehand_variables import WholeHandStep, WholeHandVariables
+from handqp.wholehand_variables import PlanBlocks, WholeHandStep, WholeHandVariables
 
 __all__ = ["WholeHandInnerMap"]
 
@@ -162,8 +162,10 @@ class WholeHandInnerMap:
             :class:`~handqp.control.controller.HandController` computes it for an inner
             map that says so) rather than by a second Pinocchio pass.
         stats: counters: steps, plans (whole-hand QPs solved), fallbacks.
-        last_plan: the named blocks of the last plan's x (None before the first or
-            after a fallback), see :meth:`WholeHandVariables.split`.
+        last_plan: the named blocks of the last plan's x, a read-only mapping of views
+            (:class:`~handqp.wholehand_variables.PlanBlocks`: the blocks of
+            :meth:`WholeHandVariables.split`, and "terms_slack" with a user's soft
+            constraints), or None before the first plan or after a fallback.
     """
 
     state_tip_bias = True
@@ -254,7 +256,7 @@ class WholeHandInnerMap:
         self._data = hand.model.createData()
         self._variables: dict[bool, WholeHandVariables] = {}
         self.stats = {"steps": 0, "plans": 0, "fallbacks": 0}
-        self.last_plan: dict[str, np.ndarray] | None = None
+        self.last_plan: PlanBlocks | None = None
         self.last_reduced: ReducedQP | None = None
         # (settings key, the key's arrays, compiled settings), see compiled_settings
         self._compiled: tuple = ((), (), None)
@@ -363,13 +365,9 @@ class WholeHandInnerMap:
         limits = joint_limit.limits
         c_pos, c_vel, table = limits.constants
         backend = self.backend
-        arrays = (
-            self.cube_dynamics.gravity,
-            table,
-            limits.group,
-            joint_limit.slack_index,
-            self.torque_limit.tau_max,
-        )
+        gravity, group = self.cube_dynamics.gravity, limits.group
+        slack_index, tau_max = joint_limit.slack_index, self.torque_limit.tau_max
+        arrays = (gravity, table, group, slack_index, tau_max)
         key = (
             self.hand.tip_radius,
             self.grasp_stiffness,
@@ -388,7 +386,11 @@ class WholeHandInnerMap:
             joint_limit.slack_weight,
             getattr(backend, "tol", None),
             getattr(backend, "max_iter", None),
-            *map(id, arrays),
+            id(gravity),
+            id(table),
+            id(group),
+            id(slack_index),
+            id(tau_max),
         )
         return key, arrays
 
@@ -417,14 +419,15 @@ class WholeHandInnerMap:
         """The :class:`~handqp.solvers.wholehand_step.HandInputs` of a hand state, its
         bias with the joints' viscous friction, h + D dq [N m]; ``tip_bias``: the tips'
         dJ dq, (m, 3) [m/s^2]."""
-        return HandInputs(
-            M=state.M,
-            bias=state.h + self.joint_damping * state.dq,
-            jacobian=state.jacobian,
-            q=state.q,
-            dq=state.dq,
-            tip_positions=state.tip_positions,
-            tip_bias=tip_bias,
+        dq = state.dq
+        return HandInputs(  # positional: the fields in order
+            state.M,
+            state.h + self.joint_damping * dq,
+            state.jacobian,
+            state.q,
+            dq,
+            state.tip_positions,
+            tip_bias,
         )
 
     def step_data(self, state: HandState, command: ObjectCommand) -> WholeHandStep:
@@ -621,10 +624,7 @@ class WholeHandInnerMap:
         if x is None:
             return self._fallback(state, command, reason)
         self.stats["plans"] += 1
-        plan = variables.split(x)
-        if x.shape[0] > variables.n:
-            plan["terms_slack"] = x[variables.n :]
-        self.last_plan = plan
+        self.last_plan = PlanBlocks(variables, x)
         contact_slack, joint_slack, terms_slack = slacks
         slack = max(contact_slack, joint_slack, terms_slack)
         if clipping > 1e-9:
