@@ -72,18 +72,15 @@ class ObjectCommand(CartesianCommand):
         friction: float | None,
     ) -> ObjectCommand:
         """Build a held command (``grasp_held`` True, a zero ``object_acceleration``)
-        skipping ``__init__``, its instance dictionary filled at once as
-        :meth:`CartesianCommand._from_fields` fills it: the carry builds one per held
-        control step."""
-        command = object.__new__(cls)
-        command.__dict__.update(
+        by :meth:`CartesianCommand._from_fields`, skipping ``__init__``: the carry builds
+        one per held control step."""
+        return cls._from_fields(
             forces=forces,
             phase=phase,
             grasp_held=True,
             contact_points=contact_points,
             contact_normals=contact_normals,
             cube_position=cube_position,
-            object_acceleration=np.zeros(3),
             tip_forces=tip_forces,
             contact_torque=contact_torque,
             cube_rotation=cube_rotation,
@@ -96,4 +93,3 @@ class ObjectCommand(CartesianCommand):
             cube_mass=cube_mass,
             friction=friction,
         )
-        return command
