@@ -196,10 +196,6 @@ class HandState:
         nv = q.shape[0]
         support = hand.tip_support
         m = support.shape[0]
-        bias = None
-        if tip_bias:
-            bias = np.empty((m, 3))
-            _tip_bias(*views[6], hand.tip_placements, bias)
         state = cls(
             np.empty(nv),
             np.empty(nv),
@@ -208,7 +204,7 @@ class HandState:
             np.empty(nv),
             np.empty(nv),
             np.empty((nv, nv)),
-            bias,
+            frame_tip_bias(hand, data) if tip_bias else None,
         )
         _fill(
             q,

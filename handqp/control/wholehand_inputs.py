@@ -82,7 +82,7 @@ def cube_inputs(
     """
     m = n_fingers
     squeeze = command.squeeze
-    if type(squeeze) is float or isinstance(squeeze, (int, float)):
+    if isinstance(squeeze, (int, float)):
         squeeze_per_finger = np.array([float(squeeze)] * m)  # np.full's, cheaper
     else:
         squeeze_per_finger = np.broadcast_to(np.asarray(squeeze, dtype=float), (m,)).copy()
